@@ -1,0 +1,84 @@
+// 29-bit CAN identifier layout of the sculpture bus (proto/README.md):
+//
+//   bit 28..26  priority     0 = highest; IrShare alone uses 0
+//   bit 25..20  kind         bus::Kind (= cbla.MessageKind in cbla.proto)
+//   bit 19..13  destination  board id of a request/reply, 0 = broadcast
+//   bit 12..6   source       board id 1..127 of the sender
+//   bit  5..0   reserved     0; frames with other values are dropped
+//
+// Lower identifiers win arbitration, so the priority field orders traffic and
+// IrShare (priority 0, kind 0) beats every other message of every board.
+#pragma once
+#include <cstdint>
+
+namespace bus {
+
+enum class Kind : uint8_t {
+  kIrShare = 0,
+  kFaultReport = 1,
+  kConfigSet = 2,
+  kConfigGet = 3,
+  kTelemetryRate = 4,
+  kConfigReply = 5,
+  kHeartbeat = 6,
+  kTreeRequest = 7,
+  kStepTelemetry = 8,
+  kTreeRegion = 9,
+};
+constexpr uint8_t kKindCount = 10U;
+
+// How a kind uses the destination field.
+enum class Addressing : uint8_t {
+  kBroadcast,  // destination must be 0
+  kRequest,    // destination = board id, or 0 = every board
+  kReply,      // destination = the requester's id, never 0
+};
+
+constexpr uint8_t kBroadcastId = 0U;
+constexpr uint8_t kMinNodeId = 1U;
+constexpr uint8_t kMaxNodeId = 127U;
+constexpr uint8_t kMaxPriority = 7U;
+
+constexpr uint32_t kPriorityShift = 26U;
+constexpr uint32_t kKindShift = 20U;
+constexpr uint32_t kDestinationShift = 13U;
+constexpr uint32_t kSourceShift = 6U;
+constexpr uint32_t kPriorityMask = 0x7U;
+constexpr uint32_t kKindMask = 0x3FU;
+constexpr uint32_t kNodeMask = 0x7FU;
+constexpr uint32_t kReservedMask = 0x3FU;  // bits 5..0
+
+struct CanId {
+  uint8_t priority = 0U;     // 0..7
+  Kind kind = Kind::kIrShare;
+  uint8_t destination = 0U;  // 0..127
+  uint8_t source = 0U;       // 1..127
+};
+
+enum class IdError : uint8_t {
+  kOk = 0,
+  kReservedBits,    // reserved bits set, or the value does not fit 29 bits
+  kUnknownKind,
+  kBadPriority,
+  kBadSource,       // 0 or > 127
+  kBadDestination,  // > 127, non-zero on a broadcast kind, 0 on a reply kind
+};
+
+// Nominal priority of each kind; senders use it, receivers accept any.
+uint8_t default_priority(Kind kind);
+Addressing addressing(Kind kind);
+bool kind_from_number(uint32_t number, Kind* out);
+
+// Checks every field against the rules above.
+IdError check_id(const CanId& id);
+// Builds the identifier; false (and *out untouched) when check_id fails.
+bool make_id(const CanId& id, uint32_t* out);
+// Splits and checks a received identifier. On kOk *out is filled.
+IdError parse_id(uint32_t raw, CanId* out);
+
+// Identifier without the priority bits: what a reassembly slot is keyed by
+// (kind, destination, source), so a transfer keeps its slot whatever its
+// priority.
+constexpr uint32_t transfer_key(uint32_t raw) { return raw & ((uint32_t{1} << kPriorityShift) - 1U); }
+
+}  // namespace bus

@@ -1,0 +1,257 @@
+#include "bus/messages.h"
+
+#include <cstring>
+
+#include "cbla/limits.h"
+#include "cbla/params.h"
+#include "pb_decode.h"
+#include "pb_encode.h"
+
+namespace bus {
+
+// --- The schema and the engine must agree; a renumbering fails the build.
+static_assert(static_cast<int>(cbla_MessageKind_KIND_IR_SHARE) == static_cast<int>(Kind::kIrShare), "kind");
+static_assert(static_cast<int>(cbla_MessageKind_KIND_FAULT_REPORT) == static_cast<int>(Kind::kFaultReport), "kind");
+static_assert(static_cast<int>(cbla_MessageKind_KIND_CONFIG_SET) == static_cast<int>(Kind::kConfigSet), "kind");
+static_assert(static_cast<int>(cbla_MessageKind_KIND_CONFIG_GET) == static_cast<int>(Kind::kConfigGet), "kind");
+static_assert(static_cast<int>(cbla_MessageKind_KIND_TELEMETRY_RATE) == static_cast<int>(Kind::kTelemetryRate), "kind");
+static_assert(static_cast<int>(cbla_MessageKind_KIND_CONFIG_REPLY) == static_cast<int>(Kind::kConfigReply), "kind");
+static_assert(static_cast<int>(cbla_MessageKind_KIND_HEARTBEAT) == static_cast<int>(Kind::kHeartbeat), "kind");
+static_assert(static_cast<int>(cbla_MessageKind_KIND_TREE_REQUEST) == static_cast<int>(Kind::kTreeRequest), "kind");
+static_assert(static_cast<int>(cbla_MessageKind_KIND_STEP_TELEMETRY) == static_cast<int>(Kind::kStepTelemetry), "kind");
+static_assert(static_cast<int>(cbla_MessageKind_KIND_TREE_REGION) == static_cast<int>(Kind::kTreeRegion), "kind");
+static_assert(static_cast<int>(_cbla_MessageKind_MAX) + 1 == kKindCount, "one kind per message");
+
+#define CBLA_SAME_PARAM(proto, engine) \
+  static_assert(static_cast<int>(cbla_ParamId_PARAM_##proto) == static_cast<int>(cbla::ParamId::engine), #proto)
+CBLA_SAME_PARAM(SPLIT_THRESHOLD, kSplitThreshold);
+CBLA_SAME_PARAM(SPLIT_THRESHOLD_GROWTH, kSplitThresholdGrowth);
+CBLA_SAME_PARAM(SPLIT_ERROR_THRESHOLD, kSplitErrorThreshold);
+CBLA_SAME_PARAM(SPLIT_QUALITY_THRESHOLD, kSplitQualityThreshold);
+CBLA_SAME_PARAM(SPLIT_LOCK_STEPS, kSplitLockSteps);
+CBLA_SAME_PARAM(KGA_WINDOW, kKgaWindow);
+CBLA_SAME_PARAM(KGA_DELAY, kKgaDelay);
+CBLA_SAME_PARAM(VALUE_SMOOTHING, kValueSmoothing);
+CBLA_SAME_PARAM(EPSILON_MAX, kEpsilonMax);
+CBLA_SAME_PARAM(EPSILON_MIN, kEpsilonMin);
+CBLA_SAME_PARAM(EPSILON_VALUE_LOW, kEpsilonValueLow);
+CBLA_SAME_PARAM(EPSILON_VALUE_HIGH, kEpsilonValueHigh);
+CBLA_SAME_PARAM(IDLE_ENABLED, kIdleEnabled);
+CBLA_SAME_PARAM(IDLE_WINDOW, kIdleWindow);
+CBLA_SAME_PARAM(IDLE_ENTER_THRESHOLD, kIdleEnterThreshold);
+CBLA_SAME_PARAM(IDLE_EXIT_THRESHOLD, kIdleExitThreshold);
+CBLA_SAME_PARAM(IDLE_EXIT_CHANGE_THRESHOLD, kIdleExitChangeThreshold);
+CBLA_SAME_PARAM(IDLE_MIN_ACTIVE_STEPS, kIdleMinActiveSteps);
+CBLA_SAME_PARAM(IDLE_ACTION_PROBABILITY, kIdleActionProbability);
+CBLA_SAME_PARAM(RIDGE, kRidge);
+#undef CBLA_SAME_PARAM
+static_assert(static_cast<int>(_cbla_ParamId_MAX) == cbla::kParamCount, "every engine parameter is addressable");
+static_assert(kParamIdMax == cbla::kParamCount, "param id bound");
+static_assert(sizeof(cbla_ConfigSet{}.values) / sizeof(cbla_ParamValue) == cbla::kParamCount, "a set can carry all");
+static_assert(sizeof(cbla_ConfigReply{}.values) / sizeof(cbla_ParamValue) == cbla::kParamCount, "a reply carries all");
+
+static_assert(kRegionLimit == cbla::kMaxRegions && kNoRegionId == cbla::kNoRegion, "region ids");
+static_assert(kInputLimit == cbla::kMaxInputs, "split dims");
+static_assert(sizeof(cbla_StepTelemetry{}.s) / sizeof(float) == cbla::kMaxSensors, "S");
+static_assert(sizeof(cbla_StepTelemetry{}.s_pred) / sizeof(float) == cbla::kMaxSensors, "S'");
+static_assert(sizeof(cbla_StepTelemetry{}.m) / sizeof(float) == cbla::kMaxMotors, "M");
+static_assert(sizeof(cbla_TreeRegion{}.coefficients) / sizeof(float) == cbla::kMaxSensors * cbla::kMaxFeatures,
+              "a leaf of the biggest node fits one TreeRegion");
+static_assert(sizeof(cbla_Heartbeat{}.engine_mode) / sizeof(cbla_EngineMode) == kMaxNodesPerBoard, "modes");
+
+// --- Every message fits one transfer, IrShare fits one frame.
+static_assert(cbla_IrShare_size <= kFramePayload, "IrShare must be a single-frame transfer");
+static_assert(cbla_Heartbeat_size <= kMaxTransferPayload, "size");
+static_assert(cbla_StepTelemetry_size <= kMaxTransferPayload, "size");
+static_assert(cbla_ConfigGet_size <= kMaxTransferPayload, "size");
+static_assert(cbla_ConfigSet_size <= kMaxTransferPayload, "size");
+static_assert(cbla_TelemetryRate_size <= kMaxTransferPayload, "size");
+static_assert(cbla_ConfigReply_size <= kMaxTransferPayload, "size");
+static_assert(cbla_TreeRequest_size <= kMaxTransferPayload, "size");
+static_assert(cbla_TreeRegion_size <= kMaxTransferPayload, "size");
+static_assert(cbla_FaultReport_size <= kMaxTransferPayload, "size");
+
+namespace {
+
+template <typename T, size_t N>
+constexpr size_t capacity_of(const T (&)[N]) {
+  return N;
+}
+
+bool region_id_ok(uint8_t id) { return id < kRegionLimit; }
+bool region_link_ok(uint8_t id) { return id < kRegionLimit || id == kNoRegionId; }
+bool param_id_ok(cbla_ParamId id) {
+  const int v = static_cast<int>(id);
+  return v >= 1 && v <= static_cast<int>(kParamIdMax);
+}
+
+template <typename T>
+bool encode_with(const pb_msgdesc_t* fields, const T& m, uint8_t* buf, size_t cap, size_t* len) {
+  if (len == nullptr) {
+    return false;
+  }
+  *len = 0U;
+  if (buf == nullptr || !valid(m)) {
+    return false;
+  }
+  pb_ostream_t os = pb_ostream_from_buffer(buf, cap);
+  if (!pb_encode(&os, fields, &m)) {
+    return false;
+  }
+  *len = os.bytes_written;
+  return true;
+}
+
+template <typename T>
+DecodeStatus decode_with(const pb_msgdesc_t* fields, const uint8_t* buf, size_t len, T* m) {
+  static const uint8_t kEmpty[1] = {0U};
+  if (m == nullptr || (buf == nullptr && len != 0U)) {
+    return DecodeStatus::kUndecodable;
+  }
+  pb_istream_t is = pb_istream_from_buffer(buf != nullptr ? buf : kEmpty, len);
+  if (!pb_decode(&is, fields, m)) {
+    return DecodeStatus::kUndecodable;
+  }
+  return valid(*m) ? DecodeStatus::kOk : DecodeStatus::kOutOfRange;
+}
+
+}  // namespace
+
+// ------------------------------------------------------------- validation
+
+bool valid(const cbla_IrShare& m) { return m.value <= kIrMaxValue; }
+
+bool valid(const cbla_Heartbeat& m) {
+  if (m.engine_mode_count > capacity_of(m.engine_mode)) {
+    return false;
+  }
+  for (pb_size_t i = 0U; i < m.engine_mode_count; ++i) {
+    const int v = static_cast<int>(m.engine_mode[i]);
+    if (v < static_cast<int>(_cbla_EngineMode_MIN) || v > static_cast<int>(_cbla_EngineMode_MAX)) {
+      return false;
+    }
+  }
+  return true;
+}
+
+bool valid(const cbla_StepTelemetry& m) {
+  return m.node < kMaxNodesPerBoard && m.s_count <= capacity_of(m.s) && m.m_count <= capacity_of(m.m) &&
+         m.s_pred_count <= capacity_of(m.s_pred) && (m.s_pred_count == 0U || m.s_pred_count == m.s_count) &&
+         region_id_ok(m.region) && m.region_count <= kRegionLimit;
+}
+
+bool valid(const cbla_ConfigGet&) { return true; }
+
+bool valid(const cbla_ConfigSet& m) { return m.values_count <= capacity_of(m.values); }
+
+bool valid(const cbla_TelemetryRate&) { return true; }
+
+bool valid(const cbla_ConfigReply& m) {
+  const int reason = static_cast<int>(m.reason);
+  if (reason < static_cast<int>(_cbla_ReasonCode_MIN) || reason > static_cast<int>(_cbla_ReasonCode_MAX)) {
+    return false;
+  }
+  if (m.accepted != (m.reason == cbla_ReasonCode_REASON_OK)) {
+    return false;
+  }
+  if (std::memchr(m.reason_text, '\0', sizeof(m.reason_text)) == nullptr) {
+    return false;  // unterminated (only possible on the encode side)
+  }
+  if (m.values_count > capacity_of(m.values)) {
+    return false;
+  }
+  for (pb_size_t i = 0U; i < m.values_count; ++i) {
+    if (!param_id_ok(m.values[i].id)) {
+      return false;  // the board reports only parameters it has
+    }
+  }
+  return true;
+}
+
+bool valid(const cbla_TreeRequest&) { return true; }
+
+bool valid(const cbla_TreeRegion& m) {
+  if (m.node >= kMaxNodesPerBoard || m.region_count == 0U || m.region_count > kRegionLimit ||
+      m.region_index >= m.region_count || !region_id_ok(m.region_id) || !region_link_ok(m.parent) ||
+      m.parent == m.region_id || m.coefficients_count > capacity_of(m.coefficients)) {
+    return false;
+  }
+  const bool no_children = m.left == kNoRegionId && m.right == kNoRegionId;
+  if (m.is_leaf) {
+    return no_children;
+  }
+  // An inner region has two distinct children, a cut dimension, no model.
+  return region_id_ok(m.left) && region_id_ok(m.right) && m.left != m.right && m.left != m.region_id &&
+         m.right != m.region_id && m.split_dim < kInputLimit && m.coefficients_count == 0U;
+}
+
+bool valid(const cbla_FaultReport& m) {
+  const int code = static_cast<int>(m.code);
+  return (m.node < kMaxNodesPerBoard || m.node == kWholeBoard) && code >= 1 &&
+         code <= static_cast<int>(_cbla_FaultCode_MAX);
+}
+
+// ------------------------------------------------------- encode / decode
+
+#define CBLA_BUS_CODEC(T)                                                            \
+  bool encode(const cbla_##T& m, uint8_t* buf, size_t cap, size_t* len) {           \
+    return encode_with(cbla_##T##_fields, m, buf, cap, len);                        \
+  }                                                                                  \
+  DecodeStatus decode(const uint8_t* buf, size_t len, cbla_##T* m) {                \
+    return decode_with(cbla_##T##_fields, buf, len, m);                             \
+  }
+CBLA_BUS_CODEC(IrShare)
+CBLA_BUS_CODEC(Heartbeat)
+CBLA_BUS_CODEC(StepTelemetry)
+CBLA_BUS_CODEC(ConfigGet)
+CBLA_BUS_CODEC(ConfigSet)
+CBLA_BUS_CODEC(TelemetryRate)
+CBLA_BUS_CODEC(ConfigReply)
+CBLA_BUS_CODEC(TreeRequest)
+CBLA_BUS_CODEC(TreeRegion)
+CBLA_BUS_CODEC(FaultReport)
+#undef CBLA_BUS_CODEC
+
+DecodeStatus decode_message(Kind kind, const uint8_t* payload, size_t len, Message* out) {
+  if (out == nullptr) {
+    return DecodeStatus::kUndecodable;
+  }
+  out->kind = kind;
+  switch (kind) {
+    case Kind::kIrShare:
+      return decode(payload, len, &out->ir_share);
+    case Kind::kFaultReport:
+      return decode(payload, len, &out->fault_report);
+    case Kind::kConfigSet:
+      return decode(payload, len, &out->config_set);
+    case Kind::kConfigGet:
+      return decode(payload, len, &out->config_get);
+    case Kind::kTelemetryRate:
+      return decode(payload, len, &out->telemetry_rate);
+    case Kind::kConfigReply:
+      return decode(payload, len, &out->config_reply);
+    case Kind::kHeartbeat:
+      return decode(payload, len, &out->heartbeat);
+    case Kind::kTreeRequest:
+      return decode(payload, len, &out->tree_request);
+    case Kind::kStepTelemetry:
+      return decode(payload, len, &out->step_telemetry);
+    case Kind::kTreeRegion:
+      return decode(payload, len, &out->tree_region);
+  }
+  return DecodeStatus::kUndecodable;
+}
+
+bool decode_transfer(const RxTransfer& t, Message* out, RxCounters* counters) {
+  const DecodeStatus st = decode_message(t.id.kind, t.payload, t.size, out);
+  if (counters != nullptr) {
+    if (st == DecodeStatus::kUndecodable) {
+      ++counters->decode_errors;
+    } else if (st == DecodeStatus::kOutOfRange) {
+      ++counters->range_errors;
+    }
+  }
+  return st == DecodeStatus::kOk;
+}
+
+}  // namespace bus

@@ -1,0 +1,134 @@
+// One CBLA engine: node + expert tree + action selector + idle mode, running
+// the loop of the paper's Figure 7.
+//
+// A step has two halves so that a board can actuate, let the loop period pass
+// and only then sample:
+//   select(candidates) → M(t)        (values from the leaf containing [S(t), M])
+//   ... actuate, wait one period ...
+//   learn(S(t+1)) → StepRecord       (predict, append, KGA, split)
+// step(node) runs both around a Node for tests and simple hosts.
+//
+// No allocation: all memory is the TreeMemory handed to init() (see
+// engine_storage.h for compile-time sized storage).
+#pragma once
+#include <cstdint>
+
+#include "cbla/action_selector.h"
+#include "cbla/idle_mode.h"
+#include "cbla/node.h"
+#include "cbla/params.h"
+#include "cbla/prng.h"
+#include "cbla/region_tree.h"
+#include "cbla/splitter.h"
+
+namespace cbla {
+
+struct EngineOptions {
+  Policy policy = Policy::kCbla;
+  SplitSearch search = SplitSearch::kExactSweep;
+  uint64_t seed = 1;
+};
+
+// What one step did, for logging and telemetry.
+struct StepRecord {
+  uint32_t step = 0;             // t
+  uint8_t n_s = 0;
+  uint8_t n_m = 0;
+  float s[kMaxSensors] = {};       // S(t)
+  float m[kMaxMotors] = {};        // M(t)
+  float s_next[kMaxSensors] = {};  // S(t+1)
+  float s_pred[kMaxSensors] = {};  // S'(t+1)
+  float error = 0.0f;              // RMS(S(t+1) − S'(t+1))
+  float mean_error = 0.0f;         // <e> of the region after this step
+  float reward = 0.0f;             // metaM − <e>
+  float action_value = 0.0f;       // value of the region after the update
+  float best_action_value = 0.0f;  // best candidate value when M(t) was chosen
+  float epsilon = 0.0f;
+  uint8_t region = 0;              // leaf that received the exemplar
+  uint8_t region_count = 0;        // regions in the tree after this step
+  uint16_t region_exemplars = 0;
+  bool idle = false;               // M(t) was chosen in idle mode
+  bool explored = false;           // M(t) was a random (ε) choice
+  SplitOutcome split = SplitOutcome::kNone;
+};
+
+// One region of the tree, as dumped to the host.
+struct RegionSnapshot {
+  uint8_t id = 0;
+  uint8_t parent = kNoRegion;
+  uint8_t left = kNoRegion;
+  uint8_t right = kNoRegion;
+  bool leaf = true;
+  uint8_t split_dim = 0;
+  float split_value = 0.0f;
+  uint16_t exemplars = 0;
+  float mean_error = 0.0f;
+  float action_value = 0.0f;
+  float tau1 = 0.0f;
+  uint8_t n_features = 0;  // leaves: weights are n_features × n_outputs, row = feature
+  uint8_t n_outputs = 0;
+  float weights[kMaxFeatures * kMaxSensors] = {};
+};
+
+struct EngineCounters {
+  uint32_t inputs_clamped = 0;  // sensor values outside the spec or not finite
+  uint32_t bad_calls = 0;       // select/learn called out of order or with bad arguments
+};
+
+class Engine {
+ public:
+  // Validates spec, params and memory. On failure returns false and, if
+  // `why` is given, a static reason string.
+  bool init(const NodeSpec& spec, const EngineParams& params, const TreeMemory& memory,
+            const EngineOptions& options, const char** why = nullptr);
+  // Sets S(0).
+  void start(const float* s0);
+
+  // Phase 1. candidates: n rows of n_m values. idle_action: n_m values.
+  bool select(const float* candidates, uint16_t n, const float* idle_action, float* m_out);
+  // Phase 2. s_next: n_s values. rec may be null.
+  bool learn(const float* s_next, StepRecord* rec);
+  // Whole step around a node (Figure 7).
+  bool step(Node& node, StepRecord* rec);
+
+  // Replaces the parameters if they validate and fit this engine's memory.
+  ParamError set_params(const EngineParams& params);
+  // validate() plus the capacity of this engine's KGA rings.
+  ParamError check(const EngineParams& params) const;
+  bool snapshot(uint8_t region_id, RegionSnapshot* out) const;
+
+  const EngineParams& params() const { return params_; }
+  const NodeSpec& spec() const { return spec_; }
+  const RegionTree& tree() const { return tree_; }
+  const IdleMode& idle_mode() const { return idle_; }
+  const EngineCounters& counters() const { return counters_; }
+  uint32_t steps() const { return step_; }
+  bool idle() const { return idle_.idle(); }
+  Policy policy() const { return options_.policy; }
+  const float* state() const { return s_; }
+
+ private:
+  void sanitize(const float* in, float* out);
+
+  NodeSpec spec_;
+  EngineParams params_{};
+  EngineOptions options_;
+  RegionTree tree_;
+  IdleMode idle_;
+  Prng prng_;
+  EngineCounters counters_;
+  uint8_t window_capacity_ = 0;
+  uint8_t delay_capacity_ = 0;
+  uint32_t step_ = 0;
+  uint32_t split_locked_until_ = 0;
+  bool started_ = false;
+  bool selected_ = false;
+  float s_[kMaxSensors] = {};
+  float m_[kMaxMotors] = {};
+  float best_value_ = 0.0f;
+  float epsilon_ = 0.0f;
+  bool chose_idle_ = false;
+  bool explored_ = false;
+};
+
+}  // namespace cbla

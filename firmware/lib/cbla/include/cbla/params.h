@@ -1,0 +1,112 @@
+// Learning parameters of one engine, as one plain struct, with the defaults
+// of each node type and a validation that names the offending field.
+//
+// Units: errors, thresholds on errors and action values are in the node's raw
+// sensor units (12-bit ADC counts, accelerometer counts), because the KGA
+// computes its RMS error in those units.
+#pragma once
+#include <cstdint>
+
+#include "cbla/limits.h"
+
+namespace cbla {
+
+struct EngineParams {
+  // Region splitting (paper §III-B.3, criteria 1 and 2).
+  float split_threshold;          // τ1 of the root: split when exemplars N > τ1
+  float split_threshold_growth;   // τ1 of a child = parent's τ1 × growth
+  float split_error_threshold;    // τ2: split only when mean error > τ2
+  float split_quality_threshold;  // minimum relative variance reduction, else retract
+  uint16_t split_lock_steps;      // no split attempts this long after a retraction
+  // Knowledge gain assessor.
+  uint8_t kga_window;             // δ: mean error over the last δ errors of a region
+  uint8_t kga_delay;              // τ: metaM = the mean error τ appends earlier
+  float value_smoothing;          // action value ← value + α (reward − value); 1 = latest reward
+  // Adaptive ε-greedy: best action value mapped linearly from
+  // [value_low, value_high] onto ε in [epsilon_max, epsilon_min].
+  float epsilon_max;
+  float epsilon_min;
+  float epsilon_value_low;
+  float epsilon_value_high;
+  // Idle mode (paper §III-B.4).
+  bool idle_enabled;
+  uint16_t idle_window;              // steps averaged for the windowed best action value
+  float idle_enter_threshold;        // enter when windowed value < this
+  float idle_exit_threshold;         // exit when windowed value > this ...
+  float idle_exit_change_threshold;  // ... or when it rose by more than this over one window
+  uint16_t idle_min_active_steps;    // stay active at least this long after leaving idle
+  float idle_action_probability;     // while idle, choose the idle action this often
+  // Prediction model.
+  float ridge;                       // Tikhonov term on the (normalised) non-bias weights
+
+  static EngineParams protocell_defaults();
+  static EngineParams tentacle_defaults();
+};
+
+enum class ParamError : uint8_t {
+  kOk = 0,
+  kSplitThreshold,
+  kSplitThresholdGrowth,
+  kSplitErrorThreshold,
+  kSplitQualityThreshold,
+  kSplitLockSteps,
+  kKgaWindow,
+  kKgaDelay,
+  kValueSmoothing,
+  kEpsilonRange,
+  kEpsilonValueRange,
+  kIdleWindow,
+  kIdleThresholds,
+  kIdleMinActive,
+  kIdleActionProbability,
+  kRidge,
+  kNotFinite,
+};
+
+// Returns kOk when every field is in range; otherwise the first bad field.
+ParamError validate(const EngineParams& p);
+// Human-readable reason for a validation result (static string, never null).
+const char* describe(ParamError e);
+
+// Parameters addressable by number over the bus and in config files.
+// The numbers are part of the wire protocol: never renumber, only append.
+enum class ParamId : uint8_t {
+  kSplitThreshold = 1,
+  kSplitThresholdGrowth = 2,
+  kSplitErrorThreshold = 3,
+  kSplitQualityThreshold = 4,
+  kSplitLockSteps = 5,
+  kKgaWindow = 6,
+  kKgaDelay = 7,
+  kValueSmoothing = 8,
+  kEpsilonMax = 9,
+  kEpsilonMin = 10,
+  kEpsilonValueLow = 11,
+  kEpsilonValueHigh = 12,
+  kIdleEnabled = 13,
+  kIdleWindow = 14,
+  kIdleEnterThreshold = 15,
+  kIdleExitThreshold = 16,
+  kIdleExitChangeThreshold = 17,
+  kIdleMinActiveSteps = 18,
+  kIdleActionProbability = 19,
+  kRidge = 20,
+};
+constexpr uint8_t kParamCount = 20;
+
+struct ParamInfo {
+  ParamId id;
+  const char* name;  // snake_case, as in config files and the host CLI
+};
+// Table of every parameter, in id order; kParamCount entries.
+const ParamInfo* param_table();
+// Looks up by name; returns false when unknown.
+bool param_id_from_name(const char* name, ParamId* out);
+// Reads a parameter as float (integers and bools converted). False if unknown id.
+bool param_get(const EngineParams& p, ParamId id, float* value);
+// Writes one parameter into a copy and validates the whole struct; `p` is
+// changed only when the result is kOk, so a rejected set changes nothing.
+// `*known` is set false (and `p` left alone) for an id that does not exist.
+ParamError param_set(EngineParams& p, ParamId id, float value, bool* known);
+
+}  // namespace cbla

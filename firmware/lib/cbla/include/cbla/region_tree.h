@@ -1,0 +1,124 @@
+// The expert tree (paper Figs. 5-6): regions of sensorimotor space, each with
+// its exemplars, linear model statistics, KGA and action value; a leaf can be
+// split in two by the splitter.
+//
+// Bounded memory: regions, model statistics, KGA rings and exemplars all live
+// in caller-owned arrays (see engine_storage.h). Eviction policy when the
+// exemplar pool is full: drop the oldest exemplar of the region being appended
+// to; if that region holds none, drop the oldest of the fullest leaf. So every
+// region keeps its most recent experience and forgets a changed environment.
+// When no two free region slots are left, splitting stops.
+#pragma once
+#include <cstdint>
+
+#include "cbla/exemplar_pool.h"
+#include "cbla/kga.h"
+#include "cbla/limits.h"
+#include "cbla/params.h"
+#include "cbla/splitter.h"
+
+namespace cbla {
+
+struct Region {
+  bool in_use = false;
+  uint8_t parent = kNoRegion;
+  uint8_t left = kNoRegion;   // SM[split_dim] <  split_value
+  uint8_t right = kNoRegion;  // SM[split_dim] >= split_value
+  uint8_t split_dim = 0;
+  uint8_t depth = 0;
+  uint8_t stats_slot = kNoRegion;  // model statistics slot; only leaves hold one
+  float split_value = 0.0f;
+  float tau1 = 0.0f;          // split threshold of this region
+  float action_value = 0.0f;
+  uint16_t downdates = 0;     // evictions since the statistics were rebuilt
+  uint32_t created_step = 0;
+  ExemplarList exemplars;
+  KgaState kga;
+
+  bool is_leaf() const { return left == kNoRegion; }
+};
+
+// Caller-owned memory of one tree.
+struct TreeMemory {
+  Region* regions = nullptr;
+  uint8_t region_capacity = 0;       // ≤ kMaxRegions
+  // Only leaves need model statistics and a tree of R regions has at most
+  // (R + 1) / 2 leaves, so stats_capacity = (region_capacity + 1) / 2.
+  float* model_stats = nullptr;      // stats_capacity × model_stride floats
+  uint16_t model_stride = 0;
+  uint8_t stats_capacity = 0;
+  uint16_t* kga_rings = nullptr;     // region_capacity × Kga::ring_size(window_cap, delay_cap)
+  uint8_t kga_window_capacity = 0;
+  uint8_t kga_delay_capacity = 0;
+  int16_t* exemplar_values = nullptr;  // exemplar_capacity × (2·n_s + n_m)
+  uint16_t* exemplar_links = nullptr;  // exemplar_capacity
+  uint16_t exemplar_capacity = 0;
+  uint16_t* scratch = nullptr;         // ≥ exemplar_capacity; may be shared by engines stepping in turn
+  uint16_t scratch_capacity = 0;
+};
+
+enum class SplitOutcome : uint8_t { kNone = 0, kSplit = 1, kRetracted = 2 };
+
+struct TreeCounters {
+  uint32_t appends = 0;
+  uint32_t evictions = 0;
+  uint32_t splits = 0;
+  uint32_t retractions = 0;
+  uint32_t splits_refused_full = 0;  // criteria met but no free region slots
+  uint32_t refits = 0;
+};
+
+class RegionTree {
+ public:
+  bool init(const NodeSpec& spec, const TreeMemory& mem, const EngineParams& params, uint32_t step);
+
+  // Leaf containing the sensorimotor point sm (n_s + n_m values).
+  uint8_t find_leaf(const float* sm) const;
+  // Model prediction S'(t+1) of the leaf for sm.
+  void predict(uint8_t leaf, const float* sm, float* s_pred) const;
+  // Stores [S, M, S'] in the leaf (evicting as documented), updates its model
+  // statistics and KGA with `error`; returns the reward.
+  float append(uint8_t leaf, const float* s, const float* m, const float* s_next, float error,
+               const EngineParams& params);
+  // Split criteria N > τ1 and <e> > τ2 (split lock and free slots are the caller's business).
+  bool wants_split(uint8_t leaf, const EngineParams& params) const;
+  // Attempts the split of `leaf`: finds the best cut; keeps it when its
+  // quality reaches the threshold, otherwise retracts it.
+  SplitOutcome split(uint8_t leaf, const EngineParams& params, SplitSearch search, Prng& prng, uint32_t step);
+
+  uint8_t capacity() const { return mem_.region_capacity; }
+  uint8_t count() const { return count_; }
+  uint8_t leaf_count() const;
+  const Region& region(uint8_t id) const { return mem_.regions[id < mem_.region_capacity ? id : 0]; }
+  bool valid(uint8_t id) const { return id < mem_.region_capacity && mem_.regions[id].in_use; }
+  const ExemplarPool& pool() const { return pool_; }
+  const TreeCounters& counters() const { return counters_; }
+  uint8_t features() const { return features_; }
+  uint8_t outputs() const { return pool_.n_s(); }
+  // Solved model weights of a region (features × outputs floats); false if unusable.
+  bool weights(uint8_t id, float ridge, float* w) const;
+  // Rebuilds the model statistics of a region from its exemplars.
+  void refit(uint8_t id);
+  // Sum of exemplars over leaves; equals pool().used() (test invariant).
+  uint32_t exemplars_in_leaves() const;
+
+ private:
+  float* stats(uint8_t id) const;
+  uint16_t* ring(uint8_t id) const { return mem_.kga_rings + static_cast<uint32_t>(id) * ring_size_; }
+  void add_to_stats(uint8_t id, uint16_t exemplar, float weight);
+  uint8_t allocate(uint32_t step);
+  uint8_t take_stats_slot();
+  void evict_one(uint8_t preferred_leaf);
+
+  TreeMemory mem_;
+  ExemplarPool pool_;
+  Kga kga_;
+  TreeCounters counters_;
+  uint16_t ring_size_ = 0;
+  uint8_t features_ = 0;
+  uint8_t count_ = 0;
+  uint32_t stats_in_use_ = 0;  // bit per statistics slot
+  float ridge_ = 0.0f;
+};
+
+}  // namespace cbla

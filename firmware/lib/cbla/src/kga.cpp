@@ -1,0 +1,65 @@
+#include "cbla/kga.h"
+
+#include <cmath>
+
+namespace cbla {
+
+namespace {
+uint16_t to_fixed(float v) {
+  if (!(v > 0.0f)) return 0U;  // also maps NaN to 0
+  const float q = std::nearbyint(v * Kga::kFixedScale);
+  return q >= 65535.0f ? static_cast<uint16_t>(65535U) : static_cast<uint16_t>(q);
+}
+float from_fixed(uint16_t q) { return static_cast<float>(q) * (1.0f / Kga::kFixedScale); }
+}  // namespace
+
+float Kga::rms(const float* actual, const float* predicted, uint8_t n) {
+  if (n == 0U) return 0.0f;
+  float sum = 0.0f;
+  for (uint8_t i = 0; i < n; ++i) {
+    const float d = actual[i] - predicted[i];
+    sum += d * d;
+  }
+  return std::sqrt(sum / static_cast<float>(n));
+}
+
+float Kga::update(KgaState& st, uint16_t* ring, float error, uint8_t window, uint8_t delay) const {
+  if (window_cap_ == 0U || delay_cap_ == 0U) return 0.0f;
+  if (window < 1U) window = 1U;
+  if (window > window_cap_) window = window_cap_;
+  if (delay < 1U) delay = 1U;
+  if (delay > delay_cap_) delay = delay_cap_;
+  uint16_t* errors = ring;                // window_cap_ entries
+  uint16_t* means = ring + window_cap_;   // delay_cap_ + 1 entries
+  const uint8_t mean_cap = static_cast<uint8_t>(delay_cap_ + 1U);
+
+  if (st.error_head >= window_cap_) st.error_head = 0;  // defensive: corrupt state
+  errors[st.error_head] = to_fixed(error);
+  st.error_head = static_cast<uint8_t>((st.error_head + 1U) % window_cap_);
+  if (st.errors < window_cap_) ++st.errors;
+
+  const uint8_t n = st.errors < window ? st.errors : window;
+  float sum = 0.0f;
+  for (uint8_t k = 1; k <= n; ++k) {
+    const uint8_t idx = static_cast<uint8_t>((st.error_head + window_cap_ - k) % window_cap_);
+    sum += from_fixed(errors[idx]);
+  }
+  st.mean_error = sum / static_cast<float>(n);
+
+  // metaM: the mean recorded `delay` appends ago (ring holds past means, newest last).
+  float meta = st.mean_error;
+  if (st.means > 0U) {
+    const uint8_t back = st.means < delay ? st.means : delay;
+    const uint8_t idx = static_cast<uint8_t>((st.mean_head + mean_cap - back) % mean_cap);
+    meta = from_fixed(means[idx]);
+  }
+  if (st.mean_head >= mean_cap) st.mean_head = 0;
+  means[st.mean_head] = to_fixed(st.mean_error);
+  st.mean_head = static_cast<uint8_t>((st.mean_head + 1U) % mean_cap);
+  if (st.means < mean_cap) ++st.means;
+
+  st.reward = meta - st.mean_error;
+  return st.reward;
+}
+
+}  // namespace cbla

@@ -1,0 +1,236 @@
+#include "cbla/region_tree.h"
+
+#include "cbla/linear_model.h"
+
+namespace cbla {
+
+namespace {
+// Rebuild a region's statistics from its exemplars after this many evictions,
+// so float round-off of add/remove pairs cannot accumulate over months.
+constexpr uint16_t kRefitAfterDowndates = 256;
+}  // namespace
+
+bool RegionTree::init(const NodeSpec& spec, const TreeMemory& mem, const EngineParams& params, uint32_t step) {
+  if (mem.regions == nullptr || mem.model_stats == nullptr || mem.kga_rings == nullptr || mem.scratch == nullptr)
+    return false;
+  if (mem.region_capacity < 1U || mem.region_capacity > kMaxRegions) return false;
+  if (mem.kga_window_capacity < 1U || mem.kga_delay_capacity < 1U) return false;
+  if (mem.scratch_capacity < mem.exemplar_capacity) return false;
+  if (!pool_.init(spec, mem.exemplar_values, mem.exemplar_links, mem.exemplar_capacity)) return false;
+  features_ = static_cast<uint8_t>(1U + spec.n_s + spec.n_m);
+  if (mem.model_stride < linear_model::stats_size(features_, spec.n_s)) return false;
+  if (mem.stats_capacity < (mem.region_capacity + 1U) / 2U || mem.stats_capacity > 32U) return false;
+  mem_ = mem;
+  kga_ = Kga(mem.kga_window_capacity, mem.kga_delay_capacity);
+  ring_size_ = Kga::ring_size(mem.kga_window_capacity, mem.kga_delay_capacity);
+  counters_ = TreeCounters{};
+  ridge_ = params.ridge;
+  for (uint8_t i = 0; i < mem_.region_capacity; ++i) mem_.regions[i] = Region{};
+  count_ = 0;
+  stats_in_use_ = 0;
+  const uint8_t root = allocate(step);
+  if (root == kNoRegion) return false;
+  mem_.regions[root].stats_slot = take_stats_slot();
+  linear_model::clear(stats(root), features_, pool_.n_s());
+  mem_.regions[root].tau1 = params.split_threshold;
+  return root == 0U;
+}
+
+uint8_t RegionTree::allocate(uint32_t step) {
+  for (uint8_t i = 0; i < mem_.region_capacity; ++i) {
+    if (!mem_.regions[i].in_use) {
+      mem_.regions[i] = Region{};
+      mem_.regions[i].in_use = true;
+      mem_.regions[i].created_step = step;
+      uint16_t* r = ring(i);
+      for (uint16_t k = 0; k < ring_size_; ++k) r[k] = 0U;
+      ++count_;
+      return i;
+    }
+  }
+  return kNoRegion;
+}
+
+uint8_t RegionTree::take_stats_slot() {
+  for (uint8_t k = 0; k < mem_.stats_capacity; ++k) {
+    if ((stats_in_use_ & (uint32_t{1} << k)) == 0U) {
+      stats_in_use_ |= (uint32_t{1} << k);
+      return k;
+    }
+  }
+  return kNoRegion;
+}
+
+float* RegionTree::stats(uint8_t id) const {
+  // Every leaf holds a slot (allocation is checked in split()); slot 0 is a
+  // harmless fallback that keeps a corrupt id inside the array.
+  uint8_t slot = id < mem_.region_capacity ? mem_.regions[id].stats_slot : 0U;
+  if (slot >= mem_.stats_capacity) slot = 0U;
+  return mem_.model_stats + static_cast<uint32_t>(slot) * mem_.model_stride;
+}
+
+uint8_t RegionTree::leaf_count() const {
+  uint8_t n = 0;
+  for (uint8_t i = 0; i < mem_.region_capacity; ++i) {
+    if (mem_.regions[i].in_use && mem_.regions[i].is_leaf()) ++n;
+  }
+  return n;
+}
+
+uint8_t RegionTree::find_leaf(const float* sm) const {
+  uint8_t id = 0;
+  // Depth is bounded by the region count; the guard also stops a corrupt cycle.
+  for (uint8_t hops = 0; hops < mem_.region_capacity; ++hops) {
+    const Region& r = mem_.regions[id];
+    if (r.is_leaf()) return id;
+    const uint8_t next = sm[r.split_dim] < r.split_value ? r.left : r.right;
+    if (next >= mem_.region_capacity) return id;
+    id = next;
+  }
+  return id;
+}
+
+void RegionTree::add_to_stats(uint8_t id, uint16_t exemplar, float weight) {
+  float x[kMaxFeatures];
+  float y[kMaxSensors];
+  pool_.features(exemplar, x);
+  pool_.targets(exemplar, y);
+  linear_model::accumulate(stats(id), features_, pool_.n_s(), x, y, weight);
+}
+
+void RegionTree::refit(uint8_t id) {
+  if (!valid(id) || !mem_.regions[id].is_leaf()) return;
+  Region& r = mem_.regions[id];
+  linear_model::clear(stats(id), features_, pool_.n_s());
+  for (uint16_t e = r.exemplars.head; e != kNoExemplar; e = pool_.next(e)) add_to_stats(id, e, 1.0f);
+  r.downdates = 0;
+  ++counters_.refits;
+}
+
+bool RegionTree::weights(uint8_t id, float ridge, float* w) const {
+  if (!valid(id) || !mem_.regions[id].is_leaf()) return false;
+  return linear_model::solve(stats(id), features_, pool_.n_s(), ridge, w);
+}
+
+void RegionTree::predict(uint8_t leaf, const float* sm, float* s_pred) const {
+  float w[kMaxFeatures * kMaxSensors];
+  float x[kMaxFeatures];
+  x[0] = 1.0f;
+  const uint8_t n_in = static_cast<uint8_t>(features_ - 1U);
+  for (uint8_t v = 0; v < n_in; ++v) {
+    const float q = pool_.quantize_roundtrip(v, sm[v]);  // same clamping and rounding as stored exemplars
+    x[v + 1U] = (q - pool_.lo(v)) / (pool_.hi(v) - pool_.lo(v));
+  }
+  (void)weights(leaf, ridge_, w);
+  linear_model::predict(w, features_, pool_.n_s(), x, s_pred);
+}
+
+void RegionTree::evict_one(uint8_t preferred_leaf) {
+  uint8_t victim = preferred_leaf;
+  if (!valid(victim) || mem_.regions[victim].exemplars.count == 0U) {
+    uint16_t most = 0;
+    for (uint8_t i = 0; i < mem_.region_capacity; ++i) {
+      const Region& r = mem_.regions[i];
+      if (r.in_use && r.is_leaf() && r.exemplars.count > most) {
+        most = r.exemplars.count;
+        victim = i;
+      }
+    }
+    if (most == 0U) return;
+  }
+  Region& r = mem_.regions[victim];
+  const uint16_t e = pool_.pop_front(r.exemplars);
+  if (e == kNoExemplar) return;
+  add_to_stats(victim, e, -1.0f);
+  pool_.release(e);
+  ++counters_.evictions;
+  if (++r.downdates >= kRefitAfterDowndates) refit(victim);
+}
+
+float RegionTree::append(uint8_t leaf, const float* s, const float* m, const float* s_next, float error,
+                         const EngineParams& params) {
+  if (!valid(leaf) || !mem_.regions[leaf].is_leaf()) return 0.0f;
+  ridge_ = params.ridge;
+  if (pool_.full()) evict_one(leaf);
+  const uint16_t e = pool_.store(s, m, s_next);
+  Region& r = mem_.regions[leaf];
+  if (e != kNoExemplar) {
+    pool_.push_back(r.exemplars, e);
+    add_to_stats(leaf, e, 1.0f);
+    ++counters_.appends;
+  }
+  const float reward = kga_.update(r.kga, ring(leaf), error, params.kga_window, params.kga_delay);
+  r.action_value += params.value_smoothing * (reward - r.action_value);
+  return reward;
+}
+
+bool RegionTree::wants_split(uint8_t leaf, const EngineParams& params) const {
+  if (!valid(leaf)) return false;
+  const Region& r = mem_.regions[leaf];
+  return r.is_leaf() && static_cast<float>(r.exemplars.count) > r.tau1 && r.kga.mean_error > params.split_error_threshold;
+}
+
+SplitOutcome RegionTree::split(uint8_t leaf, const EngineParams& params, SplitSearch search, Prng& prng,
+                               uint32_t step) {
+  if (!valid(leaf) || !mem_.regions[leaf].is_leaf()) return SplitOutcome::kNone;
+  if (count_ + 2U > mem_.region_capacity) {
+    ++counters_.splits_refused_full;
+    return SplitOutcome::kNone;
+  }
+  // Each side needs as many exemplars as the model has inputs, or its least
+  // squares problem would be under-determined.
+  const SplitCandidate cut = Splitter::find(pool_, mem_.regions[leaf].exemplars, mem_.scratch,
+                                            mem_.scratch_capacity, features_, search, prng);
+  if (!cut.found || cut.quality() < params.split_quality_threshold) {
+    // The cut does not explain enough of the variance: the split is retracted
+    // before it takes effect, and the region keeps its exemplars and model.
+    ++counters_.retractions;
+    return SplitOutcome::kRetracted;
+  }
+  const uint8_t l = allocate(step);
+  const uint8_t r = allocate(step);
+  if (l == kNoRegion || r == kNoRegion) return SplitOutcome::kNone;  // unreachable: slots checked above
+  Region& parent = mem_.regions[leaf];
+  Region& left = mem_.regions[l];
+  Region& right = mem_.regions[r];
+  Region* const children[2] = {&left, &right};
+  for (Region* child : children) {
+    child->parent = leaf;
+    child->depth = static_cast<uint8_t>(parent.depth + 1U);
+    child->tau1 = parent.tau1 * params.split_threshold_growth;
+    child->action_value = parent.action_value;
+    child->kga = parent.kga;  // previous errors and rewards are passed on (paper Fig. 6)
+  }
+  const uint16_t* pr = ring(leaf);
+  uint16_t* lr = ring(l);
+  uint16_t* rr = ring(r);
+  for (uint16_t k = 0; k < ring_size_; ++k) lr[k] = rr[k] = pr[k];
+  while (parent.exemplars.count > 0U) {
+    const uint16_t e = pool_.pop_front(parent.exemplars);
+    if (e == kNoExemplar) break;
+    pool_.push_back(pool_.value(e, cut.dim) < cut.value ? left.exemplars : right.exemplars, e);
+  }
+  // The parent becomes internal: its statistics slot passes to the left child.
+  left.stats_slot = parent.stats_slot;
+  parent.stats_slot = kNoRegion;
+  right.stats_slot = take_stats_slot();
+  parent.split_dim = cut.dim;
+  parent.split_value = cut.value;
+  parent.left = l;
+  parent.right = r;
+  refit(l);
+  refit(r);
+  ++counters_.splits;
+  return SplitOutcome::kSplit;
+}
+
+uint32_t RegionTree::exemplars_in_leaves() const {
+  uint32_t n = 0;
+  for (uint8_t i = 0; i < mem_.region_capacity; ++i) {
+    const Region& r = mem_.regions[i];
+    if (r.in_use && r.is_leaf()) n += r.exemplars.count;
+  }
+  return n;
+}
+
+}  // namespace cbla

@@ -1,0 +1,13 @@
+# One GoogleTest executable per PlatformIO suite folder test_<suite>/.
+file(GLOB suites LIST_DIRECTORIES true RELATIVE ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_SOURCE_DIR}/test_*)
+include(GoogleTest)
+foreach(suite ${suites})
+  if(IS_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/${suite})
+    file(GLOB srcs ${CMAKE_CURRENT_SOURCE_DIR}/${suite}/*.cpp)
+    add_executable(${suite} ${srcs})
+    target_compile_options(${suite} PRIVATE ${CBLA_HOSTCODE_FLAGS} -Wdouble-promotion)
+    target_compile_definitions(${suite} PRIVATE CBLA_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+    target_link_libraries(${suite} PRIVATE cbla_all GTest::gtest_main)
+    gtest_discover_tests(${suite} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+  endif()
+endforeach()

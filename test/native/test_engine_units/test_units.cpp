@@ -1,0 +1,410 @@
+// Unit tests of each engine mechanism against hand-computed values.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <algorithm>
+#include <cstring>
+#include <memory>
+
+#include "cbla/action_selector.h"
+#include "cbla/idle_mode.h"
+#include "cbla/kga.h"
+#include "cbla/linear_model.h"
+#include "cbla/params.h"
+#include "cbla/prng.h"
+#include "cbla/region_tree.h"
+#include "cbla/splitter.h"
+#include "test_support.h"
+
+using namespace cbla;
+using cbla_test::led_spec;
+
+// ---------------------------------------------------------------- KGA
+TEST(Kga, RewardOnKnownErrorSequence) {
+  // δ = 2, τ = 2. Means: 10, 15, 25, 20, 5. metaM = the mean two appends back
+  // (the oldest known while younger): 10, 10, 10, 15, 25.
+  Kga kga(2, 2);
+  KgaState st;
+  uint16_t ring[Kga::ring_size(2, 2)] = {};
+  const float errors[] = {10, 20, 30, 10, 0};
+  const float means[] = {10, 15, 25, 20, 5};
+  const float rewards[] = {0, -5, -15, -5, 20};
+  for (int i = 0; i < 5; ++i) {
+    const float r = kga.update(st, ring, errors[i], 2, 2);
+    EXPECT_FLOAT_EQ(st.mean_error, means[i]) << "append " << i;
+    EXPECT_FLOAT_EQ(r, rewards[i]) << "append " << i;
+  }
+}
+
+TEST(Kga, WindowSmallerThanCapacityUsesOnlyLastErrors) {
+  Kga kga(8, 8);
+  KgaState st;
+  uint16_t ring[Kga::ring_size(8, 8)] = {};
+  for (float e : {100.0f, 100.0f, 4.0f, 6.0f}) kga.update(st, ring, e, 2, 3);
+  EXPECT_FLOAT_EQ(st.mean_error, 5.0f);
+}
+
+TEST(Kga, RmsError) {
+  const float a[] = {3.0f, 0.0f};
+  const float p[] = {0.0f, 4.0f};
+  EXPECT_FLOAT_EQ(Kga::rms(a, p, 2), std::sqrt(12.5f));
+}
+
+// ---------------------------------------------------------------- model
+TEST(LinearModel, RecoversKnownLinearMap) {
+  constexpr uint8_t F = 3, O = 2;
+  float stats[linear_model::stats_size(F, O)];
+  linear_model::clear(stats, F, O);
+  Prng prng(7);
+  for (int i = 0; i < 400; ++i) {
+    const float x[F] = {1.0f, prng.uniform(), prng.uniform()};
+    const float y[O] = {3.0f + 2.0f * x[1] - 1.0f * x[2] + 0.01f * prng.gaussian(),
+                        -7.0f + 0.5f * x[1] + 4.0f * x[2]};
+    linear_model::accumulate(stats, F, O, x, y, 1.0f);
+  }
+  float w[F * O];
+  ASSERT_TRUE(linear_model::solve(stats, F, O, 1e-6f, w));
+  EXPECT_NEAR(w[0 * O + 0], 3.0f, 0.01f);
+  EXPECT_NEAR(w[1 * O + 0], 2.0f, 0.01f);
+  EXPECT_NEAR(w[2 * O + 0], -1.0f, 0.01f);
+  EXPECT_NEAR(w[0 * O + 1], -7.0f, 1e-3f);
+  EXPECT_NEAR(w[1 * O + 1], 0.5f, 1e-3f);
+  EXPECT_NEAR(w[2 * O + 1], 4.0f, 1e-3f);
+}
+
+TEST(LinearModel, DowndateUndoesAppend) {
+  constexpr uint8_t F = 2, O = 1;
+  float a[linear_model::stats_size(F, O)], b[linear_model::stats_size(F, O)];
+  linear_model::clear(a, F, O);
+  linear_model::clear(b, F, O);
+  const float x1[] = {1.0f, 0.25f}, y1[] = {10.0f};
+  const float x2[] = {1.0f, 0.75f}, y2[] = {20.0f};
+  linear_model::accumulate(a, F, O, x1, y1, 1.0f);
+  linear_model::accumulate(a, F, O, x2, y2, 1.0f);
+  linear_model::accumulate(a, F, O, x2, y2, -1.0f);
+  linear_model::accumulate(b, F, O, x1, y1, 1.0f);
+  for (size_t i = 0; i < sizeof(a) / sizeof(a[0]); ++i) EXPECT_FLOAT_EQ(a[i], b[i]);
+}
+
+TEST(LinearModel, FewSamplesPredictTheirMean) {
+  // The bias is not regularised: one sample is predicted as itself.
+  constexpr uint8_t F = 2, O = 1;
+  float st[linear_model::stats_size(F, O)];
+  linear_model::clear(st, F, O);
+  const float x[] = {1.0f, 0.5f}, y[] = {1234.0f};
+  linear_model::accumulate(st, F, O, x, y, 1.0f);
+  float w[F * O], p[O];
+  linear_model::solve(st, F, O, 1e-3f, w);
+  linear_model::predict(w, F, O, x, p);
+  EXPECT_NEAR(p[0], 1234.0f, 1.0f);
+}
+
+// ---------------------------------------------------------------- splitter
+struct PoolFixture {
+  int16_t values[600 * 3];
+  uint16_t links[600];
+  uint16_t scratch[600];
+  ExemplarPool pool;
+  ExemplarList all;
+  PoolFixture() { pool.init(led_spec(), values, links, 600); }
+  void add(float s, float m, float s_next) {
+    const float sv[] = {s}, mv[] = {m}, nv[] = {s_next};
+    pool.push_back(all, pool.store(sv, mv, nv));
+  }
+};
+
+TEST(Splitter, FindsCutBetweenTwoClusters) {
+  for (SplitSearch search : {SplitSearch::kExactSweep, SplitSearch::kRandomCuts}) {
+    auto f = std::make_unique<PoolFixture>();
+    Prng prng(3);
+    for (int i = 0; i < 200; ++i) {
+      const bool low = (i % 2) == 0;
+      const float m = low ? prng.uniform(0.0f, 40.0f) : prng.uniform(60.0f, 100.0f);
+      f->add(prng.uniform(0.0f, 4095.0f), m, (low ? 100.0f : 2000.0f) + 5.0f * prng.gaussian());
+    }
+    const SplitCandidate c = Splitter::find(f->pool, f->all, f->scratch, 600, 3, search, prng);
+    ASSERT_TRUE(c.found);
+    EXPECT_EQ(c.dim, 1) << "cut must be on M, the input that separates the clusters";
+    EXPECT_GT(c.value, 40.0f);
+    EXPECT_LT(c.value, 60.0f);
+    EXPECT_EQ(c.left_count, 100);
+    EXPECT_EQ(c.right_count, 100);
+    EXPECT_GT(c.quality(), 0.99f);
+  }
+}
+
+TEST(Splitter, ExactSweepIsAtLeastAsGoodAsRandomCuts) {
+  auto f = std::make_unique<PoolFixture>();
+  Prng prng(11);
+  for (int i = 0; i < 300; ++i) {
+    const float m = prng.uniform(0.0f, 100.0f);
+    f->add(prng.uniform(0.0f, 4095.0f), m, 20.0f * m + (m > 70.0f ? 500.0f : 0.0f) + 30.0f * prng.gaussian());
+  }
+  const SplitCandidate exact = Splitter::find(f->pool, f->all, f->scratch, 600, 3, SplitSearch::kExactSweep, prng);
+  const SplitCandidate rnd = Splitter::find(f->pool, f->all, f->scratch, 600, 3, SplitSearch::kRandomCuts, prng);
+  ASSERT_TRUE(exact.found && rnd.found);
+  EXPECT_LE(exact.split_sse, rnd.split_sse * 1.0001f);
+}
+
+TEST(Splitter, RespectsMinimumSide) {
+  auto f = std::make_unique<PoolFixture>();
+  for (int i = 0; i < 5; ++i) f->add(0.0f, static_cast<float>(i), static_cast<float>(i));
+  Prng prng(1);
+  EXPECT_FALSE(Splitter::find(f->pool, f->all, f->scratch, 600, 3, SplitSearch::kExactSweep, prng).found);
+  const SplitCandidate c = Splitter::find(f->pool, f->all, f->scratch, 600, 2, SplitSearch::kExactSweep, prng);
+  ASSERT_TRUE(c.found);
+  EXPECT_GE(c.left_count, 2);
+  EXPECT_GE(c.right_count, 2);
+}
+
+// ---------------------------------------------------------------- region tree
+struct TreeFixture {
+  cbla_test::Memory<cbla_test::SmallStorage> mem;
+  RegionTree tree;
+  EngineParams p = EngineParams::protocell_defaults();
+  Prng prng{5};
+  TreeFixture(float tau1 = 10.0f, float tau2 = 1.0f) {
+    p.split_threshold = tau1;
+    p.split_error_threshold = tau2;
+    tree.init(led_spec(), mem.get(), p, 0);
+  }
+  void append(float s, float m, float s_next, float error) {
+    const float sv[] = {s}, mv[] = {m}, nv[] = {s_next};
+    const float sm[] = {s, m};
+    tree.append(tree.find_leaf(sm), sv, mv, nv, error, p);
+  }
+};
+
+TEST(RegionTree, SplitCriteriaAtThresholds) {
+  auto f = std::make_unique<TreeFixture>(10.0f, 5.0f);
+  for (int i = 0; i < 10; ++i) f->append(0, static_cast<float>(i * 10), static_cast<float>(i), 6.0f);
+  EXPECT_FALSE(f->tree.wants_split(0, f->p)) << "N = 10 is not > τ1 = 10";
+  f->append(0, 50, 5, 6.0f);
+  EXPECT_TRUE(f->tree.wants_split(0, f->p)) << "N = 11 > τ1 and <e> = 6 > τ2 = 5";
+  f->p.split_error_threshold = 6.0f;
+  EXPECT_FALSE(f->tree.wants_split(0, f->p)) << "<e> = 6 is not > τ2 = 6";
+}
+
+TEST(RegionTree, SplitPartitionsExemplarsExactlyAndGrowsTau1) {
+  auto f = std::make_unique<TreeFixture>(10.0f, 1.0f);
+  Prng prng(9);
+  for (int i = 0; i < 60; ++i) {
+    const float m = prng.uniform(0.0f, 100.0f);
+    f->append(prng.uniform(0.0f, 4095.0f), m, m < 50.0f ? 100.0f : 3000.0f, 50.0f);
+  }
+  ASSERT_EQ(f->tree.split(0, f->p, SplitSearch::kExactSweep, f->prng, 60), SplitOutcome::kSplit);
+  const Region& root = f->tree.region(0);
+  ASSERT_FALSE(root.is_leaf());
+  const Region& l = f->tree.region(root.left);
+  const Region& r = f->tree.region(root.right);
+  EXPECT_EQ(l.exemplars.count + r.exemplars.count, 60);
+  EXPECT_EQ(root.exemplars.count, 0);
+  EXPECT_FLOAT_EQ(l.tau1, 10.0f * f->p.split_threshold_growth);
+  EXPECT_FLOAT_EQ(r.tau1, 10.0f * f->p.split_threshold_growth);
+  const ExemplarPool& pool = f->tree.pool();
+  for (uint16_t e = l.exemplars.head; e != kNoExemplar; e = pool.next(e)) EXPECT_LT(pool.value(e, root.split_dim), root.split_value);
+  for (uint16_t e = r.exemplars.head; e != kNoExemplar; e = pool.next(e)) EXPECT_GE(pool.value(e, root.split_dim), root.split_value);
+  EXPECT_EQ(f->tree.exemplars_in_leaves(), pool.used());
+  // Grandchildren grow again.
+  for (int i = 0; i < 40; ++i) {
+    const float m = prng.uniform(0.0f, 49.0f);
+    f->append(prng.uniform(0.0f, 4095.0f), m, m < 25.0f ? 0.0f : 1000.0f, 50.0f);
+  }
+  ASSERT_EQ(f->tree.split(root.left, f->p, SplitSearch::kExactSweep, f->prng, 100), SplitOutcome::kSplit);
+  EXPECT_FLOAT_EQ(f->tree.region(f->tree.region(root.left).left).tau1, 10.0f * 1.5f * 1.5f);
+}
+
+TEST(RegionTree, UselessSplitIsRetracted) {
+  auto f = std::make_unique<TreeFixture>(10.0f, 1.0f);
+  // S(t+1) is the same everywhere: no cut reduces its variance.
+  for (int i = 0; i < 50; ++i) f->append(static_cast<float>(i), static_cast<float>(i * 2), 777.0f + static_cast<float>(i % 2), 50.0f);
+  EXPECT_EQ(f->tree.split(0, f->p, SplitSearch::kExactSweep, f->prng, 50), SplitOutcome::kRetracted);
+  EXPECT_EQ(f->tree.count(), 1);
+  EXPECT_TRUE(f->tree.region(0).is_leaf());
+  EXPECT_EQ(f->tree.region(0).exemplars.count, 50);
+  EXPECT_EQ(f->tree.counters().retractions, 1U);
+}
+
+TEST(RegionTree, CapacityNeverExceededUnder100kAppends) {
+  auto f = std::make_unique<TreeFixture>(20.0f, 0.5f);
+  Prng prng(21);
+  uint32_t max_used = 0;
+  for (uint32_t i = 0; i < 100000; ++i) {
+    const float m = prng.uniform(0.0f, 100.0f);
+    const float s = prng.uniform(0.0f, 4095.0f);
+    const float sm[] = {s, m};
+    const uint8_t leaf = f->tree.find_leaf(sm);
+    const float sv[] = {s}, mv[] = {m}, nv[] = {m * 30.0f + (m > 50.0f ? 600.0f : 0.0f) + 20.0f * prng.gaussian()};
+    f->tree.append(leaf, sv, mv, nv, 30.0f, f->p);
+    if (f->tree.wants_split(leaf, f->p)) f->tree.split(leaf, f->p, SplitSearch::kExactSweep, prng, i);
+    max_used = std::max<uint32_t>(max_used, f->tree.pool().used());
+    ASSERT_LE(f->tree.count(), f->tree.capacity());
+  }
+  EXPECT_EQ(max_used, 600U);
+  EXPECT_EQ(f->tree.exemplars_in_leaves(), 600U);
+  EXPECT_GT(f->tree.counters().evictions, 99000U);
+  EXPECT_GT(f->tree.count(), 1);
+}
+
+TEST(RegionTree, SplittingStopsCleanlyAtRegionCap) {
+  cbla_test::Memory<EngineStorage<1, 1, 3, 600, 16, 40>> mem;
+  RegionTree tree;
+  EngineParams p = EngineParams::protocell_defaults();
+  p.split_threshold = 10.0f;
+  p.split_threshold_growth = 1.0f;
+  p.split_error_threshold = 0.0f;
+  ASSERT_TRUE(tree.init(led_spec(), mem.get(), p, 0));
+  Prng prng(2);
+  for (int i = 0; i < 2000; ++i) {
+    const float m = prng.uniform(0.0f, 100.0f);
+    const float sm[] = {0.0f, m};
+    const uint8_t leaf = tree.find_leaf(sm);
+    const float sv[] = {0.0f}, mv[] = {m}, nv[] = {m * 40.0f};
+    tree.append(leaf, sv, mv, nv, 10.0f, p);
+    if (tree.wants_split(leaf, p)) tree.split(leaf, p, SplitSearch::kExactSweep, prng, static_cast<uint32_t>(i));
+  }
+  EXPECT_EQ(tree.count(), 3);
+  EXPECT_GT(tree.counters().splits_refused_full, 0U);
+}
+
+// ---------------------------------------------------------------- selector
+TEST(ActionSelector, EpsilonAdaptsLinearlyToBestValue) {
+  const EngineParams p = EngineParams::protocell_defaults();  // [-50, 10] → [0.8, 0.05]
+  EXPECT_FLOAT_EQ(ActionSelector::epsilon(p, -100.0f), 0.8f);
+  EXPECT_FLOAT_EQ(ActionSelector::epsilon(p, -50.0f), 0.8f);
+  EXPECT_FLOAT_EQ(ActionSelector::epsilon(p, 10.0f), 0.05f);
+  EXPECT_NEAR(ActionSelector::epsilon(p, -20.0f), 0.425f, 1e-6f);
+  EXPECT_FLOAT_EQ(ActionSelector::epsilon(p, 50.0f), 0.05f);
+}
+
+TEST(ActionSelector, ExploresWithProbabilityEpsilonAndBreaksTiesEvenly) {
+  const EngineParams p = EngineParams::protocell_defaults();
+  Prng prng(4);
+  const float values[4] = {-20.0f, -30.0f, -20.0f, -40.0f};  // best −20 (twice) → ε = 0.425
+  int explored = 0, picks[4] = {};
+  const int n = 20000;
+  for (int i = 0; i < n; ++i) {
+    const Selection s = ActionSelector::select(p, values, 4, Policy::kCbla, prng);
+    explored += s.explored;
+    ++picks[s.index];
+    EXPECT_TRUE(s.best_index == 0 || s.best_index == 2);
+  }
+  EXPECT_NEAR(explored / static_cast<double>(n), 0.425, 0.02);
+  // Greedy picks split evenly between the two tied candidates.
+  EXPECT_NEAR(picks[0] / static_cast<double>(picks[2]), 1.0, 0.08);
+  EXPECT_GT(picks[1], 0);  // exploration reaches the others
+}
+
+TEST(ActionSelector, RandomPolicyIgnoresValues) {
+  const EngineParams p = EngineParams::protocell_defaults();
+  Prng prng(8);
+  const float values[2] = {100.0f, -100.0f};
+  int second = 0;
+  for (int i = 0; i < 10000; ++i) second += ActionSelector::select(p, values, 2, Policy::kRandom, prng).index == 1;
+  EXPECT_NEAR(second / 10000.0, 0.5, 0.03);
+}
+
+// ---------------------------------------------------------------- idle mode
+struct IdleFixture {
+  EngineParams p = EngineParams::protocell_defaults();
+  IdleMode idle;
+  uint32_t t = 0;
+  IdleFixture() {
+    p.idle_window = 2;
+    p.idle_enter_threshold = 5.0f;
+    p.idle_exit_threshold = 35.0f;
+    p.idle_exit_change_threshold = 60.0f;
+    p.idle_min_active_steps = 3;
+    idle.reset(0);
+  }
+  IdleEvent feed(float v) { return idle.update(p, v, t++); }
+};
+
+TEST(IdleMode, EntersAfterMinimumActiveTimeWhenValueLow) {
+  IdleFixture f;
+  EXPECT_EQ(f.feed(0), IdleEvent::kNone);  // t0: window not full
+  EXPECT_EQ(f.feed(0), IdleEvent::kNone);  // t1: low but active only 1 step
+  EXPECT_EQ(f.feed(0), IdleEvent::kNone);  // t2
+  EXPECT_EQ(f.feed(0), IdleEvent::kEntered);  // t3: 3 steps active
+  EXPECT_TRUE(f.idle.idle());
+}
+
+TEST(IdleMode, ExitsWhenWindowedValueHigh) {
+  IdleFixture f;
+  for (int i = 0; i < 4; ++i) f.feed(0);
+  ASSERT_TRUE(f.idle.idle());
+  EXPECT_EQ(f.feed(40), IdleEvent::kNone);    // windowed (0 + 40) / 2 = 20
+  EXPECT_EQ(f.feed(40), IdleEvent::kExited);  // windowed 40 > 35
+}
+
+TEST(IdleMode, ExitsOnChange) {
+  IdleFixture f;
+  f.p.idle_enter_threshold = 5.0f;
+  for (int i = 0; i < 6; ++i) f.feed(-50);
+  ASSERT_TRUE(f.idle.idle());
+  EXPECT_EQ(f.feed(20), IdleEvent::kNone);    // windowed −15, change 35
+  EXPECT_EQ(f.feed(20), IdleEvent::kExited);  // windowed 20 < 35 but change 70 > 60
+  EXPECT_LT(f.idle.windowed_value(), f.p.idle_exit_threshold);
+}
+
+TEST(IdleMode, StaysActiveForMinimumTimeAfterExit) {
+  IdleFixture f;
+  for (int i = 0; i < 4; ++i) f.feed(0);
+  ASSERT_EQ(f.feed(100), IdleEvent::kExited);  // t4: windowed 50
+  EXPECT_EQ(f.feed(0), IdleEvent::kNone);      // t5: windowed 50
+  EXPECT_EQ(f.feed(0), IdleEvent::kNone);      // t6: windowed 0, but only 2 steps since exit
+  EXPECT_EQ(f.feed(0), IdleEvent::kEntered);   // t7: 3 steps
+}
+
+TEST(IdleMode, DisabledNeverIdles) {
+  IdleFixture f;
+  f.p.idle_enabled = false;
+  for (int i = 0; i < 50; ++i) EXPECT_EQ(f.feed(-100), IdleEvent::kNone);
+  EXPECT_FALSE(f.idle.idle());
+}
+
+// ---------------------------------------------------------------- params
+TEST(Params, DefaultsValidateAndBadValuesAreRejectedWithReason) {
+  EXPECT_EQ(validate(EngineParams::protocell_defaults()), ParamError::kOk);
+  EXPECT_EQ(validate(EngineParams::tentacle_defaults()), ParamError::kOk);
+  EngineParams p = EngineParams::protocell_defaults();
+  const EngineParams before = p;
+  bool known = false;
+  EXPECT_EQ(param_set(p, ParamId::kKgaWindow, 0.0f, &known), ParamError::kKgaWindow);
+  EXPECT_TRUE(known);
+  EXPECT_EQ(param_set(p, ParamId::kEpsilonMax, 1.5f, &known), ParamError::kEpsilonRange);
+  EXPECT_EQ(param_set(p, ParamId::kSplitLockSteps, 2.5f, &known), ParamError::kSplitLockSteps);
+  EXPECT_EQ(param_set(p, ParamId::kRidge, NAN, &known), ParamError::kNotFinite);
+  EXPECT_EQ(std::memcmp(&p, &before, sizeof(p)), 0) << "rejected sets change nothing";
+  EXPECT_EQ(param_set(p, ParamId::kKgaDelay, 12.0f, &known), ParamError::kOk);
+  EXPECT_EQ(p.kga_delay, 12);
+  param_set(p, static_cast<ParamId>(99), 1.0f, &known);
+  EXPECT_FALSE(known);
+  EXPECT_STRNE(describe(ParamError::kKgaWindow), "");
+}
+
+TEST(Params, TableNamesRoundTrip) {
+  const EngineParams p = EngineParams::tentacle_defaults();
+  for (uint8_t i = 0; i < kParamCount; ++i) {
+    const ParamInfo& info = param_table()[i];
+    ParamId id;
+    ASSERT_TRUE(param_id_from_name(info.name, &id)) << info.name;
+    EXPECT_EQ(id, info.id);
+    float v;
+    EXPECT_TRUE(param_get(p, id, &v));
+  }
+  ParamId id;
+  EXPECT_FALSE(param_id_from_name("no_such_param", &id));
+}
+
+// ---------------------------------------------------------------- prng
+TEST(Prng, SameSeedSameSequenceDifferentSeedDiffers) {
+  Prng a(42), b(42), c(43);
+  int same_c = 0;
+  for (int i = 0; i < 1000; ++i) {
+    const uint32_t x = a.next_u32();
+    EXPECT_EQ(x, b.next_u32());
+    same_c += x == c.next_u32();
+  }
+  EXPECT_LT(same_c, 3);
+}

@@ -1,0 +1,76 @@
+#!/usr/bin/env bash
+# Installs everything the build, the tests and the demo need on a fresh
+# Debian/Ubuntu machine, then prints nothing more than what it did.
+#   - Debian packages: with apt-get when run as root, otherwise the exact
+#     command to run is printed and the script stops.
+#   - nanopb's C runtime (0.4.7, Debian source package) into build/deps/.
+#   - Python packages into the project virtual environment .venv/.
+# Idempotent: a second run only checks.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ROOT=$PWD
+
+APT_PACKAGES=(cmake ninja-build g++ make libgtest-dev
+  gcc-arm-none-eabi libnewlib-arm-none-eabi libstdc++-arm-none-eabi-newlib
+  qemu-system-arm nanopb protobuf-compiler clang libclang-rt-14-dev cppcheck
+  python3-venv xz-utils nlohmann-json3-dev)
+
+missing=()
+for p in "${APT_PACKAGES[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if ((${#missing[@]})); then
+  if [[ $(id -u) -eq 0 ]]; then
+    echo "setup: installing Debian packages: ${missing[*]}"
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+  else
+    echo "setup: missing Debian packages. Run:"
+    echo "  sudo apt-get update && sudo apt-get install -y ${missing[*]}"
+    exit 1
+  fi
+fi
+
+# nanopb runtime sources (pb_encode.c, pb_decode.c, pb_common.c) matching the
+# Debian generator. Debian ships them only in its source package.
+NANOPB_VER=0.4.7
+NANOPB_DIR=$ROOT/build/deps/nanopb-$NANOPB_VER
+if [[ ! -f $NANOPB_DIR/pb_decode.c ]]; then
+  mkdir -p "$ROOT/build/deps/dl"
+  if ! ls "$ROOT"/build/deps/dl/nanopb_${NANOPB_VER}.orig.tar.* >/dev/null 2>&1; then
+    if ! apt-cache showsrc nanopb 2>/dev/null | grep -q "^Version: ${NANOPB_VER}"; then
+      if [[ $(id -u) -ne 0 ]]; then
+        echo "setup: nanopb sources need a deb-src entry; run this script as root once"; exit 1
+      fi
+      # Same mirror and suite as the binary entries, source type only.
+      suite=$(. /etc/os-release && echo "${VERSION_CODENAME:-bookworm}")
+      cat > /etc/apt/sources.list.d/cbla-src.sources <<SRC
+Types: deb-src
+URIs: http://deb.debian.org/debian
+Suites: $suite
+Components: main
+Signed-By: /usr/share/keyrings/debian-archive-keyring.gpg
+SRC
+      apt-get update -qq
+    fi
+    (cd "$ROOT/build/deps/dl" && apt-get source --download-only -qq nanopb=${NANOPB_VER}-2 2>/dev/null \
+      || apt-get source --download-only -qq nanopb)
+  fi
+  tar -C "$ROOT/build/deps" -xf "$(ls "$ROOT"/build/deps/dl/nanopb_${NANOPB_VER}.orig.tar.* | head -1)"
+  echo "setup: nanopb $NANOPB_VER runtime in $NANOPB_DIR"
+fi
+
+# Python: one virtual environment for the host tool, tests and plotting.
+if [[ ! -x $ROOT/.venv/bin/python ]]; then
+  python3 -m venv "$ROOT/.venv"
+fi
+stamp=$ROOT/.venv/.cbla-installed
+if [[ ! -f $stamp || host/pyproject.toml -nt $stamp ]]; then
+  "$ROOT/.venv/bin/pip" install -q --upgrade pip >/dev/null
+  if [[ -f host/pyproject.toml ]]; then
+    "$ROOT/.venv/bin/pip" install -q -e "host[test]"
+  else
+    "$ROOT/.venv/bin/pip" install -q pytest
+  fi
+  touch "$stamp"
+fi
