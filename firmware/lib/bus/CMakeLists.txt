@@ -20,7 +20,7 @@ set(CBLA_PB_DIR ${CMAKE_CURRENT_BINARY_DIR}/nanopb_gen)
 add_custom_command(
   OUTPUT ${CBLA_PB_DIR}/cbla.pb.c ${CBLA_PB_DIR}/cbla.pb.h
   COMMAND ${CMAKE_COMMAND} -E make_directory ${CBLA_PB_DIR}
-  COMMAND ${NANOPB_GENERATOR} -q -I ${CBLA_PROTO_DIR} -D ${CBLA_PB_DIR}
+  COMMAND ${NANOPB_GENERATOR} -q --error-on-unmatched -I ${CBLA_PROTO_DIR} -D ${CBLA_PB_DIR}
           -f ${CBLA_PROTO_DIR}/cbla.options ${CBLA_PROTO_DIR}/cbla.proto
   DEPENDS ${CBLA_PROTO_DIR}/cbla.proto ${CBLA_PROTO_DIR}/cbla.options
   COMMENT "nanopb: generating cbla.pb.c / cbla.pb.h from proto/cbla.proto"

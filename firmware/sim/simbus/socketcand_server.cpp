@@ -128,6 +128,10 @@ bool SocketcandServer::start(std::string* error) {
     set_error(error, std::string("socketcand server: pipe: ") + std::strerror(errno));
     close(listen_fd_);
     listen_fd_ = -1;
+    for (int& fd : wake_pipe_) {
+      if (fd >= 0) close(fd);
+      fd = -1;
+    }
     return false;
   }
   started_ = true;
@@ -250,6 +254,9 @@ void SocketcandServer::accept_clients() {
     no_sigpipe(fd);
     const int one = 1;
     (void)setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
+    if (config_.socket_send_buffer > 0) {
+      (void)setsockopt(fd, SOL_SOCKET, SO_SNDBUF, &config_.socket_send_buffer, sizeof config_.socket_send_buffer);
+    }
     std::lock_guard<std::mutex> lock(mu_);
     if (clients_.size() >= config_.max_clients) {
       const ssize_t r = send(fd, kErrTooMany, sizeof kErrTooMany - 1U, kSendFlags);
@@ -453,10 +460,14 @@ void SocketcandServer::run() {
     if (stop_.load()) break;
     if (pr < 0 && errno != EINTR) continue;
     if ((fds[0].revents & POLLIN) != 0) {
-      wake_pending_ = false;
+      // Drain first, then re-arm: re-arming first would let a publisher's
+      // wake byte be swallowed here while the flag stays set, and the next
+      // publish would then not wake us (a lost wake-up until poll times out).
+      // Anything published before the re-arm is flushed below anyway.
       char drain[64];
       while (read(wake_pipe_[0], drain, sizeof drain) > 0) {
       }
+      wake_pending_ = false;
     }
     // Only this thread adds or removes clients, so index i + 2 of fds is
     // still clients_[i] here (new clients are appended after them).

@@ -56,6 +56,8 @@ struct SocketcandServerConfig {
   size_t max_message_len = 256U;         // body of one '<...>' message, bytes
   uint64_t max_garbage_bytes = 65536U;   // junk a client may send before it is dropped
   size_t client_output_limit = 262144U;  // pending bytes per client before frames drop
+  int socket_send_buffer = 65536;        // SO_SNDBUF per client (0 = kernel default): bounds
+                                         // what hides in the kernel beyond the limit above
   size_t inbox_capacity = 4096U;         // frames from clients awaiting pop_client_frame()
   uint32_t rawmode_quiet_ms = 200U;      // see the quirk above
 };

@@ -9,7 +9,7 @@
 #include <vector>
 
 #include "cbla/engine.h"
-#include "test_support.h"
+#include "../support/engine_test_support.h"
 
 using namespace cbla;
 
@@ -151,4 +151,50 @@ TEST(EngineBehaviour, InitRejectsParamsBeyondMemoryWithReason) {
   EXPECT_FALSE(engine.init(cbla_test::led_spec(), p, mem->get(), EngineOptions{}, &why));
   ASSERT_NE(why, nullptr);
   EXPECT_NE(std::string(why).find("kga_window"), std::string::npos);
+}
+
+namespace {
+// S(t+1) is pure noise, independent of S and M: every split attempt is
+// useless and must be retracted, then splitting stays locked.
+class NoiseNode : public Node {
+ public:
+  NoiseNode() : prng_(5, 1) { spec_ = cbla_test::led_spec(); }
+  const NodeSpec& spec() const override { return spec_; }
+  uint16_t possible_actions(const float*, float* out, uint16_t max) override {
+    return grid_candidates(0.0f, 100.0f, 11, out, max);
+  }
+  void idle_action(float* m) const override { m[0] = 0.0f; }
+  void actuate(const float*) override {}
+  void report(float* s) override { s[0] = 2000.0f + 100.0f * prng_.gaussian(); }
+
+ private:
+  NodeSpec spec_;
+  Prng prng_;
+};
+
+uint32_t retractions_after(uint16_t lock_steps, int steps) {
+  auto mem = std::make_unique<cbla_test::Memory<cbla_test::SmallStorage>>();
+  EngineParams p = EngineParams::protocell_defaults();
+  p.split_threshold = 10.0f;
+  p.split_error_threshold = 1.0f;
+  p.split_quality_threshold = 0.5f;
+  p.split_lock_steps = lock_steps;
+  p.idle_enabled = false;
+  NoiseNode node;
+  Engine engine;
+  EXPECT_TRUE(engine.init(node.spec(), p, mem->get(), EngineOptions{}));
+  const float s0[] = {2000.0f};
+  engine.start(s0);
+  for (int i = 0; i < steps; ++i) engine.step(node, nullptr);
+  EXPECT_EQ(engine.tree().count(), 1) << "no useless split survives";
+  return engine.tree().counters().retractions;
+}
+}  // namespace
+
+TEST(EngineBehaviour, SplitIsLockedAfterARetraction) {
+  // The root first holds 11 > τ1 = 10 exemplars after the append of step 10.
+  // lock 50: attempts at steps 10, 61, 112, 163, 214, 265 → 6 retractions.
+  EXPECT_EQ(retractions_after(50, 300), 6U);
+  // lock 0: an attempt at every step from 10 to 299 → 290.
+  EXPECT_EQ(retractions_after(0, 300), 290U);
 }

@@ -14,7 +14,7 @@
 #include "cbla/prng.h"
 #include "cbla/region_tree.h"
 #include "cbla/splitter.h"
-#include "test_support.h"
+#include "../support/engine_test_support.h"
 
 using namespace cbla;
 using cbla_test::led_spec;
@@ -103,7 +103,7 @@ TEST(LinearModel, FewSamplesPredictTheirMean) {
 struct PoolFixture {
   int16_t values[600 * 3];
   uint16_t links[600];
-  uint16_t scratch[600];
+  uint32_t scratch[600];
   ExemplarPool pool;
   ExemplarList all;
   PoolFixture() { pool.init(led_spec(), values, links, 600); }

@@ -57,7 +57,7 @@ static_assert(sizeof(cbla_StepTelemetry{}.s_pred) / sizeof(float) == cbla::kMaxS
 static_assert(sizeof(cbla_StepTelemetry{}.m) / sizeof(float) == cbla::kMaxMotors, "M");
 static_assert(sizeof(cbla_TreeRegion{}.coefficients) / sizeof(float) == cbla::kMaxSensors * cbla::kMaxFeatures,
               "a leaf of the biggest node fits one TreeRegion");
-static_assert(sizeof(cbla_Heartbeat{}.engine_mode) / sizeof(cbla_EngineMode) == kMaxNodesPerBoard, "modes");
+static_assert(sizeof(cbla_Heartbeat{}.engine_mode) == kMaxNodesPerBoard, "one uint8_t mode per node");
 
 // --- Every message fits one transfer, IrShare fits one frame.
 static_assert(cbla_IrShare_size <= kFramePayload, "IrShare must be a single-frame transfer");
@@ -71,6 +71,10 @@ static_assert(cbla_TreeRequest_size <= kMaxTransferPayload, "size");
 static_assert(cbla_TreeRegion_size <= kMaxTransferPayload, "size");
 static_assert(cbla_FaultReport_size <= kMaxTransferPayload, "size");
 
+// Enum-valued fields are plain integers in the structs (see cbla.proto), so
+// any received value can be read without undefined behaviour.
+static_assert(sizeof(cbla_ParamValue{}.id) == 1U && sizeof(cbla_FaultReport{}.code) == 1U, "uint8_t enums");
+
 namespace {
 
 template <typename T, size_t N>
@@ -80,10 +84,7 @@ constexpr size_t capacity_of(const T (&)[N]) {
 
 bool region_id_ok(uint8_t id) { return id < kRegionLimit; }
 bool region_link_ok(uint8_t id) { return id < kRegionLimit || id == kNoRegionId; }
-bool param_id_ok(cbla_ParamId id) {
-  const int v = static_cast<int>(id);
-  return v >= 1 && v <= static_cast<int>(kParamIdMax);
-}
+bool param_id_ok(uint8_t id) { return id >= 1U && id <= kParamIdMax; }
 
 template <typename T>
 bool encode_with(const pb_msgdesc_t* fields, const T& m, uint8_t* buf, size_t cap, size_t* len) {
@@ -126,8 +127,7 @@ bool valid(const cbla_Heartbeat& m) {
     return false;
   }
   for (pb_size_t i = 0U; i < m.engine_mode_count; ++i) {
-    const int v = static_cast<int>(m.engine_mode[i]);
-    if (v < static_cast<int>(_cbla_EngineMode_MIN) || v > static_cast<int>(_cbla_EngineMode_MAX)) {
+    if (m.engine_mode[i] > static_cast<uint8_t>(_cbla_EngineMode_MAX)) {
       return false;
     }
   }
@@ -147,11 +147,10 @@ bool valid(const cbla_ConfigSet& m) { return m.values_count <= capacity_of(m.val
 bool valid(const cbla_TelemetryRate&) { return true; }
 
 bool valid(const cbla_ConfigReply& m) {
-  const int reason = static_cast<int>(m.reason);
-  if (reason < static_cast<int>(_cbla_ReasonCode_MIN) || reason > static_cast<int>(_cbla_ReasonCode_MAX)) {
+  if (m.reason > static_cast<uint8_t>(_cbla_ReasonCode_MAX)) {
     return false;
   }
-  if (m.accepted != (m.reason == cbla_ReasonCode_REASON_OK)) {
+  if (m.accepted != (m.reason == static_cast<uint8_t>(cbla_ReasonCode_REASON_OK))) {
     return false;
   }
   if (std::memchr(m.reason_text, '\0', sizeof(m.reason_text)) == nullptr) {
@@ -186,9 +185,8 @@ bool valid(const cbla_TreeRegion& m) {
 }
 
 bool valid(const cbla_FaultReport& m) {
-  const int code = static_cast<int>(m.code);
-  return (m.node < kMaxNodesPerBoard || m.node == kWholeBoard) && code >= 1 &&
-         code <= static_cast<int>(_cbla_FaultCode_MAX);
+  return (m.node < kMaxNodesPerBoard || m.node == kWholeBoard) && m.code >= 1U &&
+         m.code <= static_cast<uint8_t>(_cbla_FaultCode_MAX);
 }
 
 // ------------------------------------------------------- encode / decode

@@ -210,16 +210,27 @@ SplitOutcome RegionTree::split(uint8_t leaf, const EngineParams& params, SplitSe
     if (e == kNoExemplar) break;
     pool_.push_back(pool_.value(e, cut.dim) < cut.value ? left.exemplars : right.exemplars, e);
   }
-  // The parent becomes internal: its statistics slot passes to the left child.
-  left.stats_slot = parent.stats_slot;
+  // The parent becomes internal. Its statistics slot passes to the larger
+  // child, which gets parent − smaller: one pass over the smaller child's
+  // exemplars instead of a refit of both (the split step is the engine's
+  // most expensive one on the board).
+  Region& bigger = left.exemplars.count >= right.exemplars.count ? left : right;
+  Region& smaller = &bigger == &left ? right : left;
+  const uint8_t small_id = &smaller == &left ? l : r;
+  const uint8_t big_id = &bigger == &left ? l : r;
+  bigger.stats_slot = parent.stats_slot;
+  bigger.downdates = parent.downdates;
   parent.stats_slot = kNoRegion;
-  right.stats_slot = take_stats_slot();
+  smaller.stats_slot = take_stats_slot();
+  refit(small_id);
+  float* big_stats = stats(big_id);
+  const float* small_stats = stats(small_id);
+  const uint16_t size = linear_model::stats_size(features_, pool_.n_s());
+  for (uint16_t k = 0; k < size; ++k) big_stats[k] -= small_stats[k];
   parent.split_dim = cut.dim;
   parent.split_value = cut.value;
   parent.left = l;
   parent.right = r;
-  refit(l);
-  refit(r);
   ++counters_.splits;
   return SplitOutcome::kSplit;
 }

@@ -22,7 +22,8 @@ namespace bus {
 
 constexpr uint8_t kFramePayload = kMaxFrameData - 1U;  // data bytes per frame besides the tail
 // Largest payload of one transfer. Every message's nanopb maximum size fits
-// (static_assert in messages.cpp); the biggest is TreeRegion at 322 bytes.
+// (static_assert in messages.cpp); the biggest nanopb bound is TreeRegion's
+// 325 bytes (about 270 when encoded, packed floats).
 constexpr uint16_t kMaxTransferPayload = 384U;
 constexpr uint16_t kMaxTransferFrames =
     static_cast<uint16_t>((kMaxTransferPayload + kCrcSize + kFramePayload - 1U) / kFramePayload);

@@ -39,7 +39,7 @@ struct EngineStorage {
   uint16_t exemplar_links[Exemplars];
 
   // `scratch` is shared split workspace (≥ Exemplars entries).
-  TreeMemory memory(uint16_t* scratch, uint16_t scratch_capacity) {
+  TreeMemory memory(uint32_t* scratch, uint16_t scratch_capacity) {
     TreeMemory m;
     m.regions = regions;
     m.region_capacity = Regions;
@@ -67,7 +67,7 @@ using TentacleStorage = EngineStorage<5, 1, 11, 128, 8, 12>;
 // step one at a time, so they share it.
 template <uint16_t N>
 struct SplitScratch {
-  uint16_t indices[N];
+  uint32_t indices[N];  // sort key and exemplar index per entry
   static constexpr uint16_t kCapacity = N;
 };
 

@@ -53,7 +53,7 @@ struct TreeMemory {
   int16_t* exemplar_values = nullptr;  // exemplar_capacity × (2·n_s + n_m)
   uint16_t* exemplar_links = nullptr;  // exemplar_capacity
   uint16_t exemplar_capacity = 0;
-  uint16_t* scratch = nullptr;         // ≥ exemplar_capacity; may be shared by engines stepping in turn
+  uint32_t* scratch = nullptr;         // ≥ exemplar_capacity; may be shared by engines stepping in turn
   uint16_t scratch_capacity = 0;
 };
 

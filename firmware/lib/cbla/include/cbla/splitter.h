@@ -3,9 +3,11 @@
 //
 // Two searches, both over the region's exemplars:
 //  - kExactSweep: per dimension, sort the exemplars by that input and sweep
-//    every boundary between distinct values with running sums. Exact integer
-//    sums (int64 on the int16 fixed-point values) so the result does not
-//    depend on float round-off. O(d · n log n).
+//    every boundary between distinct values with running sums. Sums are exact
+//    integers over the mean-centred fixed-point values; each boundary costs
+//    two reciprocals and a few multiplies per output, because minimising the
+//    within-halves sum of squares is maximising the between-halves one,
+//    Σ_o (L_o² / n_L + R_o² / n_R). O(d · n log n).
 //  - kRandomCuts: the paper's method, 100 uniformly random cut values per
 //    dimension, each scored by a pass over the exemplars. O(d · 100 · n).
 // `make bench` compares them (bench_engine: split_* figures).
@@ -33,8 +35,9 @@ struct SplitCandidate {
 
 class Splitter {
  public:
-  // `scratch` must hold at least as many uint16 as the region has exemplars.
-  static SplitCandidate find(const ExemplarPool& pool, const ExemplarList& region, uint16_t* scratch,
+  // `scratch` must hold at least as many entries as the region has exemplars
+  // (each packs a sort key and an exemplar index).
+  static SplitCandidate find(const ExemplarPool& pool, const ExemplarList& region, uint32_t* scratch,
                              uint16_t scratch_capacity, uint16_t min_side, SplitSearch search, Prng& prng);
 };
 

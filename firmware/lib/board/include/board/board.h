@@ -1,0 +1,165 @@
+// The board application of one cluster: 1 Protocell and up to 3 Tentacles,
+// each learning with its own CBLA engine, run in two synchronisation groups
+// on top of the Hal, with the safety limits between the engines and the
+// actuators.
+//
+// Timing (one call of tick() per board tick, e.g. every 10 ms):
+//   Protocell group, period 0.05 s: at each period boundary learn(S(t+1)) for
+//     the step that just ended, then select + actuate the next one.
+//   Tentacle group, period 12.5 s: accelerometers, IR and neighbours' IR are
+//     sampled every 0.1 s; their means over the period are S(t+1). At the
+//     boundary the three tentacles learn, then select; a chosen motion drives
+//     its wire(s) for `sma_activation_s`, then releases them to cool.
+// All memory is inside the Board object (engine storage and one shared split
+// scratch); nothing is allocated.
+#pragma once
+#include <cstdint>
+
+#include "board/hal.h"
+#include "board/nodes.h"
+#include "board/safety.h"
+#include "cbla/engine.h"
+#include "cbla/engine_storage.h"
+
+namespace board {
+
+constexpr uint8_t kNodesPerBoard = 1U + kTentacles;  // node 0 = Protocell, 1..3 = Tentacles
+constexpr uint8_t kMaxNeighbours = 8U;
+constexpr uint8_t kNoNeighbour = 0xFFU;
+
+enum class NodeKind : uint8_t { kProtocell = 0, kTentacle = 1 };
+
+struct BoardConfig {
+  uint8_t board_id = 1U;
+  bool protocell = true;
+  uint8_t tentacles = kTentacles;  // 0..3
+  cbla::Policy policy = cbla::Policy::kCbla;
+  uint64_t seed = 1U;
+  cbla::EngineParams protocell_params = cbla::EngineParams::protocell_defaults();
+  cbla::EngineParams tentacle_params = cbla::EngineParams::tentacle_defaults();
+  SafetyLimits safety{};
+  float protocell_period_s = 0.05f;
+  float tentacle_period_s = 12.5f;
+  float sample_period_s = 0.1f;     // Tentacle group sampling during its period
+  float sma_activation_s = 3.5f;    // requested on-time of a motion
+  float neighbour_timeout_s = 0.5f; // older remote IR readings are stale
+  float protocell_candidate_span = 0.0f;  // 0 = whole range, else last M ± span (duty %)
+  uint8_t neighbours[kMaxNeighbours] = {};  // board ids whose IR is ir_neighbours
+  uint8_t neighbour_count = 0U;
+
+  const char* validate() const;  // nullptr when valid
+};
+
+// One engine step as the board reports it (CSV in the simulator, telemetry
+// on the bus).
+struct StepEvent {
+  uint8_t node = 0U;  // 0 = Protocell, 1..3 = Tentacles
+  NodeKind kind = NodeKind::kProtocell;
+  uint64_t t_us = 0U;                     // end of the period (when S(t+1) was taken)
+  uint64_t t_select_us = 0U;              // start of the period (when M(t) was chosen)
+  const cbla::StepRecord* record = nullptr;
+  bool neighbours_stale = false;          // ir_neighbours fell back to own IR
+  float applied_m = 0.0f;                 // M(t) as the safety layer let it through (LED duty)
+};
+
+class BoardSink {
+ public:
+  virtual void on_step(const StepEvent& ev) = 0;
+  // Own IR reading, once per Protocell step (the bus shares it).
+  virtual void on_ir_sample(uint16_t ir, uint64_t t_us) = 0;
+
+ protected:
+  ~BoardSink() = default;
+};
+
+struct BoardCounters {
+  uint32_t stale_neighbour_samples = 0U;  // samples that fell back to own IR
+  uint32_t remote_ir_ignored = 0U;        // readings from boards not in the neighbour list
+  uint32_t accel_failures = 0U;           // accelerometer samples that failed
+  uint32_t step_overruns = 0U;            // boundaries handled more than one period late
+  uint32_t engine_errors = 0U;            // select/learn refused
+  uint32_t config_rejected = 0U;
+};
+
+class Board {
+ public:
+  using ProtocellMem = cbla::ProtocellStorage;
+  using TentacleMem = cbla::TentacleStorage;
+  static constexpr uint16_t kScratch =
+      ProtocellMem::kExemplars > TentacleMem::kExemplars ? ProtocellMem::kExemplars : TentacleMem::kExemplars;
+
+  // Validates the config and initialises the engines. On failure returns
+  // false with a static reason in *why.
+  bool init(Hal* hal, BoardSink* sink, const BoardConfig& config, const char** why = nullptr);
+  // Runs whatever is due at hal->now_us().
+  void tick();
+
+  // A remote board's IR reading arrived (from the bus) at rx_us.
+  void on_remote_ir(uint8_t source, uint16_t value, uint64_t rx_us);
+  // Mean of the fresh neighbour readings; *stale is set (and own_ir
+  // returned) when neighbours are configured but none is fresh.
+  float neighbours_ir(uint64_t now_us, float own_ir, bool* stale) const;
+
+  // Runtime configuration, validated atomically: on any error nothing changes.
+  cbla::ParamError set_param(uint8_t node, cbla::ParamId id, float value, bool* known);
+  bool get_param(uint8_t node, cbla::ParamId id, float* value) const;
+  bool set_safety(const SafetyLimits& limits);
+
+  bool has_node(uint8_t node) const;
+  const cbla::Engine* engine(uint8_t node) const;
+  const BoardConfig& config() const { return cfg_; }
+  const SafetyCounters& safety_counters() const { return safety_counters_; }
+  const BoardCounters& counters() const { return counters_; }
+  uint32_t config_version() const { return config_version_; }
+  bool sma_on(uint8_t tentacle, uint8_t wire) const;
+  float led_duty() const { return led_applied_; }
+
+ private:
+  struct RemoteIr {
+    uint8_t source = kNoNeighbour;
+    uint16_t value = 0U;
+    uint64_t rx_us = 0U;
+    bool valid = false;
+  };
+  void protocell_boundary(uint64_t now);
+  void tentacle_sample(uint64_t now);
+  void tentacle_boundary(uint64_t now);
+  void drive_smas(uint64_t now);
+  void emit(uint8_t node, NodeKind kind, uint64_t t, uint64_t t_select, const cbla::StepRecord& rec, bool stale, float applied);
+
+  Hal* hal_ = nullptr;
+  BoardSink* sink_ = nullptr;
+  BoardConfig cfg_{};
+  bool ready_ = false;
+
+  ProtocellMem protocell_mem_;
+  TentacleMem tentacle_mem_[kTentacles];
+  cbla::SplitScratch<kScratch> scratch_;
+  cbla::Engine engines_[kNodesPerBoard];
+  ProtocellNode protocell_node_;
+  TentacleNode tentacle_nodes_[kTentacles];
+
+  uint64_t protocell_period_us_ = 0U, tentacle_period_us_ = 0U, sample_period_us_ = 0U;
+  uint64_t next_protocell_us_ = 0U, next_tentacle_us_ = 0U, next_sample_us_ = 0U;
+  bool protocell_started_ = false, tentacle_started_ = false;
+  bool protocell_stale_ = false;
+
+  // Tentacle period accumulators.
+  float acc_sum_[kTentacles][3] = {};
+  uint16_t acc_n_[kTentacles] = {};
+  float ir_sum_ = 0.0f, irn_sum_ = 0.0f;
+  uint16_t ir_n_ = 0U;
+  bool period_stale_ = false;
+  uint64_t motion_start_us_ = 0U;
+  uint64_t protocell_select_us_ = 0U;
+  uint8_t motion_[kTentacles] = {};
+
+  SmaGuard guards_[kTentacles][kWiresPerTentacle];
+  SafetyCounters safety_counters_{};
+  BoardCounters counters_{};
+  RemoteIr remote_[kMaxNeighbours];
+  float led_applied_ = 0.0f;
+  uint32_t config_version_ = 0U;
+};
+
+}  // namespace board

@@ -1,0 +1,54 @@
+// Node adapters (cbla::Node) for the two node types of a cluster. They hold
+// the node's variable specs, propose candidate actions, name the idle action
+// and keep the latest sensed state; actuation goes through the Board, which
+// applies the safety limits before anything reaches the Hal.
+#pragma once
+#include <cstdint>
+
+#include "cbla/node.h"
+
+namespace board {
+
+// S = [ambient_light, ir, ir_neighbours] (12-bit counts), M = [LED duty 0..100].
+class ProtocellNode final : public cbla::Node {
+ public:
+  static constexpr uint16_t kCandidates = 100U;  // evenly spaced over 0..100
+  ProtocellNode();
+  const cbla::NodeSpec& spec() const override { return spec_; }
+  uint16_t possible_actions(const float* s, float* out, uint16_t max_candidates) override;
+  void idle_action(float* m) const override { m[0] = 0.0f; }  // LED off
+  void actuate(const float* m) override { requested_ = m[0]; }
+  void report(float* s) override;
+  void set_state(float ambient, float ir, float ir_neighbours);
+  float requested() const { return requested_; }
+  // 0: candidates span the whole 0..100 range; > 0: they span last M ± span
+  // (the 2015 code's "around the last M": the LED wanders instead of jumping).
+  void set_candidate_span(float span) { span_ = span; }
+
+ private:
+  cbla::NodeSpec spec_;
+  float s_[3] = {};
+  float requested_ = 0.0f;
+  float span_ = 0.0f;
+};
+
+// S = [accel x, y, z mean over the period (counts), ir mean, ir_neighbours mean],
+// M = [motion 0..3: rest, left, right, centre].
+class TentacleNode final : public cbla::Node {
+ public:
+  TentacleNode();
+  const cbla::NodeSpec& spec() const override { return spec_; }
+  uint16_t possible_actions(const float* s, float* out, uint16_t max_candidates) override;
+  void idle_action(float* m) const override { m[0] = 0.0f; }  // rest: no current through the wires
+  void actuate(const float* m) override;
+  void report(float* s) override;
+  void set_state(const float* s5);
+  uint8_t motion() const { return motion_; }
+
+ private:
+  cbla::NodeSpec spec_;
+  float s_[5] = {};
+  uint8_t motion_ = 0U;
+};
+
+}  // namespace board

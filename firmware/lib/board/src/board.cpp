@@ -1,0 +1,329 @@
+#include "board/board.h"
+
+#include <cmath>
+
+namespace board {
+
+namespace {
+bool in_range(float v, float lo, float hi) { return std::isfinite(v) && v >= lo && v <= hi; }
+uint64_t to_us(float s) { return static_cast<uint64_t>(s * 1.0e6f + 0.5f); }
+// A wire of a motion: left wire for left and centre, right for right and centre.
+bool wire_used(uint8_t motion, uint8_t wire) {
+  if (motion == 3U) return true;
+  return (wire == 0U && motion == 1U) || (wire == 1U && motion == 2U);
+}
+}  // namespace
+
+const char* BoardConfig::validate() const {
+  if (tentacles > kTentacles) return "tentacles must be 0..3";
+  if (!protocell && tentacles == 0U) return "a board needs at least one node";
+  if (!in_range(protocell_period_s, 0.01f, 10.0f)) return "protocell_period_s must be in [0.01, 10]";
+  if (!in_range(tentacle_period_s, 1.0f, 120.0f)) return "tentacle_period_s must be in [1, 120]";
+  if (!in_range(sample_period_s, 0.01f, 1.0f) || sample_period_s > tentacle_period_s)
+    return "sample_period_s must be in [0.01, 1] and below tentacle_period_s";
+  if (!in_range(sma_activation_s, 0.1f, 10.0f) || sma_activation_s >= tentacle_period_s)
+    return "sma_activation_s must be in [0.1, 10] and shorter than tentacle_period_s";
+  if (!in_range(protocell_candidate_span, 0.0f, 100.0f)) return "protocell_candidate_span must be in [0, 100]";
+  if (!in_range(neighbour_timeout_s, 0.01f, 60.0f)) return "neighbour_timeout_s must be in [0.01, 60]";
+  if (neighbour_count > kMaxNeighbours) return "too many neighbours";
+  for (uint8_t i = 0U; i < neighbour_count && i < kMaxNeighbours; ++i) {
+    if (neighbours[i] == board_id || neighbours[i] == kNoNeighbour) return "bad neighbour id";
+  }
+  if (safety.validate() != nullptr) return safety.validate();
+  if (cbla::validate(protocell_params) != cbla::ParamError::kOk) return "protocell params invalid";
+  if (cbla::validate(tentacle_params) != cbla::ParamError::kOk) return "tentacle params invalid";
+  return nullptr;
+}
+
+bool Board::init(Hal* hal, BoardSink* sink, const BoardConfig& config, const char** why) {
+  ready_ = false;
+  const char* reason = (hal == nullptr) ? "no hal" : config.validate();
+  if (reason != nullptr) {
+    if (why != nullptr) *why = reason;
+    return false;
+  }
+  hal_ = hal;
+  sink_ = sink;
+  cfg_ = config;
+  for (uint8_t n = 0U; n < kNodesPerBoard; ++n) {
+    if (!has_node(n)) continue;
+    cbla::EngineOptions opt;
+    opt.policy = cfg_.policy;
+    // Independent, reproducible stream per board and node.
+    opt.seed = cfg_.seed * 1000003ULL + static_cast<uint64_t>(cfg_.board_id) * 16ULL + n;
+    bool ok = false;
+    const char* ewhy = nullptr;
+    if (n == 0U) {
+      ok = engines_[0].init(protocell_node_.spec(), cfg_.protocell_params,
+                            protocell_mem_.memory(scratch_.indices, scratch_.kCapacity), opt, &ewhy);
+    } else {
+      ok = engines_[n].init(tentacle_nodes_[n - 1U].spec(), cfg_.tentacle_params,
+                            tentacle_mem_[n - 1U].memory(scratch_.indices, scratch_.kCapacity), opt, &ewhy);
+    }
+    if (!ok) {
+      if (why != nullptr) *why = ewhy != nullptr ? ewhy : "engine init failed";
+      return false;
+    }
+  }
+  protocell_node_.set_candidate_span(cfg_.protocell_candidate_span);
+  protocell_period_us_ = to_us(cfg_.protocell_period_s);
+  tentacle_period_us_ = to_us(cfg_.tentacle_period_s);
+  sample_period_us_ = to_us(cfg_.sample_period_s);
+  const uint64_t now = hal_->now_us();
+  next_protocell_us_ = now;
+  next_tentacle_us_ = now;
+  next_sample_us_ = now;
+  protocell_started_ = tentacle_started_ = false;
+  for (RemoteIr& r : remote_) r = RemoteIr{};
+  ready_ = true;
+  return true;
+}
+
+bool Board::has_node(uint8_t node) const {
+  if (node == 0U) return cfg_.protocell;
+  return node < kNodesPerBoard && node <= cfg_.tentacles;
+}
+
+const cbla::Engine* Board::engine(uint8_t node) const {
+  return (ready_ && has_node(node)) ? &engines_[node] : nullptr;
+}
+
+bool Board::sma_on(uint8_t tentacle, uint8_t wire) const {
+  if (tentacle >= kTentacles || wire >= kWiresPerTentacle) return false;
+  return guards_[tentacle][wire].on();
+}
+
+void Board::on_remote_ir(uint8_t source, uint16_t value, uint64_t rx_us) {
+  for (uint8_t i = 0U; i < cfg_.neighbour_count && i < kMaxNeighbours; ++i) {
+    if (cfg_.neighbours[i] == source) {
+      remote_[i].source = source;
+      remote_[i].value = value > 4095U ? 4095U : value;
+      remote_[i].rx_us = rx_us;
+      remote_[i].valid = true;
+      return;
+    }
+  }
+  ++counters_.remote_ir_ignored;
+}
+
+float Board::neighbours_ir(uint64_t now_us, float own_ir, bool* stale) const {
+  *stale = false;
+  if (cfg_.neighbour_count == 0U) return own_ir;  // a lone board: its own IR stands in
+  const uint64_t timeout = to_us(cfg_.neighbour_timeout_s);
+  float sum = 0.0f;
+  uint8_t n = 0U;
+  for (uint8_t i = 0U; i < cfg_.neighbour_count && i < kMaxNeighbours; ++i) {
+    const RemoteIr& r = remote_[i];
+    if (r.valid && now_us >= r.rx_us && now_us - r.rx_us <= timeout) {
+      sum += static_cast<float>(r.value);
+      ++n;
+    }
+  }
+  if (n == 0U) {
+    *stale = true;  // never freeze an old value silently
+    return own_ir;
+  }
+  return sum / static_cast<float>(n);
+}
+
+void Board::emit(uint8_t node, NodeKind kind, uint64_t t, uint64_t t_select, const cbla::StepRecord& rec, bool stale, float applied) {
+  if (sink_ == nullptr) return;
+  StepEvent ev;
+  ev.node = node;
+  ev.kind = kind;
+  ev.t_us = t;
+  ev.t_select_us = t_select;
+  ev.record = &rec;
+  ev.neighbours_stale = stale;
+  ev.applied_m = applied;
+  sink_->on_step(ev);
+}
+
+void Board::protocell_boundary(uint64_t now) {
+  const uint16_t ir = hal_->read_ir();
+  if (sink_ != nullptr) sink_->on_ir_sample(ir, now);
+  const float light = static_cast<float>(hal_->read_ambient_light());
+  bool stale = false;
+  const float irn = neighbours_ir(now, static_cast<float>(ir), &stale);
+  if (stale) ++counters_.stale_neighbour_samples;
+  protocell_node_.set_state(light, static_cast<float>(ir), irn);
+  float s[3];
+  protocell_node_.report(s);
+  cbla::Engine& e = engines_[0];
+  if (!protocell_started_) {
+    e.start(s);
+    protocell_started_ = true;
+  } else {
+    cbla::StepRecord rec;
+    if (e.learn(s, &rec)) {
+      emit(0U, NodeKind::kProtocell, now, protocell_select_us_, rec, protocell_stale_ || stale, led_applied_);
+    } else {
+      ++counters_.engine_errors;
+    }
+  }
+  protocell_stale_ = stale;
+  float cand[ProtocellNode::kCandidates];
+  const uint16_t n = protocell_node_.possible_actions(s, cand, ProtocellNode::kCandidates);
+  float idle[1];
+  protocell_node_.idle_action(idle);
+  float m[1] = {0.0f};
+  if (!e.select(cand, n, idle, m)) {
+    ++counters_.engine_errors;
+    m[0] = idle[0];
+  }
+  protocell_node_.actuate(m);
+  protocell_select_us_ = now;
+  led_applied_ = limit_led(protocell_node_.requested(), cfg_.safety, &safety_counters_);
+  hal_->set_led_duty(led_applied_);
+}
+
+void Board::tentacle_sample(uint64_t now) {
+  const uint16_t ir = hal_->read_ir();
+  bool stale = false;
+  const float irn = neighbours_ir(now, static_cast<float>(ir), &stale);
+  if (stale) {
+    ++counters_.stale_neighbour_samples;
+    period_stale_ = true;
+  }
+  ir_sum_ += static_cast<float>(ir);
+  irn_sum_ += irn;
+  ++ir_n_;
+  for (uint8_t k = 0U; k < cfg_.tentacles && k < kTentacles; ++k) {
+    AccelCounts a;
+    if (hal_->read_accel(k, &a)) {
+      acc_sum_[k][0] += static_cast<float>(a.x);
+      acc_sum_[k][1] += static_cast<float>(a.y);
+      acc_sum_[k][2] += static_cast<float>(a.z);
+      ++acc_n_[k];
+    } else {
+      ++counters_.accel_failures;
+    }
+  }
+}
+
+void Board::tentacle_boundary(uint64_t now) {
+  // Means over the period that just ended (one instant sample at start-up).
+  if (ir_n_ == 0U) tentacle_sample(now);
+  const float ir_mean = ir_sum_ / static_cast<float>(ir_n_);
+  const float irn_mean = irn_sum_ / static_cast<float>(ir_n_);
+  for (uint8_t k = 0U; k < cfg_.tentacles && k < kTentacles; ++k) {
+    TentacleNode& node = tentacle_nodes_[k];
+    float s5[5] = {0.0f, 0.0f, 256.0f, ir_mean, irn_mean};
+    if (acc_n_[k] > 0U) {
+      for (uint8_t j = 0U; j < 3U; ++j) s5[j] = acc_sum_[k][j] / static_cast<float>(acc_n_[k]);
+    }
+    node.set_state(s5);
+    cbla::Engine& e = engines_[k + 1U];
+    float s[5];
+    node.report(s);
+    if (!tentacle_started_) {
+      e.start(s);
+    } else {
+      cbla::StepRecord rec;
+      if (e.learn(s, &rec)) {
+        emit(static_cast<uint8_t>(k + 1U), NodeKind::kTentacle, now, motion_start_us_, rec, period_stale_,
+             static_cast<float>(node.motion()));
+      } else {
+        ++counters_.engine_errors;
+      }
+    }
+    float cand[4];
+    const uint16_t n = node.possible_actions(s, cand, 4U);
+    float idle[1];
+    node.idle_action(idle);
+    float m[1] = {0.0f};
+    if (!e.select(cand, n, idle, m)) {
+      ++counters_.engine_errors;
+      m[0] = idle[0];
+    }
+    node.actuate(m);
+    motion_[k] = node.motion();
+  }
+  tentacle_started_ = true;
+  motion_start_us_ = now;
+  for (uint8_t k = 0U; k < kTentacles; ++k) {
+    acc_sum_[k][0] = acc_sum_[k][1] = acc_sum_[k][2] = 0.0f;
+    acc_n_[k] = 0U;
+  }
+  ir_sum_ = irn_sum_ = 0.0f;
+  ir_n_ = 0U;
+  period_stale_ = false;
+}
+
+void Board::drive_smas(uint64_t now) {
+  const uint64_t activation = to_us(cfg_.sma_activation_s);
+  const bool in_window = tentacle_started_ && now - motion_start_us_ < activation;
+  for (uint8_t k = 0U; k < cfg_.tentacles && k < kTentacles; ++k) {
+    for (uint8_t w = 0U; w < kWiresPerTentacle; ++w) {
+      const bool want = in_window && wire_used(motion_[k], w);
+      const bool was = guards_[k][w].on();
+      const bool on = guards_[k][w].update(want, now, cfg_.safety, &safety_counters_);
+      if (on != was) hal_->set_sma(k, w, on);
+    }
+  }
+}
+
+void Board::tick() {
+  if (!ready_) return;
+  const uint64_t now = hal_->now_us();
+  if (cfg_.protocell && now >= next_protocell_us_) {
+    if (now - next_protocell_us_ >= protocell_period_us_) ++counters_.step_overruns;
+    protocell_boundary(now);
+    // Keep the grid (no drift); skip missed periods rather than bunching them.
+    do { next_protocell_us_ += protocell_period_us_; } while (next_protocell_us_ <= now);
+  }
+  if (cfg_.tentacles > 0U) {
+    if (now >= next_tentacle_us_) {
+      if (now - next_tentacle_us_ >= tentacle_period_us_) ++counters_.step_overruns;
+      tentacle_boundary(now);
+      do { next_tentacle_us_ += tentacle_period_us_; } while (next_tentacle_us_ <= now);
+      next_sample_us_ = now + sample_period_us_;
+    } else if (now >= next_sample_us_) {
+      tentacle_sample(now);
+      do { next_sample_us_ += sample_period_us_; } while (next_sample_us_ <= now);
+    }
+    drive_smas(now);
+  }
+}
+
+cbla::ParamError Board::set_param(uint8_t node, cbla::ParamId id, float value, bool* known) {
+  bool k = false;
+  if (!ready_ || !has_node(node)) {
+    if (known != nullptr) *known = false;
+    ++counters_.config_rejected;
+    return cbla::ParamError::kNotFinite;
+  }
+  cbla::EngineParams p = engines_[node].params();
+  const cbla::ParamError err = cbla::param_set(p, id, value, &k);
+  if (known != nullptr) *known = k;
+  if (!k || err != cbla::ParamError::kOk) {
+    ++counters_.config_rejected;
+    return k ? err : cbla::ParamError::kNotFinite;
+  }
+  const cbla::ParamError applied = engines_[node].set_params(p);  // also checks ring capacity
+  if (applied != cbla::ParamError::kOk) {
+    ++counters_.config_rejected;
+    return applied;
+  }
+  if (node == 0U) cfg_.protocell_params = p;
+  else cfg_.tentacle_params = p;  // the board config keeps the last tentacle setting
+  ++config_version_;
+  return applied;
+}
+
+bool Board::get_param(uint8_t node, cbla::ParamId id, float* value) const {
+  if (!ready_ || !has_node(node) || value == nullptr) return false;
+  return cbla::param_get(engines_[node].params(), id, value);
+}
+
+bool Board::set_safety(const SafetyLimits& limits) {
+  if (limits.validate() != nullptr) {
+    ++counters_.config_rejected;
+    return false;
+  }
+  cfg_.safety = limits;
+  ++config_version_;
+  return true;
+}
+
+}  // namespace board

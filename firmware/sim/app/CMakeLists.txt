@@ -1,0 +1,13 @@
+# The simulator: scenario loader + runner (library, also used by the
+# benchmark) and the cbla-sim executable.
+add_library(cbla_simapp STATIC scenario.cpp sim.cpp)
+target_include_directories(cbla_simapp PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_options(cbla_simapp PRIVATE ${CBLA_HOSTCODE_FLAGS})
+target_link_libraries(cbla_simapp PUBLIC cbla_board cbla_physics cbla_engine cbla_bus cbla_simbus)
+target_link_libraries(cbla_all INTERFACE cbla_simapp)
+
+add_executable(cbla-sim main.cpp)
+target_compile_options(cbla-sim PRIVATE ${CBLA_HOSTCODE_FLAGS})
+target_compile_definitions(cbla-sim PRIVATE CBLA_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+target_link_libraries(cbla-sim PRIVATE cbla_simapp)
+set_target_properties(cbla-sim PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})

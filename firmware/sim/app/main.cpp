@@ -1,0 +1,117 @@
+// cbla-sim SCENARIO --out DIR [--seed N] [--policy cbla|random] [--duration S]
+//          [--realtime] [--socketcand HOST:PORT] [--quiet]
+// Exit codes: 0 ok, 1 runtime error, 2 bad arguments or scenario, 130 interrupted.
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <string>
+
+#include "sim.h"
+
+#ifndef CBLA_SOURCE_DIR
+#define CBLA_SOURCE_DIR "."
+#endif
+
+namespace {
+std::atomic<bool> g_stop{false};
+void on_signal(int) { g_stop.store(true); }
+
+int usage(const char* msg) {
+  if (msg) std::fprintf(stderr, "cbla-sim: %s\n", msg);
+  std::fprintf(stderr,
+               "usage: cbla-sim SCENARIO --out DIR [--seed N] [--policy cbla|random] [--duration S]\n"
+               "                [--realtime] [--socketcand HOST:PORT] [--quiet]\n"
+               "SCENARIO is a JSON file or a name in scenarios/ (e.g. exp2).\n");
+  return 2;
+}
+
+bool parse_number(const char* s, double lo, double hi, double* out) {
+  char* end = nullptr;
+  const double v = std::strtod(s, &end);
+  if (end == s || *end != '\0' || !(v >= lo && v <= hi)) return false;
+  *out = v;
+  return true;
+}
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string scenario_arg;
+  cbla::sim::RunOptions opt;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto value = [&](const char* name) -> const char* {
+      if (i + 1 >= argc) return nullptr;
+      (void)name;
+      return argv[++i];
+    };
+    if (a == "--out") {
+      const char* v = value("--out");
+      if (!v) return usage("--out needs a directory");
+      opt.out_dir = v;
+    } else if (a == "--seed") {
+      const char* v = value("--seed");
+      double d;
+      if (!v || !parse_number(v, 0, 4294967295.0, &d) || d != static_cast<double>(static_cast<uint64_t>(d)))
+        return usage("--seed needs an integer 0..4294967295");
+      opt.seed = static_cast<uint64_t>(d);
+      opt.seed_given = true;
+    } else if (a == "--policy") {
+      const char* v = value("--policy");
+      if (v && std::strcmp(v, "cbla") == 0) opt.policy = cbla::Policy::kCbla;
+      else if (v && std::strcmp(v, "random") == 0) opt.policy = cbla::Policy::kRandom;
+      else return usage("--policy must be cbla or random");
+    } else if (a == "--duration") {
+      const char* v = value("--duration");
+      double d;
+      if (!v || !parse_number(v, 0.1, 7 * 24 * 3600.0, &d)) return usage("--duration needs seconds in [0.1, 604800]");
+      opt.duration_s = static_cast<float>(d);
+    } else if (a == "--realtime") {
+      opt.realtime = true;
+    } else if (a == "--quiet") {
+      opt.progress = false;
+    } else if (a == "--socketcand") {
+      const char* v = value("--socketcand");
+      if (!v || std::strchr(v, ':') == nullptr) return usage("--socketcand needs HOST:PORT");
+      opt.socketcand = v;
+    } else if (a == "-h" || a == "--help") {
+      usage(nullptr);
+      return 0;
+    } else if (!a.empty() && a[0] == '-') {
+      return usage(("unknown option " + a).c_str());
+    } else if (scenario_arg.empty()) {
+      scenario_arg = a;
+    } else {
+      return usage("more than one scenario given");
+    }
+  }
+  if (scenario_arg.empty()) return usage("no scenario given");
+  if (opt.out_dir.empty()) return usage("--out DIR is required");
+  const char* sdir = std::getenv("CBLA_SCENARIOS");
+  std::string path;
+  cbla::sim::Scenario sc;
+  try {
+    path = cbla::sim::resolve_scenario_path(scenario_arg, sdir ? sdir : CBLA_SOURCE_DIR "/scenarios");
+    sc = cbla::sim::load_scenario(path);
+  } catch (const cbla::sim::ScenarioError& e) {
+    std::fprintf(stderr, "cbla-sim: %s\n", e.what());
+    return 2;
+  }
+  std::signal(SIGINT, on_signal);
+  std::signal(SIGTERM, on_signal);
+  opt.stop = &g_stop;
+  try {
+    const cbla::sim::RunResult r = cbla::sim::run(sc, path, opt);
+    std::fprintf(stderr, "cbla-sim: %s seed %llu: %.1f s simulated in %.2f s (%.0fx), %llu steps -> %s\n",
+                 sc.name.c_str(), static_cast<unsigned long long>(opt.seed_given ? opt.seed : sc.seed), r.simulated_s,
+                 r.wall_s, r.wall_s > 0 ? r.simulated_s / r.wall_s : 0.0, static_cast<unsigned long long>(r.steps),
+                 opt.out_dir.c_str());
+    return r.interrupted ? 130 : 0;
+  } catch (const cbla::sim::ScenarioError& e) {
+    std::fprintf(stderr, "cbla-sim: %s\n", e.what());
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "cbla-sim: %s\n", e.what());
+    return 1;
+  }
+}

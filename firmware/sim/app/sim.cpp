@@ -1,0 +1,638 @@
+#include "sim.h"
+
+#include <sys/stat.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <thread>
+#include <vector>
+
+#include "board/board.h"
+#include "bus/messages.h"
+#include "bus/transfer.h"
+#include "simbus/sim_bus.h"
+#include "simbus/socketcand_bridge.h"
+#include "simbus/socketcand_server.h"
+
+namespace cbla::sim {
+
+using nlohmann::json;
+
+namespace {
+
+void make_dir(const std::string& p) {
+  std::string cur;
+  for (size_t i = 0; i <= p.size(); ++i) {
+    if (i == p.size() || p[i] == '/') {
+      if (!cur.empty()) ::mkdir(cur.c_str(), 0755);
+    }
+    if (i < p.size()) cur += p[i];
+  }
+  struct stat st;
+  if (stat(p.c_str(), &st) != 0 || !S_ISDIR(st.st_mode)) throw std::runtime_error("cannot create directory " + p);
+}
+
+const char* kNodeNames[board::kNodesPerBoard] = {"protocell", "tentacle1", "tentacle2", "tentacle3"};
+
+// Hal on the physical models of one cluster.
+class SimHal final : public board::Hal {
+ public:
+  SimHal(const Scenario& sc, const BoardSpec& b, uint64_t seed, const uint64_t* clock_us)
+      : clock_(clock_us),
+        protocell_(protocell_params(sc, b), seed * 1000 + b.id * 10 + 0),
+        ir_(ir_params(sc, b), seed * 1000 + b.id * 10 + 1) {
+    for (uint8_t k = 0; k < board::kTentacles; ++k)
+      tentacles_.emplace_back(sc.tentacle_physics, seed * 1000 + b.id * 10 + 2 + k);
+  }
+  static physics::ProtocellParams protocell_params(const Scenario& sc, const BoardSpec& b) {
+    physics::ProtocellParams p = sc.protocell_physics;
+    p.x_m = b.x_m;
+    p.y_m = b.y_m;
+    return p;
+  }
+  static physics::IrParams ir_params(const Scenario& sc, const BoardSpec& b) {
+    physics::IrParams p = sc.ir_physics;
+    p.x_m = b.x_m;
+    p.y_m = b.y_m;
+    p.facing_deg = b.facing_deg;
+    return p;
+  }
+  void advance(float t, float dt, const physics::Occupants* room, uint8_t n_tentacles) {
+    float dist = 0.0f;
+    for (uint8_t k = 0; k < n_tentacles; ++k) {
+      tentacles_[k].update(t, dt);
+      dist += tentacles_[k].ir_disturbance_counts();
+    }
+    ir_.set_disturbance_counts(dist);
+    ir_.update(t, dt, room);
+    protocell_.update(t, dt, room);
+  }
+  uint64_t now_us() override { return *clock_; }
+  uint16_t read_ambient_light() override { return protocell_.read_counts(); }
+  uint16_t read_ir() override { return ir_.read_counts(); }
+  void set_led_duty(float d) override { protocell_.set_duty(d); }
+  void set_sma(uint8_t t, uint8_t w, bool on) override {
+    if (t >= board::kTentacles || w >= board::kWiresPerTentacle) return;
+    wires_[t][w] = on;
+    tentacles_[t].set_drive(wires_[t][0] ? 1.0f : 0.0f, wires_[t][1] ? 1.0f : 0.0f);
+  }
+  bool read_accel(uint8_t t, board::AccelCounts* out) override {
+    if (t >= board::kTentacles) return false;
+    const physics::AccelCounts a = tentacles_[t].read_accel();
+    out->x = a.x;
+    out->y = a.y;
+    out->z = a.z;
+    return true;
+  }
+  float wire_temp(uint8_t t, uint8_t w) const {
+    return tentacles_[t].wire_temp_c(w == 0 ? physics::SmaWire::kLeft : physics::SmaWire::kRight);
+  }
+
+ private:
+  const uint64_t* clock_;
+  physics::ProtocellModel protocell_;
+  physics::IrModel ir_;
+  std::vector<physics::TentacleModel> tentacles_;
+  bool wires_[board::kTentacles][2] = {};
+};
+
+struct RegionStats {
+  uint64_t n = 0;
+  double sum_m = 0.0;
+  std::vector<float> value, error;  // per step in this region (Protocell only)
+  double first_t = 0.0, last_t = 0.0;
+};
+
+struct NodeStats {
+  std::string key;
+  bool protocell = false;
+  std::vector<float> t, m;  // time series for the quarter/half metrics
+  std::vector<std::pair<double, double>> idle_intervals;
+  bool in_idle = false;
+  double idle_start = 0.0;
+  uint64_t idle_steps = 0, stale_steps = 0, band_steps = 0;
+  uint8_t last_region_count = 1;
+  std::map<int, RegionStats> regions;
+};
+
+class Runner;
+
+class Sink final : public board::BoardSink {
+ public:
+  Sink(Runner* r, size_t index) : runner_(r), index_(index) {}
+  void on_step(const board::StepEvent& ev) override;
+  void on_ir_sample(uint16_t ir, uint64_t t_us) override;
+
+ private:
+  Runner* runner_;
+  size_t index_;
+};
+
+// One board's attachment to the simulated CAN bus: its transfer layer (the
+// portable bus library) and its port.
+struct BusLink {
+  int port = simbus::kInvalidPort;
+  std::vector<bus::CanFrame> tx_storage = std::vector<bus::CanFrame>(512);
+  bus::TxQueue queue;
+  bus::Sender sender;
+  std::vector<bus::RxSlot> slots = std::vector<bus::RxSlot>(8);
+  bus::Reassembler rx;
+  uint8_t ir_seq = 0;
+  uint32_t protocell_steps = 0;
+  uint64_t next_heartbeat_us = 0;
+  uint64_t rx_ir = 0;
+};
+
+struct SimBoard {
+  BoardSpec spec;
+  std::unique_ptr<BusLink> link;
+  std::unique_ptr<SimHal> hal;
+  std::unique_ptr<board::Board> board;
+  std::unique_ptr<Sink> sink;
+};
+
+class Runner {
+ public:
+  Runner(const Scenario& sc, const std::string& path, const RunOptions& opt) : sc_(sc), path_(path), opt_(opt) {}
+
+  RunResult run();
+  void on_step(size_t bi, const board::StepEvent& ev);
+  void on_ir(size_t bi, uint16_t ir, uint64_t t_us);
+
+ private:
+  void write_trees(const std::string& suffix);
+  void setup_bus();
+  void bus_tick();
+  void send_telemetry(size_t bi, const board::StepEvent& ev);
+  void write_summary(const RunResult& r);
+  NodeStats& stats(size_t bi, uint8_t node) { return stats_[bi * board::kNodesPerBoard + node]; }
+
+  const Scenario& sc_;
+  std::string path_;
+  RunOptions opt_;
+  uint64_t seed_ = 1;
+  float duration_ = 0.0f;
+  uint64_t clock_us_ = 0;
+  physics::Occupants room_;
+  std::vector<SimBoard> boards_;
+  std::vector<NodeStats> stats_;
+  std::FILE* steps_ = nullptr;
+  std::FILE* buslog_ = nullptr;
+  uint64_t step_count_ = 0;
+  std::unique_ptr<simbus::SimBus> bus_;
+  std::unique_ptr<simbus::SocketcandServer> server_;
+  int host_port_ = simbus::kInvalidPort;
+};
+
+void Runner::setup_bus() {
+  simbus::SimBusConfig bc;
+  bc.bitrate = sc_.bitrate;
+  bus_ = std::make_unique<simbus::SimBus>(bc);
+  simbus::SimBusFaults f;
+  f.seed = seed_ * 7919ULL + 17ULL;
+  f.drop_probability = sc_.drop_probability;
+  f.bitflip_probability = sc_.bitflip_probability;
+  f.error_frame_probability = sc_.error_frame_probability;
+  bus_->set_faults(f);
+  for (SimBoard& b : boards_) {
+    b.link = std::make_unique<BusLink>();
+    BusLink& l = *b.link;
+    l.port = bus_->attach("board" + std::to_string(b.spec.id));
+    if (l.port == simbus::kInvalidPort || !l.queue.init(l.tx_storage.data(), static_cast<uint16_t>(l.tx_storage.size())) ||
+        !l.sender.init(&l.queue, b.spec.id))
+      throw std::runtime_error("bus: cannot attach board " + std::to_string(b.spec.id));
+    bus::RxConfig rc;
+    rc.local_node_id = b.spec.id;
+    if (!l.rx.init(l.slots.data(), static_cast<uint8_t>(l.slots.size()), rc))
+      throw std::runtime_error("bus: reassembler init failed");
+  }
+  buslog_ = std::fopen((opt_.out_dir + "/bus.log").c_str(), "w");
+  if (buslog_ == nullptr) throw std::runtime_error("cannot write " + opt_.out_dir + "/bus.log");
+  // python-can "candump -L" log: (timestamp) channel ID#DATA; virtual seconds.
+  bus_->add_listener([this](const simbus::Delivery& d) {
+    std::fprintf(buslog_, "(%.6f) can0 %08X#", static_cast<double>(d.timestamp_us) * 1e-6, d.frame.id);
+    for (uint8_t i = 0; i < d.frame.len && i < bus::kMaxFrameData; ++i) std::fprintf(buslog_, "%02X", d.frame.data[i]);
+    std::fputc('\n', buslog_);
+  });
+  if (!opt_.socketcand.empty()) {
+    const size_t colon = opt_.socketcand.rfind(':');
+    simbus::SocketcandServerConfig sc;
+    sc.host = opt_.socketcand.substr(0, colon);
+    const long port = std::strtol(opt_.socketcand.substr(colon + 1).c_str(), nullptr, 10);
+    if (port < 0 || port > 65535) throw ScenarioError("--socketcand: bad port");
+    sc.port = static_cast<uint16_t>(port);
+    server_ = std::make_unique<simbus::SocketcandServer>(sc);
+    std::string err;
+    if (!server_->start(&err)) throw std::runtime_error("socketcand: " + err);
+    host_port_ = bus_->attach("host");
+    simbus::bridge_bus_to_server(*bus_, *server_, host_port_);
+    std::fprintf(stderr, "cbla-sim: socketcand endpoint %s:%u channel can0\n", sc.host.c_str(),
+                 static_cast<unsigned>(server_->port()));
+  }
+}
+
+void Runner::send_telemetry(size_t bi, const board::StepEvent& ev) {
+  BusLink* l = boards_[bi].link.get();
+  if (l == nullptr) return;
+  if (ev.kind == board::NodeKind::kProtocell && (l->protocell_steps++ % static_cast<uint32_t>(sc_.telemetry_every)) != 0)
+    return;  // decimated: the bus is shared (DESIGN.md)
+  const cbla::StepRecord& r = *ev.record;
+  cbla_StepTelemetry m = cbla_StepTelemetry_init_zero;
+  m.node = ev.node;
+  m.step = r.step;
+  m.t_ms = static_cast<uint32_t>(ev.t_us / 1000U);
+  m.s_count = r.n_s;
+  m.s_pred_count = r.n_s;
+  for (uint8_t i = 0; i < r.n_s && i < 6; ++i) {
+    m.s[i] = r.s_next[i];
+    m.s_pred[i] = r.s_pred[i];
+  }
+  m.m_count = r.n_m;
+  for (uint8_t i = 0; i < r.n_m && i < 2; ++i) m.m[i] = r.m[i];
+  m.error = r.error;
+  m.mean_error = r.mean_error;
+  m.reward = r.reward;
+  m.action_value = r.action_value;
+  m.best_action_value = r.best_action_value;
+  m.epsilon = r.epsilon;
+  m.region = r.region;
+  m.region_count = r.region_count;
+  m.idle = r.idle;
+  m.split = r.split == cbla::SplitOutcome::kSplit;
+  (void)bus::send(l->sender, 0, m);  // a refused transfer is counted by the queue
+}
+
+void Runner::bus_tick() {
+  for (SimBoard& b : boards_) {
+    BusLink& l = *b.link;
+    if (clock_us_ >= l.next_heartbeat_us) {
+      l.next_heartbeat_us += 1000000U;
+      cbla_Heartbeat h = cbla_Heartbeat_init_zero;
+      h.uptime_s = static_cast<uint32_t>(clock_us_ / 1000000U);
+      h.engine_mode_count = board::kNodesPerBoard;
+      for (uint8_t n = 0; n < board::kNodesPerBoard; ++n) {
+        const cbla::Engine* e = b.board->engine(n);
+        h.engine_mode[n] = e == nullptr ? cbla_EngineMode_ENGINE_ABSENT
+                                        : (e->idle() ? cbla_EngineMode_ENGINE_IDLE : cbla_EngineMode_ENGINE_ACTIVE);
+      }
+      h.step_overruns = b.board->counters().step_overruns;
+      h.rx_dropped = l.rx.counters().dropped();
+      h.crc_errors = l.rx.counters().crc_errors;
+      h.toggle_errors = l.rx.counters().toggle_errors;
+      h.timeouts = l.rx.counters().timeouts;
+      h.tx_overflow = l.queue.counters().overflow;
+      h.config_version = b.board->config_version();
+      (void)bus::send(l.sender, 0, h);
+    }
+    // Hand frames to the controller mailbox while it has room.
+    while (const bus::CanFrame* f = l.queue.peek()) {
+      if (bus_->tx_pending(l.port) >= 32U || !bus_->send(l.port, *f)) break;
+      l.queue.pop();
+    }
+  }
+  if (server_) simbus::inject_client_frames(*server_, *bus_, host_port_);
+  bus_->advance_to(clock_us_);
+  const uint32_t now_ms = static_cast<uint32_t>(clock_us_ / 1000U);
+  for (SimBoard& b : boards_) {
+    BusLink& l = *b.link;
+    simbus::Delivery d;
+    while (bus_->receive(l.port, &d)) {
+      bus::RxTransfer t;
+      if (!l.rx.push(d.frame, static_cast<uint32_t>(d.timestamp_us / 1000U), &t)) continue;
+      bus::Message msg;
+      if (!bus::decode_transfer(t, &msg, &l.rx.counters())) continue;
+      if (msg.kind == bus::Kind::kIrShare) {
+        ++l.rx_ir;
+        b.board->on_remote_ir(t.id.source, msg.ir_share.value, d.timestamp_us);
+      }
+    }
+    l.rx.expire(now_ms);
+  }
+}
+
+void Sink::on_step(const board::StepEvent& ev) { runner_->on_step(index_, ev); }
+void Sink::on_ir_sample(uint16_t ir, uint64_t t_us) { runner_->on_ir(index_, ir, t_us); }
+
+void Runner::on_ir(size_t bi, uint16_t ir, uint64_t t_us) {
+  if (BusLink* l = boards_[bi].link.get()) {
+    cbla_IrShare m = cbla_IrShare_init_zero;
+    m.value = ir;
+    m.seq = l->ir_seq++;
+    (void)bus::send(l->sender, 0, m);
+    return;
+  }
+  // Direct delivery to every other board (the simulated CAN bus replaces
+  // this when attached; see docs/simulator.md).
+  const uint8_t src = boards_[bi].spec.id;
+  for (size_t j = 0; j < boards_.size(); ++j) {
+    if (j == bi) continue;
+    for (uint8_t n : boards_[j].spec.neighbours) {
+      if (n == src) boards_[j].board->on_remote_ir(src, ir, t_us);
+    }
+  }
+}
+
+void Runner::on_step(size_t bi, const board::StepEvent& ev) {
+  send_telemetry(bi, ev);
+  const cbla::StepRecord& r = *ev.record;
+  const double t = static_cast<double>(ev.t_us) * 1e-6;
+  const double ts = static_cast<double>(ev.t_select_us) * 1e-6;  // idle is a property of the choice
+  ++step_count_;
+  NodeStats& ns = stats(bi, ev.node);
+  ns.t.push_back(static_cast<float>(t));
+  ns.m.push_back(r.m[0]);
+  if (r.idle && !ns.in_idle) {
+    ns.in_idle = true;
+    ns.idle_start = ts;
+  } else if (!r.idle && ns.in_idle) {
+    ns.in_idle = false;
+    ns.idle_intervals.emplace_back(ns.idle_start, ts);
+  }
+  if (r.idle) ++ns.idle_steps;
+  if (ev.neighbours_stale) ++ns.stale_steps;
+  if (ns.protocell && sc_.protocell_physics.band_enabled && r.m[0] >= sc_.protocell_physics.band_lo_duty &&
+      r.m[0] <= sc_.protocell_physics.band_hi_duty)
+    ++ns.band_steps;
+  ns.last_region_count = r.region_count;
+  RegionStats& rs = ns.regions[r.region];
+  if (rs.n == 0) rs.first_t = t;
+  rs.last_t = t;
+  ++rs.n;
+  rs.sum_m += r.m[0];
+  rs.value.push_back(r.action_value);
+  rs.error.push_back(r.mean_error);
+  if (steps_ != nullptr) {
+    std::fprintf(steps_, "%.3f,%.3f,%u,%s,%u,%.4g,%.4g,%d,%u,%.5g,%.5g,%.5g,%.5g,%.5g,%.4g,%u,%d,%d", t, ts,
+                 static_cast<unsigned>(boards_[bi].spec.id), kNodeNames[ev.node], r.step, static_cast<double>(r.m[0]),
+                 static_cast<double>(ev.applied_m), r.idle ? 1 : 0, r.region, static_cast<double>(r.error),
+                 static_cast<double>(r.mean_error), static_cast<double>(r.action_value),
+                 static_cast<double>(r.best_action_value), static_cast<double>(r.reward),
+                 static_cast<double>(r.epsilon), r.region_count, r.explored ? 1 : 0, ev.neighbours_stale ? 1 : 0);
+    for (uint8_t i = 0; i < 5; ++i) {
+      if (i < r.n_s) std::fprintf(steps_, ",%.5g", static_cast<double>(r.s_next[i]));
+      else std::fputs(",", steps_);
+    }
+    std::fputc('\n', steps_);
+  }
+}
+
+json tree_json(const cbla::Engine& e) {
+  json regions = json::array();
+  for (uint8_t id = 0; id < cbla::kMaxRegions; ++id) {
+    cbla::RegionSnapshot s;
+    if (!e.snapshot(id, &s)) continue;
+    json r = {{"id", s.id}, {"leaf", s.leaf}, {"exemplars", s.exemplars}, {"mean_error", s.mean_error},
+              {"action_value", s.action_value}, {"tau1", s.tau1}};
+    r["parent"] = s.parent == cbla::kNoRegion ? json(nullptr) : json(s.parent);
+    if (!s.leaf) {
+      r["left"] = s.left;
+      r["right"] = s.right;
+      r["split_dim"] = s.split_dim;
+      r["split_value"] = s.split_value;
+    }
+    regions.push_back(r);
+  }
+  json names = json::array();
+  const cbla::NodeSpec& sp = e.spec();
+  for (uint8_t i = 0; i < sp.n_s; ++i) names.push_back(sp.s[i].name);
+  for (uint8_t i = 0; i < sp.n_m; ++i) names.push_back(sp.m[i].name);
+  return json{{"step", e.steps()}, {"inputs", names}, {"regions", regions}};
+}
+
+void Runner::write_trees(const std::string& suffix) {
+  make_dir(opt_.out_dir + "/trees");
+  for (const SimBoard& b : boards_) {
+    for (uint8_t n = 0; n < board::kNodesPerBoard; ++n) {
+      const cbla::Engine* e = b.board->engine(n);
+      if (e == nullptr) continue;
+      json j = tree_json(*e);
+      j["board"] = b.spec.id;
+      j["node"] = kNodeNames[n];
+      j["t"] = static_cast<double>(clock_us_) * 1e-6;
+      std::ofstream f(opt_.out_dir + "/trees/" + std::to_string(b.spec.id) + "_" + kNodeNames[n] + suffix + ".json");
+      f << j.dump(1) << "\n";
+    }
+  }
+}
+
+double mean_range(const std::vector<float>& v, size_t a, size_t b) {
+  if (b <= a) return 0.0;
+  double s = 0.0;
+  for (size_t i = a; i < b; ++i) s += v[i];
+  return s / static_cast<double>(b - a);
+}
+
+void Runner::write_summary(const RunResult& res) {
+  json nodes = json::object();
+  for (size_t bi = 0; bi < boards_.size(); ++bi) {
+    for (uint8_t n = 0; n < board::kNodesPerBoard; ++n) {
+      const cbla::Engine* e = boards_[bi].board->engine(n);
+      if (e == nullptr) continue;
+      NodeStats& ns = stats(bi, n);
+      auto intervals = ns.idle_intervals;
+      if (ns.in_idle) intervals.emplace_back(ns.idle_start, static_cast<double>(clock_us_) * 1e-6);
+      const size_t N = ns.m.size();
+      json regions = json::array();
+      for (auto& [id, rs] : ns.regions) {
+        const size_t k = rs.value.size(), fifth = std::max<size_t>(1, k / 5);
+        regions.push_back({{"id", id}, {"steps", rs.n}, {"mean_m", rs.n ? rs.sum_m / rs.n : 0.0},
+                           {"first_t", rs.first_t}, {"last_t", rs.last_t},
+                           {"final_mean_error", k ? rs.error.back() : 0.0f},
+                           {"mean_error_first_fifth", mean_range(rs.error, 0, std::min(k, fifth))},
+                           {"mean_error_last_fifth", mean_range(rs.error, k - std::min(k, fifth), k)},
+                           {"action_value_first_fifth", mean_range(rs.value, 0, std::min(k, fifth))},
+                           {"action_value_last_fifth", mean_range(rs.value, k - std::min(k, fifth), k)},
+                           {"action_value_max", k ? *std::max_element(rs.value.begin(), rs.value.end()) : 0.0f}});
+      }
+      json leaves = json::array();
+      for (uint8_t id = 0; id < cbla::kMaxRegions; ++id) {
+        cbla::RegionSnapshot s;
+        if (e->snapshot(id, &s) && s.leaf)
+          leaves.push_back({{"id", id}, {"exemplars", s.exemplars}, {"mean_error", s.mean_error}, {"action_value", s.action_value}});
+      }
+      json jn = {{"board", boards_[bi].spec.id}, {"node", kNodeNames[n]}, {"steps", N},
+                 {"regions", e->tree().leaf_count()}, {"region_count", ns.last_region_count},
+                 {"idle_intervals", intervals}, {"idle_fraction", N ? double(ns.idle_steps) / N : 0.0},
+                 {"stale_steps", ns.stale_steps},
+                 {"mean_action", mean_range(ns.m, 0, N)},
+                 {"mean_action_first_quarter", mean_range(ns.m, 0, N / 4)},
+                 {"mean_action_second_half", mean_range(ns.m, N / 2, N)},
+                 {"region_stats", regions}, {"leaves", leaves}};
+      if (ns.protocell && sc_.protocell_physics.band_enabled) jn["band_fraction"] = N ? double(ns.band_steps) / N : 0.0;
+      nodes[std::to_string(boards_[bi].spec.id) + "/" + kNodeNames[n]] = jn;
+    }
+  }
+  json boards = json::object();
+  for (const SimBoard& b : boards_) {
+    const auto& sc = b.board->safety_counters();
+    const auto& c = b.board->counters();
+    boards[std::to_string(b.spec.id)] = {
+        {"safety", {{"sma_on_time_clips", sc.sma_on_time_clips}, {"sma_cooldown_clips", sc.sma_cooldown_clips},
+                    {"sma_duty_clips", sc.sma_duty_clips}, {"led_clips", sc.led_clips}}},
+        {"stale_neighbour_samples", c.stale_neighbour_samples}, {"step_overruns", c.step_overruns},
+        {"engine_errors", c.engine_errors},
+        {"bus", b.link ? json{{"ir_received", b.link->rx_ir}, {"rx_dropped", b.link->rx.counters().dropped()},
+                              {"tx_overflow", b.link->queue.counters().overflow}}
+                       : json(nullptr)}};
+  }
+  json occupants = json::array();
+  for (size_t i = 0; i < room_.size(); ++i) {
+    const auto& p = room_.path(i);
+    occupants.push_back({{"enter_s", p.enter_s}, {"leave_s", std::isfinite(p.leave_s) ? json(p.leave_s) : json(nullptr)}});
+  }
+  json s = {{"scenario", sc_.name},
+            {"scenario_path", path_},
+            {"seed", seed_},
+            {"policy", opt_.policy == cbla::Policy::kRandom ? "random" : "cbla"},
+            {"duration_s", res.simulated_s},
+            {"wall_s", res.wall_s},
+            {"sim_speed", res.wall_s > 0 ? res.simulated_s / res.wall_s : 0.0},
+            {"interrupted", res.interrupted},
+            {"steps", res.steps},
+            {"idle_enabled", sc_.idle},
+            {"occupants", occupants},
+            {"boards", boards},
+            {"bus", bus_ ? json{{"frames", bus_->bus_stats().frames}, {"load_pct", bus_->bus_stats().load_pct()},
+                                {"dropped", bus_->bus_stats().dropped}, {"error_frames", bus_->bus_stats().error_frames}}
+                         : json(nullptr)},
+            {"nodes", nodes}};
+  // Experiment 2 metrics: relative to the first occupant's entry.
+  if (room_.size() > 0) {
+    const double enter = room_.path(0).enter_s;
+    json ex = json::object();
+    ex["first_entry_s"] = enter;
+    json per = json::object();
+    for (auto it = nodes.begin(); it != nodes.end(); ++it) {
+      const auto& iv = it.value()["idle_intervals"];
+      bool idle_before = false, idle_end = false;
+      json exit_s = nullptr;
+      for (const auto& p : iv) {
+        const double a = p[0].get<double>(), b = p[1].get<double>();
+        if (a < enter && b >= enter) {
+          idle_before = true;
+          exit_s = b;
+        }
+        if (b >= res.simulated_s - 1e-6) idle_end = true;
+      }
+      per[it.key()] = {{"idle_at_entry", idle_before}, {"left_idle_at_s", exit_s}, {"idle_at_end", idle_end}};
+    }
+    ex["nodes"] = per;
+    s["entry"] = ex;
+  }
+  std::ofstream f(opt_.out_dir + "/summary.json");
+  f << s.dump(1) << "\n";
+}
+
+RunResult Runner::run() {
+  seed_ = opt_.seed_given ? opt_.seed : sc_.seed;
+  duration_ = opt_.duration_s > 0 ? opt_.duration_s : sc_.duration_s;
+  make_dir(opt_.out_dir);
+  for (const auto& p : sc_.occupants) {
+    if (const char* e = room_.add(p)) throw ScenarioError(std::string("occupant: ") + e);
+  }
+  boards_.resize(sc_.boards.size());
+  stats_.resize(sc_.boards.size() * board::kNodesPerBoard);
+  for (size_t i = 0; i < sc_.boards.size(); ++i) {
+    SimBoard& b = boards_[i];
+    b.spec = sc_.boards[i];
+    b.hal = std::make_unique<SimHal>(sc_, b.spec, seed_, &clock_us_);
+    b.board = std::make_unique<board::Board>();
+    b.sink = std::make_unique<Sink>(this, i);
+    board::BoardConfig cfg;
+    cfg.board_id = b.spec.id;
+    cfg.protocell = b.spec.protocell;
+    cfg.tentacles = b.spec.tentacles;
+    cfg.policy = opt_.policy;
+    cfg.seed = seed_;
+    cfg.protocell_params = build_params(cbla::EngineParams::protocell_defaults(), sc_.idle, sc_.protocell_params,
+                                        b.spec.protocell_params, "params.protocell");
+    cfg.tentacle_params = build_params(cbla::EngineParams::tentacle_defaults(), sc_.idle, sc_.tentacle_params,
+                                       b.spec.tentacle_params, "params.tentacle");
+    cfg.safety = sc_.safety;
+    cfg.sma_activation_s = sc_.sma_activation_s;
+    cfg.neighbour_timeout_s = sc_.neighbour_timeout_s;
+    cfg.protocell_candidate_span = sc_.protocell_candidate_span;
+    cfg.neighbour_count = static_cast<uint8_t>(b.spec.neighbours.size());
+    for (size_t k = 0; k < b.spec.neighbours.size() && k < board::kMaxNeighbours; ++k) cfg.neighbours[k] = b.spec.neighbours[k];
+    const char* why = nullptr;
+    if (!b.board->init(b.hal.get(), b.sink.get(), cfg, &why))
+      throw ScenarioError("board " + std::to_string(b.spec.id) + ": " + (why ? why : "init failed"));
+    for (uint8_t n = 0; n < board::kNodesPerBoard; ++n) {
+      NodeStats& ns = stats(i, n);
+      ns.protocell = n == 0;
+    }
+  }
+  if (sc_.bus_enabled || !opt_.socketcand.empty()) setup_bus();
+  if (opt_.write_steps) {
+    steps_ = std::fopen((opt_.out_dir + "/steps.csv").c_str(), "w");
+    if (steps_ == nullptr) throw std::runtime_error("cannot write " + opt_.out_dir + "/steps.csv");
+    std::fputs("t,t_select,board,node,step,m0,applied_m,idle,region,error,mean_error,action_value,best_action_value,reward,"
+               "epsilon,region_count,explored,stale,s0,s1,s2,s3,s4\n",
+               steps_);
+  }
+  const uint64_t tick_us = static_cast<uint64_t>(std::lround(sc_.tick_s * 1e6));
+  const uint64_t end_us = static_cast<uint64_t>(std::llround(static_cast<double>(duration_) * 1e6));
+  const uint64_t tree_us = sc_.tree_every_s > 0 ? static_cast<uint64_t>(sc_.tree_every_s * 1e6) : 0;
+  uint64_t next_tree = tree_us;
+  const auto wall0 = std::chrono::steady_clock::now();
+  RunResult res;
+  uint64_t tick = 0;
+  int last_pct = -1;
+  const float dt = static_cast<float>(tick_us) * 1e-6f;
+  for (;;) {
+    clock_us_ = tick * tick_us;
+    if (clock_us_ > end_us) break;
+    if (opt_.stop != nullptr && opt_.stop->load()) {
+      res.interrupted = true;
+      break;
+    }
+    const float t = static_cast<float>(static_cast<double>(clock_us_) * 1e-6);
+    if (tick > 0) {
+      for (SimBoard& b : boards_) b.hal->advance(t, dt, &room_, b.spec.tentacles);
+    }
+    for (SimBoard& b : boards_) b.board->tick();
+    if (bus_) bus_tick();
+    if (tree_us && clock_us_ >= next_tree) {
+      write_trees("_t" + std::to_string(clock_us_ / 1000000));
+      next_tree += tree_us;
+    }
+    if (opt_.realtime) {
+      std::this_thread::sleep_until(wall0 + std::chrono::microseconds(clock_us_));
+    }
+    if (opt_.progress && duration_ >= 60.0f) {
+      const int pct = static_cast<int>(100 * clock_us_ / (end_us ? end_us : 1));
+      if (pct / 10 != last_pct / 10) {
+        std::fprintf(stderr, "\r[cbla-sim] %3d%%  t=%.0f s", pct, static_cast<double>(t));
+        std::fflush(stderr);
+        last_pct = pct;
+      }
+    }
+    ++tick;
+  }
+  if (opt_.progress && duration_ >= 60.0f) std::fputc('\n', stderr);
+  res.simulated_s = static_cast<double>(clock_us_ > end_us ? end_us : clock_us_) * 1e-6;
+  res.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+  res.steps = step_count_;
+  if (steps_ != nullptr) std::fclose(steps_);
+  steps_ = nullptr;
+  if (buslog_ != nullptr) std::fclose(buslog_);
+  buslog_ = nullptr;
+  if (server_) server_->stop();
+  write_trees("");
+  write_summary(res);
+  return res;
+}
+
+}  // namespace
+
+RunResult run(const Scenario& scenario, const std::string& scenario_path, const RunOptions& options) {
+  Runner r(scenario, scenario_path, options);
+  return r.run();
+}
+
+}  // namespace cbla::sim

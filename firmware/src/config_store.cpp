@@ -1,0 +1,87 @@
+#include "config_store.h"
+
+#include <avr/eeprom.h>
+#include <string.h>
+
+#include "bus/crc16.h"
+
+namespace {
+
+constexpr uint16_t kMagic = 0xCB1A;
+constexpr uint8_t kLayoutVersion = 1U;
+constexpr uint32_t kBase = 0U;  // EEPROM offset
+
+struct __attribute__((packed)) Header {
+  uint16_t magic;
+  uint8_t version;
+  uint16_t size;  // sizeof(StoredConfig) when written
+};
+
+constexpr uint32_t kCrcOffset = kBase + sizeof(Header) + sizeof(StoredConfig);
+static_assert(kCrcOffset + 2U <= 2048U, "fits the 2 KB EEPROM emulation");
+static_assert(sizeof(StoredConfig) < 0xFFFFU, "size field");
+
+uint16_t crc_of(const Header& h, const StoredConfig& c) {
+  uint16_t crc = bus::crc16_add(bus::kCrcInitial, reinterpret_cast<const uint8_t*>(&h), sizeof(h));
+  return bus::crc16_add(crc, reinterpret_cast<const uint8_t*>(&c), sizeof(c));
+}
+
+bool plausible(const StoredConfig& c) {
+  if (c.board_id < 1U || c.board_id > 127U) return false;
+  if (c.neighbour_count > board::kMaxNeighbours || c.tentacles > board::kTentacles || c.protocell > 1U) return false;
+  for (uint8_t i = 0; i < c.neighbour_count; ++i) {
+    if (c.neighbours[i] < 1U || c.neighbours[i] > 127U || c.neighbours[i] == c.board_id) return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+ConfigLoad config_load(StoredConfig* out) {
+  *out = StoredConfig{};
+  Header h{};
+  eeprom_read_block(&h, reinterpret_cast<const void*>(kBase), sizeof(h));
+  if (h.magic == 0xFFFFU) return ConfigLoad::kBlank;  // erased flash reads as ones
+  if (h.magic != kMagic || h.version != kLayoutVersion || h.size != sizeof(StoredConfig)) {
+    return ConfigLoad::kCorrupt;
+  }
+  StoredConfig c;
+  eeprom_read_block(&c, reinterpret_cast<const void*>(kBase + sizeof(Header)), sizeof(c));
+  uint16_t stored_crc = 0;
+  eeprom_read_block(&stored_crc, reinterpret_cast<const void*>(kCrcOffset), sizeof(stored_crc));
+  if (stored_crc != crc_of(h, c) || !plausible(c)) return ConfigLoad::kCorrupt;
+  // Parameters that no longer validate (e.g. a newer firmware tightened a
+  // bound) fall back to the defaults rather than stopping the engines.
+  if (cbla::validate(c.protocell_params) != cbla::ParamError::kOk) c.protocell_params = cbla::EngineParams::protocell_defaults();
+  if (cbla::validate(c.tentacle_params) != cbla::ParamError::kOk) c.tentacle_params = cbla::EngineParams::tentacle_defaults();
+  *out = c;
+  return ConfigLoad::kOk;
+}
+
+bool config_save(const StoredConfig& c) {
+  if (!plausible(c)) return false;
+  const Header h{kMagic, kLayoutVersion, static_cast<uint16_t>(sizeof(StoredConfig))};
+  const uint16_t crc = crc_of(h, c);
+  // eeprom_write_block skips unchanged bytes, sparing the FlexRAM's wear.
+  eeprom_write_block(&h, reinterpret_cast<void*>(kBase), sizeof(h));
+  eeprom_write_block(&c, reinterpret_cast<void*>(kBase + sizeof(Header)), sizeof(c));
+  eeprom_write_block(&crc, reinterpret_cast<void*>(kCrcOffset), sizeof(crc));
+  StoredConfig back;
+  return config_load(&back) == ConfigLoad::kOk && memcmp(&back, &c, sizeof(c)) == 0;
+}
+
+void config_apply(const StoredConfig& s, board::BoardConfig* cfg) {
+  cfg->board_id = s.board_id;
+  cfg->protocell = s.protocell != 0U;
+  cfg->tentacles = s.tentacles;
+  cfg->seed = s.seed;
+  cfg->neighbour_count = s.neighbour_count;
+  for (uint8_t i = 0; i < board::kMaxNeighbours; ++i) cfg->neighbours[i] = s.neighbours[i];
+  cfg->protocell_params = s.protocell_params;
+  cfg->tentacle_params = s.tentacle_params;
+}
+
+void config_capture(const board::Board& b, StoredConfig* s) {
+  s->protocell_params = b.config().protocell_params;
+  s->tentacle_params = b.config().tentacle_params;
+}

@@ -1,0 +1,136 @@
+"""29-bit CAN identifier layout (proto/README.md), as bus/can_id.h.
+
+    bit 28..26  priority     0 = highest; IrShare alone uses 0
+    bit 25..20  kind         Kind (= cbla.MessageKind)
+    bit 19..13  destination  board id of a request/reply, 0 = broadcast
+    bit 12..6   source       board id 1..127 of the sender
+    bit  5..0   reserved     0
+"""
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+PRIORITY_SHIFT = 26
+KIND_SHIFT = 20
+DESTINATION_SHIFT = 13
+SOURCE_SHIFT = 6
+PRIORITY_MASK = 0x7
+KIND_MASK = 0x3F
+NODE_MASK = 0x7F
+RESERVED_MASK = 0x3F
+EXTENDED_ID_MASK = 0x1FFFFFFF
+
+BROADCAST = 0
+MIN_NODE_ID = 1
+MAX_NODE_ID = 127
+MAX_PRIORITY = 7
+
+
+class Kind(enum.IntEnum):
+    IR_SHARE = 0
+    FAULT_REPORT = 1
+    CONFIG_SET = 2
+    CONFIG_GET = 3
+    TELEMETRY_RATE = 4
+    CONFIG_REPLY = 5
+    HEARTBEAT = 6
+    TREE_REQUEST = 7
+    STEP_TELEMETRY = 8
+    TREE_REGION = 9
+
+
+class Addressing(enum.Enum):
+    BROADCAST = "broadcast"  # destination must be 0
+    REQUEST = "request"      # destination = board id, 0 = every board
+    REPLY = "reply"          # destination = the requester, never 0
+
+
+DEFAULT_PRIORITY = {
+    Kind.IR_SHARE: 0,
+    Kind.FAULT_REPORT: 1,
+    Kind.CONFIG_SET: 2,
+    Kind.CONFIG_GET: 2,
+    Kind.TELEMETRY_RATE: 2,
+    Kind.CONFIG_REPLY: 2,
+    Kind.HEARTBEAT: 3,
+    Kind.TREE_REQUEST: 4,
+    Kind.STEP_TELEMETRY: 5,
+    Kind.TREE_REGION: 6,
+}
+
+ADDRESSING = {
+    Kind.IR_SHARE: Addressing.BROADCAST,
+    Kind.FAULT_REPORT: Addressing.BROADCAST,
+    Kind.CONFIG_SET: Addressing.REQUEST,
+    Kind.CONFIG_GET: Addressing.REQUEST,
+    Kind.TELEMETRY_RATE: Addressing.REQUEST,
+    Kind.CONFIG_REPLY: Addressing.REPLY,
+    Kind.HEARTBEAT: Addressing.BROADCAST,
+    Kind.TREE_REQUEST: Addressing.REQUEST,
+    Kind.STEP_TELEMETRY: Addressing.BROADCAST,
+    Kind.TREE_REGION: Addressing.REPLY,
+}
+
+
+class IdError(ValueError):
+    """An identifier that breaks the layout rules; .reason names the rule."""
+
+    def __init__(self, reason: str, detail: str):
+        super().__init__(f"{reason}: {detail}")
+        self.reason = reason
+
+
+@dataclass(frozen=True)
+class CanId:
+    priority: int
+    kind: Kind
+    destination: int
+    source: int
+
+    def check(self) -> None:
+        if not 0 <= self.priority <= MAX_PRIORITY:
+            raise IdError("bad_priority", f"priority {self.priority}")
+        if not MIN_NODE_ID <= self.source <= MAX_NODE_ID:
+            raise IdError("bad_source", f"source {self.source}")
+        if not 0 <= self.destination <= MAX_NODE_ID:
+            raise IdError("bad_destination", f"destination {self.destination}")
+        mode = ADDRESSING[self.kind]
+        if mode is Addressing.BROADCAST and self.destination != BROADCAST:
+            raise IdError("bad_destination", f"{self.kind.name} is broadcast, destination {self.destination}")
+        if mode is Addressing.REPLY and self.destination == BROADCAST:
+            raise IdError("bad_destination", f"{self.kind.name} is a reply and needs a destination")
+
+    @property
+    def raw(self) -> int:
+        self.check()
+        return (self.priority << PRIORITY_SHIFT | int(self.kind) << KIND_SHIFT
+                | self.destination << DESTINATION_SHIFT | self.source << SOURCE_SHIFT)
+
+
+def make_id(kind: Kind, source: int, destination: int = BROADCAST, priority: int | None = None) -> int:
+    """Identifier for `kind` from `source`; the kind's default priority unless given."""
+    kind = Kind(kind)
+    if priority is None:
+        priority = DEFAULT_PRIORITY[kind]
+    return CanId(priority, kind, destination, source).raw
+
+
+def parse_id(raw: int) -> CanId:
+    """Splits and checks a received identifier; raises IdError."""
+    if raw & ~EXTENDED_ID_MASK or raw & RESERVED_MASK:
+        raise IdError("reserved_bits", f"0x{raw:08x}")
+    kind_no = (raw >> KIND_SHIFT) & KIND_MASK
+    try:
+        kind = Kind(kind_no)
+    except ValueError:
+        raise IdError("unknown_kind", f"kind {kind_no}") from None
+    cid = CanId(priority=(raw >> PRIORITY_SHIFT) & PRIORITY_MASK, kind=kind,
+                destination=(raw >> DESTINATION_SHIFT) & NODE_MASK, source=(raw >> SOURCE_SHIFT) & NODE_MASK)
+    cid.check()
+    return cid
+
+
+def transfer_key(raw: int) -> int:
+    """Identifier without the priority: what a reassembly slot is keyed by."""
+    return raw & ((1 << PRIORITY_SHIFT) - 1)

@@ -1,0 +1,254 @@
+"""cbla — host tool for the CBLA sculpture bus.
+
+Logs the bus, decodes recordings, lists boards, reads and changes engine
+parameters, dumps region trees and plots runs. It never runs the learning.
+Exit codes are listed in `cbla --help` and docs/host.md.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import textwrap
+from pathlib import Path
+
+from cbla import busio
+from cbla.busio import EXIT_CODES, BusOptions, CliError
+from cbla.params import PARAMS
+
+DEFAULT_HOST_ID = 126
+CONFIG_PATH = Path(os.environ.get("CBLA_CONFIG", Path.home() / ".config" / "cbla.toml"))
+
+
+def load_user_config(path: Path = CONFIG_PATH) -> dict:
+    """~/.config/cbla.toml (or $CBLA_CONFIG): interface, channel, bitrate,
+    host_id and a [bus_kwargs] table. Missing file = no defaults."""
+    if not path.exists():
+        return {}
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10
+        import tomli as tomllib  # type: ignore
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except Exception as e:
+        raise CliError(busio.EXIT_FILE, f"{path}: malformed configuration file: {e}") from None
+    return data if isinstance(data, dict) else {}
+
+
+def epilog() -> str:
+    codes = "\n".join(f"  {k:3d}  {v}" for k, v in EXIT_CODES.items())
+    return (f"exit codes:\n{codes}\n  130  interrupted (Ctrl-C) outside of `log`\n\n"
+            "Defaults for -i/-c/-b/--host-id/--bus-kwargs come from $CBLA_INTERFACE, $CBLA_CHANNEL, "
+            "$CBLA_BITRATE, $CBLA_HOST_ID, $CBLA_BUS_KWARGS, then ~/.config/cbla.toml ($CBLA_CONFIG).\n"
+            "Simulator example:  cbla -i socketcand --bus-kwargs host=127.0.0.1 port=29536 boards")
+
+
+def positive_float(s: str) -> float:
+    try:
+        v = float(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {s}") from None
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0: {s}")
+    return v
+
+
+def nonneg_int(s: str) -> int:
+    try:
+        v = int(s, 0)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {s}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0: {s}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    fmt = argparse.RawDescriptionHelpFormatter
+    p = argparse.ArgumentParser(prog="cbla", description=__doc__, epilog=epilog(), formatter_class=fmt)
+    g = p.add_argument_group("bus (python-can conventions)")
+    g.add_argument("-i", "--interface", default=None,
+                   help="python-can interface: socketcand (simulator, default), slcan, gs_usb, pcan, kvaser, "
+                        "socketcan, virtual ...")
+    g.add_argument("-c", "--channel", default=None, help="channel for the interface (default can0)")
+    g.add_argument("-b", "--bitrate", type=int, default=None, help="bus bitrate in bit/s (default 1000000)")
+    g.add_argument("--bus-kwargs", action="append", metavar="KEY=VALUE [KEY=VALUE ...]", default=None,
+                   help="extra keyword arguments for can.Bus, e.g. host=127.0.0.1 port=29536 (socketcand); "
+                        "numbers and true/false are converted")
+    g.add_argument("--host-id", type=int, default=None,
+                   help=f"this host's node id on the bus for requests, 1..127 (default {DEFAULT_HOST_ID})")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    s = sub.add_parser("log", help="record every frame and the decoded messages", formatter_class=fmt,
+                       description="Records every frame with python-can's writer for the file suffix "
+                                   "(.blf .asc .log .csv .db; can.Logger / can.SizedRotatingLogger) and every "
+                                   "decoded message as JSON Lines in FILE.jsonl. Ctrl-C, SIGTERM, --duration or "
+                                   "a lost bus end the session; files are always flushed and closed.")
+    s.add_argument("-o", "--output", required=True, type=Path, metavar="FILE", help="recording file; suffix picks the format")
+    s.add_argument("--duration", type=positive_float, metavar="S", help="stop after S seconds (default: until Ctrl-C)")
+    r = s.add_mutually_exclusive_group()
+    r.add_argument("--rotate-size", type=positive_float, metavar="MB", help="start a new file every MB megabytes")
+    r.add_argument("--rotate-time", type=positive_float, metavar="S", help="start a new file every S seconds")
+    s.add_argument("--jsonl", type=Path, metavar="PATH", help="decoded messages here instead of FILE.jsonl")
+    st = s.add_mutually_exclusive_group()
+    st.add_argument("--status", dest="status", action="store_true", default=None,
+                    help="show the live status line (default when stderr is a terminal)")
+    st.add_argument("--no-status", dest="status", action="store_false", help="no live status line")
+
+    s = sub.add_parser("decode", help="decode a recorded file to JSON Lines or CSV", formatter_class=fmt,
+                       description="Reads any python-can recording (can.LogReader: .blf .asc .log .csv .db ...) "
+                                   "or a cbla .jsonl and writes one decoded message per line/row.")
+    s.add_argument("file", type=Path, metavar="FILE", help="recording to decode")
+    s.add_argument("--format", choices=("jsonl", "csv"), default=None,
+                   help="output format (default jsonl, or csv when -o ends in .csv)")
+    s.add_argument("-o", "--output", type=Path, metavar="OUT", help="output file (default stdout)")
+    s.add_argument("--kind", nargs="+", metavar="KIND",
+                   help="only these kinds, e.g. step_telemetry heartbeat config_reply tree_region ir_share")
+
+    s = sub.add_parser("boards", help="list the boards heard on the bus (from heartbeats)")
+    s.add_argument("--wait", type=positive_float, default=2.5, metavar="S",
+                   help="listen this long (default 2.5 s; heartbeats come about once a second)")
+    s.add_argument("--json", action="store_true", help="print JSON instead of a table")
+
+    s = sub.add_parser("config", help="read or change a node's engine parameters")
+    csub = s.add_subparsers(dest="config_command", metavar="ACTION", required=True)
+    for name in ("get", "set"):
+        c = csub.add_parser(name, formatter_class=fmt, help=("read parameters" if name == "get" else
+                                                            "change parameters (all or none are applied)"),
+                            description=textwrap.fill("Parameter names: " + ", ".join(PARAMS.values())
+                            + (". `telemetry_decimation=N` sets the telemetry rate (every Nth step, 0 = off)."
+                               if name == "set" else ""), 78))
+        c.add_argument("board", type=nonneg_int, metavar="BOARD", help="board id (1..127)")
+        c.add_argument("node", type=nonneg_int, metavar="NODE", help="node index on the board (0..3)")
+        if name == "get":
+            c.add_argument("keys", nargs="*", metavar="KEY", help="only these parameters (default all)")
+        else:
+            c.add_argument("assignments", nargs="*", metavar="KEY=VALUE", help="parameters to set")
+            c.add_argument("--file", type=Path, metavar="PARAMS", help="parameters from a .toml or .json table "
+                           "(name = value, optionally under [params]); KEY=VALUE arguments override it")
+        c.add_argument("--timeout", type=positive_float, default=0.5, metavar="S", help="wait per try (default 0.5 s)")
+        c.add_argument("--retries", type=nonneg_int, default=3, help="extra tries when unanswered (default 3)")
+        c.add_argument("--json", action="store_true", help="print the reply as JSON")
+
+    s = sub.add_parser("tree", help="dump a node's region tree", formatter_class=fmt,
+                       description="Sends a TreeRequest and collects the TreeRegion transfers of one dump, or reads "
+                                   "the latest complete dump from a recording (--from).")
+    s.add_argument("board", type=nonneg_int, metavar="BOARD", help="board id (1..127)")
+    s.add_argument("node", type=nonneg_int, metavar="NODE", help="node index on the board (0..3)")
+    s.add_argument("--json", type=Path, metavar="FILE", help="also save the dump as JSON")
+    s.add_argument("--from", dest="from_log", type=Path, metavar="LOGFILE",
+                   help="read the latest dump from a recording (python-can log or .jsonl) instead of the bus")
+    s.add_argument("--timeout", type=positive_float, default=2.0, metavar="S", help="wait per try (default 2 s)")
+    s.add_argument("--retries", type=nonneg_int, default=2, help="extra tries when incomplete (default 2)")
+
+    s = sub.add_parser("plot", help="draw the figures of a simulator run or a bus recording")
+    s.add_argument("source", type=Path, metavar="RUN_OR_LOG",
+                   help="cbla-sim run folder (steps.csv ...) or a bus recording (python-can log or .jsonl)")
+    s.add_argument("--out", required=True, type=Path, metavar="DIR", help="folder for the figures")
+
+    s = sub.add_parser("sim", help="run the simulator (wraps the cbla-sim binary)",
+                       description="Runs $CBLA_BUILD_DIR/cbla-sim (default build dir "
+                                   "/work/main/build/native) with the given arguments, e.g. "
+                                   "`cbla sim exp2 --out run --realtime --socketcand 127.0.0.1:29536`.")
+    s.add_argument("sim_args", nargs=argparse.REMAINDER, metavar="ARGS", help="arguments for cbla-sim")
+    return p
+
+
+def bus_options(args) -> BusOptions:
+    cfg = load_user_config()
+    env = os.environ
+    interface = args.interface or env.get("CBLA_INTERFACE") or cfg.get("interface") or "socketcand"
+    channel = args.channel or env.get("CBLA_CHANNEL") or cfg.get("channel") or "can0"
+    try:
+        bitrate = int(args.bitrate or env.get("CBLA_BITRATE") or cfg.get("bitrate") or 1000000)
+        host_id = int(args.host_id if args.host_id is not None else env.get("CBLA_HOST_ID") or cfg.get("host_id")
+                      or DEFAULT_HOST_ID)
+    except ValueError as e:
+        raise CliError(busio.EXIT_USAGE, f"bad bitrate or host id: {e}") from None
+    kwargs = {}
+    if isinstance(cfg.get("bus_kwargs"), dict):
+        kwargs.update(cfg["bus_kwargs"])
+    if env.get("CBLA_BUS_KWARGS"):
+        kwargs.update(busio.parse_bus_kwargs(env["CBLA_BUS_KWARGS"].split()))
+    kwargs.update(busio.parse_bus_kwargs(args.bus_kwargs))
+    if not 1 <= host_id <= 127:
+        raise CliError(busio.EXIT_USAGE, f"--host-id must be 1..127, got {host_id}")
+    return BusOptions(interface=str(interface), channel=str(channel), bitrate=bitrate, kwargs=kwargs, host_id=host_id)
+
+
+def dispatch(args) -> int:
+    cmd = args.command
+    if cmd == "decode":
+        from cbla.logging_ import run_decode
+        return run_decode(args.file, args.format, args.output, args.kind)
+    if cmd == "plot":
+        from cbla.plotting import run_plot
+        return run_plot(args.source, args.out)
+    if cmd == "sim":
+        from cbla.plotting import run_sim
+        return run_sim(args.sim_args)
+    if cmd == "tree" and args.from_log:
+        from cbla.tree import run_tree
+        return run_tree(None, args.board, args.node, args.json, args.from_log, args.timeout, args.retries)
+    opts = bus_options(args)
+    if cmd == "log":
+        from cbla.logging_ import run_log
+        return run_log(opts, args.output, args.duration, args.rotate_size, args.rotate_time, args.jsonl, args.status)
+    if cmd == "boards":
+        from cbla.config import run_boards
+        return run_boards(opts, args.wait, args.json)
+    if cmd == "config":
+        from cbla import config
+        if args.config_command == "get":
+            return config.run_config_get(opts, args.board, args.node, args.keys, args.timeout, args.retries, args.json)
+        return config.run_config_set(opts, args.board, args.node, args.assignments, args.file, args.timeout,
+                                     args.retries, args.json)
+    if cmd == "tree":
+        from cbla.tree import run_tree
+        return run_tree(opts, args.board, args.node, args.json, None, args.timeout, args.retries)
+    raise CliError(busio.EXIT_USAGE, f"unknown command {cmd}")
+
+
+def expand_bus_kwargs(argv: list[str]) -> list[str]:
+    """`--bus-kwargs a=1 b=2 log ...`: argparse would swallow the subcommand
+    into a nargs='+' option, so take the KEY=VALUE words here."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        a = argv[i]
+        if a == "--bus-kwargs":
+            i += 1
+            n = 0
+            while i < len(argv) and "=" in argv[i] and not argv[i].startswith("-"):
+                out.append(f"--bus-kwargs={argv[i]}")
+                i += 1
+                n += 1
+            if n == 0:
+                out.append(a)
+            continue
+        out.append(a)
+        i += 1
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(expand_bus_kwargs(list(sys.argv[1:] if argv is None else argv)))
+    except SystemExit as e:  # argparse: 0 for --help, 2 for usage errors
+        return int(e.code or 0)
+    try:
+        return dispatch(args)
+    except CliError as e:
+        print(f"cbla: error: {e.message}", file=sys.stderr)
+        return e.code
+    except KeyboardInterrupt:
+        print("cbla: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return busio.EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,230 @@
+"""`cbla boards`, `cbla config get|set`: heartbeats and request/response."""
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+from rich.console import Console
+from rich.table import Table
+
+from cbla import params as P
+from cbla.bus import ids
+from cbla.bus.proto import pb
+from cbla.busio import (EXIT_FILE, EXIT_OK, EXIT_REJECTED, EXIT_TIMEOUT, EXIT_UNKNOWN, EXIT_USAGE, CliError,
+                        Requester, message_to_dict, mode_name, open_bus)
+
+MAX_NODES = 4
+TELEMETRY_KEY = "telemetry_decimation"
+
+
+def check_target(board: int, node: int) -> None:
+    if not ids.MIN_NODE_ID <= board <= ids.MAX_NODE_ID:
+        raise CliError(EXIT_UNKNOWN, f"board id must be {ids.MIN_NODE_ID}..{ids.MAX_NODE_ID}, got {board}")
+    if not 0 <= node < MAX_NODES:
+        raise CliError(EXIT_UNKNOWN, f"node index must be 0..{MAX_NODES - 1}, got {node}")
+
+
+# ------------------------------------------------------------------ boards
+def collect_boards(opts, wait: float) -> dict[int, dict]:
+    bus = open_bus(opts)
+    try:
+        req = Requester(bus, opts.host_id)
+        boards: dict[int, dict] = {}
+        for m, rec in req.receive(time.monotonic() + wait):
+            src = rec["source"]
+            b = boards.setdefault(src, {"heartbeat": None, "last_seen": None, "host_seen": None,
+                                          "messages": 0, "telemetry": 0})
+            b["messages"] += 1
+            b["last_seen"] = rec["timestamp"]  # bus clock of the frame
+            b["host_seen"] = time.monotonic()
+            if rec["kind"] == "heartbeat":
+                b["heartbeat"] = rec["message"]
+            elif rec["kind"] == "step_telemetry":
+                b["telemetry"] += 1
+        return boards
+    finally:
+        bus.shutdown()
+
+
+def run_boards(opts, wait: float, as_json: bool) -> int:
+    boards = collect_boards(opts, wait)
+    out = Console() if Console().is_terminal else Console(width=160)
+    if as_json:
+        print(json.dumps({str(k): {kk: vv for kk, vv in v.items() if kk != "host_seen"}
+                          for k, v in sorted(boards.items())}))
+    else:
+        t = Table(title=f"boards heard in {wait:g} s")
+        for c in ("id", "uptime s", "engines", "overruns", "rx drop/crc/toggle/timeout", "tx ovf", "cfg ver",
+                  "faults", "max step µs", "last seen"):
+            t.add_column(c)
+        for bid, b in sorted(boards.items()):
+            hb = b["heartbeat"] or {}
+            modes = " ".join(mode_name(m) for m in hb.get("engine_mode", [])) or "?"
+            errs = "/".join(str(hb.get(k, "?")) for k in ("rx_dropped", "crc_errors", "toggle_errors", "timeouts"))
+            age = f"{time.monotonic() - b['host_seen']:.1f} s ago"
+            t.add_row(str(bid), str(hb.get("uptime_s", "?")), modes, str(hb.get("step_overruns", "?")), errs,
+                      str(hb.get("tx_overflow", "?")), str(hb.get("config_version", "?")),
+                      f"0x{int(hb.get('fault_flags', 0)):x}", str(hb.get("max_step_time_us", "?")), age)
+        out.print(t)
+    if not boards:
+        Console(stderr=True).print(f"[red]no board heard within {wait:g} s[/red]")
+        return EXIT_TIMEOUT
+    return EXIT_OK
+
+
+# ------------------------------------------------------------------ config
+def request_reply(req: Requester, kind: ids.Kind, board: int, message, node: int, timeout: float, retries: int):
+    """Sends and waits for the ConfigReply from `board` to the host; retries."""
+    for _attempt in range(retries + 1):
+        req.send(kind, board, message)
+        for m, rec in req.receive(time.monotonic() + timeout):
+            if (rec["kind"] == "config_reply" and rec["source"] == board and rec["destination"] == req.host_id
+                    and m.node == node):
+                return m, rec
+    heard = sorted(req.heard_boards)
+    hint = f"boards heard: {heard}" if heard else "no board heard at all"
+    raise CliError(EXIT_TIMEOUT, f"board {board} did not answer {kind.name} for node {node} after "
+                   f"{retries + 1} tries of {timeout:g} s ({hint})")
+
+
+def reply_values(m) -> dict[str, float]:
+    return {P.param_name(v.id): v.value for v in m.values}
+
+
+def reason_of(m) -> str:
+    reason = pb.ReasonCode.Name(m.reason) if m.reason in pb.ReasonCode.values() else str(m.reason)
+    what = f" ({P.param_name(m.param)})" if m.param else ""
+    return f"{reason}{what}: {m.reason_text or 'no reason given'}"
+
+
+def check_reply(m) -> None:
+    if m.accepted:
+        return
+    code = EXIT_UNKNOWN if m.reason in (pb.REASON_UNKNOWN_NODE, pb.REASON_UNKNOWN_PARAM) else EXIT_REJECTED
+    raise CliError(code, f"board rejected the request: {reason_of(m)}")
+
+
+def print_reply(m, rec, keys: list[str] | None, as_json: bool, title: str) -> None:
+    vals = reply_values(m)
+    if keys:
+        vals = {k: vals[k] for k in keys if k in vals}
+    if as_json:
+        print(json.dumps({"board": rec["source"], "node": m.node, "accepted": m.accepted,
+                          "config_version": m.config_version, "telemetry_decimation": m.telemetry_decimation,
+                          "values": vals, "reply": rec["message"]}))
+        return
+    t = Table(title=f"{title} — board {rec['source']} node {m.node}, config version {m.config_version}, "
+              f"telemetry every {m.telemetry_decimation} steps")
+    t.add_column("parameter")
+    t.add_column("id", justify="right")
+    t.add_column("value", justify="right")
+    for k, v in vals.items():
+        t.add_row(k, str(P.BY_NAME.get(k, "?")), P.format_value(k, v))
+    Console().print(t)
+
+
+def parse_keys(keys: list[str]) -> list[str]:
+    out = []
+    for k in keys:
+        try:
+            P.param_id(k)
+        except P.ParamError as e:
+            raise CliError(EXIT_UNKNOWN, str(e)) from None
+        out.append(k.strip().lower().replace("-", "_"))
+    return out
+
+
+def run_config_get(opts, board: int, node: int, keys: list[str], timeout: float, retries: int, as_json: bool) -> int:
+    check_target(board, node)
+    keys = parse_keys(keys)
+    bus = open_bus(opts)
+    try:
+        req = Requester(bus, opts.host_id)
+        m, rec = request_reply(req, ids.Kind.CONFIG_GET, board, pb.ConfigGet(node=node), node, timeout, retries)
+    finally:
+        bus.shutdown()
+    check_reply(m)
+    print_reply(m, rec, keys, as_json, "configuration")
+    return EXIT_OK
+
+
+def load_param_file(path: Path) -> dict:
+    if not path.exists():
+        raise CliError(EXIT_FILE, f"{path}: no such file")
+    try:
+        if path.suffix.lower() == ".json":
+            data = json.loads(path.read_text(encoding="utf-8"))
+        elif path.suffix.lower() == ".toml":
+            try:
+                import tomllib
+            except ModuleNotFoundError:  # Python 3.10
+                import tomli as tomllib  # type: ignore
+            data = tomllib.loads(path.read_text(encoding="utf-8"))
+        else:
+            raise CliError(EXIT_FILE, f"{path}: parameter files must be .toml or .json")
+    except CliError:
+        raise
+    except Exception as e:
+        raise CliError(EXIT_FILE, f"{path}: malformed parameter file: {e}") from None
+    if isinstance(data, dict) and isinstance(data.get("params"), dict):
+        data = data["params"]
+    if not isinstance(data, dict) or not all(isinstance(v, (int, float, bool, str)) for v in data.values()):
+        raise CliError(EXIT_FILE, f"{path}: expected a table of name = value (optionally under [params])")
+    return data
+
+
+def parse_assignments(items: list[str], file: Path | None) -> tuple[dict[str, float], int | None]:
+    raw: dict = {}
+    if file is not None:
+        raw.update(load_param_file(file))
+    for item in items:
+        if "=" not in item:
+            raise CliError(EXIT_USAGE, f"expected key=value, got '{item}'")
+        k, v = item.split("=", 1)
+        raw[k.strip()] = v.strip()
+    if not raw:
+        raise CliError(EXIT_USAGE, "nothing to set: give key=value pairs or --file")
+    values: dict[str, float] = {}
+    decimation = None
+    for k, v in raw.items():
+        key = k.strip().lower().replace("-", "_")
+        if key == TELEMETRY_KEY:
+            try:
+                decimation = int(str(v))
+            except ValueError:
+                raise CliError(EXIT_USAGE, f"{TELEMETRY_KEY} must be an integer, got '{v}'") from None
+            if not 0 <= decimation <= 65535:
+                raise CliError(EXIT_USAGE, f"{TELEMETRY_KEY} must be 0..65535, got {decimation}")
+            continue
+        try:
+            P.param_id(key)
+            values[key] = P.parse_value(key, v)
+        except P.ParamError as e:
+            raise CliError(EXIT_UNKNOWN if "unknown" in str(e) else EXIT_USAGE, str(e)) from None
+    return values, decimation
+
+
+def run_config_set(opts, board: int, node: int, items: list[str], file: Path | None, timeout: float,
+                   retries: int, as_json: bool) -> int:
+    check_target(board, node)
+    values, decimation = parse_assignments(items, file)
+    bus = open_bus(opts)
+    try:
+        req = Requester(bus, opts.host_id)
+        last = None
+        if values:
+            msg = pb.ConfigSet(node=node, values=[pb.ParamValue(id=P.BY_NAME[k], value=v) for k, v in values.items()])
+            m, rec = request_reply(req, ids.Kind.CONFIG_SET, board, msg, node, timeout, retries)
+            check_reply(m)
+            last = (m, rec)
+        if decimation is not None:
+            msg = pb.TelemetryRate(node=node, decimation=decimation)
+            m, rec = request_reply(req, ids.Kind.TELEMETRY_RATE, board, msg, node, timeout, retries)
+            check_reply(m)
+            last = (m, rec)
+    finally:
+        bus.shutdown()
+    m, rec = last
+    print_reply(m, rec, list(values) or None, as_json, "accepted")
+    return EXIT_OK

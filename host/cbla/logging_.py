@@ -1,0 +1,282 @@
+"""`cbla log` (record every frame + decoded JSON Lines) and `cbla decode`
+(recorded file -> JSON Lines / CSV)."""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import signal
+import sys
+import time
+from pathlib import Path
+
+import can
+from can.io.logger import SizedRotatingLogger
+from rich.console import Console
+from rich.live import Live
+from rich.text import Text
+
+from cbla.busio import (EXIT_BUS_LOST, EXIT_FILE, EXIT_OK, EXIT_USAGE, CliError, Decoder, bus_alive, mode_name,
+                        open_bus)
+
+LOG_SUFFIXES = (".blf", ".asc", ".log", ".csv", ".db", ".trc", ".mf4", ".txt")
+
+
+def jsonl_path_for(path: Path) -> Path:
+    return path.with_name(path.name + ".jsonl")
+
+
+def json_default(o):
+    if isinstance(o, float) and not math.isfinite(o):
+        return str(o)
+    raise TypeError(type(o))
+
+
+def dump_record(rec: dict) -> str:
+    return json.dumps(rec, separators=(",", ":"), default=json_default)
+
+
+class TimedRotatingLogger(SizedRotatingLogger):
+    """SizedRotatingLogger that rolls over after a fixed time instead of size
+    (python-can ships only the size-based one)."""
+
+    def __init__(self, base_filename, max_seconds: float, **kwargs):
+        super().__init__(base_filename, max_bytes=0, **kwargs)
+        self.max_seconds = float(max_seconds)
+        self._opened = time.monotonic()
+
+    def should_rollover(self, msg: can.Message) -> bool:
+        return time.monotonic() - self._opened >= self.max_seconds
+
+    def do_rollover(self) -> None:
+        super().do_rollover()
+        self._opened = time.monotonic()
+
+
+def make_writer(path: Path, rotate_size_mb: float | None, rotate_time_s: float | None):
+    if path.suffix.lower() not in LOG_SUFFIXES:
+        raise CliError(EXIT_USAGE, f"unsupported log suffix '{path.suffix}' (use one of {', '.join(LOG_SUFFIXES)})")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        if rotate_size_mb:
+            return SizedRotatingLogger(str(path), max_bytes=int(rotate_size_mb * 1024 * 1024))
+        if rotate_time_s:
+            return TimedRotatingLogger(str(path), max_seconds=rotate_time_s)
+        return can.Logger(str(path))
+    except (OSError, ValueError) as e:
+        raise CliError(EXIT_FILE, f"cannot create {path}: {e}") from None
+
+
+class Stats:
+    def __init__(self):
+        self.start = time.monotonic()
+        self.frames = 0
+        self.window = []  # recent frame arrival times for the rate
+        self.boards: dict[int, dict] = {}   # source -> last heartbeat message dict
+        self.telemetry = 0
+        self.messages = 0
+
+    def frame(self, now: float):
+        self.frames += 1
+        self.window.append(now)
+        while self.window and now - self.window[0] > 1.0:
+            self.window.pop(0)
+
+    def render(self, decoder: Decoder) -> Text:
+        idle = active = 0
+        for hb in self.boards.values():
+            for mode in hb.get("engine_mode", []):
+                idle += mode_name(mode) == "idle"
+                active += mode_name(mode) == "active"
+        board_errs = sum(int(hb.get(k, 0)) for hb in self.boards.values()
+                         for k in ("rx_dropped", "crc_errors", "toggle_errors", "timeouts", "tx_overflow"))
+        el = time.monotonic() - self.start
+        return Text(f"{el:6.1f}s  frames {self.frames}  {len(self.window):5d} fr/s  boards {len(self.boards)} "
+                    f"{sorted(self.boards)}  engines active {active} idle {idle}  telemetry {self.telemetry}  "
+                    f"host drops {decoder.rx.counters.dropped}  board errors {board_errs}")
+
+
+def run_log(opts, out: Path, duration: float | None, rotate_size: float | None, rotate_time: float | None,
+            jsonl: Path | None, status: bool | None) -> int:
+    if rotate_size and rotate_time:
+        raise CliError(EXIT_USAGE, "use --rotate-size or --rotate-time, not both")
+    if duration is not None and duration <= 0:
+        raise CliError(EXIT_USAGE, "--duration must be > 0")
+    if out.suffix.lower() not in LOG_SUFFIXES:
+        raise CliError(EXIT_USAGE, f"unsupported log suffix '{out.suffix}' (use one of {', '.join(LOG_SUFFIXES)})")
+    err = Console(stderr=True)
+    bus = open_bus(opts)
+    stop = {"why": None}
+
+    def on_signal(signum, _frame):
+        stop["why"] = signal.Signals(signum).name
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    writer = None
+    jf = None
+    code = EXIT_OK
+    decoder = Decoder()
+    stats = Stats()
+    jpath = jsonl or jsonl_path_for(out)
+    try:
+        writer = make_writer(out, rotate_size, rotate_time)
+        jf = open(jpath, "w", encoding="utf-8")
+        if status is None:
+            status = err.is_terminal
+        live = Live(stats.render(decoder), console=err, refresh_per_second=4, transient=False) if status else None
+        if live:
+            live.start()
+        end = None if duration is None else time.monotonic() + duration
+        last_flush = last_check = time.monotonic()
+        try:
+            while stop["why"] is None:
+                now = time.monotonic()
+                if end is not None and now >= end:
+                    break
+                try:
+                    msg = bus.recv(timeout=0.1)
+                except can.CanError as e:
+                    stop["why"] = f"bus lost: {e}"
+                    code = EXIT_BUS_LOST
+                    break
+                now = time.monotonic()
+                if msg is None:
+                    if now - last_check > 0.3:
+                        last_check = now
+                        if not bus_alive(bus):
+                            stop["why"] = "bus lost: server closed the connection"
+                            code = EXIT_BUS_LOST
+                            break
+                else:
+                    writer(msg)
+                    stats.frame(now)
+                    out_rec = decoder.push(msg)
+                    if out_rec is not None:
+                        _, rec = out_rec
+                        if rec["kind"] == "heartbeat":
+                            stats.boards[rec["source"]] = rec["message"]
+                        elif rec["kind"] == "step_telemetry":
+                            stats.telemetry += 1
+                        jf.write(dump_record(rec) + "\n")
+                        stats.messages += 1
+                if now - last_flush > 0.5:
+                    last_flush = now
+                    jf.flush()
+                    if live:
+                        live.update(stats.render(decoder))
+        finally:
+            if live:
+                live.update(stats.render(decoder))
+                live.stop()
+    finally:
+        # Whatever ended the session, close the files so nothing is lost.
+        for s, h in old.items():
+            signal.signal(s, h)
+        if writer is not None:
+            writer.stop()
+        if jf is not None:
+            jf.close()
+        bus.shutdown()
+    c = decoder.rx.counters
+    err.print(f"recorded {stats.frames} frames, {stats.messages} messages from boards {sorted(stats.boards)} "
+              f"to {out} and {jpath}; dropped {c.dropped} ({stop['why'] or 'duration reached'})")
+    return code
+
+
+# ------------------------------------------------------------------ reading back
+def iter_frames(path: Path):
+    """Frames of a python-can recording; CliError(EXIT_FILE) when unreadable."""
+    if not path.exists():
+        raise CliError(EXIT_FILE, f"{path}: no such file")
+    try:
+        reader = can.LogReader(str(path))
+    except ValueError as e:
+        raise CliError(EXIT_FILE, f"{path}: {e}") from None
+    except Exception as e:  # the readers raise many types on garbage
+        raise CliError(EXIT_FILE, f"{path}: cannot read recording: {e}") from None
+    try:
+        with reader:
+            for msg in reader:
+                yield msg
+    except CliError:
+        raise
+    except Exception as e:
+        raise CliError(EXIT_FILE, f"{path}: malformed recording: {type(e).__name__}: {e}") from None
+
+
+def iter_records(path: Path, counters_out: dict | None = None):
+    """Decoded records of a recording: a python-can log or a cbla .jsonl."""
+    if path.suffix.lower() == ".jsonl":
+        if not path.exists():
+            raise CliError(EXIT_FILE, f"{path}: no such file")
+        with open(path, encoding="utf-8") as f:
+            for n, line in enumerate(f, 1):
+                if not line.strip():
+                    continue
+                try:
+                    rec = json.loads(line)
+                    if not isinstance(rec, dict) or "kind" not in rec or "message" not in rec:
+                        raise ValueError("not a cbla record")
+                except ValueError as e:
+                    raise CliError(EXIT_FILE, f"{path}:{n}: malformed JSON line: {e}") from None
+                yield rec
+        return
+    dec = Decoder()
+    for msg in iter_frames(path):
+        out = dec.push(msg)
+        if out is not None:
+            yield out[1]
+    if counters_out is not None:
+        counters_out.update(dec.rx.counters.as_dict())
+
+
+def flatten(rec: dict) -> dict:
+    row = {k: v for k, v in rec.items() if k != "message"}
+    for k, v in rec["message"].items():
+        if isinstance(v, list):
+            for i, x in enumerate(v):
+                row[f"{k}_{i}"] = x
+        elif isinstance(v, dict):
+            row[k] = json.dumps(v)
+        else:
+            row[k] = v
+    return row
+
+
+def run_decode(path: Path, fmt: str | None, out: Path | None, kinds: list[str] | None) -> int:
+    if fmt is None:
+        fmt = "csv" if out is not None and out.suffix.lower() == ".csv" else "jsonl"
+    counters: dict = {}
+    want = {k.lower() for k in kinds} if kinds else None
+    records = (r for r in iter_records(path, counters) if want is None or r["kind"] in want)
+    sink = open(out, "w", encoding="utf-8", newline="") if out else sys.stdout
+    n = 0
+    try:
+        if fmt == "jsonl":
+            for rec in records:
+                sink.write(dump_record(rec) + "\n")
+                n += 1
+        else:
+            rows = [flatten(r) for r in records]
+            cols: list[str] = []
+            seen = set()
+            for r in rows:
+                for k in r:
+                    if k not in seen:
+                        seen.add(k)
+                        cols.append(k)
+            w = csv.DictWriter(sink, fieldnames=cols, extrasaction="ignore")
+            w.writeheader()
+            w.writerows(rows)
+            n = len(rows)
+    finally:
+        if out:
+            sink.close()
+        else:
+            sink.flush()
+    if path.suffix.lower() != ".jsonl" and not counters.get("frames"):
+        raise CliError(EXIT_FILE, f"{path}: no CAN frames in this file (empty, truncated or not a recording)")
+    dropped = sum(v for k, v in counters.items() if k not in ("frames", "transfers", "ignored", "discarded"))
+    Console(stderr=True).print(f"decoded {n} messages from {counters.get('frames', '?')} frames"
+                               f"{'' if not counters else f', dropped {dropped}'}")
+    return EXIT_OK

@@ -1,0 +1,155 @@
+"""The paper's experiments, run on the real cbla-sim binary over 10 seeds.
+
+Each check may miss on at most one seed (learning is stochastic; the seeds
+are fixed, so a run is reproducible). Build first; CBLA_BUILD_DIR points at
+the build tree (default build/native).
+"""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import subprocess
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+BUILD = Path(os.environ.get("CBLA_BUILD_DIR", ROOT / "build" / "native"))
+SIM = BUILD / "cbla-sim"
+SEEDS = range(1, 11)
+ALLOWED_MISSES = 1
+
+pytestmark = pytest.mark.skipif(not SIM.exists(), reason=f"{SIM} not built")
+
+
+def run(tmp: Path, scenario: str, seed: int, *extra: str) -> dict:
+    out = tmp / f"{scenario}-{seed}-{'-'.join(extra) or 'cbla'}"
+    r = subprocess.run([str(SIM), scenario, "--out", str(out), "--seed", str(seed), "--quiet", *extra],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    s = json.loads((out / "summary.json").read_text())
+    s["_dir"] = out
+    return s
+
+
+def passes(results) -> int:
+    return sum(1 for ok in results if ok)
+
+
+@pytest.fixture(scope="module")
+def exp1_runs(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("exp1")
+    return [run(tmp, "exp1", s) for s in SEEDS]
+
+
+@pytest.fixture(scope="module")
+def exp2_runs(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("exp2")
+    return [run(tmp, "exp2", s) for s in SEEDS]
+
+
+def protocell(s):
+    return s["nodes"]["1/protocell"]
+
+
+def lowest_led_leaf(n):
+    """The final leaf whose steps had the lowest mean LED duty."""
+    leaves = {l["id"]: l for l in n["leaves"]}
+    stats = [r for r in n["region_stats"] if r["id"] in leaves and r["steps"] >= 20]
+    low = min(stats, key=lambda r: r["mean_m"])
+    return low, leaves
+
+
+def test_exp1_runs_2500_steps_without_idle(exp1_runs):
+    for s in exp1_runs:
+        n = protocell(s)
+        assert n["steps"] == 2500
+        assert n["idle_intervals"] == []
+        assert s["duration_s"] == pytest.approx(125.0)
+
+
+def test_exp1_action_rises_from_first_quarter_to_second_half(exp1_runs):
+    ok = [protocell(s)["mean_action_first_quarter"] < protocell(s)["mean_action_second_half"] for s in exp1_runs]
+    assert passes(ok) >= len(ok) - ALLOWED_MISSES, [(protocell(s)["mean_action_first_quarter"],
+                                                     protocell(s)["mean_action_second_half"]) for s in exp1_runs]
+
+
+def test_exp1_splits_into_at_least_two_regions(exp1_runs):
+    ok = [protocell(s)["region_count"] >= 3 for s in exp1_runs]
+    assert passes(ok) >= len(ok) - ALLOWED_MISSES
+
+
+def test_exp1_dimmest_region_is_best_predicted(exp1_runs):
+    ok = []
+    for s in exp1_runs:
+        low, leaves = lowest_led_leaf(protocell(s))
+        ok.append(leaves[low["id"]]["mean_error"] <= min(l["mean_error"] for l in leaves.values()))
+    assert passes(ok) >= len(ok) - ALLOWED_MISSES
+
+
+def test_exp1_dimmest_region_value_falls_after_its_error_drops(exp1_runs):
+    ok = []
+    for s in exp1_runs:
+        low, _ = lowest_led_leaf(protocell(s))
+        ok.append(low["action_value_first_fifth"] > low["action_value_last_fifth"])
+    assert passes(ok) >= len(ok) - ALLOWED_MISSES
+
+
+def test_exp2_idle_before_entry_wake_together_idle_at_end(exp2_runs):
+    checks = {"idle_at_entry": [], "wake": [], "together": [], "idle_at_end": []}
+    for s in exp2_runs:
+        entry = s["entry"]["first_entry_s"]
+        assert entry == pytest.approx(390.0)
+        nodes = s["entry"]["nodes"]
+        assert len(nodes) == 4
+        checks["idle_at_entry"].append(all(v["idle_at_entry"] for v in nodes.values()))
+        exits = [v["left_idle_at_s"] for v in nodes.values()]
+        woke = all(x is not None and entry <= x <= entry + 60 for x in exits)
+        checks["wake"].append(woke)
+        checks["together"].append(woke and max(exits) - min(exits) <= 25)
+        checks["idle_at_end"].append(all(v["idle_at_end"] for v in nodes.values()))
+    for name, ok in checks.items():
+        assert passes(ok) >= len(ok) - ALLOWED_MISSES, (name, ok)
+
+
+def test_exp2_steps_csv_matches_summary(exp2_runs):
+    s = exp2_runs[0]
+    counts = {}
+    with open(s["_dir"] / "steps.csv", newline="") as f:
+        for row in csv.DictReader(f):
+            key = f"{row['board']}/{row['node']}"
+            counts[key] = counts.get(key, 0) + 1
+    assert counts == {k: v["steps"] for k, v in s["nodes"].items()}
+    # 900 s at 0.05 s and at 12.5 s per step (the first period only sets S(0)).
+    assert counts["1/protocell"] == pytest.approx(18000, abs=2)
+    assert counts["1/tentacle1"] == pytest.approx(72, abs=1)
+    assert (s["_dir"] / "trees" / "1_protocell.json").exists()
+
+
+def test_exp1_band_cbla_avoids_the_unlearnable_band(tmp_path):
+    ok = []
+    pairs = []
+    for seed in SEEDS:
+        c = protocell(run(tmp_path, "exp1_band", seed))["band_fraction"]
+        r = protocell(run(tmp_path, "exp1_band", seed, "--policy", "random"))["band_fraction"]
+        pairs.append((round(c, 3), round(r, 3)))
+        ok.append(c < r)
+    assert passes(ok) >= len(ok) - ALLOWED_MISSES, pairs
+
+
+def test_same_seed_same_run(tmp_path):
+    a = (run(tmp_path / "a", "exp1", 7)["_dir"] / "steps.csv").read_bytes()
+    b = (run(tmp_path / "b", "exp1", 7)["_dir"] / "steps.csv").read_bytes()
+    assert a == b
+
+
+def test_bad_scenario_exits_2_with_a_message(tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"duration_s": 10, "boards": [{"id": 1, "nodes": ["protocell"]}],
+                               "params": {"protocell": {"kga_window": 999}}}))
+    r = subprocess.run([str(SIM), str(bad), "--out", str(tmp_path / "o")], capture_output=True, text=True)
+    assert r.returncode == 2
+    assert "kga_window" in r.stderr
+    r = subprocess.run([str(SIM), "no-such-scenario", "--out", str(tmp_path / "o")], capture_output=True, text=True)
+    assert r.returncode == 2
