@@ -28,7 +28,7 @@ set(NANOPB_DIR ${CMAKE_SOURCE_DIR}/build/deps/nanopb-0.4.7 CACHE PATH "nanopb ru
 # Every library adds itself to this interface target; tests and tools link it.
 add_library(cbla_all INTERFACE)
 
-foreach(dir firmware/lib/cbla firmware/lib/bus firmware/lib/board firmware/sim)
+foreach(dir firmware/lib/cbla firmware/lib/bus firmware/lib/board firmware/lib/link firmware/sim)
   if(EXISTS ${CMAKE_SOURCE_DIR}/${dir}/CMakeLists.txt)
     add_subdirectory(${dir})
   endif()

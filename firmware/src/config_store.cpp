@@ -8,7 +8,7 @@
 namespace {
 
 constexpr uint16_t kMagic = 0xCB1A;
-constexpr uint8_t kLayoutVersion = 1U;
+constexpr uint8_t kLayoutVersion = 2U;  // 2: params and decimation moved to the link blob
 constexpr uint32_t kBase = 0U;  // EEPROM offset
 
 struct __attribute__((packed)) Header {
@@ -18,7 +18,8 @@ struct __attribute__((packed)) Header {
 };
 
 constexpr uint32_t kCrcOffset = kBase + sizeof(Header) + sizeof(StoredConfig);
-static_assert(kCrcOffset + 2U <= 2048U, "fits the 2 KB EEPROM emulation");
+static_assert(kCrcOffset + 2U <= kLinkBlobOffset, "identity area ends before the link blob");
+static_assert(kLinkBlobOffset + boardlink::kBlobSize <= 2048U, "fits the 2 KB EEPROM emulation");
 static_assert(sizeof(StoredConfig) < 0xFFFFU, "size field");
 
 uint16_t crc_of(const Header& h, const StoredConfig& c) {
@@ -50,10 +51,6 @@ ConfigLoad config_load(StoredConfig* out) {
   uint16_t stored_crc = 0;
   eeprom_read_block(&stored_crc, reinterpret_cast<const void*>(kCrcOffset), sizeof(stored_crc));
   if (stored_crc != crc_of(h, c) || !plausible(c)) return ConfigLoad::kCorrupt;
-  // Parameters that no longer validate (e.g. a newer firmware tightened a
-  // bound) fall back to the defaults rather than stopping the engines.
-  if (cbla::validate(c.protocell_params) != cbla::ParamError::kOk) c.protocell_params = cbla::EngineParams::protocell_defaults();
-  if (cbla::validate(c.tentacle_params) != cbla::ParamError::kOk) c.tentacle_params = cbla::EngineParams::tentacle_defaults();
   *out = c;
   return ConfigLoad::kOk;
 }
@@ -77,11 +74,24 @@ void config_apply(const StoredConfig& s, board::BoardConfig* cfg) {
   cfg->seed = s.seed;
   cfg->neighbour_count = s.neighbour_count;
   for (uint8_t i = 0; i < board::kMaxNeighbours; ++i) cfg->neighbours[i] = s.neighbours[i];
-  cfg->protocell_params = s.protocell_params;
-  cfg->tentacle_params = s.tentacle_params;
 }
 
-void config_capture(const board::Board& b, StoredConfig* s) {
-  s->protocell_params = b.config().protocell_params;
-  s->tentacle_params = b.config().tentacle_params;
+bool EepromConfigStore::load(uint8_t* buf, size_t cap, size_t* len) {
+  if (buf == nullptr || len == nullptr || cap < boardlink::kBlobSize) return false;
+  *len = 0U;
+  eeprom_read_block(buf, reinterpret_cast<const void*>(kLinkBlobOffset), boardlink::kBlobSize);
+  bool blank = true;
+  for (size_t i = 0; i < boardlink::kBlobSize; ++i) blank = blank && buf[i] == 0xFFU;
+  if (blank) return false;  // erased: nothing stored yet (BoardLink writes the defaults)
+  *len = boardlink::kBlobSize;
+  return true;
+}
+
+bool EepromConfigStore::save(const uint8_t* buf, size_t len) {
+  if (buf == nullptr || len != boardlink::kBlobSize) return false;
+  // eeprom_write_block skips unchanged bytes, sparing the FlexRAM's wear.
+  eeprom_write_block(buf, reinterpret_cast<void*>(kLinkBlobOffset), len);
+  uint8_t back[boardlink::kBlobSize];
+  eeprom_read_block(back, reinterpret_cast<const void*>(kLinkBlobOffset), len);
+  return memcmp(back, buf, len) == 0;
 }

@@ -1,18 +1,20 @@
 // Teensy 3.1 entry point of one cluster board: the board application
-// (firmware/lib/board) on TeensyHal, the bus layer (firmware/lib/bus) on
-// FlexCAN_T4, configuration in EEPROM, the Kinetis watchdog, a status LED.
+// (firmware/lib/board) on TeensyHal, its bus service (boardlink::BoardLink,
+// firmware/lib/link: requests, telemetry, heartbeat, IR sharing, stored
+// config) on FlexCAN_T4, identity and config in EEPROM, the Kinetis
+// watchdog, a status LED.
 //
-// loop(): refresh the watchdog, dispatch received CAN frames (queued by the
-// FlexCAN interrupt, delivered by events()), run the board application
-// (Board::tick every 10 ms), send what is queued, heartbeat once a second.
+// loop(): refresh the watchdog, hand received CAN frames to the link
+// (queued by the FlexCAN interrupt, delivered by events()), run the board
+// application (Board::tick every 10 ms), let the link poll (heartbeat,
+// timeouts, tree dumps), send what it has queued.
 #include <Arduino.h>
 #include <FlexCAN_T4.h>
 
 #include "board/board.h"
-#include "bus/messages.h"
-#include "bus/transfer.h"
-#include "cbla/params.h"
+#include "bus/can_frame.h"
 #include "config_store.h"
+#include "link/board_link.h"
 #include "pins.h"
 #include "teensy_hal.h"
 
@@ -20,7 +22,6 @@ namespace {
 
 constexpr uint32_t kCanBitrate = 1000000U;   // DESIGN.md: 1 Mbit/s classic CAN
 constexpr uint32_t kTickMs = 10U;            // board tick; Protocell period is 5 ticks
-constexpr uint32_t kHeartbeatMs = 1000U;
 constexpr uint32_t kBusOffReinitMs = 2000U;  // hardware recovery failed for this long: re-init
 constexpr uint32_t kBootPatternMs = 1500U;
 // Watchdog timeout (LPO 1 kHz clock, so ms). Longest legitimate loop pass
@@ -32,21 +33,13 @@ FlexCAN_T4<CAN0, RX_SIZE_256, TX_SIZE_16> can0;
 TeensyHal hal;
 board::Board the_board;
 StoredConfig stored;
+EepromConfigStore link_store;
+// Static: the link holds the TX queue and reassembly slots (a few KB).
+boardlink::BoardLink bus_link;
 
-bus::CanFrame tx_storage[96];  // two full 384-byte transfers plus singles
-bus::TxQueue tx_queue;
-bus::Sender sender;
-bus::RxSlot rx_slots[4];
-bus::Reassembler reassembler;
-
-uint16_t decimation[board::kNodesPerBoard] = {};
-uint32_t fault_flags = 0U;  // bit n = cbla_FaultCode n active
-uint32_t max_tick_us = 0U;  // longest Board::tick() since the last heartbeat
 uint32_t can_tx_errors = 0U, can_rx_errors = 0U;  // FlexCAN TEC/REC, last read
 uint32_t bus_off_since_ms = 0U;
 bool bus_off = false;
-uint32_t rx_non_extended = 0U;  // standard or remote frames: not this bus's protocol
-uint8_t ir_seq = 0U;
 bool watchdog_reset = false;
 
 // ------------------------------------------------------------ watchdog
@@ -83,7 +76,7 @@ enum class LedPattern : uint8_t { kBoot, kRunning, kIdle, kFault };
 
 LedPattern led_pattern() {
   if (millis() < kBootPatternMs) return LedPattern::kBoot;
-  if (fault_flags != 0U) return LedPattern::kFault;
+  if (bus_link.fault_flags() != 0U || bus_off) return LedPattern::kFault;
   bool all_idle = true;
   for (uint8_t n = 0; n < board::kNodesPerBoard; ++n) {
     const cbla::Engine* e = the_board.engine(n);
@@ -104,22 +97,11 @@ void status_led() {
   digitalWriteFast(pins::kStatusLed, on ? HIGH : LOW);
 }
 
-// ------------------------------------------------------------ bus out
-
-void report_fault(uint8_t node, cbla_FaultCode code, uint32_t detail) {
-  fault_flags |= 1UL << static_cast<uint32_t>(code);
-  cbla_FaultReport m = cbla_FaultReport_init_zero;
-  m.node = node;
-  m.code = code;
-  m.detail = detail;
-  (void)bus::send(sender, 0U, m);  // a full queue is counted by the queue
-}
-
-void clear_fault(cbla_FaultCode code) { fault_flags &= ~(1UL << static_cast<uint32_t>(code)); }
+// ------------------------------------------------------------ bus
 
 void flush_tx() {
-  if (bus_off) return;  // frames wait in the queue (or are refused) until recovery
-  while (const bus::CanFrame* f = tx_queue.peek()) {
+  if (bus_off) return;  // frames wait in the link's queue (or are refused) until recovery
+  while (const bus::CanFrame* f = bus_link.peek()) {
     CAN_message_t m;
     m.id = f->id;
     m.flags.extended = 1;
@@ -128,186 +110,7 @@ void flush_tx() {
     // write() takes a free mailbox or FlexCAN_T4's 16-frame TX ring; when
     // both are full, keep ours for the next pass.
     if (can0.write(m) <= 0) break;
-    (void)tx_queue.pop();
-  }
-}
-
-class BusSink final : public board::BoardSink {
- public:
-  void on_step(const board::StepEvent& ev) override {
-    if (ev.record == nullptr || ev.node >= board::kNodesPerBoard) return;
-    const uint16_t every = decimation[ev.node];
-    if (every == 0U || ev.record->step % every != 0U) return;
-    const cbla::StepRecord& r = *ev.record;
-    cbla_StepTelemetry m = cbla_StepTelemetry_init_zero;
-    m.node = ev.node;
-    m.step = r.step;
-    m.t_ms = static_cast<uint32_t>(ev.t_us / 1000U);
-    m.s_count = r.n_s;
-    m.s_pred_count = r.n_s;
-    for (uint8_t i = 0; i < r.n_s && i < cbla::kMaxSensors; ++i) {
-      m.s[i] = r.s_next[i];
-      m.s_pred[i] = r.s_pred[i];
-    }
-    m.m_count = r.n_m;
-    for (uint8_t i = 0; i < r.n_m && i < cbla::kMaxMotors; ++i) m.m[i] = r.m[i];
-    m.error = r.error;
-    m.mean_error = r.mean_error;
-    m.reward = r.reward;
-    m.action_value = r.action_value;
-    m.best_action_value = r.best_action_value;
-    m.epsilon = r.epsilon;
-    m.region = r.region;
-    m.region_count = r.region_count;
-    m.idle = r.idle;
-    m.split = r.split == cbla::SplitOutcome::kSplit;
-    (void)bus::send(sender, 0U, m);
-  }
-  void on_ir_sample(uint16_t ir, uint64_t) override {
-    cbla_IrShare m = cbla_IrShare_init_zero;
-    m.value = ir;
-    m.seq = ir_seq++;
-    (void)bus::send(sender, 0U, m);
-  }
-};
-BusSink sink;
-
-void send_heartbeat() {
-  const bus::RxCounters& rx = reassembler.counters();
-  cbla_Heartbeat m = cbla_Heartbeat_init_zero;
-  m.uptime_s = millis() / 1000U;
-  m.engine_mode_count = board::kNodesPerBoard;
-  for (uint8_t n = 0; n < board::kNodesPerBoard; ++n) {
-    const cbla::Engine* e = the_board.engine(n);
-    m.engine_mode[n] = e == nullptr ? cbla_EngineMode_ENGINE_ABSENT
-                                    : (e->idle() ? cbla_EngineMode_ENGINE_IDLE : cbla_EngineMode_ENGINE_ACTIVE);
-  }
-  m.step_overruns = the_board.counters().step_overruns;
-  m.rx_dropped = rx.dropped() + rx_non_extended;
-  m.crc_errors = rx.crc_errors;
-  m.toggle_errors = rx.toggle_errors;
-  m.timeouts = rx.timeouts;
-  m.tx_overflow = tx_queue.counters().overflow;
-  m.config_version = the_board.config_version();
-  m.max_step_time_us = max_tick_us;
-  m.fault_flags = fault_flags;
-  max_tick_us = 0U;
-  (void)bus::send(sender, 0U, m);
-}
-
-// ------------------------------------------------------------ bus in
-
-void fill_reply_values(uint8_t node, cbla_ConfigReply* r) {
-  r->values_count = 0;
-  const cbla::ParamInfo* table = cbla::param_table();
-  for (uint8_t i = 0; i < cbla::kParamCount && r->values_count < 20; ++i) {
-    float v = 0.0f;
-    if (the_board.get_param(node, table[i].id, &v)) {
-      r->values[r->values_count].id = static_cast<decltype(r->values[0].id)>(table[i].id);
-      r->values[r->values_count].value = v;
-      ++r->values_count;
-    }
-  }
-  r->telemetry_decimation = node < board::kNodesPerBoard ? decimation[node] : 0U;
-  r->config_version = the_board.config_version();
-}
-
-void reply(uint8_t to, uint8_t node, bool accepted, cbla_ReasonCode reason, cbla_ParamId param, const char* text) {
-  cbla_ConfigReply r = cbla_ConfigReply_init_zero;
-  r.node = node;
-  r.accepted = accepted;
-  r.reason = reason;
-  r.param = param;
-  strncpy(r.reason_text, text, sizeof(r.reason_text) - 1U);
-  if (the_board.has_node(node)) fill_reply_values(node, &r);
-  (void)bus::send(sender, to, r);
-}
-
-// All values or none: checked on a copy first, then applied; if the board
-// still refuses one midway, the ones already applied are put back.
-void handle_config_set(uint8_t from, const cbla_ConfigSet& m) {
-  if (!the_board.has_node(m.node)) {
-    reply(from, m.node, false, cbla_ReasonCode_REASON_UNKNOWN_NODE, cbla_ParamId_PARAM_UNSPECIFIED, "no such node");
-    return;
-  }
-  cbla::EngineParams trial = the_board.engine(m.node)->params();
-  for (pb_size_t i = 0; i < m.values_count && i < 20; ++i) {
-    bool known = false;
-    const cbla::ParamId id = static_cast<cbla::ParamId>(m.values[i].id);
-    const cbla::ParamError e = cbla::param_set(trial, id, m.values[i].value, &known);
-    if (!known || e != cbla::ParamError::kOk) {
-      reply(from, m.node, false, known ? cbla_ReasonCode_REASON_OUT_OF_RANGE : cbla_ReasonCode_REASON_UNKNOWN_PARAM,
-            static_cast<cbla_ParamId>(m.values[i].id), known ? cbla::describe(e) : "unknown parameter");
-      return;
-    }
-  }
-  const cbla::EngineParams before = the_board.engine(m.node)->params();
-  for (pb_size_t i = 0; i < m.values_count && i < 20; ++i) {
-    bool known = false;
-    const cbla::ParamId id = static_cast<cbla::ParamId>(m.values[i].id);
-    const cbla::ParamError e = the_board.set_param(m.node, id, m.values[i].value, &known);
-    if (e != cbla::ParamError::kOk) {
-      for (pb_size_t j = i; j-- > 0;) {
-        float old = 0.0f;
-        const cbla::ParamId back = static_cast<cbla::ParamId>(m.values[j].id);
-        if (cbla::param_get(before, back, &old)) (void)the_board.set_param(m.node, back, old, &known);
-      }
-      reply(from, m.node, false, cbla_ReasonCode_REASON_OUT_OF_RANGE, static_cast<cbla_ParamId>(m.values[i].id),
-            cbla::describe(e));
-      return;
-    }
-  }
-  config_capture(the_board, &stored);
-  if (!config_save(stored)) {
-    reply(from, m.node, true, cbla_ReasonCode_REASON_STORAGE_ERROR, cbla_ParamId_PARAM_UNSPECIFIED,
-          "applied, not saved");
-    return;
-  }
-  reply(from, m.node, true, cbla_ReasonCode_REASON_OK, cbla_ParamId_PARAM_UNSPECIFIED, "");
-}
-
-void handle_telemetry_rate(uint8_t from, const cbla_TelemetryRate& m) {
-  if (m.node != bus::kWholeBoard && !the_board.has_node(m.node)) {
-    reply(from, m.node, false, cbla_ReasonCode_REASON_UNKNOWN_NODE, cbla_ParamId_PARAM_UNSPECIFIED, "no such node");
-    return;
-  }
-  for (uint8_t n = 0; n < board::kNodesPerBoard; ++n) {
-    if (m.node == bus::kWholeBoard || m.node == n) decimation[n] = m.decimation;
-  }
-  reply(from, m.node == bus::kWholeBoard ? 0U : m.node, true, cbla_ReasonCode_REASON_OK,
-        cbla_ParamId_PARAM_UNSPECIFIED, "");
-}
-
-void handle_transfer(const bus::RxTransfer& t) {
-  bus::Message msg;
-  const uint8_t from = t.id.source;
-  if (!bus::decode_transfer(t, &msg, &reassembler.counters())) {
-    if (t.id.kind == bus::Kind::kConfigSet || t.id.kind == bus::Kind::kConfigGet ||
-        t.id.kind == bus::Kind::kTelemetryRate) {
-      reply(from, 0U, false, cbla_ReasonCode_REASON_MALFORMED, cbla_ParamId_PARAM_UNSPECIFIED, "undecodable");
-    }
-    return;
-  }
-  switch (msg.kind) {
-    case bus::Kind::kIrShare:
-      the_board.on_remote_ir(from, msg.ir_share.value, hal.now_us());
-      break;
-    case bus::Kind::kConfigSet:
-      handle_config_set(from, msg.config_set);
-      break;
-    case bus::Kind::kConfigGet:
-      if (the_board.has_node(msg.config_get.node)) {
-        reply(from, msg.config_get.node, true, cbla_ReasonCode_REASON_OK, cbla_ParamId_PARAM_UNSPECIFIED, "");
-      } else {
-        reply(from, msg.config_get.node, false, cbla_ReasonCode_REASON_UNKNOWN_NODE, cbla_ParamId_PARAM_UNSPECIFIED,
-              "no such node");
-      }
-      break;
-    case bus::Kind::kTelemetryRate:
-      handle_telemetry_rate(from, msg.telemetry_rate);
-      break;
-    default:
-      break;  // other boards' heartbeats, telemetry, replies: nothing to do here
+    (void)bus_link.pop_frame(nullptr);
   }
 }
 
@@ -315,15 +118,14 @@ void handle_transfer(const bus::RxTransfer& t) {
 // events() in loop() hands them to this callback, outside the ISR.
 void on_can_frame(const CAN_message_t& m) {
   if (!m.flags.extended || m.flags.remote || m.len > bus::kMaxFrameData) {
-    ++rx_non_extended;
+    bus_link.note_rx_rejected();  // standard or remote frames: not this bus's protocol
     return;
   }
   bus::CanFrame f;
   f.id = m.id & bus::kExtendedIdMask;
   f.len = m.len;
   for (uint8_t i = 0; i < m.len; ++i) f.data[i] = m.buf[i];
-  bus::RxTransfer t;
-  if (reassembler.push(f, millis(), &t)) handle_transfer(t);
+  bus_link.on_frame(f, hal.now_us());
 }
 
 void can_begin() {
@@ -348,14 +150,14 @@ void check_bus_state() {
   if (off && !bus_off) {
     bus_off = true;
     bus_off_since_ms = millis();
-    fault_flags |= 1UL << cbla_FaultCode_FAULT_BUS_OFF;
   } else if (off && millis() - bus_off_since_ms > kBusOffReinitMs) {
     can_begin();
     bus_off_since_ms = millis();
   } else if (!off && bus_off) {
     bus_off = false;
-    report_fault(bus::kWholeBoard, cbla_FaultCode_FAULT_BUS_OFF, millis() - bus_off_since_ms);
-    clear_fault(cbla_FaultCode_FAULT_BUS_OFF);
+    // Reported once the bus is back (nothing could be sent meanwhile).
+    (void)bus_link.raise_fault(bus::kWholeBoard, cbla_FaultCode_FAULT_BUS_OFF, millis() - bus_off_since_ms);
+    bus_link.clear_fault(cbla_FaultCode_FAULT_BUS_OFF);
   }
 }
 
@@ -363,9 +165,11 @@ void report_sensor_faults() {
   const uint8_t changed = hal.take_fault_changes();
   for (uint8_t k = 0; k < board::kTentacles; ++k) {
     if ((changed & (1U << k)) == 0U) continue;
-    if (hal.sensor_fault(k)) report_fault(static_cast<uint8_t>(1U + k), cbla_FaultCode_FAULT_SENSOR_TIMEOUT, k);
+    if (hal.sensor_fault(k)) {
+      (void)bus_link.raise_fault(static_cast<uint8_t>(1U + k), cbla_FaultCode_FAULT_SENSOR_TIMEOUT, k);
+    }
   }
-  if (!hal.any_sensor_fault()) clear_fault(cbla_FaultCode_FAULT_SENSOR_TIMEOUT);
+  if (!hal.any_sensor_fault()) bus_link.clear_fault(cbla_FaultCode_FAULT_SENSOR_TIMEOUT);
 }
 
 }  // namespace
@@ -388,33 +192,35 @@ void setup() {
 #endif
   board::BoardConfig cfg;
   config_apply(stored, &cfg);
-  for (uint8_t n = 0; n < board::kNodesPerBoard; ++n) decimation[n] = stored.telemetry_decimation;
 
-  tx_queue.init(tx_storage, sizeof(tx_storage) / sizeof(tx_storage[0]));
-  sender.init(&tx_queue, stored.board_id);
-  bus::RxConfig rx;
-  rx.local_node_id = stored.board_id;
-  reassembler.init(rx_slots, sizeof(rx_slots) / sizeof(rx_slots[0]), rx);
+  boardlink::LinkConfig lc;
+  lc.node_id = stored.board_id;
+  (void)bus_link.init(lc, &link_store);
   can_begin();
 
   const char* why = nullptr;
-  if (!the_board.init(&hal, &sink, cfg, &why)) {
-    // A stored config the board refuses: fall back to the defaults.
+  bool identity_refused = false;
+  if (!the_board.init(&hal, &bus_link, cfg, &why)) {
+    // A stored identity the board refuses: fall back to the defaults.
     stored = StoredConfig{};
+    cfg = board::BoardConfig{};
     config_apply(stored, &cfg);
-    (void)the_board.init(&hal, &sink, cfg, &why);
-    report_fault(bus::kWholeBoard, cbla_FaultCode_FAULT_CONFIG_CORRUPT, 1U);
+    (void)the_board.init(&hal, &bus_link, cfg, &why);
+    identity_refused = true;
   }
-  if (load == ConfigLoad::kCorrupt) report_fault(bus::kWholeBoard, cbla_FaultCode_FAULT_CONFIG_CORRUPT, 0U);
+  // Engine parameters and telemetry decimation from the link's blob; a
+  // corrupt blob gives the defaults and FAULT_CONFIG_CORRUPT.
+  (void)bus_link.attach(&the_board, hal.now_us());
+  if (identity_refused) (void)bus_link.raise_fault(bus::kWholeBoard, cbla_FaultCode_FAULT_CONFIG_CORRUPT, 1U);
+  if (load == ConfigLoad::kCorrupt) (void)bus_link.raise_fault(bus::kWholeBoard, cbla_FaultCode_FAULT_CONFIG_CORRUPT, 0U);
   if (load == ConfigLoad::kBlank) (void)config_save(stored);  // first boot: write the defaults
-  if (watchdog_reset) report_fault(bus::kWholeBoard, cbla_FaultCode_FAULT_WATCHDOG_RESET, 0U);
+  if (watchdog_reset) (void)bus_link.raise_fault(bus::kWholeBoard, cbla_FaultCode_FAULT_WATCHDOG_RESET, 0U);
   report_sensor_faults();
   watchdog_refresh();
 }
 
 void loop() {
   static uint32_t next_tick_ms = 0U;
-  static uint32_t next_heartbeat_ms = kHeartbeatMs;
   watchdog_refresh();
   can0.events();  // delivers queued RX frames to on_can_frame, drains FlexCAN_T4's TX ring
   const uint32_t now = millis();
@@ -422,16 +228,11 @@ void loop() {
     next_tick_ms = now + kTickMs;
     const uint32_t c0 = ARM_DWT_CYCCNT;
     the_board.tick();
-    const uint32_t us = cycles_to_us(ARM_DWT_CYCCNT - c0);
-    if (us > max_tick_us) max_tick_us = us;
+    bus_link.note_step_time_us(cycles_to_us(ARM_DWT_CYCCNT - c0));
     report_sensor_faults();
-    reassembler.expire(now);
   }
   check_bus_state();
-  if (static_cast<int32_t>(now - next_heartbeat_ms) >= 0) {
-    next_heartbeat_ms += kHeartbeatMs;
-    send_heartbeat();
-  }
+  bus_link.poll(hal.now_us());  // heartbeat (1 Hz), reassembly timeouts, paced tree dumps
   flush_tx();
   status_led();
 }

@@ -7,6 +7,7 @@ Exit codes are listed in `cbla --help` and docs/host.md.
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 import sys
 import textwrap
@@ -233,6 +234,9 @@ def expand_bus_kwargs(argv: list[str]) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    # python-can's socketcand client warns on every TCP read that splits a
+    # frame ("Got incomplete message"); that is normal, not worth a line.
+    logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)
     parser = build_parser()
     try:
         args = parser.parse_args(expand_bus_kwargs(list(sys.argv[1:] if argv is None else argv)))

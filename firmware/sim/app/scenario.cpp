@@ -162,7 +162,7 @@ Scenario parse_scenario(const std::string& text, const std::string& origin) {
   const std::string w = origin;
   check_keys(j, w, {"name", "description", "duration_s", "seed", "tick_s", "tree_snapshot_every_s", "idle", "boards",
                     "params", "physics", "safety", "occupants", "bus", "sma_activation_s", "neighbour_timeout_s",
-                    "telemetry_every", "protocell_candidate_span"});
+                    "telemetry_every", "protocell_candidate_span", "protocell_inputs"});
   if (j.contains("name")) {
     if (!j["name"].is_string()) fail(w + ".name", "must be a string");
     s.name = j["name"].get<std::string>();
@@ -180,6 +180,11 @@ Scenario parse_scenario(const std::string& text, const std::string& origin) {
   if (j.contains("idle")) s.idle = boolean(j["idle"], w + ".idle");
   if (j.contains("sma_activation_s")) s.sma_activation_s = numf(j["sma_activation_s"], w + ".sma_activation_s", 0.1, 10);
   if (j.contains("neighbour_timeout_s")) s.neighbour_timeout_s = numf(j["neighbour_timeout_s"], w + ".neighbour_timeout_s", 0.01, 60);
+  if (j.contains("protocell_inputs")) {
+    const double n = num(j["protocell_inputs"], w + ".protocell_inputs", 1, 3);
+    if (n != static_cast<double>(static_cast<int>(n))) fail(w + ".protocell_inputs", "must be 1, 2 or 3");
+    s.protocell_inputs = static_cast<uint8_t>(n);
+  }
   if (j.contains("protocell_candidate_span"))
     s.protocell_candidate_span = numf(j["protocell_candidate_span"], w + ".protocell_candidate_span", 0, 100);
   if (j.contains("params")) {

@@ -45,6 +45,7 @@ struct Scenario {
   float sma_activation_s = 3.5f;
   float neighbour_timeout_s = 0.5f;
   float protocell_candidate_span = 0.0f;
+  uint8_t protocell_inputs = 3;  // 1 = light only (experiment 1), 2 = + IR, 3 = + neighbours' IR
   physics::ProtocellParams protocell_physics;
   physics::TentacleParams tentacle_physics;
   physics::IrParams ir_physics;

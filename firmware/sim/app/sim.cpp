@@ -557,6 +557,7 @@ RunResult Runner::run() {
     cfg.sma_activation_s = sc_.sma_activation_s;
     cfg.neighbour_timeout_s = sc_.neighbour_timeout_s;
     cfg.protocell_candidate_span = sc_.protocell_candidate_span;
+    cfg.protocell_inputs = sc_.protocell_inputs;
     cfg.neighbour_count = static_cast<uint8_t>(b.spec.neighbours.size());
     for (size_t k = 0; k < b.spec.neighbours.size() && k < board::kMaxNeighbours; ++k) cfg.neighbours[k] = b.spec.neighbours[k];
     const char* why = nullptr;

@@ -4,6 +4,10 @@
 
 namespace board {
 
+// DESIGN.md budgets the portable part at 40 KB of the Teensy's 64 KB RAM;
+// the Board object holds all of it (engine storage for 4 nodes, split scratch).
+static_assert(sizeof(Board) <= 40U * 1024U, "board RAM budget");
+
 namespace {
 bool in_range(float v, float lo, float hi) { return std::isfinite(v) && v >= lo && v <= hi; }
 uint64_t to_us(float s) { return static_cast<uint64_t>(s * 1.0e6f + 0.5f); }
@@ -24,6 +28,7 @@ const char* BoardConfig::validate() const {
   if (!in_range(sma_activation_s, 0.1f, 10.0f) || sma_activation_s >= tentacle_period_s)
     return "sma_activation_s must be in [0.1, 10] and shorter than tentacle_period_s";
   if (!in_range(protocell_candidate_span, 0.0f, 100.0f)) return "protocell_candidate_span must be in [0, 100]";
+  if (protocell_inputs < 1U || protocell_inputs > ProtocellNode::kMaxInputs) return "protocell_inputs must be 1, 2 or 3";
   if (!in_range(neighbour_timeout_s, 0.01f, 60.0f)) return "neighbour_timeout_s must be in [0.01, 60]";
   if (neighbour_count > kMaxNeighbours) return "too many neighbours";
   for (uint8_t i = 0U; i < neighbour_count && i < kMaxNeighbours; ++i) {
@@ -45,6 +50,7 @@ bool Board::init(Hal* hal, BoardSink* sink, const BoardConfig& config, const cha
   hal_ = hal;
   sink_ = sink;
   cfg_ = config;
+  protocell_node_.set_input_count(cfg_.protocell_inputs);
   for (uint8_t n = 0U; n < kNodesPerBoard; ++n) {
     if (!has_node(n)) continue;
     cbla::EngineOptions opt;
@@ -307,6 +313,22 @@ cbla::ParamError Board::set_param(uint8_t node, cbla::ParamId id, float value, b
   }
   if (node == 0U) cfg_.protocell_params = p;
   else cfg_.tentacle_params = p;  // the board config keeps the last tentacle setting
+  ++config_version_;
+  return applied;
+}
+
+cbla::ParamError Board::set_params(uint8_t node, const cbla::EngineParams& params) {
+  if (!ready_ || !has_node(node)) {
+    ++counters_.config_rejected;
+    return cbla::ParamError::kNotFinite;
+  }
+  const cbla::ParamError applied = engines_[node].set_params(params);  // validates + ring capacity
+  if (applied != cbla::ParamError::kOk) {
+    ++counters_.config_rejected;
+    return applied;
+  }
+  if (node == 0U) cfg_.protocell_params = params;
+  else cfg_.tentacle_params = params;
   ++config_version_;
   return applied;
 }

@@ -19,7 +19,7 @@ uint16_t ProtocellNode::possible_actions(const float*, float* out, uint16_t max_
 }
 
 void ProtocellNode::report(float* s) {
-  for (uint8_t i = 0U; i < 3U; ++i) s[i] = s_[i];
+  for (uint8_t i = 0U; i < spec_.n_s && i < kMaxInputs; ++i) s[i] = s_[i];
 }
 
 void ProtocellNode::set_state(float ambient, float ir, float ir_neighbours) {

@@ -8,6 +8,8 @@ namespace {
 // Rebuild a region's statistics from its exemplars after this many evictions,
 // so float round-off of add/remove pairs cannot accumulate over months.
 constexpr uint16_t kRefitAfterDowndates = 256;
+// Exemplars a learned leaf keeps per model feature when others need room.
+constexpr uint16_t kLearnedFloorPerFeature = 4;
 }  // namespace
 
 bool RegionTree::init(const NodeSpec& spec, const TreeMemory& mem, const EngineParams& params, uint32_t step) {
@@ -125,19 +127,38 @@ void RegionTree::predict(uint8_t leaf, const float* sm, float* s_pred) const {
   linear_model::predict(w, features_, pool_.n_s(), x, s_pred);
 }
 
-void RegionTree::evict_one(uint8_t preferred_leaf) {
-  uint8_t victim = preferred_leaf;
-  if (!valid(victim) || mem_.regions[victim].exemplars.count == 0U) {
-    uint16_t most = 0;
+void RegionTree::evict_one(uint8_t preferred_leaf, float error_threshold) {
+  // Learned leaves (mean error ≤ τ2) will never split again and need only
+  // enough exemplars to hold their model, so they give up their oldest
+  // exemplars first, down to a floor. Otherwise the fullest leaf does (the
+  // leaf being appended to wins ties). Regions still worth splitting can so
+  // keep collecting towards their threshold, every region keeps its most
+  // recent experience, and a changed environment is forgotten.
+  const uint16_t floor = static_cast<uint16_t>(kLearnedFloorPerFeature * features_);
+  uint8_t victim = kNoRegion;
+  uint16_t most = 0;
+  for (uint8_t i = 0; i < mem_.region_capacity; ++i) {
+    const Region& cand = mem_.regions[i];
+    if (cand.in_use && cand.is_leaf() && cand.kga.errors > 0U && cand.kga.mean_error <= error_threshold &&
+        cand.exemplars.count > floor && cand.exemplars.count > most) {
+      most = cand.exemplars.count;
+      victim = i;
+    }
+  }
+  if (victim == kNoRegion) {
+    if (valid(preferred_leaf) && mem_.regions[preferred_leaf].is_leaf()) {
+      victim = preferred_leaf;
+      most = mem_.regions[preferred_leaf].exemplars.count;
+    }
     for (uint8_t i = 0; i < mem_.region_capacity; ++i) {
-      const Region& r = mem_.regions[i];
-      if (r.in_use && r.is_leaf() && r.exemplars.count > most) {
-        most = r.exemplars.count;
+      const Region& cand = mem_.regions[i];
+      if (cand.in_use && cand.is_leaf() && cand.exemplars.count > most) {
+        most = cand.exemplars.count;
         victim = i;
       }
     }
-    if (most == 0U) return;
   }
+  if (victim == kNoRegion || most == 0U) return;
   Region& r = mem_.regions[victim];
   const uint16_t e = pool_.pop_front(r.exemplars);
   if (e == kNoExemplar) return;
@@ -151,7 +172,7 @@ float RegionTree::append(uint8_t leaf, const float* s, const float* m, const flo
                          const EngineParams& params) {
   if (!valid(leaf) || !mem_.regions[leaf].is_leaf()) return 0.0f;
   ridge_ = params.ridge;
-  if (pool_.full()) evict_one(leaf);
+  if (pool_.full()) evict_one(leaf, params.split_error_threshold);
   const uint16_t e = pool_.store(s, m, s_next);
   Region& r = mem_.regions[leaf];
   if (e != kNoExemplar) {
@@ -199,12 +220,10 @@ SplitOutcome RegionTree::split(uint8_t leaf, const EngineParams& params, SplitSe
     child->depth = static_cast<uint8_t>(parent.depth + 1U);
     child->tau1 = parent.tau1 * params.split_threshold_growth;
     child->action_value = parent.action_value;
-    child->kga = parent.kga;  // previous errors and rewards are passed on (paper Fig. 6)
   }
-  const uint16_t* pr = ring(leaf);
-  uint16_t* lr = ring(l);
-  uint16_t* rr = ring(r);
-  for (uint16_t k = 0; k < ring_size_; ++k) lr[k] = rr[k] = pr[k];
+  // The parent's model, before its statistics pass to a child.
+  float parent_w[kMaxFeatures * kMaxSensors];
+  const bool have_parent_model = weights(leaf, params.ridge, parent_w);
   while (parent.exemplars.count > 0U) {
     const uint16_t e = pool_.pop_front(parent.exemplars);
     if (e == kNoExemplar) break;
@@ -231,8 +250,45 @@ SplitOutcome RegionTree::split(uint8_t leaf, const EngineParams& params, SplitSe
   parent.split_value = cut.value;
   parent.left = l;
   parent.right = r;
+  seed_history(l, have_parent_model ? parent_w : nullptr, leaf, params);
+  seed_history(r, have_parent_model ? parent_w : nullptr, leaf, params);
   ++counters_.splits;
   return SplitOutcome::kSplit;
+}
+
+void RegionTree::seed_history(uint8_t child, const float* parent_w, uint8_t parent, const EngineParams& params) {
+  // The paper passes the parent's errors on to its children. Copied as they
+  // are, they mix both halves: the better-predicted half would then look as
+  // if it had improved and the other as if it had worsened, the moment the
+  // split happens. Instead each child's history is replayed from the
+  // parent model's errors on that child's own most recent exemplars, so its
+  // first rewards measure what the child's own model learns.
+  Region& c = mem_.regions[child];
+  const uint16_t* pr = ring(parent);
+  uint16_t* cr = ring(child);
+  if (parent_w == nullptr || c.exemplars.count == 0U) {
+    c.kga = mem_.regions[parent].kga;
+    for (uint16_t k = 0; k < ring_size_; ++k) cr[k] = pr[k];
+    return;
+  }
+  c.kga = KgaState{};
+  for (uint16_t k = 0; k < ring_size_; ++k) cr[k] = 0U;
+  const uint16_t keep = static_cast<uint16_t>(mem_.kga_window_capacity + mem_.kga_delay_capacity);
+  uint16_t skip = c.exemplars.count > keep ? static_cast<uint16_t>(c.exemplars.count - keep) : 0U;
+  float x[kMaxFeatures];
+  float y[kMaxSensors];
+  float p[kMaxSensors];
+  for (uint16_t e = c.exemplars.head; e != kNoExemplar; e = pool_.next(e)) {
+    if (skip > 0U) {
+      --skip;
+      continue;
+    }
+    pool_.features(e, x);
+    pool_.targets(e, y);
+    linear_model::predict(parent_w, features_, pool_.n_s(), x, p);
+    (void)kga_.update(c.kga, cr, Kga::rms(y, p, pool_.n_s()), params.kga_window, params.kga_delay);
+  }
+  c.kga.reward = 0.0f;
 }
 
 uint32_t RegionTree::exemplars_in_leaves() const {

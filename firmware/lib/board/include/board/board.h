@@ -44,6 +44,9 @@ struct BoardConfig {
   float sma_activation_s = 3.5f;    // requested on-time of a motion
   float neighbour_timeout_s = 0.5f; // older remote IR readings are stale
   float protocell_candidate_span = 0.0f;  // 0 = whole range, else last M ± span (duty %)
+  // Protocell inputs: 1 = ambient light only (paper experiment 1), 2 = + own
+  // IR, 3 = + neighbours' IR (default).
+  uint8_t protocell_inputs = 3U;
   uint8_t neighbours[kMaxNeighbours] = {};  // board ids whose IR is ir_neighbours
   uint8_t neighbour_count = 0U;
 
@@ -103,6 +106,9 @@ class Board {
   // Runtime configuration, validated atomically: on any error nothing changes.
   cbla::ParamError set_param(uint8_t node, cbla::ParamId id, float value, bool* known);
   bool get_param(uint8_t node, cbla::ParamId id, float* value) const;
+  // Replaces every parameter of one node at once (the bus's all-or-none
+  // ConfigSet); on any error nothing changes. Bumps config_version.
+  cbla::ParamError set_params(uint8_t node, const cbla::EngineParams& params);
   bool set_safety(const SafetyLimits& limits);
 
   bool has_node(uint8_t node) const;

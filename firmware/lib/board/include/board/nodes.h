@@ -24,6 +24,9 @@ class ProtocellNode final : public cbla::Node {
   // 0: candidates span the whole 0..100 range; > 0: they span last M ± span
   // (the 2015 code's "around the last M": the LED wanders instead of jumping).
   void set_candidate_span(float span) { span_ = span; }
+  static constexpr uint8_t kMaxInputs = 3U;
+  // Uses the first n of [ambient_light, ir, ir_neighbours] as S (1..3).
+  void set_input_count(uint8_t n) { spec_.n_s = n < 1U ? 1U : (n > kMaxInputs ? kMaxInputs : n); }
 
  private:
   cbla::NodeSpec spec_;

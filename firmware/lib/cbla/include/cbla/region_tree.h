@@ -4,9 +4,12 @@
 //
 // Bounded memory: regions, model statistics, KGA rings and exemplars all live
 // in caller-owned arrays (see engine_storage.h). Eviction policy when the
-// exemplar pool is full: drop the oldest exemplar of the region being appended
-// to; if that region holds none, drop the oldest of the fullest leaf. So every
-// region keeps its most recent experience and forgets a changed environment.
+// exemplar pool is full: a learned leaf (mean error ≤ τ2, so it will not
+// split again) holding more than 4 exemplars per model feature drops its
+// oldest one, the fullest such leaf first; if there is none, the fullest
+// leaf drops its oldest (the leaf being appended to wins ties). Regions still
+// worth splitting keep collecting towards τ1, every region keeps its most
+// recent experience, and a changed environment is forgotten.
 // When no two free region slots are left, splitting stops.
 #pragma once
 #include <cstdint>
@@ -108,7 +111,8 @@ class RegionTree {
   void add_to_stats(uint8_t id, uint16_t exemplar, float weight);
   uint8_t allocate(uint32_t step);
   uint8_t take_stats_slot();
-  void evict_one(uint8_t preferred_leaf);
+  void evict_one(uint8_t preferred_leaf, float error_threshold);
+  void seed_history(uint8_t child, const float* parent_w, uint8_t parent, const EngineParams& params);
 
   TreeMemory mem_;
   ExemplarPool pool_;

@@ -1,0 +1,225 @@
+// Board-side bus service: the portable glue between one board::Board and the
+// sculpture bus (proto/README.md), shared by the simulator and the Teensy.
+//
+//   driver RX  --on_frame()-->  BoardLink  --on_remote_ir / set_params-->  Board
+//   Board --BoardSink (on_step, on_ir_sample)--> BoardLink --pop_frame()--> driver TX
+//
+// It answers ConfigGet / ConfigSet / TelemetryRate / TreeRequest addressed to
+// this board (or to every board, destination 0), publishes IrShare,
+// decimated StepTelemetry, a 1 Hz Heartbeat and FaultReports, and keeps the
+// accepted configuration in a ConfigStore (versioned, CRC-protected blob).
+//
+// All memory is inside the object (TX queue frames, reassembly slots); the
+// caller owns the BoardLink (static on the Teensy). Single-threaded: call
+// every method from one context (the main loop), never from an ISR.
+#pragma once
+#include <cstddef>
+#include <cstdint>
+
+#include "board/board.h"
+#include "bus/can_frame.h"
+#include "bus/messages.h"
+#include "bus/transfer.h"
+#include "cbla/params.h"
+
+namespace boardlink {
+
+constexpr uint8_t kNodes = board::kNodesPerBoard;
+static_assert(kNodes <= bus::kMaxNodesPerBoard, "the wire carries at most 4 nodes per board");
+
+// ------------------------------------------------------------ persistence
+
+// Raw byte storage of the configuration blob (EEPROM, a file, RAM). The
+// blob format, its version and CRC are BoardLink's business, not the store's.
+class ConfigStore {
+ public:
+  // Copies the stored blob into buf[0..cap); *len = its size. False when
+  // nothing is stored or the medium fails (both count as "missing").
+  virtual bool load(uint8_t* buf, size_t cap, size_t* len) = 0;
+  // Replaces the stored blob; false when the write (or its read-back) failed.
+  virtual bool save(const uint8_t* buf, size_t len) = 0;
+
+ protected:
+  ~ConfigStore() = default;
+};
+
+// What the blob holds: per node the engine parameters and the telemetry
+// decimation, plus which nodes had a value.
+struct StoredLinkConfig {
+  bool present[kNodes] = {};
+  cbla::EngineParams params[kNodes] = {};
+  uint16_t decimation[kNodes] = {};
+};
+
+// Layout: magic (2) | layout version (1) | node count (1) | params size (2) |
+// per node: present (1), decimation (2, LE), params (sizeof EngineParams) |
+// CRC-16/CCITT-FALSE over everything before it (2, MSB first). A different
+// EngineParams layout changes the size field, so an old blob reads as corrupt
+// rather than as garbage parameters.
+constexpr uint16_t kBlobMagic = 0xCB1CU;
+constexpr uint8_t kBlobVersion = 1U;
+constexpr size_t kBlobHeader = 6U;
+constexpr size_t kBlobNode = 3U + sizeof(cbla::EngineParams);
+constexpr size_t kBlobSize = kBlobHeader + kNodes * kBlobNode + bus::kCrcSize;
+static_assert(kBlobSize <= 512U, "the blob must fit a small EEPROM area");
+
+enum class BlobError : uint8_t { kOk = 0, kMissing, kCorrupt };
+
+// Serialises `c`; false when cap < kBlobSize.
+bool encode_blob(const StoredLinkConfig& c, uint8_t* buf, size_t cap, size_t* len);
+// Parses and checks a blob (size, magic, version, layout, CRC, every present
+// node's params validate). *out is only written on kOk.
+BlobError decode_blob(const uint8_t* buf, size_t len, StoredLinkConfig* out);
+
+// A ConfigStore in a fixed RAM array (tests, and a store whose backing
+// memory outlives the board object, as a simulated restart needs).
+class MemoryConfigStore final : public ConfigStore {
+ public:
+  bool load(uint8_t* buf, size_t cap, size_t* len) override;
+  bool save(const uint8_t* buf, size_t len) override;
+  void erase() { len_ = 0U; }
+  // For fault-injection tests: the raw backing bytes.
+  uint8_t* bytes() { return data_; }
+  size_t size() const { return len_; }
+  bool fail_writes = false;
+  uint32_t saves = 0U;
+
+ private:
+  uint8_t data_[kBlobSize] = {};
+  size_t len_ = 0U;
+};
+
+// ------------------------------------------------------------ the service
+
+struct LinkConfig {
+  uint8_t node_id = 1U;  // CAN node id = board id, 1..127
+  // Telemetry decimation per node until a stored or TelemetryRate value
+  // replaces it: the Protocell's 20 Hz would otherwise dominate the bus.
+  uint16_t decimation[kNodes] = {10U, 1U, 1U, 1U};
+  uint32_t transfer_timeout_ms = bus::kDefaultTransferTimeoutMs;
+  uint64_t heartbeat_period_us = 1000000U;
+};
+
+struct LinkCounters {
+  uint32_t rx_frames = 0U;          // frames given to on_frame()
+  uint32_t rx_filtered = 0U;        // kinds a board does not consume (other boards' telemetry...)
+  uint32_t rx_rejected = 0U;        // frames the driver could not even hand over (note_rx_rejected)
+  uint32_t own_echoes = 0U;         // frames carrying our own source id (self-reception, id clash)
+  uint32_t remote_ir = 0U;          // IrShares passed to the board
+  uint32_t requests = 0U;           // requests answered
+  uint32_t config_accepted = 0U;
+  uint32_t config_rejected = 0U;
+  uint32_t replies_lost = 0U;       // replies / dumps refused by the TX queue
+  uint32_t telemetry_sent = 0U;
+  uint32_t telemetry_lost = 0U;     // refused by a full TX queue
+  uint32_t ir_lost = 0U;
+  uint32_t heartbeats = 0U;
+  uint32_t tree_regions = 0U;       // TreeRegion transfers queued
+  uint32_t store_faults = 0U;       // missing / corrupt / refused blob at load, failed saves
+};
+
+enum class LoadResult : uint8_t {
+  kOk = 0,       // stored config applied
+  kMissing,      // nothing stored: defaults (and the defaults are written)
+  kCorrupt,      // bad blob: defaults, FAULT_CONFIG_CORRUPT raised
+  kRefused,      // blob fine but the board refused a node's params: defaults for it, fault raised
+  kNoStore,
+};
+
+class BoardLink final : public board::BoardSink {
+ public:
+  static constexpr uint16_t kTxCapacity = 160U;   // frames (16 B each)
+  static constexpr uint16_t kTreeReserve = 96U;    // frames a paced dump leaves free for everything else
+  static constexpr uint8_t kRxSlots = 4U;          // only requests are multi-frame for a board
+  static constexpr size_t kReasonText = sizeof(cbla_ConfigReply{}.reason_text);
+  static_assert(kTxCapacity >= bus::kMaxTransferFrames + kTreeReserve, "one tree region beside the reserve");
+  static_assert(kTreeReserve >= 4U * 13U + 28U + 4U + 1U, "a tick's telemetry, a reply, a heartbeat and an IrShare");
+  static_assert(kRxSlots >= 1U, "the reassembler needs a slot");
+
+  // `forward` (optional) also receives every BoardSink call (the
+  // simulator's CSV writer). `store` may be null: nothing persists.
+  bool init(const LinkConfig& config, ConfigStore* store, board::BoardSink* forward = nullptr);
+  // Call after board->init(hal, this, ...): loads the stored configuration
+  // and applies it (params per node, decimation), reporting a corrupt or
+  // refused blob as FAULT_CONFIG_CORRUPT. `now_us` starts the uptime and
+  // the heartbeat clock.
+  LoadResult attach(board::Board* board, uint64_t now_us);
+
+  // One received frame from the driver (any destination, any kind).
+  void on_frame(const bus::CanFrame& frame, uint64_t now_us);
+  // Heartbeat timing, reassembly timeouts, paced tree dumps.
+  void poll(uint64_t now_us);
+
+  // Next frame for the controller, lowest identifier first.
+  const bus::CanFrame* peek() const { return tx_.peek(); }
+  bool pop_frame(bus::CanFrame* out);
+
+  // Faults the driver detects (sensor timeout, bus off, watchdog): sets the
+  // Heartbeat flag and broadcasts a FaultReport. Unknown codes are refused.
+  bool raise_fault(uint8_t node, uint32_t code, uint32_t detail);
+  void clear_fault(uint32_t code);
+  uint32_t fault_flags() const { return fault_flags_; }
+  // Driver-side figures for the heartbeat.
+  void note_step_time_us(uint32_t us) {
+    if (us > max_step_us_) max_step_us_ = us;
+  }
+  void note_rx_rejected() { ++counters_.rx_rejected; }
+
+  // board::BoardSink
+  void on_step(const board::StepEvent& ev) override;
+  void on_ir_sample(uint16_t ir, uint64_t t_us) override;
+
+  uint16_t decimation(uint8_t node) const { return node < kNodes ? decimation_[node] : 0U; }
+  bool dump_in_progress() const { return dump_.active; }
+  const LinkCounters& counters() const { return counters_; }
+  const bus::RxCounters& rx_counters() const { return rx_.counters(); }
+  const bus::TxCounters& tx_counters() const { return tx_.counters(); }
+  uint16_t tx_pending() const { return tx_.size(); }
+  uint8_t node_id() const { return cfg_.node_id; }
+
+ private:
+  struct Dump {
+    bool active = false;
+    uint8_t to = 0U;
+    uint8_t node = 0U;
+    uint16_t dump_id = 0U;
+    uint8_t count = 0U;
+    uint8_t next = 0U;
+    uint8_t order[cbla::kMaxRegions] = {};  // region ids in pre-order, fixed at the request
+  };
+
+  void handle(const bus::RxTransfer& t, uint64_t now_us);
+  void config_get(uint8_t from, uint32_t node);
+  void config_set(uint8_t from, const cbla_ConfigSet& m);
+  void telemetry_rate(uint8_t from, const cbla_TelemetryRate& m);
+  void tree_request(uint8_t from, uint32_t node);
+  void reply(uint8_t to, uint32_t node, uint8_t reason, uint8_t param, const char* text);
+  void pump_dump();
+  void send_heartbeat(uint64_t now_us);
+  bool persist();
+  bool node_exists(uint32_t node) const;
+
+  LinkConfig cfg_{};
+  ConfigStore* store_ = nullptr;
+  board::BoardSink* forward_ = nullptr;
+  board::Board* board_ = nullptr;
+  bool ready_ = false;
+
+  bus::CanFrame tx_frames_[kTxCapacity];
+  bus::TxQueue tx_;
+  bus::Sender sender_;
+  bus::RxSlot rx_slots_[kRxSlots];
+  bus::Reassembler rx_;
+
+  uint16_t decimation_[kNodes] = {};
+  uint8_t ir_seq_ = 0U;
+  uint64_t boot_us_ = 0U;
+  uint64_t next_heartbeat_us_ = 0U;
+  uint32_t fault_flags_ = 0U;
+  uint32_t max_step_us_ = 0U;
+  uint16_t next_dump_id_ = 0U;
+  Dump dump_{};
+  LinkCounters counters_{};
+};
+
+}  // namespace boardlink

@@ -1,0 +1,596 @@
+// BoardLink: the real board::Board on a small deterministic environment, the
+// real bus encoder/decoder and transfer layer, frames exchanged through the
+// real SimBus between a host port and the board port.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <memory>
+#include <vector>
+
+#include "board/board.h"
+#include "bus/messages.h"
+#include "bus/transfer.h"
+#include "cbla/prng.h"
+#include "link/board_link.h"
+#include "simbus/sim_bus.h"
+
+namespace {
+
+using boardlink::BoardLink;
+using boardlink::LoadResult;
+using boardlink::MemoryConfigStore;
+
+constexpr uint8_t kBoardId = 5U;
+constexpr uint8_t kHostId = 127U;
+constexpr uint64_t kTickUs = 10000U;
+
+// Simple environment: the light sensor sees the LED (plus ambient and noise),
+// the IR sensor a slowly drifting reading; accelerometers follow the SMA drive.
+class EnvHal final : public board::Hal {
+ public:
+  explicit EnvHal(uint64_t seed) : prng_(seed) {}
+  uint64_t t_us = 0U;
+  float led = 0.0f;
+  bool wire[board::kTentacles][2] = {};
+  uint64_t now_us() override { return t_us; }
+  uint16_t read_ambient_light() override {
+    return static_cast<uint16_t>(600.0f + 25.0f * led + prng_.uniform(-10.0f, 10.0f));
+  }
+  uint16_t read_ir() override {
+    const float t = static_cast<float>(t_us) * 1e-6f;
+    return static_cast<uint16_t>(1200.0f + 300.0f * std::sin(0.2f * t) + prng_.uniform(-20.0f, 20.0f));
+  }
+  void set_led_duty(float d) override { led = d; }
+  void set_sma(uint8_t t, uint8_t w, bool on) override {
+    if (t < board::kTentacles && w < 2U) wire[t][w] = on;
+  }
+  bool read_accel(uint8_t t, board::AccelCounts* a) override {
+    if (t >= board::kTentacles) return false;
+    a->x = static_cast<int16_t>((wire[t][0] ? 80 : 0) - (wire[t][1] ? 80 : 0) + static_cast<int>(prng_.below(5U)));
+    a->y = static_cast<int16_t>(prng_.below(5U));
+    a->z = 256;
+    return true;
+  }
+
+ private:
+  cbla::Prng prng_;
+};
+
+struct Received {
+  uint8_t source = 0U;
+  uint8_t destination = 0U;
+  bus::Message msg;
+};
+
+// One board (Board + BoardLink) on a SimBus port, a host port with the
+// host-side transfer layer, and a third port for another board's frames.
+class Rig {
+ public:
+  explicit Rig(MemoryConfigStore* store, uint8_t tentacles = board::kTentacles, bool restart_only = false)
+      : store_(store), tentacles_(tentacles) {
+    (void)restart_only;
+    bus_ = std::make_unique<cbla::simbus::SimBus>();
+    host_port = bus_->attach("host");
+    board_port = bus_->attach("board");
+    other_port = bus_->attach("other");
+    EXPECT_TRUE(host_q.init(host_tx.data(), static_cast<uint16_t>(host_tx.size())));
+    EXPECT_TRUE(host_sender.init(&host_q, kHostId));
+    bus::RxConfig rc;
+    rc.local_node_id = kHostId;
+    rc.promiscuous = true;  // the host listens to everything
+    EXPECT_TRUE(host_rx.init(host_slots.data(), static_cast<uint8_t>(host_slots.size()), rc));
+    boot();
+  }
+
+  // (Re)starts the board: new Board and BoardLink on the same store memory.
+  void boot() {
+    hal = std::make_unique<EnvHal>(42U);
+    hal->t_us = bus_->now_us();
+    board = std::make_unique<board::Board>();
+    link = std::make_unique<BoardLink>();
+    boardlink::LinkConfig lc;
+    lc.node_id = kBoardId;
+    ASSERT_TRUE(link->init(lc, store_));
+    board::BoardConfig cfg;
+    cfg.board_id = kBoardId;
+    cfg.tentacles = tentacles_;
+    cfg.neighbours[0] = 9U;
+    cfg.neighbour_count = 1U;
+    const char* why = nullptr;
+    ASSERT_TRUE(board->init(hal.get(), link.get(), cfg, &why)) << (why ? why : "");
+    load = link->attach(board.get(), hal->t_us);
+  }
+
+  // Advances board time by `us`: ticks the board (unless frozen), moves
+  // frames both ways through the bus.
+  void run(uint64_t us, bool tick_board = true) {
+    const uint64_t end = hal->t_us + us;
+    while (hal->t_us < end) {
+      hal->t_us += kTickUs;
+      if (tick_board) board->tick();
+      link->poll(hal->t_us);
+      while (link->peek() != nullptr && bus_->tx_pending(board_port) < 32U) {
+        bus::CanFrame f;
+        ASSERT_TRUE(link->pop_frame(&f));
+        ASSERT_TRUE(bus_->send(board_port, f));
+      }
+      while (const bus::CanFrame* f = host_q.peek()) {
+        if (bus_->tx_pending(host_port) >= 32U || !bus_->send(host_port, *f)) break;
+        host_q.pop();
+      }
+      bus_->advance_to(hal->t_us);
+      cbla::simbus::Delivery d;
+      while (bus_->receive(board_port, &d)) link->on_frame(d.frame, d.timestamp_us);
+      while (bus_->receive(host_port, &d)) {
+        bus::RxTransfer t;
+        if (!host_rx.push(d.frame, static_cast<uint32_t>(d.timestamp_us / 1000U), &t)) continue;
+        Received r;
+        r.source = t.id.source;
+        r.destination = t.id.destination;
+        if (bus::decode_transfer(t, &r.msg, &host_rx.counters())) rx.push_back(r);
+        else ++host_decode_failures;
+      }
+      while (bus_->receive(other_port, &d)) {
+      }
+    }
+  }
+
+  template <typename T>
+  void request(const T& m, uint8_t dest = kBoardId) {
+    ASSERT_TRUE(bus::send(host_sender, dest, m));
+  }
+
+  // Runs (board frozen or not) until a ConfigReply from the board arrives.
+  bool await_reply(cbla_ConfigReply* out, bool tick_board = true, uint64_t limit_us = 2000000U) {
+    for (uint64_t waited = 0; waited < limit_us; waited += kTickUs) {
+      for (size_t i = seen_; i < rx.size(); ++i) {
+        if (rx[i].msg.kind == bus::Kind::kConfigReply && rx[i].source == kBoardId &&
+            rx[i].destination == kHostId) {
+          *out = rx[i].msg.config_reply;
+          seen_ = i + 1;
+          return true;
+        }
+      }
+      seen_ = rx.size();
+      run(kTickUs, tick_board);
+    }
+    return false;
+  }
+
+  cbla_ConfigReply get(uint8_t node) {
+    cbla_ConfigGet g = cbla_ConfigGet_init_zero;
+    g.node = node;
+    request(g);
+    cbla_ConfigReply r = cbla_ConfigReply_init_zero;
+    EXPECT_TRUE(await_reply(&r));
+    return r;
+  }
+
+  cbla_ConfigReply set(uint8_t node, std::vector<std::pair<uint8_t, float>> values) {
+    cbla_ConfigSet s = cbla_ConfigSet_init_zero;
+    s.node = node;
+    for (auto& [id, v] : values) {
+      s.values[s.values_count].id = id;
+      s.values[s.values_count].value = v;
+      ++s.values_count;
+    }
+    request(s);
+    cbla_ConfigReply r = cbla_ConfigReply_init_zero;
+    EXPECT_TRUE(await_reply(&r));
+    return r;
+  }
+
+  size_t count(bus::Kind kind, size_t from = 0, int node = -1) const {
+    size_t n = 0;
+    for (size_t i = from; i < rx.size(); ++i) {
+      if (rx[i].msg.kind != kind || rx[i].source != kBoardId) continue;
+      if (node >= 0 && kind == bus::Kind::kStepTelemetry && rx[i].msg.step_telemetry.node != node) continue;
+      ++n;
+    }
+    return n;
+  }
+
+  // Sends a frame from the "other" port (another board, or a forged echo).
+  void inject(const bus::CanFrame& f) { ASSERT_TRUE(bus_->send(other_port, f)); }
+
+  MemoryConfigStore* store_;
+  uint8_t tentacles_;
+  std::unique_ptr<cbla::simbus::SimBus> bus_;
+  int host_port = -1, board_port = -1, other_port = -1;
+  std::vector<bus::CanFrame> host_tx = std::vector<bus::CanFrame>(256);
+  bus::TxQueue host_q;
+  bus::Sender host_sender;
+  std::vector<bus::RxSlot> host_slots = std::vector<bus::RxSlot>(16);
+  bus::Reassembler host_rx;
+  std::unique_ptr<EnvHal> hal;
+  std::unique_ptr<board::Board> board;
+  std::unique_ptr<BoardLink> link;
+  LoadResult load = LoadResult::kNoStore;
+  std::vector<Received> rx;
+  size_t seen_ = 0;
+  uint32_t host_decode_failures = 0;
+};
+
+float value_of(const cbla_ConfigReply& r, cbla::ParamId id) {
+  for (pb_size_t i = 0; i < r.values_count; ++i) {
+    if (r.values[i].id == static_cast<uint8_t>(id)) return r.values[i].value;
+  }
+  ADD_FAILURE() << "param " << static_cast<int>(id) << " missing from reply";
+  return NAN;
+}
+
+uint8_t pid(cbla::ParamId id) { return static_cast<uint8_t>(id); }
+
+// ------------------------------------------------------------------ config
+
+TEST(BoardLink, ConfigGetReturnsTheDefaults) {
+  MemoryConfigStore store;
+  Rig rig(&store);
+  EXPECT_EQ(rig.load, LoadResult::kMissing);
+  EXPECT_GT(store.size(), 0U) << "first boot writes the defaults";
+  for (uint8_t node = 0; node < board::kNodesPerBoard; ++node) {
+    const cbla_ConfigReply r = rig.get(node);
+    EXPECT_TRUE(r.accepted);
+    EXPECT_EQ(r.reason, cbla_ReasonCode_REASON_OK);
+    EXPECT_EQ(r.node, node);
+    ASSERT_EQ(r.values_count, cbla::kParamCount);
+    const cbla::EngineParams def =
+        node == 0 ? cbla::EngineParams::protocell_defaults() : cbla::EngineParams::tentacle_defaults();
+    for (pb_size_t i = 0; i < r.values_count; ++i) {
+      float want = 0.0f;
+      ASSERT_TRUE(cbla::param_get(def, static_cast<cbla::ParamId>(r.values[i].id), &want));
+      EXPECT_EQ(r.values[i].value, want) << "param " << int(r.values[i].id);
+    }
+    EXPECT_EQ(r.telemetry_decimation, node == 0 ? 10U : 1U);
+    EXPECT_EQ(r.config_version, rig.board->config_version());
+  }
+}
+
+TEST(BoardLink, ConfigSetOfTwoValuesIsApplied) {
+  MemoryConfigStore store;
+  Rig rig(&store);
+  rig.run(500000);
+  const uint32_t v0 = rig.board->config_version();
+  const uint32_t saves0 = store.saves;
+  // Given in an order that is invalid half-way (min above the old max is
+  // fine here, max below the old min would not be): all-or-none must not
+  // depend on the order of the values.
+  const cbla_ConfigReply r =
+      rig.set(0, {{pid(cbla::ParamId::kEpsilonMax), 0.04f}, {pid(cbla::ParamId::kEpsilonMin), 0.03f}});
+  EXPECT_TRUE(r.accepted) << r.reason_text;
+  EXPECT_EQ(r.reason, cbla_ReasonCode_REASON_OK);
+  EXPECT_EQ(value_of(r, cbla::ParamId::kEpsilonMax), 0.04f);
+  EXPECT_EQ(value_of(r, cbla::ParamId::kEpsilonMin), 0.03f);
+  EXPECT_EQ(rig.board->engine(0)->params().epsilon_max, 0.04f);
+  EXPECT_EQ(rig.board->engine(0)->params().epsilon_min, 0.03f);
+  EXPECT_GT(r.config_version, v0);
+  EXPECT_EQ(r.config_version, rig.board->config_version());
+  EXPECT_EQ(store.saves, saves0 + 1U);
+  // Other nodes untouched.
+  EXPECT_EQ(rig.board->engine(1)->params().epsilon_max, cbla::EngineParams::tentacle_defaults().epsilon_max);
+  const cbla_ConfigReply g = rig.get(0);
+  EXPECT_EQ(value_of(g, cbla::ParamId::kEpsilonMin), 0.03f);
+}
+
+TEST(BoardLink, OneOutOfRangeValueRejectsTheWholeSet) {
+  MemoryConfigStore store;
+  Rig rig(&store);
+  rig.run(200000);
+  const cbla::EngineParams before = rig.board->engine(1)->params();
+  const uint32_t v0 = rig.board->config_version();
+  const uint32_t saves0 = store.saves;
+  const cbla_ConfigReply r =
+      rig.set(1, {{pid(cbla::ParamId::kRidge), 0.5f}, {pid(cbla::ParamId::kSplitThreshold), 1.0f}});
+  EXPECT_FALSE(r.accepted);
+  EXPECT_EQ(r.reason, cbla_ReasonCode_REASON_OUT_OF_RANGE);
+  EXPECT_EQ(r.param, pid(cbla::ParamId::kSplitThreshold));
+  EXPECT_STREQ(r.reason_text, cbla::describe(cbla::ParamError::kSplitThreshold));
+  const cbla::EngineParams after = rig.board->engine(1)->params();
+  EXPECT_EQ(after.ridge, before.ridge);  // the valid value was not applied either
+  EXPECT_EQ(after.split_threshold, before.split_threshold);
+  EXPECT_EQ(std::memcmp(&after, &before, sizeof(after)), 0);
+  EXPECT_EQ(rig.board->config_version(), v0);
+  EXPECT_EQ(r.config_version, v0);
+  EXPECT_EQ(value_of(r, cbla::ParamId::kRidge), before.ridge);  // reply shows the values in force
+  EXPECT_EQ(store.saves, saves0);
+}
+
+TEST(BoardLink, UnknownNodeAndUnknownParamAreRejected) {
+  MemoryConfigStore store;
+  Rig rig(&store, /*tentacles=*/2);
+  const uint32_t v0 = rig.board->config_version();
+  for (uint8_t node : {uint8_t{3}, uint8_t{4}, uint8_t{200}}) {
+    const cbla_ConfigReply g = rig.get(node);
+    EXPECT_FALSE(g.accepted);
+    EXPECT_EQ(g.reason, cbla_ReasonCode_REASON_UNKNOWN_NODE) << int(node);
+    EXPECT_EQ(g.values_count, 0U);
+    const cbla_ConfigReply s = rig.set(node, {{pid(cbla::ParamId::kRidge), 0.01f}});
+    EXPECT_EQ(s.reason, cbla_ReasonCode_REASON_UNKNOWN_NODE);
+  }
+  const cbla::EngineParams before = rig.board->engine(0)->params();
+  const cbla_ConfigReply p = rig.set(0, {{pid(cbla::ParamId::kRidge), 0.01f}, {21, 1.0f}});
+  EXPECT_FALSE(p.accepted);
+  EXPECT_EQ(p.reason, cbla_ReasonCode_REASON_UNKNOWN_PARAM);
+  EXPECT_EQ(p.param, 21U);
+  const cbla_ConfigReply z = rig.set(0, {{0, 1.0f}});
+  EXPECT_EQ(z.reason, cbla_ReasonCode_REASON_UNKNOWN_PARAM);
+  EXPECT_EQ(rig.board->engine(0)->params().ridge, before.ridge);
+  EXPECT_EQ(rig.board->config_version(), v0);
+  // Unknown node for a tree request: a ConfigReply instead of a dump.
+  cbla_TreeRequest tr = cbla_TreeRequest_init_zero;
+  tr.node = 3;
+  rig.request(tr);
+  cbla_ConfigReply t = cbla_ConfigReply_init_zero;
+  ASSERT_TRUE(rig.await_reply(&t));
+  EXPECT_EQ(t.reason, cbla_ReasonCode_REASON_UNKNOWN_NODE);
+  EXPECT_EQ(rig.count(bus::Kind::kTreeRegion), 0U);
+}
+
+TEST(BoardLink, BroadcastRequestIsAnswered) {
+  MemoryConfigStore store;
+  Rig rig(&store);
+  cbla_ConfigGet g = cbla_ConfigGet_init_zero;
+  g.node = 2;
+  rig.request(g, bus::kBroadcastId);
+  cbla_ConfigReply r = cbla_ConfigReply_init_zero;
+  ASSERT_TRUE(rig.await_reply(&r));
+  EXPECT_TRUE(r.accepted);
+  EXPECT_EQ(r.node, 2U);
+  // A request for another board is not answered.
+  rig.request(g, 9U);
+  EXPECT_FALSE(rig.await_reply(&r, true, 300000));
+}
+
+TEST(BoardLink, ConfigSurvivesARestart) {
+  MemoryConfigStore store;
+  Rig rig(&store);
+  const cbla_ConfigReply r =
+      rig.set(2, {{pid(cbla::ParamId::kRidge), 0.002f}, {pid(cbla::ParamId::kIdleWindow), 12.0f}});
+  ASSERT_TRUE(r.accepted) << r.reason_text;
+  cbla_TelemetryRate tr = cbla_TelemetryRate_init_zero;
+  tr.node = 0;
+  tr.decimation = 4;
+  rig.request(tr);
+  cbla_ConfigReply rr = cbla_ConfigReply_init_zero;
+  ASSERT_TRUE(rig.await_reply(&rr));
+  ASSERT_TRUE(rr.accepted);
+  rig.run(300000);
+
+  rig.boot();  // power cycle: new Board and BoardLink, same store memory
+  EXPECT_EQ(rig.load, LoadResult::kOk);
+  EXPECT_EQ(rig.board->engine(2)->params().ridge, 0.002f);
+  EXPECT_EQ(rig.board->engine(2)->params().idle_window, 12U);
+  EXPECT_EQ(rig.board->engine(1)->params().ridge, cbla::EngineParams::tentacle_defaults().ridge);
+  EXPECT_EQ(rig.link->decimation(0), 4U);
+  EXPECT_EQ(rig.link->fault_flags(), 0U);
+  const cbla_ConfigReply g = rig.get(2);
+  EXPECT_EQ(value_of(g, cbla::ParamId::kRidge), 0.002f);
+  EXPECT_EQ(value_of(g, cbla::ParamId::kIdleWindow), 12.0f);
+  EXPECT_EQ(rig.get(0).telemetry_decimation, 4U);
+}
+
+TEST(BoardLink, CorruptStoreGivesDefaultsAndAFault) {
+  MemoryConfigStore store;
+  Rig rig(&store);
+  ASSERT_TRUE(rig.set(0, {{pid(cbla::ParamId::kRidge), 0.02f}}).accepted);
+  ASSERT_GT(store.size(), 20U);
+  store.bytes()[store.size() / 2] ^= 0x10U;  // one flipped bit in the params
+  rig.boot();
+  EXPECT_EQ(rig.load, LoadResult::kCorrupt);
+  EXPECT_EQ(rig.board->engine(0)->params().ridge, cbla::EngineParams::protocell_defaults().ridge);
+  EXPECT_EQ(rig.link->decimation(0), 10U);
+  EXPECT_EQ(rig.link->counters().store_faults, 1U);
+  const size_t from = rig.rx.size();
+  rig.run(1500000);
+  bool fault = false, flagged = false;
+  for (size_t i = from; i < rig.rx.size(); ++i) {
+    const bus::Message& m = rig.rx[i].msg;
+    if (m.kind == bus::Kind::kFaultReport && m.fault_report.code == cbla_FaultCode_FAULT_CONFIG_CORRUPT) fault = true;
+    if (m.kind == bus::Kind::kHeartbeat &&
+        (m.heartbeat.fault_flags & (1U << cbla_FaultCode_FAULT_CONFIG_CORRUPT)) != 0U)
+      flagged = true;
+  }
+  EXPECT_TRUE(fault);
+  EXPECT_TRUE(flagged);
+  // A truncated blob and a wrong layout version are corrupt too.
+  boardlink::StoredLinkConfig c;
+  uint8_t buf[boardlink::kBlobSize];
+  size_t len = 0;
+  ASSERT_TRUE(boardlink::encode_blob(c, buf, sizeof(buf), &len));
+  EXPECT_EQ(boardlink::decode_blob(buf, len, &c), boardlink::BlobError::kOk);
+  EXPECT_EQ(boardlink::decode_blob(buf, len - 1, &c), boardlink::BlobError::kCorrupt);
+  EXPECT_EQ(boardlink::decode_blob(buf, 0, &c), boardlink::BlobError::kMissing);
+  buf[2] = boardlink::kBlobVersion + 1U;
+  EXPECT_EQ(boardlink::decode_blob(buf, len, &c), boardlink::BlobError::kCorrupt);
+}
+
+TEST(BoardLink, StoreWriteFailureRejectsAndKeepsTheOldConfig) {
+  MemoryConfigStore store;
+  Rig rig(&store);
+  store.fail_writes = true;
+  const float old = rig.board->engine(0)->params().ridge;
+  const cbla_ConfigReply r = rig.set(0, {{pid(cbla::ParamId::kRidge), 0.02f}});
+  EXPECT_FALSE(r.accepted);
+  EXPECT_EQ(r.reason, cbla_ReasonCode_REASON_STORAGE_ERROR);
+  EXPECT_EQ(rig.board->engine(0)->params().ridge, old);
+  EXPECT_EQ(value_of(r, cbla::ParamId::kRidge), old);
+}
+
+// ------------------------------------------------------------------ tree
+
+TEST(BoardLink, TreeRequestReturnsEveryRegionAsTheEngineHasIt) {
+  MemoryConfigStore store;
+  Rig rig(&store);
+  ASSERT_TRUE(rig.set(0, {{pid(cbla::ParamId::kSplitThreshold), 20.0f}}).accepted);
+  rig.run(60000000);  // a minute of board time: the Protocell tree splits
+  const cbla::Engine* e = rig.board->engine(0);
+  ASSERT_GT(e->tree().count(), 1U) << "environment should make the tree split";
+  const size_t from = rig.rx.size();
+  cbla_TreeRequest tr = cbla_TreeRequest_init_zero;
+  tr.node = 0;
+  rig.request(tr);
+  rig.run(3000000, /*tick_board=*/false);  // frozen engine: the dump must equal the snapshot
+  std::vector<cbla_TreeRegion> dump;
+  for (size_t i = from; i < rig.rx.size(); ++i) {
+    if (rig.rx[i].msg.kind == bus::Kind::kTreeRegion) dump.push_back(rig.rx[i].msg.tree_region);
+  }
+  ASSERT_EQ(dump.size(), e->tree().count());
+  std::vector<bool> seen(cbla::kMaxRegions, false);
+  for (size_t i = 0; i < dump.size(); ++i) {
+    const cbla_TreeRegion& m = dump[i];
+    EXPECT_EQ(m.region_index, i);
+    EXPECT_EQ(m.region_count, dump.size());
+    EXPECT_EQ(m.dump_id, dump[0].dump_id);
+    EXPECT_EQ(m.node, 0U);
+    cbla::RegionSnapshot s;
+    ASSERT_TRUE(e->snapshot(m.region_id, &s));
+    EXPECT_FALSE(seen[m.region_id]);
+    seen[m.region_id] = true;
+    EXPECT_EQ(m.parent, s.parent);
+    EXPECT_EQ(m.is_leaf, s.leaf);
+    EXPECT_EQ(m.exemplar_count, s.exemplars);
+    EXPECT_EQ(m.mean_error, s.mean_error);
+    EXPECT_EQ(m.action_value, s.action_value);
+    EXPECT_EQ(m.tau1, s.tau1);
+    if (s.leaf) {
+      ASSERT_EQ(m.coefficients_count, s.n_features * s.n_outputs);
+      EXPECT_EQ(s.n_outputs, e->spec().n_s);
+      EXPECT_EQ(s.n_features, e->spec().n_s + e->spec().n_m + 1);
+      for (uint8_t o = 0; o < s.n_outputs; ++o)
+        for (uint8_t f = 0; f < s.n_features; ++f)
+          EXPECT_EQ(m.coefficients[o * s.n_features + f], s.weights[f * s.n_outputs + o]);
+    } else {
+      EXPECT_EQ(m.left, s.left);
+      EXPECT_EQ(m.right, s.right);
+      EXPECT_EQ(m.split_dim, s.split_dim);
+      EXPECT_EQ(m.split_value, s.split_value);
+      EXPECT_EQ(m.coefficients_count, 0U);
+    }
+    // Pre-order: a region's parent came earlier in the dump.
+    if (i == 0) EXPECT_EQ(m.parent, cbla::kNoRegion);
+    else EXPECT_TRUE(seen[m.parent]);
+  }
+  EXPECT_FALSE(rig.link->dump_in_progress());
+  EXPECT_EQ(rig.host_decode_failures, 0U);
+}
+
+// ------------------------------------------------------------------ publishing
+
+TEST(BoardLink, TelemetryDecimationFollowsTelemetryRate) {
+  MemoryConfigStore store;
+  Rig rig(&store);
+  rig.run(1000000);
+  size_t from = rig.rx.size();
+  rig.run(10000000);  // 10 s = 200 Protocell steps
+  EXPECT_NEAR(static_cast<double>(rig.count(bus::Kind::kStepTelemetry, from, 0)), 20.0, 1.0);
+  for (size_t i = from; i < rig.rx.size(); ++i) {
+    if (rig.rx[i].msg.kind == bus::Kind::kStepTelemetry && rig.rx[i].msg.step_telemetry.node == 0) {
+      EXPECT_EQ(rig.rx[i].msg.step_telemetry.step % 10U, 0U);
+    }
+  }
+  cbla_TelemetryRate tr = cbla_TelemetryRate_init_zero;
+  tr.node = 0;
+  tr.decimation = 2;
+  rig.request(tr);
+  cbla_ConfigReply r = cbla_ConfigReply_init_zero;
+  ASSERT_TRUE(rig.await_reply(&r));
+  EXPECT_TRUE(r.accepted);
+  EXPECT_EQ(r.telemetry_decimation, 2U);
+  from = rig.rx.size();
+  rig.run(10000000);
+  EXPECT_NEAR(static_cast<double>(rig.count(bus::Kind::kStepTelemetry, from, 0)), 100.0, 1.0);
+  // Tentacles: every step by default (12.5 s period), off after node 255 / 0.
+  const size_t tentacle_msgs = rig.count(bus::Kind::kStepTelemetry, 0, 1);
+  EXPECT_GE(tentacle_msgs, 1U);
+  tr.node = bus::kWholeBoard;
+  tr.decimation = 0;
+  rig.request(tr);
+  ASSERT_TRUE(rig.await_reply(&r));
+  EXPECT_TRUE(r.accepted);
+  from = rig.rx.size();
+  rig.run(30000000);
+  EXPECT_EQ(rig.count(bus::Kind::kStepTelemetry, from), 0U);
+  EXPECT_GT(rig.count(bus::Kind::kIrShare, from), 500U);  // IR shares go on regardless
+}
+
+TEST(BoardLink, HeartbeatOncePerSecondOfBoardTime) {
+  MemoryConfigStore store;
+  Rig rig(&store);
+  rig.run(500000);
+  const size_t from = rig.rx.size();
+  rig.run(10000000);
+  EXPECT_EQ(rig.count(bus::Kind::kHeartbeat, from), 10U);
+  uint32_t last = 0;
+  for (size_t i = from; i < rig.rx.size(); ++i) {
+    if (rig.rx[i].msg.kind != bus::Kind::kHeartbeat) continue;
+    const cbla_Heartbeat& h = rig.rx[i].msg.heartbeat;
+    EXPECT_GE(h.uptime_s, last);
+    last = h.uptime_s;
+    ASSERT_EQ(h.engine_mode_count, 4U);
+    for (uint8_t n = 0; n < 4; ++n) EXPECT_NE(h.engine_mode[n], cbla_EngineMode_ENGINE_ABSENT);
+    EXPECT_EQ(h.config_version, rig.board->config_version());
+  }
+  EXPECT_EQ(last, 10U);
+  // IrShare at the Protocell rate (20 Hz).
+  EXPECT_NEAR(static_cast<double>(rig.count(bus::Kind::kIrShare, from)), 200.0, 1.0);
+}
+
+TEST(BoardLink, RemoteIrReachesTheBoardAndOwnEchoesAreIgnored) {
+  MemoryConfigStore store;
+  Rig rig(&store);
+  rig.run(200000);
+  // An IrShare from neighbour board 9.
+  bus::CanFrame storage[4];
+  bus::TxQueue q;
+  ASSERT_TRUE(q.init(storage, 4));
+  bus::Sender other;
+  ASSERT_TRUE(other.init(&q, 9U));
+  cbla_IrShare ir = cbla_IrShare_init_zero;
+  ir.value = 3000;
+  ASSERT_TRUE(bus::send(other, 0U, ir));
+  rig.inject(*q.peek());
+  q.pop();
+  rig.run(20000, false);
+  bool stale = true;
+  EXPECT_FLOAT_EQ(rig.board->neighbours_ir(rig.hal->t_us, 100.0f, &stale), 3000.0f);
+  EXPECT_FALSE(stale);
+  EXPECT_EQ(rig.link->counters().remote_ir, 1U);
+  // A frame carrying our own source id (self-reception): dropped before the board.
+  bus::Sender echo;
+  ASSERT_TRUE(echo.init(&q, kBoardId));
+  ir.value = 10;
+  ASSERT_TRUE(bus::send(echo, 0U, ir));
+  rig.inject(*q.peek());
+  q.pop();
+  const uint32_t ignored0 = rig.board->counters().remote_ir_ignored;
+  rig.run(20000, false);
+  EXPECT_EQ(rig.link->counters().own_echoes, 1U);
+  EXPECT_EQ(rig.link->counters().remote_ir, 1U);
+  EXPECT_EQ(rig.board->counters().remote_ir_ignored, ignored0);
+  EXPECT_FLOAT_EQ(rig.board->neighbours_ir(rig.hal->t_us, 100.0f, &stale), 3000.0f);
+}
+
+TEST(BoardLink, GarbageFramesAreCountedNeverCrash) {
+  MemoryConfigStore store;
+  Rig rig(&store);
+  cbla::Prng prng(7);
+  for (int i = 0; i < 3000; ++i) {
+    bus::CanFrame f;
+    // Requests to this board and random ids, random data.
+    const bool targeted = prng.below(2) == 0;
+    const uint32_t kinds[] = {2, 3, 4, 7, 0};
+    f.id = targeted ? ((2u << 26) | (kinds[prng.below(5)] << 20) | (uint32_t(kBoardId) << 13) | (9u << 6))
+                    : (prng.next_u32() & bus::kExtendedIdMask);
+    f.len = static_cast<uint8_t>(1 + prng.below(8));
+    for (uint8_t k = 0; k < f.len; ++k) f.data[k] = static_cast<uint8_t>(prng.next_u32());
+    rig.link->on_frame(f, rig.hal->t_us);
+    if (i % 50 == 0) rig.run(10000);
+  }
+  rig.run(500000);
+  EXPECT_GT(rig.link->rx_counters().dropped() + rig.link->counters().rx_filtered, 0U);
+  // Still answers.
+  EXPECT_TRUE(rig.get(0).accepted);
+}
+
+}  // namespace
