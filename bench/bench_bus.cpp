@@ -130,7 +130,7 @@ Result run(int n_boards, double warmup_s, double window_s, double spread_s) {
     cfg.neighbour_count = 0;
     if (id > 1) cfg.neighbours[cfg.neighbour_count++] = static_cast<uint8_t>(id - 1);
     if (i + 1 < n_boards) cfg.neighbours[cfg.neighbour_count++] = static_cast<uint8_t>(id + 1);
-    if (!nd.board->init(nd.hal.get(), nd.link.get(), cfg)) std::abort();
+    if (!nd.board->init(nd.hal.get(), nd.link->sink(), cfg)) std::abort();
     nd.link->attach(nd.board.get(), nd.clock);
     nd.started = true;
   };

@@ -200,12 +200,12 @@ void setup() {
 
   const char* why = nullptr;
   bool identity_refused = false;
-  if (!the_board.init(&hal, &bus_link, cfg, &why)) {
+  if (!the_board.init(&hal, bus_link.sink(), cfg, &why)) {
     // A stored identity the board refuses: fall back to the defaults.
     stored = StoredConfig{};
     cfg = board::BoardConfig{};
     config_apply(stored, &cfg);
-    (void)the_board.init(&hal, &bus_link, cfg, &why);
+    (void)the_board.init(&hal, bus_link.sink(), cfg, &why);
     identity_refused = true;
   }
   // Engine parameters and telemetry decimation from the link's blob; a

@@ -157,3 +157,20 @@ def test_bad_scenario_exits_2_with_a_message(tmp_path):
     assert "kga_window" in r.stderr
     r = subprocess.run([str(SIM), "no-such-scenario", "--out", str(tmp_path / "o")], capture_output=True, text=True)
     assert r.returncode == 2
+
+
+def test_row4_boards_wake_in_the_order_the_occupant_passes(tmp_path):
+    # Boards stand at x = 0, 1.2, 2.4, 3.6 m; the occupant walks left to
+    # right at 300 s, then right to left (slower) at 600 s. Each board's
+    # Protocell reads its own IR and its neighbours' over the bus.
+    runs = [run(tmp_path, "row4", s) for s in SEEDS]
+    there = [r["wake_order"][0]["board_order"] == [1, 2, 3, 4] for r in runs]
+    back = [r["wake_order"][1]["board_order"] == [4, 3, 2, 1] for r in runs]
+    assert passes(there) >= len(runs) - ALLOWED_MISSES, [r["wake_order"][0] for r in runs]
+    # The return walk is slower and starts while some tentacles are awake;
+    # the neighbours' shared IR wakes adjacent boards within a fraction of a
+    # second of each other, so two seeds may swap a pair.
+    assert passes(back) >= len(runs) - 2, [r["wake_order"][1]["board_order"] for r in runs]
+    for r in runs:
+        first = r["wake_order"][0]
+        assert first["board_order"][0] == 1 and r["wake_order"][1]["board_order"][0] == 4

@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <algorithm>
 #include <fstream>
 #include <map>
 #include <memory>
@@ -524,6 +525,48 @@ void Runner::write_summary(const RunResult& res) {
     ex["nodes"] = per;
     s["entry"] = ex;
   }
+  // Wake-up order: for each occupant, every node's first exit from idle
+  // between that occupant's entry and the next one's (null: none), and the
+  // boards ordered by when their Protocell woke.
+  json wake = json::array();
+  for (size_t k = 0; k < room_.size(); ++k) {
+    const double enter = room_.path(k).enter_s;
+    const double until = k + 1 < room_.size() ? room_.path(k + 1).enter_s : res.simulated_s;
+    json per = json::object();
+    std::map<int, double> board_wake;  // board id -> earliest node wake
+    for (auto it = nodes.begin(); it != nodes.end(); ++it) {
+      json t = nullptr;
+      for (const auto& p : it.value()["idle_intervals"]) {
+        const double b = p[1].get<double>();
+        if (b >= enter && b < until && b < res.simulated_s - 1e-6 && (t.is_null() || b < t.get<double>())) t = b;
+      }
+      per[it.key()] = t;
+      // A board's wake time is its Protocell's: the fast engine reacts to the
+      // occupant within a few steps, while a Tentacle may also wake on its own.
+      if (!t.is_null() && it.key().find("/protocell") != std::string::npos) {
+        board_wake[std::stoi(it.key().substr(0, it.key().find('/')))] = t.get<double>();
+      }
+    }
+    std::vector<std::pair<double, int>> order;
+    for (const auto& bw : board_wake) order.emplace_back(bw.second, bw.first);
+    std::sort(order.begin(), order.end());
+    json board_order = json::array();
+    for (const auto& o : order) board_order.push_back(o.second);
+    wake.push_back({{"occupant", k}, {"enter_s", enter}, {"left_idle_at_s", per}, {"board_order", board_order}});
+    if (opt_.progress) {
+      std::printf("occupant %zu enters at %.1f s; boards leave idle in this order:\n", k + 1, enter);
+      for (const auto& o : order) {
+        std::printf("  board %d at %.1f s:", o.second, o.first);
+        for (auto it = per.begin(); it != per.end(); ++it) {
+          if (std::stoi(it.key().substr(0, it.key().find('/'))) != o.second) continue;
+          if (it.value().is_null()) std::printf("  %s -", it.key().c_str() + it.key().find('/') + 1);
+          else std::printf("  %s %.1f s", it.key().c_str() + it.key().find('/') + 1, it.value().get<double>());
+        }
+        std::printf("\n");
+      }
+    }
+  }
+  s["wake_order"] = wake;
   std::ofstream f(opt_.out_dir + "/summary.json");
   f << s.dump(1) << "\n";
 }

@@ -98,7 +98,7 @@ class Rig {
     cfg.neighbours[0] = 9U;
     cfg.neighbour_count = 1U;
     const char* why = nullptr;
-    ASSERT_TRUE(board->init(hal.get(), link.get(), cfg, &why)) << (why ? why : "");
+    ASSERT_TRUE(board->init(hal.get(), link->sink(), cfg, &why)) << (why ? why : "");
     load = link->attach(board.get(), hal->t_us);
   }
 

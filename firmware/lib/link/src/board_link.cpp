@@ -433,6 +433,9 @@ bool BoardLink::persist() {
 
 // ------------------------------------------------------------------ transmit
 
+void BoardLink::Sink::on_step(const board::StepEvent& ev) { owner_->on_step(ev); }
+void BoardLink::Sink::on_ir_sample(uint16_t ir, uint64_t t_us) { owner_->on_ir_sample(ir, t_us); }
+
 void BoardLink::on_step(const board::StepEvent& ev) {
   if (forward_ != nullptr) forward_->on_step(ev);
   if (!ready_ || ev.record == nullptr || ev.node >= kNodes) return;

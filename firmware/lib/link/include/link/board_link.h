@@ -126,7 +126,9 @@ enum class LoadResult : uint8_t {
   kNoStore,
 };
 
-class BoardLink final : public board::BoardSink {
+// Not itself polymorphic (so code built with RTTI can hold one while the
+// library is built without): the board talks to it through sink().
+class BoardLink final {
  public:
   static constexpr uint16_t kTxCapacity = 160U;   // frames (16 B each)
   static constexpr uint16_t kTreeReserve = 96U;    // frames a paced dump leaves free for everything else
@@ -139,7 +141,9 @@ class BoardLink final : public board::BoardSink {
   // `forward` (optional) also receives every BoardSink call (the
   // simulator's CSV writer). `store` may be null: nothing persists.
   bool init(const LinkConfig& config, ConfigStore* store, board::BoardSink* forward = nullptr);
-  // Call after board->init(hal, this, ...): loads the stored configuration
+  // The sink to give Board::init(): steps and IR samples come back here.
+  board::BoardSink* sink() { return &sink_; }
+  // Call after board->init(hal, sink(), ...): loads the stored configuration
   // and applies it (params per node, decimation), reporting a corrupt or
   // refused blob as FAULT_CONFIG_CORRUPT. `now_us` starts the uptime and
   // the heartbeat clock.
@@ -165,9 +169,9 @@ class BoardLink final : public board::BoardSink {
   }
   void note_rx_rejected() { ++counters_.rx_rejected; }
 
-  // board::BoardSink
-  void on_step(const board::StepEvent& ev) override;
-  void on_ir_sample(uint16_t ir, uint64_t t_us) override;
+  // What sink() forwards: telemetry (decimated) and the IrShare.
+  void on_step(const board::StepEvent& ev);
+  void on_ir_sample(uint16_t ir, uint64_t t_us);
 
   uint16_t decimation(uint8_t node) const { return node < kNodes ? decimation_[node] : 0U; }
   bool dump_in_progress() const { return dump_.active; }
@@ -178,6 +182,15 @@ class BoardLink final : public board::BoardSink {
   uint8_t node_id() const { return cfg_.node_id; }
 
  private:
+  class Sink final : public board::BoardSink {
+   public:
+    explicit Sink(BoardLink* owner) : owner_(owner) {}
+    void on_step(const board::StepEvent& ev) override;
+    void on_ir_sample(uint16_t ir, uint64_t t_us) override;
+
+   private:
+    BoardLink* owner_;
+  };
   struct Dump {
     bool active = false;
     uint8_t to = 0U;
@@ -199,6 +212,7 @@ class BoardLink final : public board::BoardSink {
   bool persist();
   bool node_exists(uint32_t node) const;
 
+  Sink sink_{this};
   LinkConfig cfg_{};
   ConfigStore* store_ = nullptr;
   board::BoardSink* forward_ = nullptr;
