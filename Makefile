@@ -10,7 +10,7 @@ ARM_BUILD ?= build/arm
 FUZZ_SECONDS ?= 60
 JOBS ?= $(shell nproc)
 
-.PHONY: all setup build test demo bench target fuzz lint arm clean
+.PHONY: all setup build test demo bench target fuzz lint clean
 
 all: build
 
@@ -20,9 +20,6 @@ setup:
 build: setup
 	@cmake -S . -B $(BUILD) -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo >/dev/null
 	@cmake --build $(BUILD) -j $(JOBS)
-
-arm: setup
-	@bash tools/build_arm.sh $(ARM_BUILD)
 
 lint: setup
 	@bash tools/lint.sh

@@ -70,9 +70,11 @@ def test_exp1_runs_2500_steps_without_idle(exp1_runs):
 
 
 @pytest.mark.xfail(strict=False, reason=(
-    "not reproduced yet: after each split on M the dimmer child inherits a higher metaM and wins, the brighter "
-    "child's value freezes negative, so the selection drifts towards dim LED levels instead of brighter ones "
-    "(see the simulator report); kept visible as xfail rather than deleted"))
+    "not reproduced: greedy selection leaves a region right after a negative reward, so every region not being "
+    "exploited carries a negative value whose size grows with its noise; bright (noisy) regions are revisited "
+    "only by epsilon exploration and the second half stays as dim as the first quarter (measured over seeds "
+    "1-10: first quarter 41-47, second half 35-45). Parameter sweeps (split thresholds, tau2, smoothing, "
+    "epsilon map, candidate span, ambient drift, LED droop) did not move the mean difference reliably above 0"))
 def test_exp1_action_rises_from_first_quarter_to_second_half(exp1_runs):
     ok = [protocell(s)["mean_action_first_quarter"] < protocell(s)["mean_action_second_half"] for s in exp1_runs]
     assert passes(ok) >= len(ok) - ALLOWED_MISSES, [(protocell(s)["mean_action_first_quarter"],

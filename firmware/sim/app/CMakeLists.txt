@@ -3,7 +3,7 @@
 add_library(cbla_simapp STATIC scenario.cpp sim.cpp)
 target_include_directories(cbla_simapp PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_options(cbla_simapp PRIVATE ${CBLA_HOSTCODE_FLAGS})
-target_link_libraries(cbla_simapp PUBLIC cbla_board cbla_physics cbla_engine cbla_bus cbla_simbus)
+target_link_libraries(cbla_simapp PUBLIC cbla_link cbla_board cbla_physics cbla_engine cbla_bus cbla_simbus)
 target_link_libraries(cbla_all INTERFACE cbla_simapp)
 
 add_executable(cbla-sim main.cpp)

@@ -14,6 +14,8 @@
 #include <vector>
 
 #include "board/board.h"
+#include "file_config_store.h"
+#include "link/board_link.h"
 #include "bus/messages.h"
 #include "bus/transfer.h"
 #include "simbus/sim_bus.h"
@@ -134,24 +136,13 @@ class Sink final : public board::BoardSink {
   size_t index_;
 };
 
-// One board's attachment to the simulated CAN bus: its transfer layer (the
-// portable bus library) and its port.
-struct BusLink {
-  int port = simbus::kInvalidPort;
-  std::vector<bus::CanFrame> tx_storage = std::vector<bus::CanFrame>(512);
-  bus::TxQueue queue;
-  bus::Sender sender;
-  std::vector<bus::RxSlot> slots = std::vector<bus::RxSlot>(8);
-  bus::Reassembler rx;
-  uint8_t ir_seq = 0;
-  uint32_t protocell_steps = 0;
-  uint64_t next_heartbeat_us = 0;
-  uint64_t rx_ir = 0;
-};
-
 struct SimBoard {
   BoardSpec spec;
-  std::unique_ptr<BusLink> link;
+  // On the simulated bus: the portable bus service (the same BoardLink as on
+  // the Teensy) on its port, with its config stored in the run folder.
+  std::unique_ptr<boardlink::BoardLink> link;
+  std::unique_ptr<FileConfigStore> store;
+  int port = simbus::kInvalidPort;
   std::unique_ptr<SimHal> hal;
   std::unique_ptr<board::Board> board;
   std::unique_ptr<Sink> sink;
@@ -169,7 +160,6 @@ class Runner {
   void write_trees(const std::string& suffix);
   void setup_bus();
   void bus_tick();
-  void send_telemetry(size_t bi, const board::StepEvent& ev);
   void write_summary(const RunResult& r);
   NodeStats& stats(size_t bi, uint8_t node) { return stats_[bi * board::kNodesPerBoard + node]; }
 
@@ -201,16 +191,8 @@ void Runner::setup_bus() {
   f.error_frame_probability = sc_.error_frame_probability;
   bus_->set_faults(f);
   for (SimBoard& b : boards_) {
-    b.link = std::make_unique<BusLink>();
-    BusLink& l = *b.link;
-    l.port = bus_->attach("board" + std::to_string(b.spec.id));
-    if (l.port == simbus::kInvalidPort || !l.queue.init(l.tx_storage.data(), static_cast<uint16_t>(l.tx_storage.size())) ||
-        !l.sender.init(&l.queue, b.spec.id))
-      throw std::runtime_error("bus: cannot attach board " + std::to_string(b.spec.id));
-    bus::RxConfig rc;
-    rc.local_node_id = b.spec.id;
-    if (!l.rx.init(l.slots.data(), static_cast<uint8_t>(l.slots.size()), rc))
-      throw std::runtime_error("bus: reassembler init failed");
+    b.port = bus_->attach("board" + std::to_string(b.spec.id));
+    if (b.port == simbus::kInvalidPort) throw std::runtime_error("bus: cannot attach board " + std::to_string(b.spec.id));
   }
   buslog_ = std::fopen((opt_.out_dir + "/bus.log").c_str(), "w");
   if (buslog_ == nullptr) throw std::runtime_error("cannot write " + opt_.out_dir + "/bus.log");
@@ -237,82 +219,20 @@ void Runner::setup_bus() {
   }
 }
 
-void Runner::send_telemetry(size_t bi, const board::StepEvent& ev) {
-  BusLink* l = boards_[bi].link.get();
-  if (l == nullptr) return;
-  if (ev.kind == board::NodeKind::kProtocell && (l->protocell_steps++ % static_cast<uint32_t>(sc_.telemetry_every)) != 0)
-    return;  // decimated: the bus is shared (DESIGN.md)
-  const cbla::StepRecord& r = *ev.record;
-  cbla_StepTelemetry m = cbla_StepTelemetry_init_zero;
-  m.node = ev.node;
-  m.step = r.step;
-  m.t_ms = static_cast<uint32_t>(ev.t_us / 1000U);
-  m.s_count = r.n_s;
-  m.s_pred_count = r.n_s;
-  for (uint8_t i = 0; i < r.n_s && i < 6; ++i) {
-    m.s[i] = r.s_next[i];
-    m.s_pred[i] = r.s_pred[i];
-  }
-  m.m_count = r.n_m;
-  for (uint8_t i = 0; i < r.n_m && i < 2; ++i) m.m[i] = r.m[i];
-  m.error = r.error;
-  m.mean_error = r.mean_error;
-  m.reward = r.reward;
-  m.action_value = r.action_value;
-  m.best_action_value = r.best_action_value;
-  m.epsilon = r.epsilon;
-  m.region = r.region;
-  m.region_count = r.region_count;
-  m.idle = r.idle;
-  m.split = r.split == cbla::SplitOutcome::kSplit;
-  (void)bus::send(l->sender, 0, m);  // a refused transfer is counted by the queue
-}
-
 void Runner::bus_tick() {
   for (SimBoard& b : boards_) {
-    BusLink& l = *b.link;
-    if (clock_us_ >= l.next_heartbeat_us) {
-      l.next_heartbeat_us += 1000000U;
-      cbla_Heartbeat h = cbla_Heartbeat_init_zero;
-      h.uptime_s = static_cast<uint32_t>(clock_us_ / 1000000U);
-      h.engine_mode_count = board::kNodesPerBoard;
-      for (uint8_t n = 0; n < board::kNodesPerBoard; ++n) {
-        const cbla::Engine* e = b.board->engine(n);
-        h.engine_mode[n] = e == nullptr ? cbla_EngineMode_ENGINE_ABSENT
-                                        : (e->idle() ? cbla_EngineMode_ENGINE_IDLE : cbla_EngineMode_ENGINE_ACTIVE);
-      }
-      h.step_overruns = b.board->counters().step_overruns;
-      h.rx_dropped = l.rx.counters().dropped();
-      h.crc_errors = l.rx.counters().crc_errors;
-      h.toggle_errors = l.rx.counters().toggle_errors;
-      h.timeouts = l.rx.counters().timeouts;
-      h.tx_overflow = l.queue.counters().overflow;
-      h.config_version = b.board->config_version();
-      (void)bus::send(l.sender, 0, h);
-    }
+    b.link->poll(clock_us_);  // heartbeat, reassembly timeouts, paced tree dumps
     // Hand frames to the controller mailbox while it has room.
-    while (const bus::CanFrame* f = l.queue.peek()) {
-      if (bus_->tx_pending(l.port) >= 32U || !bus_->send(l.port, *f)) break;
-      l.queue.pop();
+    while (const bus::CanFrame* f = b.link->peek()) {
+      if (bus_->tx_pending(b.port) >= 32U || !bus_->send(b.port, *f)) break;
+      b.link->pop_frame(nullptr);
     }
   }
   if (server_) simbus::inject_client_frames(*server_, *bus_, host_port_);
   bus_->advance_to(clock_us_);
-  const uint32_t now_ms = static_cast<uint32_t>(clock_us_ / 1000U);
   for (SimBoard& b : boards_) {
-    BusLink& l = *b.link;
     simbus::Delivery d;
-    while (bus_->receive(l.port, &d)) {
-      bus::RxTransfer t;
-      if (!l.rx.push(d.frame, static_cast<uint32_t>(d.timestamp_us / 1000U), &t)) continue;
-      bus::Message msg;
-      if (!bus::decode_transfer(t, &msg, &l.rx.counters())) continue;
-      if (msg.kind == bus::Kind::kIrShare) {
-        ++l.rx_ir;
-        b.board->on_remote_ir(t.id.source, msg.ir_share.value, d.timestamp_us);
-      }
-    }
-    l.rx.expire(now_ms);
+    while (bus_->receive(b.port, &d)) b.link->on_frame(d.frame, d.timestamp_us);
   }
 }
 
@@ -320,13 +240,7 @@ void Sink::on_step(const board::StepEvent& ev) { runner_->on_step(index_, ev); }
 void Sink::on_ir_sample(uint16_t ir, uint64_t t_us) { runner_->on_ir(index_, ir, t_us); }
 
 void Runner::on_ir(size_t bi, uint16_t ir, uint64_t t_us) {
-  if (BusLink* l = boards_[bi].link.get()) {
-    cbla_IrShare m = cbla_IrShare_init_zero;
-    m.value = ir;
-    m.seq = l->ir_seq++;
-    (void)bus::send(l->sender, 0, m);
-    return;
-  }
+  if (boards_[bi].link) return;  // BoardLink shares it on the bus
   // Direct delivery to every other board (the simulated CAN bus replaces
   // this when attached; see docs/simulator.md).
   const uint8_t src = boards_[bi].spec.id;
@@ -339,7 +253,6 @@ void Runner::on_ir(size_t bi, uint16_t ir, uint64_t t_us) {
 }
 
 void Runner::on_step(size_t bi, const board::StepEvent& ev) {
-  send_telemetry(bi, ev);
   const cbla::StepRecord& r = *ev.record;
   const double t = static_cast<double>(ev.t_us) * 1e-6;
   const double ts = static_cast<double>(ev.t_select_us) * 1e-6;  // idle is a property of the choice
@@ -477,8 +390,13 @@ void Runner::write_summary(const RunResult& res) {
                     {"sma_duty_clips", sc.sma_duty_clips}, {"led_clips", sc.led_clips}}},
         {"stale_neighbour_samples", c.stale_neighbour_samples}, {"step_overruns", c.step_overruns},
         {"engine_errors", c.engine_errors},
-        {"bus", b.link ? json{{"ir_received", b.link->rx_ir}, {"rx_dropped", b.link->rx.counters().dropped()},
-                              {"tx_overflow", b.link->queue.counters().overflow}}
+        {"bus", b.link ? json{{"ir_received", b.link->counters().remote_ir},
+                              {"rx_dropped", b.link->rx_counters().dropped()},
+                              {"tx_overflow", b.link->tx_counters().overflow},
+                              {"requests", b.link->counters().requests},
+                              {"config_accepted", b.link->counters().config_accepted},
+                              {"config_rejected", b.link->counters().config_rejected},
+                              {"store_faults", b.link->counters().store_faults}}
                        : json(nullptr)}};
   }
   json occupants = json::array();
@@ -603,9 +521,33 @@ RunResult Runner::run() {
     cfg.protocell_inputs = sc_.protocell_inputs;
     cfg.neighbour_count = static_cast<uint8_t>(b.spec.neighbours.size());
     for (size_t k = 0; k < b.spec.neighbours.size() && k < board::kMaxNeighbours; ++k) cfg.neighbours[k] = b.spec.neighbours[k];
+    board::BoardSink* sink = b.sink.get();
+    if (sc_.bus_enabled || !opt_.socketcand.empty()) {
+      // The board's bus service; what it hears from the board it passes on
+      // to the Sink (CSV, metrics). Config persists in DIR/config/.
+      make_dir(opt_.out_dir + "/config");
+      b.store = std::make_unique<FileConfigStore>(opt_.out_dir + "/config/board" + std::to_string(b.spec.id) + ".bin");
+      b.link = std::make_unique<boardlink::BoardLink>();
+      boardlink::LinkConfig lc;
+      lc.node_id = b.spec.id;
+      lc.decimation[0] = static_cast<uint16_t>(std::min(sc_.telemetry_every, 65535));  // decimated: the bus is shared (DESIGN.md)
+      lc.write_defaults_on_missing = false;  // the folder holds only configs set over the bus
+      if (!b.link->init(lc, b.store.get(), b.sink.get()))
+        throw ScenarioError("board " + std::to_string(b.spec.id) + ": bad CAN node id");
+      sink = b.link->sink();
+    }
     const char* why = nullptr;
-    if (!b.board->init(b.hal.get(), b.sink.get(), cfg, &why))
+    if (!b.board->init(b.hal.get(), sink, cfg, &why))
       throw ScenarioError("board " + std::to_string(b.spec.id) + ": " + (why ? why : "init failed"));
+    if (b.link) {
+      const boardlink::LoadResult lr = b.link->attach(b.board.get(), clock_us_);
+      if (lr == boardlink::LoadResult::kOk)
+        std::fprintf(stderr, "cbla-sim: board %u: configuration from %s\n", static_cast<unsigned>(b.spec.id),
+                     b.store->path().c_str());
+      else if (lr == boardlink::LoadResult::kCorrupt || lr == boardlink::LoadResult::kRefused)
+        std::fprintf(stderr, "cbla-sim: board %u: %s is corrupt, defaults used (FAULT_CONFIG_CORRUPT)\n",
+                     static_cast<unsigned>(b.spec.id), b.store->path().c_str());
+    }
     for (uint8_t n = 0; n < board::kNodesPerBoard; ++n) {
       NodeStats& ns = stats(i, n);
       ns.protocell = n == 0;

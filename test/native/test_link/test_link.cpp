@@ -253,9 +253,9 @@ TEST(BoardLink, ConfigSetOfTwoValuesIsApplied) {
   rig.run(500000);
   const uint32_t v0 = rig.board->config_version();
   const uint32_t saves0 = store.saves;
-  // Given in an order that is invalid half-way (min above the old max is
-  // fine here, max below the old min would not be): all-or-none must not
-  // depend on the order of the values.
+  // epsilon_max = 0.04 comes first and is below the old epsilon_min (0.05):
+  // valid only together with the new epsilon_min. All-or-none judges the
+  // whole set, not the order of its values.
   const cbla_ConfigReply r =
       rig.set(0, {{pid(cbla::ParamId::kEpsilonMax), 0.04f}, {pid(cbla::ParamId::kEpsilonMin), 0.03f}});
   EXPECT_TRUE(r.accepted) << r.reason_text;
@@ -294,6 +294,30 @@ TEST(BoardLink, OneOutOfRangeValueRejectsTheWholeSet) {
   EXPECT_EQ(r.config_version, v0);
   EXPECT_EQ(value_of(r, cbla::ParamId::kRidge), before.ridge);  // reply shows the values in force
   EXPECT_EQ(store.saves, saves0);
+}
+
+TEST(BoardLink, ASetInvalidAsAWholeIsRejectedWhateverTheOrder) {
+  MemoryConfigStore store;
+  Rig rig(&store);
+  const cbla::EngineParams before = rig.board->engine(0)->params();
+  // Each value alone would be fine; together epsilon_min > epsilon_max.
+  const cbla_ConfigReply r =
+      rig.set(0, {{pid(cbla::ParamId::kEpsilonMin), 0.5f}, {pid(cbla::ParamId::kEpsilonMax), 0.4f}});
+  EXPECT_FALSE(r.accepted);
+  EXPECT_EQ(r.reason, cbla_ReasonCode_REASON_OUT_OF_RANGE);
+  EXPECT_TRUE(r.param == pid(cbla::ParamId::kEpsilonMin) || r.param == pid(cbla::ParamId::kEpsilonMax));
+  EXPECT_STREQ(r.reason_text, cbla::describe(cbla::ParamError::kEpsilonRange));
+  const cbla::EngineParams after = rig.board->engine(0)->params();
+  EXPECT_EQ(std::memcmp(&after, &before, sizeof(after)), 0);
+  // Telemetry rate for a node that does not exist changes nothing either.
+  cbla_TelemetryRate tr = cbla_TelemetryRate_init_zero;
+  tr.node = 7;
+  tr.decimation = 3;
+  rig.request(tr);
+  cbla_ConfigReply t = cbla_ConfigReply_init_zero;
+  ASSERT_TRUE(rig.await_reply(&t));
+  EXPECT_EQ(t.reason, cbla_ReasonCode_REASON_UNKNOWN_NODE);
+  for (uint8_t n = 0; n < 4; ++n) EXPECT_EQ(rig.link->decimation(n), n == 0 ? 10U : 1U);
 }
 
 TEST(BoardLink, UnknownNodeAndUnknownParamAreRejected) {

@@ -5,56 +5,57 @@
 
 namespace cbla {
 
-EngineParams EngineParams::protocell_defaults() {
+namespace {
+
+// Values both node types share: the 2015 code's ε mapping, idle-action
+// probability, split quality threshold and a small ridge.
+EngineParams common_defaults() {
   EngineParams p{};
-  // 2015 code: τ1 400 / growth 1.5. Our pool holds 640 exemplars, so a root
-  // threshold of 400 would leave children (τ1 = 600) unable to split again;
-  // 250 lets the tree reach three or four levels inside the pool.
-  p.split_threshold = 250.0f;
-  p.split_threshold_growth = 1.5f;
-  p.split_error_threshold = 20.0f;
   p.split_quality_threshold = 0.05f;
-  p.split_lock_steps = 250;
-  p.kga_window = 10;
-  p.kga_delay = 30;
   p.value_smoothing = 1.0f;
   p.epsilon_max = 0.8f;
   p.epsilon_min = 0.05f;
   p.epsilon_value_low = -50.0f;
   p.epsilon_value_high = 10.0f;
   p.idle_enabled = true;
-  p.idle_window = 20;
-  p.idle_enter_threshold = 5.0f;
   p.idle_exit_threshold = 35.0f;
-  p.idle_exit_change_threshold = 60.0f;
-  p.idle_min_active_steps = 200;
   p.idle_action_probability = 0.95f;
   p.ridge = 1e-3f;
   return p;
 }
 
+}  // namespace
+
+EngineParams EngineParams::protocell_defaults() {
+  EngineParams p = common_defaults();
+  // 2015 code: τ1 400 / growth 1.5. Our pool holds 512 exemplars, so a root
+  // threshold of 400 would leave children (τ1 = 600) unable to split again;
+  // 250 lets the tree grow a level further inside the pool.
+  p.split_threshold = 250.0f;
+  p.split_threshold_growth = 1.5f;
+  p.split_error_threshold = 20.0f;
+  p.split_lock_steps = 250;
+  p.kga_window = 10;
+  p.kga_delay = 30;
+  p.idle_window = 20;
+  p.idle_enter_threshold = 5.0f;
+  p.idle_exit_change_threshold = 60.0f;
+  p.idle_min_active_steps = 200;
+  return p;
+}
+
 EngineParams EngineParams::tentacle_defaults() {
-  EngineParams p{};
+  EngineParams p = common_defaults();
   p.split_threshold = 25.0f;
   p.split_threshold_growth = 1.2f;
   p.split_error_threshold = 1.8f;
-  p.split_quality_threshold = 0.05f;
   p.split_lock_steps = 1;
   p.kga_window = 3;
   p.kga_delay = 5;
-  p.value_smoothing = 1.0f;
-  p.epsilon_max = 0.8f;
-  p.epsilon_min = 0.05f;
-  p.epsilon_value_low = -50.0f;
-  p.epsilon_value_high = 10.0f;
-  p.idle_enabled = true;
   p.idle_window = 3;
   p.idle_enter_threshold = 1.0f;
-  p.idle_exit_threshold = 35.0f;
   p.idle_exit_change_threshold = 100.0f;
   p.idle_min_active_steps = 4;
-  p.idle_action_probability = 0.95f;
-  p.ridge = 1e-3f;
   return p;
 }
 

@@ -98,7 +98,7 @@ LoadResult BoardLink::attach(board::Board* b, uint64_t now_us) {
   const BlobError e = got ? decode_blob(buf, len, &stored) : BlobError::kMissing;
   if (e == BlobError::kMissing) {
     ++counters_.store_faults;
-    (void)persist();  // first boot: write the defaults so the next load is kOk
+    if (cfg_.write_defaults_on_missing) (void)persist();  // first boot: the next load is kOk
     return LoadResult::kMissing;
   }
   if (e == BlobError::kCorrupt) {
@@ -433,8 +433,6 @@ bool BoardLink::persist() {
 
 // ------------------------------------------------------------------ transmit
 
-void BoardLink::Sink::on_step(const board::StepEvent& ev) { owner_->on_step(ev); }
-void BoardLink::Sink::on_ir_sample(uint16_t ir, uint64_t t_us) { owner_->on_ir_sample(ir, t_us); }
 
 void BoardLink::on_step(const board::StepEvent& ev) {
   if (forward_ != nullptr) forward_->on_step(ev);

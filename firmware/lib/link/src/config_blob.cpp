@@ -28,13 +28,10 @@ bool encode_blob(const StoredLinkConfig& c, uint8_t* buf, size_t cap, size_t* le
     buf[at++] = c.present[n] ? 1U : 0U;
     buf[at++] = static_cast<uint8_t>(c.decimation[n] & 0xFFU);
     buf[at++] = static_cast<uint8_t>(c.decimation[n] >> 8);
-    // A field-by-field copy through a zeroed struct, so padding bytes are 0
-    // and the same config always gives the same blob (and CRC).
-    cbla::EngineParams p;
-    std::memset(&p, 0, sizeof(p));
-    if (c.present[n]) p = c.params[n];
-    std::memcpy(&buf[at], &p, sizeof(p));
-    at += sizeof(p);
+    // Absent nodes stay zero. Padding bytes inside EngineParams are whatever
+    // the copy holds: the CRC covers the bytes as written, so that is harmless.
+    if (c.present[n]) std::memcpy(&buf[at], &c.params[n], sizeof(cbla::EngineParams));
+    at += sizeof(cbla::EngineParams);
   }
   const uint16_t crc = blob_crc(buf, at);
   buf[at++] = static_cast<uint8_t>(crc >> 8);
@@ -72,23 +69,6 @@ BlobError decode_blob(const uint8_t* buf, size_t len, StoredLinkConfig* out) {
   }
   *out = c;
   return BlobError::kOk;
-}
-
-bool MemoryConfigStore::load(uint8_t* buf, size_t cap, size_t* len) {
-  if (buf == nullptr || len == nullptr) return false;
-  *len = 0U;
-  if (len_ == 0U || len_ > cap) return false;
-  std::memcpy(buf, data_, len_);
-  *len = len_;
-  return true;
-}
-
-bool MemoryConfigStore::save(const uint8_t* buf, size_t len) {
-  if (fail_writes || buf == nullptr || len > sizeof(data_)) return false;
-  std::memcpy(data_, buf, len);
-  len_ = len;
-  ++saves;
-  return true;
 }
 
 }  // namespace boardlink

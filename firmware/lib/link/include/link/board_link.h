@@ -15,6 +15,7 @@
 #pragma once
 #include <cstddef>
 #include <cstdint>
+#include <cstring>
 
 #include "board/board.h"
 #include "bus/can_frame.h"
@@ -34,7 +35,9 @@ static_assert(kNodes <= bus::kMaxNodesPerBoard, "the wire carries at most 4 node
 class ConfigStore {
  public:
   // Copies the stored blob into buf[0..cap); *len = its size. False when
-  // nothing is stored or the medium fails (both count as "missing").
+  // nothing is stored or the medium fails (both count as "missing"). A
+  // stored blob longer than cap: copy nothing, return true with *len = its
+  // real size (it then reads as corrupt).
   virtual bool load(uint8_t* buf, size_t cap, size_t* len) = 0;
   // Replaces the stored blob; false when the write (or its read-back) failed.
   virtual bool save(const uint8_t* buf, size_t len) = 0;
@@ -75,8 +78,22 @@ BlobError decode_blob(const uint8_t* buf, size_t len, StoredLinkConfig* out);
 // memory outlives the board object, as a simulated restart needs).
 class MemoryConfigStore final : public ConfigStore {
  public:
-  bool load(uint8_t* buf, size_t cap, size_t* len) override;
-  bool save(const uint8_t* buf, size_t len) override;
+  // Inline for the same reason as BoardLink::Sink.
+  bool load(uint8_t* buf, size_t cap, size_t* len) override {
+    if (buf == nullptr || len == nullptr) return false;
+    *len = 0U;
+    if (len_ == 0U) return false;
+    if (len_ <= cap) std::memcpy(buf, data_, len_);
+    *len = len_;
+    return true;
+  }
+  bool save(const uint8_t* buf, size_t len) override {
+    if (fail_writes || buf == nullptr || len > sizeof(data_)) return false;
+    std::memcpy(data_, buf, len);
+    len_ = len;
+    ++saves;
+    return true;
+  }
   void erase() { len_ = 0U; }
   // For fault-injection tests: the raw backing bytes.
   uint8_t* bytes() { return data_; }
@@ -98,6 +115,10 @@ struct LinkConfig {
   uint16_t decimation[kNodes] = {10U, 1U, 1U, 1U};
   uint32_t transfer_timeout_ms = bus::kDefaultTransferTimeoutMs;
   uint64_t heartbeat_period_us = 1000000U;
+  // Nothing stored at attach(): write the running config so the next boot
+  // finds a valid blob (the Teensy's first boot). The simulator turns this
+  // off so a run folder only holds a config someone set over the bus.
+  bool write_defaults_on_missing = true;
 };
 
 struct LinkCounters {
@@ -184,9 +205,11 @@ class BoardLink final {
  private:
   class Sink final : public board::BoardSink {
    public:
-    explicit Sink(BoardLink* owner) : owner_(owner) {}
-    void on_step(const board::StepEvent& ev) override;
-    void on_ir_sample(uint16_t ir, uint64_t t_us) override;
+    constexpr explicit Sink(BoardLink* owner) : owner_(owner) {}
+    // Inline (no key function): code built with RTTI, e.g. sanitizer builds
+    // of the tests, then emits the type info this no-RTTI library cannot.
+    void on_step(const board::StepEvent& ev) override { owner_->on_step(ev); }
+    void on_ir_sample(uint16_t ir, uint64_t t_us) override { owner_->on_ir_sample(ir, t_us); }
 
    private:
     BoardLink* owner_;
