@@ -28,8 +28,17 @@ FLAGS=("${ARCH[@]}" -D__MK20DX256__ -DARDUINO_TEENSY31 -DF_CPU=72000000L
   -fno-exceptions -fno-rtti -std=gnu++17 -Os -ffunction-sections -fdata-sections
   -fno-threadsafe-statics -Wall -Wextra -Werror -Wdouble-promotion -Wshadow
   -DICOUNT_SHIFT="$ICOUNT_SHIFT")
-INCS=(-Ifirmware/target)
+# nanopb: generated code for proto/cbla.proto and Debian's 0.4.7 runtime
+# (tools/setup.sh fetches it); every file sees the same PB_ options.
+NANOPB_DIR=${NANOPB_DIR:-build/deps/nanopb-0.4.7}
+[[ -f $NANOPB_DIR/pb_decode.c ]] || { echo "target: nanopb runtime missing in $NANOPB_DIR; run tools/setup.sh" >&2; exit 1; }
+mkdir -p "$OUT/gen"
+/usr/bin/nanopb_generator.py -q --error-on-unmatched -I proto -D "$OUT/gen" -f proto/cbla.options proto/cbla.proto
+PB_DEFS=(-DPB_BUFFER_ONLY=1 -DPB_VALIDATE_UTF8=1)
+FLAGS+=("${PB_DEFS[@]}")
+INCS=(-Ifirmware/target -I"$OUT/gen" -isystem "$NANOPB_DIR")
 for d in firmware/lib/*/include; do INCS+=(-I"$d"); done
+NANOPB_SRCS=("$OUT/gen/cbla.pb.c" "$NANOPB_DIR"/pb_common.c "$NANOPB_DIR"/pb_encode.c "$NANOPB_DIR"/pb_decode.c)
 # Portable sources: every firmware library with sources, plus the cluster
 # environment. (bus needs nanopb's runtime and generated code; added below
 # when the board application uses it.)
@@ -38,7 +47,8 @@ PORTABLE_SRCS=(firmware/lib/cbla/src/*.cpp firmware/target/cluster_env.cpp)
 # Board on an emulated Hal, and the MK20 size check links the Board.
 if compgen -G "firmware/lib/board/src/*.cpp" >/dev/null; then
   FLAGS+=(-DTARGET_WITH_BOARD)
-  PORTABLE_SRCS+=(firmware/lib/board/src/*.cpp firmware/target/board_env.cpp)
+  PORTABLE_SRCS+=(firmware/lib/board/src/*.cpp firmware/lib/bus/src/*.cpp firmware/lib/link/src/*.cpp
+    firmware/target/board_env.cpp)
 fi
 NATIVE_SRCS=("${PORTABLE_SRCS[@]}")
 
@@ -59,6 +69,16 @@ for s in "${PORTABLE_SRCS[@]}"; do
   # --gc-sections cannot drop them: leave the file out instead.
   if [[ $s == firmware/target/cluster_env.cpp && " ${FLAGS[*]} " == *" -DTARGET_WITH_BOARD "* ]]; then continue; fi
   mk20_objs+=("$o")
+done
+# nanopb's C runtime: C, not C++, and not held to the project's warnings.
+native_c_objs=()
+for s in "${NANOPB_SRCS[@]}"; do
+  o="$OUT/obj/$(basename "$s" .c).c.o"
+  arm-none-eabi-gcc "${ARCH[@]}" -Os -ffunction-sections -fdata-sections "${PB_DEFS[@]}" "${INCS[@]}" -c "$s" -o "$o"
+  portable_objs+=("$o")
+  mk20_objs+=("$o")
+  gcc -O2 "${PB_DEFS[@]}" "${INCS[@]}" -c "$s" -o "$OUT/obj/native_$(basename "$s" .c).o"
+  native_c_objs+=("$OUT/obj/native_$(basename "$s" .c).o")
 done
 common_objs=("$(compile firmware/target/startup.cpp)" "$(compile firmware/target/semihost.cpp)")
 qemu_obj=$(compile firmware/target/qemu_main.cpp)
@@ -92,8 +112,8 @@ flash=$(( $(section "$ELF" .text) + $(section "$ELF" .ARM.exidx) + $(section "$E
 # Native twin: same environment and engine, host compiler.
 NATIVE_DEFS=()
 [[ " ${FLAGS[*]} " == *" -DTARGET_WITH_BOARD "* ]] && NATIVE_DEFS=(-DTARGET_WITH_BOARD)
-g++ -std=gnu++17 -O2 -Wall -Wextra -Werror "${NATIVE_DEFS[@]}" "${INCS[@]}" \
-  firmware/target/native_main.cpp "${NATIVE_SRCS[@]}" -o "$OUT/native_cluster"
+g++ -std=gnu++17 -O2 -Wall -Wextra -Werror "${NATIVE_DEFS[@]}" "${PB_DEFS[@]}" "${INCS[@]}" \
+  firmware/target/native_main.cpp "${NATIVE_SRCS[@]}" "${native_c_objs[@]}" -o "$OUT/native_cluster"
 native_out=$("$OUT/native_cluster")
 
 set +e

@@ -3,7 +3,10 @@
 #include <cstring>
 
 #include "board/board.h"
+#include "bus/messages.h"
+#include "bus/transfer.h"
 #include "cbla/prng.h"
+#include "link/board_link.h"
 
 namespace target {
 namespace {
@@ -88,7 +91,26 @@ class DigestSink final : public board::BoardSink {
   void on_ir_sample(uint16_t, uint64_t) override {}
 };
 
+// The neighbour's IR share as it arrives on the wire: one frame, encoded
+// with the real bus layer, so the image runs the receive path too.
+bool ir_share_frame(uint8_t source, uint16_t value, uint8_t seq, bus::CanFrame* f) {
+  cbla_IrShare msg = cbla_IrShare_init_zero;
+  msg.value = value;
+  msg.seq = seq;
+  size_t len = 0U;
+  bus::CanId id;
+  id.priority = bus::default_priority(bus::Kind::kIrShare);
+  id.kind = bus::Kind::kIrShare;
+  id.source = source;
+  if (!bus::encode(msg, f->data, bus::kMaxFrameData - 1U, &len) || !bus::make_id(id, &f->id)) return false;
+  f->data[len] = bus::make_tail(true, true, true, static_cast<uint8_t>(seq & 0x1FU));
+  f->len = static_cast<uint8_t>(len + 1U);
+  return true;
+}
+
 board::Board the_board;
+boardlink::BoardLink the_link;
+boardlink::MemoryConfigStore store;
 EmulatedHal hal;
 DigestSink sink;
 
@@ -104,19 +126,32 @@ BoardResult run_board(const StepProbe& probe) {
   cfg.seed = 7U;
   cfg.neighbours[0] = 2U;  // the emulated neighbour board
   cfg.neighbour_count = 1U;
-  if (!the_board.init(&hal, &sink, cfg)) return r;
+  boardlink::LinkConfig lc;
+  lc.node_id = cfg.board_id;
+  if (!the_link.init(lc, &store, &sink) || !the_board.init(&hal, the_link.sink(), cfg)) return r;
+  (void)the_link.attach(&the_board, 0U);
+  r.board_bytes = static_cast<uint32_t>(sizeof(board::Board) + sizeof(boardlink::BoardLink));
   for (uint32_t i = 0; i < kBoardTicks; ++i) {
     hal.t_us = static_cast<uint64_t>(i) * kBoardTickUs;
     if (i % 5U == 0U) {  // the neighbour shares its IR every 50 ms
-      the_board.on_remote_ir(2U, to_adc(triangle(hal.t_us / 1000U + 7000U, 45000U, 200.0f, 1800.0f)),
-                             hal.t_us);
+      bus::CanFrame f;
+      if (ir_share_frame(2U, to_adc(triangle(hal.t_us / 1000U + 7000U, 45000U, 200.0f, 1800.0f)),
+                         static_cast<uint8_t>(i / 5U), &f)) {
+        the_link.on_frame(f, hal.t_us);
+      }
     }
     sink.split_this_tick = false;
     sink.tentacle_this_tick = false;
     sink.protocell_this_tick = false;
     const uint32_t t0 = probe.now != nullptr ? probe.now() : 0U;
     the_board.tick();
+    the_link.poll(hal.t_us);
     const uint32_t dt = probe.now != nullptr ? probe.now() - t0 : 0U;
+    bus::CanFrame out;
+    while (the_link.pop_frame(&out)) {  // what the board would put on the bus
+      ++r.tx_frames;
+      r.digest = fnv1a(r.digest, static_cast<float>(out.id & 0xFFFFU));
+    }
     if (probe.on_step != nullptr && (sink.tentacle_this_tick || sink.protocell_this_tick)) {
       probe.on_step(sink.tentacle_this_tick ? StepKind::kTentacle : StepKind::kProtocell, dt,
                     sink.split_this_tick);
@@ -125,7 +160,9 @@ BoardResult run_board(const StepProbe& probe) {
   }
   r.safety_clips = the_board.safety_counters().total();
   r.engine_errors = the_board.counters().engine_errors;
-  r.ok = r.engine_errors == 0U && r.protocell_steps > 0U && r.tentacle_steps > 0U;
+  r.remote_ir = the_link.counters().remote_ir;
+  r.ok = r.engine_errors == 0U && r.protocell_steps > 0U && r.tentacle_steps > 0U && r.remote_ir > 0U &&
+         r.tx_frames > 0U;
   return r;
 }
 

@@ -1,7 +1,9 @@
 // The board application (firmware/lib/board) on an emulated Hal: a virtual
 // clock ticked every 10 ms, a light sensor that sees the LED, accelerometers
 // that see which SMA wires the safety layer let through, and a neighbour
-// board's IR share. Shared by the QEMU image and its native twin.
+// board's IR share arriving as CAN frames through the bus service
+// (firmware/lib/link), which also encodes everything the board sends.
+// Shared by the QEMU image and its native twin.
 #pragma once
 #include <cstdint>
 
@@ -17,7 +19,9 @@ struct BoardResult {
   uint32_t ticks = 0;           // Board::tick() calls
   uint32_t safety_clips = 0;
   uint32_t engine_errors = 0;
-  uint32_t board_bytes = 0;     // sizeof(board::Board)
+  uint32_t board_bytes = 0;     // sizeof(board::Board) + sizeof(boardlink::BoardLink)
+  uint32_t tx_frames = 0;       // frames the bus service queued for the bus
+  uint32_t remote_ir = 0;       // neighbour IR shares decoded and handed to the board
   bool ok = false;
 };
 

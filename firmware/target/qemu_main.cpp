@@ -142,6 +142,8 @@ int main() {
   semihost::line("board_tentacle_steps", b.tentacle_steps);
   semihost::line("board_splits", b.splits);
   semihost::line("board_safety_clips", b.safety_clips);
+  semihost::line("board_tx_frames", b.tx_frames);
+  semihost::line("board_remote_ir", b.remote_ir);
   if (n_protocell > 0U) {
     semihost::line("board_protocell_tick_instr_median", to_instr(protocell_ticks[n_protocell / 2U]));
     semihost::line("board_protocell_tick_instr_max", to_instr(protocell_ticks[n_protocell - 1U]));

@@ -273,7 +273,7 @@ void RegionTree::seed_history(uint8_t child, const float* parent_w, uint8_t pare
   }
   c.kga = KgaState{};
   for (uint16_t k = 0; k < ring_size_; ++k) cr[k] = 0U;
-  const uint16_t keep = static_cast<uint16_t>(mem_.kga_window_capacity + mem_.kga_delay_capacity);
+  const uint16_t keep = static_cast<uint16_t>(params.kga_window + params.kga_delay);
   uint16_t skip = c.exemplars.count > keep ? static_cast<uint16_t>(c.exemplars.count - keep) : 0U;
   float x[kMaxFeatures];
   float y[kMaxSensors];

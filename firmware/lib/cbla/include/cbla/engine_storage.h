@@ -59,9 +59,9 @@ struct EngineStorage {
 };
 
 // Protocell: S = [ambient light, IR, neighbours' IR], M = [LED duty].
-using ProtocellStorage = EngineStorage<3, 1, 15, 512, 16, 40>;
+using ProtocellStorage = EngineStorage<3, 1, 15, 384, 16, 40>;
 // Tentacle: S = [accel x, y, z, IR, neighbours' IR], M = [motion 0..3].
-using TentacleStorage = EngineStorage<5, 1, 11, 128, 8, 12>;
+using TentacleStorage = EngineStorage<5, 1, 11, 96, 8, 12>;
 
 // Split workspace for the largest engine of a board; engines of one board
 // step one at a time, so they share it.
