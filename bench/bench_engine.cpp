@@ -6,6 +6,7 @@
 #include <memory>
 #include <vector>
 
+#include "board/nodes.h"
 #include "cbla/engine.h"
 #include "cbla/engine_storage.h"
 
@@ -14,29 +15,10 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
-NodeSpec protocell_spec() {
-  NodeSpec s;
-  s.n_s = 3;
-  s.n_m = 1;
-  s.s[0] = {"ambient_light", 0.0f, 4095.0f};
-  s.s[1] = {"ir", 0.0f, 4095.0f};
-  s.s[2] = {"ir_neighbours", 0.0f, 4095.0f};
-  s.m[0] = {"led", 0.0f, 100.0f};
-  return s;
-}
-
-NodeSpec tentacle_spec() {
-  NodeSpec s;
-  s.n_s = 5;
-  s.n_m = 1;
-  s.s[0] = {"accel_x", -512.0f, 512.0f};
-  s.s[1] = {"accel_y", -512.0f, 512.0f};
-  s.s[2] = {"accel_z", -512.0f, 512.0f};
-  s.s[3] = {"ir", 0.0f, 4095.0f};
-  s.s[4] = {"ir_neighbours", 0.0f, 4095.0f};
-  s.m[0] = {"motion", 0.0f, 3.0f};
-  return s;
-}
+// The board application's node definitions, so every build steps the
+// same sensorimotor spaces.
+NodeSpec protocell_spec() { return board::ProtocellNode().spec(); }
+NodeSpec tentacle_spec() { return board::TentacleNode().spec(); }
 
 struct Timing {
   double mean_ns = 0;

@@ -102,7 +102,7 @@ void bench_schedule() {
   const auto ir = bus.range_latency(ir_range);
   const auto tel = bus.range_latency(tel_range);
   std::printf("simbus_synthetic_boards=%d boards\n", kBoards);
-  std::printf("bus_load_pct=%.3f %%\n", s.load_pct());
+  std::printf("simbus_synthetic_load_pct=%.3f %%\n", s.load_pct());
   std::printf("simbus_synthetic_bits_per_frame=%.1f bits\n",
               static_cast<double>(s.data_bits) / static_cast<double>(s.frames));
   std::printf("simbus_synthetic_ir_latency_mean_us=%.1f us\n", ir.mean_us());

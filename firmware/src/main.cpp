@@ -25,7 +25,7 @@ constexpr uint32_t kTickMs = 10U;            // board tick; Protocell period is 
 constexpr uint32_t kBusOffReinitMs = 2000U;  // hardware recovery failed for this long: re-init
 constexpr uint32_t kBootPatternMs = 1500U;
 // Watchdog timeout (LPO 1 kHz clock, so ms). Longest legitimate loop pass
-// is a Protocell split step (~5 M instructions ≈ 0.1 s at 72 MHz, see
+// is a Protocell split step (~2.7 M instructions ≈ 37 ms at 72 MHz, see
 // docs/firmware.md), so 1 s only fires on a real hang.
 constexpr uint16_t kWatchdogMs = 1000U;
 
