@@ -8,6 +8,7 @@
 #include <memory>
 #include <vector>
 
+#include "../support/env_hal.h"
 #include "board/board.h"
 #include "bus/messages.h"
 #include "bus/transfer.h"
@@ -27,35 +28,7 @@ constexpr uint64_t kTickUs = 10000U;
 
 // Simple environment: the light sensor sees the LED (plus ambient and noise),
 // the IR sensor a slowly drifting reading; accelerometers follow the SMA drive.
-class EnvHal final : public board::Hal {
- public:
-  explicit EnvHal(uint64_t seed) : prng_(seed) {}
-  uint64_t t_us = 0U;
-  float led = 0.0f;
-  bool wire[board::kTentacles][2] = {};
-  uint64_t now_us() override { return t_us; }
-  uint16_t read_ambient_light() override {
-    return static_cast<uint16_t>(600.0f + 25.0f * led + prng_.uniform(-10.0f, 10.0f));
-  }
-  uint16_t read_ir() override {
-    const float t = static_cast<float>(t_us) * 1e-6f;
-    return static_cast<uint16_t>(1200.0f + 300.0f * std::sin(0.2f * t) + prng_.uniform(-20.0f, 20.0f));
-  }
-  void set_led_duty(float d) override { led = d; }
-  void set_sma(uint8_t t, uint8_t w, bool on) override {
-    if (t < board::kTentacles && w < 2U) wire[t][w] = on;
-  }
-  bool read_accel(uint8_t t, board::AccelCounts* a) override {
-    if (t >= board::kTentacles) return false;
-    a->x = static_cast<int16_t>((wire[t][0] ? 80 : 0) - (wire[t][1] ? 80 : 0) + static_cast<int>(prng_.below(5U)));
-    a->y = static_cast<int16_t>(prng_.below(5U));
-    a->z = 256;
-    return true;
-  }
-
- private:
-  cbla::Prng prng_;
-};
+using cbla_test::EnvHal;
 
 struct Received {
   uint8_t source = 0U;
