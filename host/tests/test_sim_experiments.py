@@ -70,11 +70,11 @@ def test_exp1_runs_2500_steps_without_idle(exp1_runs):
 
 
 @pytest.mark.xfail(strict=False, reason=(
-    "not reproduced: greedy selection leaves a region right after a negative reward, so every region not being "
-    "exploited carries a negative value whose size grows with its noise; bright (noisy) regions are revisited "
-    "only by epsilon exploration and the second half stays as dim as the first quarter (measured over seeds "
-    "1-10: first quarter 41-47, second half 35-45). Parameter sweeps (split thresholds, tau2, smoothing, "
-    "epsilon map, candidate span, ambient drift, LED droop) did not move the mean difference reliably above 0"))
+    "not reproduced with the shipped exp1: greedy selection leaves a region right after a negative reward, so "
+    "regions not being exploited carry negative values that grow with their noise and bright regions are revisited "
+    "mostly by epsilon; over seeds 1-10 the first quarter averages 41-47 and the second half 35-45. The best "
+    "setting found (split_threshold 50, epsilon map [-5, 5], kga_delay 40) rises on 28 of 30 other seeds but then "
+    "the dimmest region has the lowest error in only 13 of 30, so the two observations trade off in this model"))
 def test_exp1_action_rises_from_first_quarter_to_second_half(exp1_runs):
     ok = [protocell(s)["mean_action_first_quarter"] < protocell(s)["mean_action_second_half"] for s in exp1_runs]
     assert passes(ok) >= len(ok) - ALLOWED_MISSES, [(protocell(s)["mean_action_first_quarter"],

@@ -9,7 +9,7 @@ namespace {
 // so float round-off of add/remove pairs cannot accumulate over months.
 constexpr uint16_t kRefitAfterDowndates = 256;
 // Exemplars a learned leaf keeps per model feature when others need room.
-constexpr uint16_t kLearnedFloorPerFeature = 4;
+constexpr uint16_t kLearnedFloorPerFeature = 8;
 }  // namespace
 
 bool RegionTree::init(const NodeSpec& spec, const TreeMemory& mem, const EngineParams& params, uint32_t step) {

@@ -5,7 +5,7 @@
 // Bounded memory: regions, model statistics, KGA rings and exemplars all live
 // in caller-owned arrays (see engine_storage.h). Eviction policy when the
 // exemplar pool is full: a learned leaf (mean error ≤ τ2, so it will not
-// split again) holding more than 4 exemplars per model feature drops its
+// split again) holding more than 8 exemplars per model feature drops its
 // oldest one, the fullest such leaf first; if there is none, the fullest
 // leaf drops its oldest (the leaf being appended to wins ties). Regions still
 // worth splitting keep collecting towards τ1, every region keeps its most
