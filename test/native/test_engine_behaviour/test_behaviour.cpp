@@ -198,3 +198,26 @@ TEST(EngineBehaviour, SplitIsLockedAfterARetraction) {
   // lock 0: an attempt at every step from 10 to 299 → 290.
   EXPECT_EQ(retractions_after(0, 300), 290U);
 }
+
+TEST(EngineBehaviour, NewSplitThresholdRescalesTheWholeTree) {
+  auto mem = std::make_unique<cbla_test::Memory<cbla_test::SmallStorage>>();
+  EngineParams p = EngineParams::protocell_defaults();
+  p.split_threshold = 10.0f;
+  p.idle_enabled = false;
+  LedEnvironment env(3);
+  Engine engine;
+  ASSERT_TRUE(engine.init(env.spec(), p, mem->get(), EngineOptions{}));
+  const float s0[] = {300.0f};
+  engine.start(s0);
+  for (int i = 0; i < 400 && engine.tree().count() < 3; ++i) engine.step(env, nullptr);
+  ASSERT_GE(engine.tree().count(), 3) << "the tree should have split";
+  const float child_tau1 = engine.tree().region(engine.tree().region(0).left).tau1;
+  EXPECT_FLOAT_EQ(child_tau1, 15.0f);  // 10 × growth 1.5
+  p.split_threshold = 40.0f;
+  ASSERT_EQ(engine.set_params(p), ParamError::kOk);
+  EXPECT_FLOAT_EQ(engine.tree().region(0).tau1, 40.0f);
+  EXPECT_FLOAT_EQ(engine.tree().region(engine.tree().region(0).left).tau1, 60.0f);
+  p.kga_window = 0;  // rejected: nothing changes
+  EXPECT_NE(engine.set_params(p), ParamError::kOk);
+  EXPECT_FLOAT_EQ(engine.tree().region(0).tau1, 40.0f);
+}

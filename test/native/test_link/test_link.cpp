@@ -472,6 +472,55 @@ TEST(BoardLink, TreeRequestReturnsEveryRegionAsTheEngineHasIt) {
   EXPECT_EQ(rig.host_decode_failures, 0U);
 }
 
+TEST(BoardLink, TreeDumpStartsOverWhenTheTreeSplitsMeanwhile) {
+  MemoryConfigStore store;
+  Rig rig(&store);
+  ASSERT_TRUE(rig.set(0, {{pid(cbla::ParamId::kSplitThreshold), 30.0f},
+                          {pid(cbla::ParamId::kSplitThresholdGrowth), 1.0f},
+                          {pid(cbla::ParamId::kSplitErrorThreshold), 0.0f},
+                          {pid(cbla::ParamId::kSplitQualityThreshold), 0.0f}})
+                  .accepted);
+  rig.run(4000000);
+  const cbla::Engine* e = rig.board->engine(0);
+  const uint32_t splits_before = e->tree().counters().splits;
+  ASSERT_GE(e->tree().count(), 3U) << "steps " << e->steps() << " appends " << e->tree().counters().appends
+                                   << " retractions " << e->tree().counters().retractions << " tau1 "
+                                   << e->params().split_threshold;
+  ASSERT_LT(e->tree().count(), e->tree().capacity()) << "room left to split during the dump";
+  const size_t from = rig.rx.size();
+  cbla_TreeRequest tr = cbla_TreeRequest_init_zero;
+  tr.node = 0;
+  rig.request(tr);
+  rig.run(20000, /*tick_board=*/false);  // the request reaches the board, the dump starts
+  ASSERT_TRUE(rig.link->dump_in_progress() || rig.link->counters().tree_regions > 0U);
+  // A congested bus: the board keeps learning while nothing leaves its TX
+  // queue, so the dump stalls and the tree splits under it.
+  for (int i = 0; i < 300 && e->tree().counters().splits == splits_before; ++i) {
+    rig.hal->t_us += kTickUs;
+    rig.board->tick();
+    rig.link->poll(rig.hal->t_us);
+  }
+  ASSERT_GT(e->tree().counters().splits, splits_before) << "the environment should split the tree";
+  rig.run(3000000, /*tick_board=*/false);  // drain with the engine frozen
+  EXPECT_GE(rig.link->counters().tree_restarts, 1U);
+  // The last dump is complete and has the tree's current shape.
+  std::vector<cbla_TreeRegion> last;
+  for (size_t i = from; i < rig.rx.size(); ++i) {
+    if (rig.rx[i].msg.kind != bus::Kind::kTreeRegion) continue;
+    const cbla_TreeRegion& m = rig.rx[i].msg.tree_region;
+    if (!last.empty() && m.dump_id != last[0].dump_id) last.clear();
+    last.push_back(m);
+  }
+  ASSERT_EQ(last.size(), e->tree().count());
+  for (size_t i = 0; i < last.size(); ++i) {
+    cbla::RegionSnapshot snap;
+    ASSERT_TRUE(e->snapshot(last[i].region_id, &snap));
+    EXPECT_EQ(last[i].region_index, i);
+    EXPECT_EQ(last[i].is_leaf, snap.leaf);
+    EXPECT_EQ(last[i].parent, snap.parent);
+  }
+}
+
 // ------------------------------------------------------------------ publishing
 
 TEST(BoardLink, TelemetryDecimationFollowsTelemetryRate) {

@@ -41,8 +41,14 @@ ParamError Engine::check(const EngineParams& params) const {
 
 ParamError Engine::set_params(const EngineParams& params) {
   const ParamError e = check(params);
-  if (e == ParamError::kOk) params_ = params;
-  return e;
+  if (e != ParamError::kOk) return e;
+  // τ1 lives in every region (inherited and grown per split); a new root
+  // threshold rescales the whole tree so the change takes effect now.
+  if (params.split_threshold != params_.split_threshold) {
+    tree_.scale_split_thresholds(params.split_threshold / params_.split_threshold);
+  }
+  params_ = params;
+  return ParamError::kOk;
 }
 
 void Engine::sanitize(const float* in, float* out) {

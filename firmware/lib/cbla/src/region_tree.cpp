@@ -291,6 +291,13 @@ void RegionTree::seed_history(uint8_t child, const float* parent_w, uint8_t pare
   c.kga.reward = 0.0f;
 }
 
+void RegionTree::scale_split_thresholds(float factor) {
+  if (!(factor > 0.0f)) return;
+  for (uint8_t i = 0; i < mem_.region_capacity; ++i) {
+    if (mem_.regions[i].in_use) mem_.regions[i].tau1 *= factor;
+  }
+}
+
 uint32_t RegionTree::exemplars_in_leaves() const {
   uint32_t n = 0;
   for (uint8_t i = 0; i < mem_.region_capacity; ++i) {

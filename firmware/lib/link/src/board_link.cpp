@@ -316,34 +316,10 @@ void BoardLink::tree_request(uint8_t from, uint32_t node) {
     return;
   }
   const cbla::Engine* e = board_->engine(static_cast<uint8_t>(node));
-  // Pre-order from the root with an explicit stack (no recursion): the
-  // order is fixed now; region contents are read as each one is sent.
-  uint8_t root = cbla::kNoRegion;
-  for (uint8_t id = 0U; id < cbla::kMaxRegions; ++id) {
-    cbla::RegionSnapshot s;
-    if (e->snapshot(id, &s) && s.parent == cbla::kNoRegion) {
-      root = id;
-      break;
-    }
-  }
-  if (root == cbla::kNoRegion) {
+  Dump d;
+  if (e == nullptr || !plan_dump(*e, &d)) {
     reply(from, node, kBusy, 0U, "engine has no tree");
     return;
-  }
-  Dump d;
-  uint8_t stack[cbla::kMaxRegions];
-  uint8_t top = 0U;
-  stack[top++] = root;
-  while (top > 0U && d.count < cbla::kMaxRegions) {
-    const uint8_t id = stack[--top];
-    cbla::RegionSnapshot s;
-    if (!e->snapshot(id, &s)) continue;
-    d.order[d.count++] = id;
-    if (!s.leaf) {
-      // Right first so the left child comes out next.
-      if (top < cbla::kMaxRegions && s.right < cbla::kMaxRegions) stack[top++] = s.right;
-      if (top < cbla::kMaxRegions && s.left < cbla::kMaxRegions) stack[top++] = s.left;
-    }
   }
   d.active = true;
   d.to = from;
@@ -353,6 +329,37 @@ void BoardLink::tree_request(uint8_t from, uint32_t node) {
   dump_ = d;
   ++counters_.requests;
   pump_dump();
+}
+
+bool BoardLink::plan_dump(const cbla::Engine& e, Dump* d) const {
+  // Pre-order from the root with an explicit stack (no recursion): the
+  // order is fixed now; region contents are read as each one is sent.
+  uint8_t root = cbla::kNoRegion;
+  for (uint8_t id = 0U; id < cbla::kMaxRegions; ++id) {
+    cbla::RegionSnapshot s;
+    if (e.snapshot(id, &s) && s.parent == cbla::kNoRegion) {
+      root = id;
+      break;
+    }
+  }
+  if (root == cbla::kNoRegion) return false;
+  d->count = 0U;
+  uint8_t stack[cbla::kMaxRegions];
+  uint8_t top = 0U;
+  stack[top++] = root;
+  while (top > 0U && d->count < cbla::kMaxRegions) {
+    const uint8_t id = stack[--top];
+    cbla::RegionSnapshot s;
+    if (!e.snapshot(id, &s)) continue;
+    d->order[d->count++] = id;
+    if (!s.leaf) {
+      // Right first so the left child comes out next.
+      if (top < cbla::kMaxRegions && s.right < cbla::kMaxRegions) stack[top++] = s.right;
+      if (top < cbla::kMaxRegions && s.left < cbla::kMaxRegions) stack[top++] = s.left;
+    }
+  }
+  d->splits = e.tree().counters().splits;
+  return true;
 }
 
 // Queues the next regions of the dump while the TX queue keeps its reserve
@@ -366,6 +373,20 @@ void BoardLink::pump_dump() {
     }
     if (tx_.size() + bus::kMaxTransferFrames > kTxCapacity - kTreeReserve) return;
     const cbla::Engine* e = board_->engine(dump_.node);
+    // A dump spans several engine steps. Values may move on between two
+    // regions, but if the tree split meanwhile its shape no longer matches
+    // the planned order: start over under a new dump id (the host keeps
+    // only complete dumps, keyed by id).
+    if (e != nullptr && e->tree().counters().splits != dump_.splits) {
+      Dump again;
+      again.active = plan_dump(*e, &again);
+      again.to = dump_.to;
+      again.node = dump_.node;
+      again.dump_id = next_dump_id_++;
+      dump_ = again;
+      ++counters_.tree_restarts;
+      continue;
+    }
     cbla::RegionSnapshot s;
     if (e == nullptr || !e->snapshot(dump_.order[dump_.next], &s)) {
       dump_.active = false;  // cannot happen (regions are never freed); end the dump

@@ -92,6 +92,7 @@ class Engine {
   bool step(Node& node, StepRecord* rec);
 
   // Replaces the parameters if they validate and fit this engine's memory.
+  // A new split_threshold rescales the τ1 of every existing region.
   ParamError set_params(const EngineParams& params);
   // validate() plus the capacity of this engine's KGA rings.
   ParamError check(const EngineParams& params) const;

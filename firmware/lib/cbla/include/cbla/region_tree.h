@@ -100,6 +100,8 @@ class RegionTree {
   uint8_t outputs() const { return pool_.n_s(); }
   // Solved model weights of a region (features × outputs floats); false if unusable.
   bool weights(uint8_t id, float ridge, float* w) const;
+  // Multiplies every region's τ1 by `factor` (the root threshold changed).
+  void scale_split_thresholds(float factor);
   // Rebuilds the model statistics of a region from its exemplars.
   void refit(uint8_t id);
   // Sum of exemplars over leaves; equals pool().used() (test invariant).

@@ -136,6 +136,7 @@ struct LinkCounters {
   uint32_t ir_lost = 0U;
   uint32_t heartbeats = 0U;
   uint32_t tree_regions = 0U;       // TreeRegion transfers queued
+  uint32_t tree_restarts = 0U;      // dumps restarted (new dump id) because the tree split meanwhile
   uint32_t store_faults = 0U;       // missing / corrupt / refused blob at load, failed saves
 };
 
@@ -222,7 +223,10 @@ class BoardLink final {
     uint8_t count = 0U;
     uint8_t next = 0U;
     uint8_t order[cbla::kMaxRegions] = {};  // region ids in pre-order, fixed at the request
+    uint32_t splits = 0U;  // the engine's split count when the order was planned
   };
+  // Pre-order of the node's current tree into d (false: no tree).
+  bool plan_dump(const cbla::Engine& e, Dump* d) const;
 
   void handle(const bus::RxTransfer& t, uint64_t now_us);
   void config_get(uint8_t from, uint32_t node);
