@@ -408,3 +408,19 @@ TEST(Prng, SameSeedSameSequenceDifferentSeedDiffers) {
   }
   EXPECT_LT(same_c, 3);
 }
+
+TEST(Params, WriteChecksOnlyTheFieldSetValidatesTheWhole) {
+  EngineParams p = EngineParams::protocell_defaults();  // epsilon_max 0.8
+  bool known = false;
+  EngineParams q = p;
+  EXPECT_EQ(param_set(q, ParamId::kEpsilonMin, 0.9f, &known), ParamError::kEpsilonRange);
+  EXPECT_EQ(q.epsilon_min, p.epsilon_min);
+  // Written together, then validated once: consistent as a whole.
+  EXPECT_EQ(param_write(q, ParamId::kEpsilonMin, 0.9f, &known), ParamError::kOk);
+  EXPECT_EQ(param_write(q, ParamId::kEpsilonMax, 0.95f, &known), ParamError::kOk);
+  EXPECT_EQ(validate(q), ParamError::kOk);
+  EXPECT_EQ(param_write(q, ParamId::kKgaWindow, 2.5f, &known), ParamError::kKgaWindow) << "integers stay whole";
+  EXPECT_EQ(q.kga_window, p.kga_window);
+  param_write(q, static_cast<ParamId>(99), 1.0f, &known);
+  EXPECT_FALSE(known);
+}

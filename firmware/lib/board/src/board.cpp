@@ -306,15 +306,7 @@ cbla::ParamError Board::set_param(uint8_t node, cbla::ParamId id, float value, b
     ++counters_.config_rejected;
     return k ? err : cbla::ParamError::kNotFinite;
   }
-  const cbla::ParamError applied = engines_[node].set_params(p);  // also checks ring capacity
-  if (applied != cbla::ParamError::kOk) {
-    ++counters_.config_rejected;
-    return applied;
-  }
-  if (node == 0U) cfg_.protocell_params = p;
-  else cfg_.tentacle_params = p;  // the board config keeps the last tentacle setting
-  ++config_version_;
-  return applied;
+  return set_params(node, p);
 }
 
 cbla::ParamError Board::set_params(uint8_t node, const cbla::EngineParams& params) {
@@ -328,7 +320,7 @@ cbla::ParamError Board::set_params(uint8_t node, const cbla::EngineParams& param
     return applied;
   }
   if (node == 0U) cfg_.protocell_params = params;
-  else cfg_.tentacle_params = params;
+  else cfg_.tentacle_params = params;  // the board config keeps the last tentacle setting
   ++config_version_;
   return applied;
 }

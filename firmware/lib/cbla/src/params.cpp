@@ -192,54 +192,60 @@ bool param_get(const EngineParams& p, ParamId id, float* value) {
   return false;
 }
 
-ParamError param_set(EngineParams& p, ParamId id, float value, bool* known) {
+ParamError param_write(EngineParams& p, ParamId id, float value, bool* known) {
   *known = true;
   if (!finite(value)) return ParamError::kNotFinite;
-  EngineParams next = p;
   uint32_t u = 0;
   switch (id) {
-    case ParamId::kSplitThreshold: next.split_threshold = value; break;
-    case ParamId::kSplitThresholdGrowth: next.split_threshold_growth = value; break;
-    case ParamId::kSplitErrorThreshold: next.split_error_threshold = value; break;
-    case ParamId::kSplitQualityThreshold: next.split_quality_threshold = value; break;
+    case ParamId::kSplitThreshold: p.split_threshold = value; break;
+    case ParamId::kSplitThresholdGrowth: p.split_threshold_growth = value; break;
+    case ParamId::kSplitErrorThreshold: p.split_error_threshold = value; break;
+    case ParamId::kSplitQualityThreshold: p.split_quality_threshold = value; break;
     case ParamId::kSplitLockSteps:
       if (!to_uint(value, 60000.0f, &u)) return ParamError::kSplitLockSteps;
-      next.split_lock_steps = static_cast<uint16_t>(u);
+      p.split_lock_steps = static_cast<uint16_t>(u);
       break;
     case ParamId::kKgaWindow:
       if (!to_uint(value, 255.0f, &u)) return ParamError::kKgaWindow;
-      next.kga_window = static_cast<uint8_t>(u);
+      p.kga_window = static_cast<uint8_t>(u);
       break;
     case ParamId::kKgaDelay:
       if (!to_uint(value, 255.0f, &u)) return ParamError::kKgaDelay;
-      next.kga_delay = static_cast<uint8_t>(u);
+      p.kga_delay = static_cast<uint8_t>(u);
       break;
-    case ParamId::kValueSmoothing: next.value_smoothing = value; break;
-    case ParamId::kEpsilonMax: next.epsilon_max = value; break;
-    case ParamId::kEpsilonMin: next.epsilon_min = value; break;
-    case ParamId::kEpsilonValueLow: next.epsilon_value_low = value; break;
-    case ParamId::kEpsilonValueHigh: next.epsilon_value_high = value; break;
+    case ParamId::kValueSmoothing: p.value_smoothing = value; break;
+    case ParamId::kEpsilonMax: p.epsilon_max = value; break;
+    case ParamId::kEpsilonMin: p.epsilon_min = value; break;
+    case ParamId::kEpsilonValueLow: p.epsilon_value_low = value; break;
+    case ParamId::kEpsilonValueHigh: p.epsilon_value_high = value; break;
     case ParamId::kIdleEnabled:
       if (!to_uint(value, 1.0f, &u)) return ParamError::kIdleThresholds;
-      next.idle_enabled = (u != 0U);
+      p.idle_enabled = (u != 0U);
       break;
     case ParamId::kIdleWindow:
       if (!to_uint(value, 60000.0f, &u)) return ParamError::kIdleWindow;
-      next.idle_window = static_cast<uint16_t>(u);
+      p.idle_window = static_cast<uint16_t>(u);
       break;
-    case ParamId::kIdleEnterThreshold: next.idle_enter_threshold = value; break;
-    case ParamId::kIdleExitThreshold: next.idle_exit_threshold = value; break;
-    case ParamId::kIdleExitChangeThreshold: next.idle_exit_change_threshold = value; break;
+    case ParamId::kIdleEnterThreshold: p.idle_enter_threshold = value; break;
+    case ParamId::kIdleExitThreshold: p.idle_exit_threshold = value; break;
+    case ParamId::kIdleExitChangeThreshold: p.idle_exit_change_threshold = value; break;
     case ParamId::kIdleMinActiveSteps:
       if (!to_uint(value, 60000.0f, &u)) return ParamError::kIdleMinActive;
-      next.idle_min_active_steps = static_cast<uint16_t>(u);
+      p.idle_min_active_steps = static_cast<uint16_t>(u);
       break;
-    case ParamId::kIdleActionProbability: next.idle_action_probability = value; break;
-    case ParamId::kRidge: next.ridge = value; break;
+    case ParamId::kIdleActionProbability: p.idle_action_probability = value; break;
+    case ParamId::kRidge: p.ridge = value; break;
     default:
       *known = false;
       return ParamError::kOk;
   }
+  return ParamError::kOk;
+}
+
+ParamError param_set(EngineParams& p, ParamId id, float value, bool* known) {
+  EngineParams next = p;
+  const ParamError written = param_write(next, id, value, known);
+  if (!*known || written != ParamError::kOk) return written;
   const ParamError err = validate(next);
   if (err == ParamError::kOk) p = next;
   return err;

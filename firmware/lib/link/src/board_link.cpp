@@ -230,37 +230,19 @@ void BoardLink::config_set(uint8_t from, const cbla_ConfigSet& m) {
   }
   const cbla::EngineParams before = e->params();
   cbla::EngineParams trial = before;
-  // param_set validates the whole struct after each write, so a set whose
-  // values are only consistent together (epsilon_min above the old max...)
-  // may need a later value first: retry the refused ones while any succeeds.
-  bool done[kMaxValues] = {};
-  pb_size_t left = n;
-  bool progress = true;
-  while (left > 0U && progress) {
-    progress = false;
-    for (pb_size_t i = 0U; i < n; ++i) {
-      if (done[i]) continue;
-      bool known = false;
-      if (cbla::param_set(trial, static_cast<cbla::ParamId>(m.values[i].id), m.values[i].value, &known) ==
-          cbla::ParamError::kOk) {
-        done[i] = true;
-        --left;
-        progress = true;
-      }
-    }
-  }
-  if (left > 0U) {
-    for (pb_size_t i = 0U; i < n; ++i) {
-      if (done[i]) continue;
-      bool known = false;
-      const cbla::ParamError err =
-          cbla::param_set(trial, static_cast<cbla::ParamId>(m.values[i].id), m.values[i].value, &known);
+  // Write every value first and validate the result once: a set whose values
+  // are only consistent together (epsilon_min above the old max...) is fine.
+  for (pb_size_t i = 0U; i < n; ++i) {
+    bool known = false;
+    const cbla::ParamError err =
+        cbla::param_write(trial, static_cast<cbla::ParamId>(m.values[i].id), m.values[i].value, &known);
+    if (err != cbla::ParamError::kOk) {
       ++counters_.config_rejected;
       reply(from, m.node, kOutOfRange, m.values[i].id, cbla::describe(err));
       return;
     }
   }
-  const cbla::ParamError fit = e->check(trial);  // e.g. a KGA window above the ring capacity
+  const cbla::ParamError fit = e->check(trial);  // every range, and the KGA ring capacity
   if (fit != cbla::ParamError::kOk) {
     ++counters_.config_rejected;
     reply(from, m.node, kOutOfRange, static_cast<uint8_t>(param_of(fit)), cbla::describe(fit));

@@ -104,6 +104,10 @@ const ParamInfo* param_table();
 bool param_id_from_name(const char* name, ParamId* out);
 // Reads a parameter as float (integers and bools converted). False if unknown id.
 bool param_get(const EngineParams& p, ParamId id, float* value);
+// Writes one field only: its own type and integer checks, no cross-field
+// validation (for setting several values that are consistent together, then
+// validating once). `p` is changed only on kOk; `*known` as for param_set.
+ParamError param_write(EngineParams& p, ParamId id, float value, bool* known);
 // Writes one parameter into a copy and validates the whole struct; `p` is
 // changed only when the result is kOk, so a rejected set changes nothing.
 // `*known` is set false (and `p` left alone) for an id that does not exist.
