@@ -84,6 +84,14 @@ uint32_t to_instr(uint32_t t) {
   return static_cast<uint32_t>((static_cast<uint64_t>(t) * milli_instr_per_tick + 500U) / 1000U);
 }
 
+// Sorts tick counts in place and prints their median and maximum in instructions.
+void print_spread(const char* median_key, const char* max_key, uint32_t* ticks, uint32_t n) {
+  if (n == 0U) return;
+  sort(ticks, n);
+  semihost::line(median_key, to_instr(ticks[n / 2U]));
+  semihost::line(max_key, to_instr(ticks[n - 1U]));
+}
+
 }  // namespace
 
 int main() {
@@ -104,8 +112,6 @@ int main() {
   probe.on_step = on_step;
   const target::ClusterResult r = target::run_cluster(probe);
 
-  sort(protocell_ticks, n_protocell);
-  sort(tentacle_ticks, n_tentacle);
   semihost::line("protocell_steps", r.protocell_steps);
   semihost::line("tentacle_steps", r.tentacle_steps);
   semihost::line("splits", r.splits);
@@ -113,14 +119,8 @@ int main() {
   semihost::line("split_steps", split_steps);
   semihost::line("idle_steps", r.idle_steps);
   semihost::line("protocell_regions", r.protocell_regions);
-  if (n_protocell > 0U) {
-    semihost::line("protocell_step_instr_median", to_instr(protocell_ticks[n_protocell / 2U]));
-    semihost::line("protocell_step_instr_max", to_instr(protocell_ticks[n_protocell - 1U]));
-  }
-  if (n_tentacle > 0U) {
-    semihost::line("tentacle_step_instr_median", to_instr(tentacle_ticks[n_tentacle / 2U]));
-    semihost::line("tentacle_step_instr_max", to_instr(tentacle_ticks[n_tentacle - 1U]));
-  }
+  print_spread("protocell_step_instr_median", "protocell_step_instr_max", protocell_ticks, n_protocell);
+  print_spread("tentacle_step_instr_median", "tentacle_step_instr_max", tentacle_ticks, n_tentacle);
   semihost::line("split_step_instr_max", to_instr(split_max));
   semihost::line("stack_size_bytes", stack_paint::size_bytes());
   semihost::write("digest=");
@@ -135,8 +135,6 @@ int main() {
   // whole Board::tick() calls that stepped an engine.
   n_protocell = n_tentacle = split_max = split_steps = 0U;
   const target::BoardResult b = target::run_board(probe);
-  sort(protocell_ticks, n_protocell);
-  sort(tentacle_ticks, n_tentacle);
   semihost::line("board_bytes", b.board_bytes);
   semihost::line("board_protocell_steps", b.protocell_steps);
   semihost::line("board_tentacle_steps", b.tentacle_steps);
@@ -144,14 +142,8 @@ int main() {
   semihost::line("board_safety_clips", b.safety_clips);
   semihost::line("board_tx_frames", b.tx_frames);
   semihost::line("board_remote_ir", b.remote_ir);
-  if (n_protocell > 0U) {
-    semihost::line("board_protocell_tick_instr_median", to_instr(protocell_ticks[n_protocell / 2U]));
-    semihost::line("board_protocell_tick_instr_max", to_instr(protocell_ticks[n_protocell - 1U]));
-  }
-  if (n_tentacle > 0U) {
-    semihost::line("board_tentacle_tick_instr_median", to_instr(tentacle_ticks[n_tentacle / 2U]));
-    semihost::line("board_tentacle_tick_instr_max", to_instr(tentacle_ticks[n_tentacle - 1U]));
-  }
+  print_spread("board_protocell_tick_instr_median", "board_protocell_tick_instr_max", protocell_ticks, n_protocell);
+  print_spread("board_tentacle_tick_instr_median", "board_tentacle_tick_instr_max", tentacle_ticks, n_tentacle);
   semihost::line("board_split_tick_instr_max", to_instr(split_max));
   semihost::write("board_digest=");
   semihost::write_hex(b.digest);
