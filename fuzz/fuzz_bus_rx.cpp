@@ -36,33 +36,17 @@ namespace {
     }                        \
   } while (0)
 
-bool encode_any(const bus::Message& m, uint8_t* buf, size_t cap, size_t* len) {
-  switch (m.kind) {
-    case bus::Kind::kIrShare: return bus::encode(m.ir_share, buf, cap, len);
-    case bus::Kind::kFaultReport: return bus::encode(m.fault_report, buf, cap, len);
-    case bus::Kind::kConfigSet: return bus::encode(m.config_set, buf, cap, len);
-    case bus::Kind::kConfigGet: return bus::encode(m.config_get, buf, cap, len);
-    case bus::Kind::kTelemetryRate: return bus::encode(m.telemetry_rate, buf, cap, len);
-    case bus::Kind::kConfigReply: return bus::encode(m.config_reply, buf, cap, len);
-    case bus::Kind::kHeartbeat: return bus::encode(m.heartbeat, buf, cap, len);
-    case bus::Kind::kTreeRequest: return bus::encode(m.tree_request, buf, cap, len);
-    case bus::Kind::kStepTelemetry: return bus::encode(m.step_telemetry, buf, cap, len);
-    case bus::Kind::kTreeRegion: return bus::encode(m.tree_region, buf, cap, len);
-  }
-  return false;
-}
-
 // A message that decodes cleanly must encode again, to bytes that decode
 // and re-encode identically.
 void check_reencode(const bus::Message& m) {
   uint8_t once[bus::kMaxTransferPayload];
   size_t n1 = 0U;
-  FUZZ_CHECK(encode_any(m, once, sizeof(once), &n1));
+  FUZZ_CHECK(bus::encode_message(m, once, sizeof(once), &n1));
   bus::Message again;
   FUZZ_CHECK(bus::decode_message(m.kind, once, n1, &again) == bus::DecodeStatus::kOk);
   uint8_t twice[bus::kMaxTransferPayload];
   size_t n2 = 0U;
-  FUZZ_CHECK(encode_any(again, twice, sizeof(twice), &n2));
+  FUZZ_CHECK(bus::encode_message(again, twice, sizeof(twice), &n2));
   FUZZ_CHECK(n1 == n2 && std::memcmp(once, twice, n1) == 0);
 }
 

@@ -311,32 +311,6 @@ bool fill(const Vector& v, bus::Message* m) {
   return true;
 }
 
-bool encode_any(const bus::Message& m, uint8_t* buf, size_t cap, size_t* len) {
-  switch (m.kind) {
-    case bus::Kind::kIrShare:
-      return bus::encode(m.ir_share, buf, cap, len);
-    case bus::Kind::kFaultReport:
-      return bus::encode(m.fault_report, buf, cap, len);
-    case bus::Kind::kConfigSet:
-      return bus::encode(m.config_set, buf, cap, len);
-    case bus::Kind::kConfigGet:
-      return bus::encode(m.config_get, buf, cap, len);
-    case bus::Kind::kTelemetryRate:
-      return bus::encode(m.telemetry_rate, buf, cap, len);
-    case bus::Kind::kConfigReply:
-      return bus::encode(m.config_reply, buf, cap, len);
-    case bus::Kind::kHeartbeat:
-      return bus::encode(m.heartbeat, buf, cap, len);
-    case bus::Kind::kTreeRequest:
-      return bus::encode(m.tree_request, buf, cap, len);
-    case bus::Kind::kStepTelemetry:
-      return bus::encode(m.step_telemetry, buf, cap, len);
-    case bus::Kind::kTreeRegion:
-      return bus::encode(m.tree_region, buf, cap, len);
-  }
-  return false;
-}
-
 std::vector<Vector> load_vectors() {
   std::vector<std::filesystem::path> paths;
   for (const auto& e : std::filesystem::directory_iterator(std::filesystem::path(CBLA_SOURCE_DIR) / "proto/vectors")) {
@@ -385,7 +359,7 @@ TEST(BusVectors, NanopbEncodesTheListedPayloadAndFrames) {
     ASSERT_TRUE(v.has_payload);
     uint8_t buf[bus::kMaxTransferPayload];
     size_t len = 0;
-    ASSERT_TRUE(encode_any(m, buf, sizeof(buf), &len));
+    ASSERT_TRUE(bus::encode_message(m, buf, sizeof(buf), &len));
     EXPECT_EQ(hex(buf, len), hex(v.payload.data(), v.payload.size()));
 
     bus::CanId id;
@@ -443,8 +417,8 @@ TEST(BusVectors, ListedFramesReassembleAndDecode) {
     // (every field takes part in the encoding, floats bit-exactly).
     uint8_t a[bus::kMaxTransferPayload], b[bus::kMaxTransferPayload];
     size_t la = 0, lb = 0;
-    ASSERT_TRUE(encode_any(decoded, a, sizeof(a), &la));
-    ASSERT_TRUE(encode_any(filled, b, sizeof(b), &lb));
+    ASSERT_TRUE(bus::encode_message(decoded, a, sizeof(a), &la));
+    ASSERT_TRUE(bus::encode_message(filled, b, sizeof(b), &lb));
     EXPECT_EQ(hex(a, la), hex(b, lb));
   }
 }

@@ -240,6 +240,32 @@ DecodeStatus decode_message(Kind kind, const uint8_t* payload, size_t len, Messa
   return DecodeStatus::kUndecodable;
 }
 
+bool encode_message(const Message& m, uint8_t* buf, size_t cap, size_t* len) {
+  switch (m.kind) {
+    case Kind::kIrShare:
+      return encode(m.ir_share, buf, cap, len);
+    case Kind::kFaultReport:
+      return encode(m.fault_report, buf, cap, len);
+    case Kind::kConfigSet:
+      return encode(m.config_set, buf, cap, len);
+    case Kind::kConfigGet:
+      return encode(m.config_get, buf, cap, len);
+    case Kind::kTelemetryRate:
+      return encode(m.telemetry_rate, buf, cap, len);
+    case Kind::kConfigReply:
+      return encode(m.config_reply, buf, cap, len);
+    case Kind::kHeartbeat:
+      return encode(m.heartbeat, buf, cap, len);
+    case Kind::kTreeRequest:
+      return encode(m.tree_request, buf, cap, len);
+    case Kind::kStepTelemetry:
+      return encode(m.step_telemetry, buf, cap, len);
+    case Kind::kTreeRegion:
+      return encode(m.tree_region, buf, cap, len);
+  }
+  return false;
+}
+
 bool decode_transfer(const RxTransfer& t, Message* out, RxCounters* counters) {
   const DecodeStatus st = decode_message(t.id.kind, t.payload, t.size, out);
   if (counters != nullptr) {

@@ -105,6 +105,8 @@ struct Message {
 
 // Decodes a payload of the given kind into the matching member of *out.
 DecodeStatus decode_message(Kind kind, const uint8_t* payload, size_t len, Message* out);
+// Encodes the member of `m` that m.kind names (as encode() for that type).
+bool encode_message(const Message& m, uint8_t* buf, size_t cap, size_t* len);
 
 // Decodes a received transfer; on failure counts decode_errors or
 // range_errors in *counters (when not null). The caller still knows
