@@ -124,7 +124,7 @@ bool Engine::learn(const float* s_next_in, StepRecord* rec) {
 
   const uint8_t leaf = tree_.find_leaf(sm);
   float s_pred[kMaxSensors];
-  tree_.predict(leaf, sm, s_pred);
+  tree_.predict(leaf, sm, params_.ridge, s_pred);
   const float error = Kga::rms(s_next, s_pred, n_s);
   const float reward = tree_.append(leaf, s_, m_, s_next, error, params_);
 

@@ -26,7 +26,6 @@ bool RegionTree::init(const NodeSpec& spec, const TreeMemory& mem, const EngineP
   kga_ = Kga(mem.kga_window_capacity, mem.kga_delay_capacity);
   ring_size_ = Kga::ring_size(mem.kga_window_capacity, mem.kga_delay_capacity);
   counters_ = TreeCounters{};
-  ridge_ = params.ridge;
   for (uint8_t i = 0; i < mem_.region_capacity; ++i) mem_.regions[i] = Region{};
   count_ = 0;
   stats_in_use_ = 0;
@@ -114,7 +113,7 @@ bool RegionTree::weights(uint8_t id, float ridge, float* w) const {
   return linear_model::solve(stats(id), features_, pool_.n_s(), ridge, w);
 }
 
-void RegionTree::predict(uint8_t leaf, const float* sm, float* s_pred) const {
+void RegionTree::predict(uint8_t leaf, const float* sm, float ridge, float* s_pred) const {
   float w[kMaxFeatures * kMaxSensors];
   float x[kMaxFeatures];
   x[0] = 1.0f;
@@ -123,7 +122,7 @@ void RegionTree::predict(uint8_t leaf, const float* sm, float* s_pred) const {
     const float q = pool_.quantize_roundtrip(v, sm[v]);  // same clamping and rounding as stored exemplars
     x[v + 1U] = (q - pool_.lo(v)) / (pool_.hi(v) - pool_.lo(v));
   }
-  (void)weights(leaf, ridge_, w);
+  (void)weights(leaf, ridge, w);
   linear_model::predict(w, features_, pool_.n_s(), x, s_pred);
 }
 
@@ -171,7 +170,6 @@ void RegionTree::evict_one(uint8_t preferred_leaf, float error_threshold) {
 float RegionTree::append(uint8_t leaf, const float* s, const float* m, const float* s_next, float error,
                          const EngineParams& params) {
   if (!valid(leaf) || !mem_.regions[leaf].is_leaf()) return 0.0f;
-  ridge_ = params.ridge;
   if (pool_.full()) evict_one(leaf, params.split_error_threshold);
   const uint16_t e = pool_.store(s, m, s_next);
   Region& r = mem_.regions[leaf];

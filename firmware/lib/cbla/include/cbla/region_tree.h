@@ -78,7 +78,7 @@ class RegionTree {
   // Leaf containing the sensorimotor point sm (n_s + n_m values).
   uint8_t find_leaf(const float* sm) const;
   // Model prediction S'(t+1) of the leaf for sm.
-  void predict(uint8_t leaf, const float* sm, float* s_pred) const;
+  void predict(uint8_t leaf, const float* sm, float ridge, float* s_pred) const;
   // Stores [S, M, S'] in the leaf (evicting as documented), updates its model
   // statistics and KGA with `error`; returns the reward.
   float append(uint8_t leaf, const float* s, const float* m, const float* s_next, float error,
@@ -124,7 +124,6 @@ class RegionTree {
   uint8_t features_ = 0;
   uint8_t count_ = 0;
   uint32_t stats_in_use_ = 0;  // bit per statistics slot
-  float ridge_ = 0.0f;
 };
 
 }  // namespace cbla
