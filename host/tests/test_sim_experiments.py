@@ -69,12 +69,6 @@ def test_exp1_runs_2500_steps_without_idle(exp1_runs):
         assert s["duration_s"] == pytest.approx(125.0)
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "not reproduced with the shipped exp1: greedy selection leaves a region right after a negative reward, so "
-    "regions not being exploited carry negative values that grow with their noise and bright regions are revisited "
-    "mostly by epsilon; over seeds 1-10 the first quarter averages 41-47 and the second half 35-45. The best "
-    "setting found (split_threshold 50, epsilon map [-5, 5], kga_delay 40) rises on 28 of 30 other seeds but then "
-    "the dimmest region has the lowest error in only 13 of 30, so the two observations trade off in this model"))
 def test_exp1_action_rises_from_first_quarter_to_second_half(exp1_runs):
     ok = [protocell(s)["mean_action_first_quarter"] < protocell(s)["mean_action_second_half"] for s in exp1_runs]
     assert passes(ok) >= len(ok) - ALLOWED_MISSES, [(protocell(s)["mean_action_first_quarter"],

@@ -27,7 +27,7 @@ struct ProtocellParams {
   float drift_sine_period_s = 600.0f;      // s
 
   float led_max_counts = 3200.0f;  // counts added at duty 100
-  float led_gamma = 1.3f;          // curvature of the duty->light curve, 1 = linear
+  float led_gamma = 1.0f;          // curvature of the duty->light curve; 1 = linear, as PWM dimming is
 
   float noise_floor_counts = 2.0f;     // counts, sigma at duty 0
   float noise_per_count = 0.018125f;   // sigma growth per count of LED light (60 at duty 100)

@@ -81,11 +81,11 @@ TEST(EngineBehaviour, ExploresLowNoiseFirstAndSplitsByNoise) {
   for (int seed = 1; seed <= seeds; ++seed) {
     const int steps = 2500;
     const EngineRun run = run_engine(static_cast<uint64_t>(seed), steps);
-    // Until the root holds τ1 = 250 exemplars there is one region and every
+    // Until the root holds τ1 = 100 exemplars there is one region and every
     // candidate ties, so choices are uniform; after the first split the
     // engine should prefer the dim, predictable half.
-    const double early = mean_action(run, 300, 1000);
-    const double uniform_start = mean_action(run, 0, 200);
+    const double early = mean_action(run, 150, 650);
+    const double uniform_start = mean_action(run, 0, 100);
     // The leaf that holds the dimmest actions.
     const RegionSnapshot* low = nullptr;
     float low_error = 1e30f;
@@ -203,6 +203,7 @@ TEST(EngineBehaviour, NewSplitThresholdRescalesTheWholeTree) {
   auto mem = std::make_unique<cbla_test::Memory<cbla_test::SmallStorage>>();
   EngineParams p = EngineParams::protocell_defaults();
   p.split_threshold = 10.0f;
+  p.split_threshold_growth = 1.5f;
   p.idle_enabled = false;
   LedEnvironment env(3);
   Engine engine;

@@ -211,7 +211,33 @@ TEST(RegionTree, SplitPartitionsExemplarsExactlyAndGrowsTau1) {
     f->append(prng.uniform(0.0f, 4095.0f), m, m < 25.0f ? 0.0f : 1000.0f, 50.0f);
   }
   ASSERT_EQ(f->tree.split(root.left, f->p, SplitSearch::kExactSweep, f->prng, 100), SplitOutcome::kSplit);
-  EXPECT_FLOAT_EQ(f->tree.region(f->tree.region(root.left).left).tau1, 10.0f * 1.5f * 1.5f);
+  const float g = f->p.split_threshold_growth;
+  EXPECT_FLOAT_EQ(f->tree.region(f->tree.region(root.left).left).tau1, 10.0f * g * g);
+}
+
+TEST(RegionTree, ChildrenInheritTheParentsErrorHistory) {
+  auto f = std::make_unique<TreeFixture>(10.0f, 1.0f);
+  Prng prng(4);
+  for (int i = 0; i < 60; ++i) {
+    const float m = prng.uniform(0.0f, 100.0f);
+    f->append(prng.uniform(0.0f, 4095.0f), m, m < 50.0f ? 100.0f : 3000.0f, 50.0f);
+  }
+  const float parent_mean = f->tree.region(0).kga.mean_error;
+  const float parent_value = f->tree.region(0).action_value;
+  ASSERT_FLOAT_EQ(parent_mean, 50.0f);
+  ASSERT_EQ(f->tree.split(0, f->p, SplitSearch::kExactSweep, f->prng, 60), SplitOutcome::kSplit);
+  const uint8_t left = f->tree.region(0).left;
+  const uint8_t right = f->tree.region(0).right;
+  for (uint8_t child : {left, right}) {
+    EXPECT_FLOAT_EQ(f->tree.region(child).kga.mean_error, parent_mean);
+    EXPECT_FLOAT_EQ(f->tree.region(child).action_value, parent_value);
+  }
+  // Measured against the inherited errors, the half that predicts better
+  // shows a fall in error (positive reward) at once, the other a rise.
+  const float s[] = {1000.0f}, m_low[] = {10.0f}, m_high[] = {90.0f}, next_low[] = {100.0f}, next_high[] = {3000.0f};
+  EXPECT_GT(f->tree.append(left, s, m_low, next_low, 10.0f, f->p), 0.0f);
+  EXPECT_LT(f->tree.append(right, s, m_high, next_high, 90.0f, f->p), 0.0f);
+  EXPECT_FLOAT_EQ(f->tree.region(right).kga.mean_error, f->tree.region(left).kga.mean_error + 80.0f / f->p.kga_window);
 }
 
 TEST(RegionTree, UselessSplitIsRetracted) {

@@ -76,14 +76,16 @@ class Rig {
   }
 
   // Advances board time by `us`: ticks the board (unless frozen), moves
-  // frames both ways through the bus.
-  void run(uint64_t us, bool tick_board = true) {
+  // frames both ways through the bus. With link_tx false nothing new leaves
+  // the board's TX queue (a congested bus); frames already on the bus still
+  // arrive.
+  void run(uint64_t us, bool tick_board = true, bool link_tx = true) {
     const uint64_t end = hal->t_us + us;
     while (hal->t_us < end) {
       hal->t_us += kTickUs;
       if (tick_board) board->tick();
       link->poll(hal->t_us);
-      while (link->peek() != nullptr && bus_->tx_pending(board_port) < 32U) {
+      while (link_tx && link->peek() != nullptr && bus_->tx_pending(board_port) < 32U) {
         bus::CanFrame f;
         ASSERT_TRUE(link->pop_frame(&f));
         ASSERT_TRUE(bus_->send(board_port, f));
@@ -496,9 +498,7 @@ TEST(BoardLink, TreeDumpStartsOverWhenTheTreeSplitsMeanwhile) {
   // A congested bus: the board keeps learning while nothing leaves its TX
   // queue, so the dump stalls and the tree splits under it.
   for (int i = 0; i < 300 && e->tree().counters().splits == splits_before; ++i) {
-    rig.hal->t_us += kTickUs;
-    rig.board->tick();
-    rig.link->poll(rig.hal->t_us);
+    rig.run(kTickUs, /*tick_board=*/true, /*link_tx=*/false);
   }
   ASSERT_GT(e->tree().counters().splits, splits_before) << "the environment should split the tree";
   rig.run(3000000, /*tick_board=*/false);  // drain with the engine frozen

@@ -63,9 +63,15 @@ TEST(Protocell, ReadingRisesMonotonicallyWithDuty) {
   }
   EXPECT_FLOAT_EQ(m.led_contribution(0.0f), 0.0f);
   EXPECT_FLOAT_EQ(m.led_contribution(100.0f), p.led_max_counts);
-  // Mildly non-linear: half duty gives less than half the light (gamma > 1).
-  EXPECT_LT(m.led_contribution(50.0f), 0.5f * p.led_max_counts);
-  EXPECT_GT(m.led_contribution(50.0f), 0.3f * p.led_max_counts);
+  // PWM dimming: by default light is proportional to duty...
+  EXPECT_NEAR(m.led_contribution(50.0f), 0.5f * p.led_max_counts, 1.0f);
+  EXPECT_NEAR(m.led_contribution(20.0f), 0.2f * p.led_max_counts, 1.0f);
+  // ...and led_gamma bends the curve: gamma > 1 gives less than half the light at half duty.
+  ProtocellParams bent = p;
+  bent.led_gamma = 1.3f;
+  const ProtocellModel b(bent);
+  EXPECT_LT(b.led_contribution(50.0f), 0.5f * p.led_max_counts);
+  EXPECT_GT(b.led_contribution(50.0f), 0.3f * p.led_max_counts);
   const auto s10 = stats_of(run(m, 10.0f, 500));
   const auto s90 = stats_of(run(m, 90.0f, 500));
   EXPECT_NEAR(s10.mean, p.ambient_counts + m.led_contribution(10.0f), 2.0f);

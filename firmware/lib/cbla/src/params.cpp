@@ -28,9 +28,10 @@ EngineParams common_defaults() {
 
 EngineParams EngineParams::protocell_defaults() {
   EngineParams p = common_defaults();
-  // 2015 code: τ1 400 / growth 1.5. Our pool holds 512 exemplars, so a root
-  // threshold of 400 would leave children (τ1 = 600) unable to split again;
-  // 250 lets the tree grow a level further inside the pool.
+  // 2015 code: τ1 400 / growth 1.5. Our pool holds 384 exemplars, so a root
+  // threshold of 400 could never be reached; 250 lets the root split once the
+  // pool is two-thirds full. exp1 (a lone Protocell) uses smaller thresholds
+  // in its scenario file; see docs/simulator.md.
   p.split_threshold = 250.0f;
   p.split_threshold_growth = 1.5f;
   p.split_error_threshold = 20.0f;

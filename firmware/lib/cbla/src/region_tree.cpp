@@ -219,9 +219,6 @@ SplitOutcome RegionTree::split(uint8_t leaf, const EngineParams& params, SplitSe
     child->tau1 = parent.tau1 * params.split_threshold_growth;
     child->action_value = parent.action_value;
   }
-  // The parent's model, before its statistics pass to a child.
-  float parent_w[kMaxFeatures * kMaxSensors];
-  const bool have_parent_model = weights(leaf, params.ridge, parent_w);
   while (parent.exemplars.count > 0U) {
     const uint16_t e = pool_.pop_front(parent.exemplars);
     if (e == kNoExemplar) break;
@@ -248,45 +245,21 @@ SplitOutcome RegionTree::split(uint8_t leaf, const EngineParams& params, SplitSe
   parent.split_value = cut.value;
   parent.left = l;
   parent.right = r;
-  seed_history(l, have_parent_model ? parent_w : nullptr, leaf, params);
-  seed_history(r, have_parent_model ? parent_w : nullptr, leaf, params);
+  inherit_history(l, leaf);
+  inherit_history(r, leaf);
   ++counters_.splits;
   return SplitOutcome::kSplit;
 }
 
-void RegionTree::seed_history(uint8_t child, const float* parent_w, uint8_t parent, const EngineParams& params) {
-  // The paper passes the parent's errors on to its children. Copied as they
-  // are, they mix both halves: the better-predicted half would then look as
-  // if it had improved and the other as if it had worsened, the moment the
-  // split happens. Instead each child's history is replayed from the
-  // parent model's errors on that child's own most recent exemplars, so its
-  // first rewards measure what the child's own model learns.
-  Region& c = mem_.regions[child];
-  const uint16_t* pr = ring(parent);
-  uint16_t* cr = ring(child);
-  if (parent_w == nullptr || c.exemplars.count == 0U) {
-    c.kga = mem_.regions[parent].kga;
-    for (uint16_t k = 0; k < ring_size_; ++k) cr[k] = pr[k];
-    return;
-  }
-  c.kga = KgaState{};
-  for (uint16_t k = 0; k < ring_size_; ++k) cr[k] = 0U;
-  const uint16_t keep = static_cast<uint16_t>(params.kga_window + params.kga_delay);
-  uint16_t skip = c.exemplars.count > keep ? static_cast<uint16_t>(c.exemplars.count - keep) : 0U;
-  float x[kMaxFeatures];
-  float y[kMaxSensors];
-  float p[kMaxSensors];
-  for (uint16_t e = c.exemplars.head; e != kNoExemplar; e = pool_.next(e)) {
-    if (skip > 0U) {
-      --skip;
-      continue;
-    }
-    pool_.features(e, x);
-    pool_.targets(e, y);
-    linear_model::predict(parent_w, features_, pool_.n_s(), x, p);
-    (void)kga_.update(c.kga, cr, Kga::rms(y, p, pool_.n_s()), params.kga_window, params.kga_delay);
-  }
-  c.kga.reward = 0.0f;
+void RegionTree::inherit_history(uint8_t child, uint8_t parent) {
+  // Paper §III-B: the children take over the parent's previous errors and
+  // rewards. The better-predicted half then shows a fall in error (a positive
+  // reward) on its first visits and the worse half a rise, which is what
+  // makes the engine turn to the predictable part of the space first.
+  mem_.regions[child].kga = mem_.regions[parent].kga;
+  const uint16_t* from = ring(parent);
+  uint16_t* to = ring(child);
+  for (uint16_t k = 0; k < ring_size_; ++k) to[k] = from[k];
 }
 
 void RegionTree::scale_split_thresholds(float factor) {

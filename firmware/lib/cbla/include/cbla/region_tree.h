@@ -114,7 +114,7 @@ class RegionTree {
   uint8_t allocate(uint32_t step);
   uint8_t take_stats_slot();
   void evict_one(uint8_t preferred_leaf, float error_threshold);
-  void seed_history(uint8_t child, const float* parent_w, uint8_t parent, const EngineParams& params);
+  void inherit_history(uint8_t child, uint8_t parent);
 
   TreeMemory mem_;
   ExemplarPool pool_;
