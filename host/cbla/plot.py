@@ -89,10 +89,10 @@ def _entries(run_dir: Path):
 
 def _per_region(ax, d, column, ylabel):
     regions = sorted({int(r) for r in d["region"] if not np.isnan(r)})
-    cmap = plt.get_cmap("tab10")
+    cmap = plt.get_cmap("tab20")  # up to 20 regions before colours repeat
     for i, r in enumerate(regions):
         sel = d["region"] == r
-        ax.plot(d["t"][sel], d[column][sel], ".", ms=2 if sel.sum() > 200 else 4, color=cmap(i % 10), label=f"region {r}")
+        ax.plot(d["t"][sel], d[column][sel], ".", ms=2 if sel.sum() > 200 else 4, color=cmap(i % 20), label=f"region {r}")
     ax.set_ylabel(ylabel)
     if 0 < len(regions) <= 12:
         ax.legend(fontsize=6, markerscale=3, loc="upper right", ncol=2)
