@@ -23,6 +23,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.ticker import FixedLocator, NullLocator  # noqa: E402
 
 NODE_ORDER = ("protocell", "tentacle1", "tentacle2", "tentacle3")
 M_LABEL = {"protocell": "LED duty (%)"}
@@ -87,12 +88,22 @@ def _entries(run_dir: Path):
     return [o["enter_s"] for o in s.get("occupants", []) if o.get("enter_s") is not None]
 
 
+def _symlog(ax, linthresh):
+    """Symmetric log scale with ticks at 0 and at ±10^k outside the linear band only,
+    so no labels pile up around 0."""
+    ax.set_yscale("symlog", linthresh=linthresh)
+    decades = [10.0 ** k for k in range(0, 7) if 10.0 ** k >= linthresh]
+    ax.yaxis.set_major_locator(FixedLocator(sorted([-d for d in decades] + [0.0] + decades)))
+    ax.yaxis.set_minor_locator(NullLocator())
+
+
 def _per_region(ax, d, column, ylabel):
     regions = sorted({int(r) for r in d["region"] if not np.isnan(r)})
-    cmap = plt.get_cmap("tab20")  # up to 20 regions before colours repeat
+    # tab20 comes in dark/light pairs: the ten dark hues first, then the light ones.
+    cmap = plt.get_cmap("tab20")
     for i, r in enumerate(regions):
         sel = d["region"] == r
-        ax.plot(d["t"][sel], d[column][sel], ".", ms=2 if sel.sum() > 200 else 4, color=cmap(i % 20), label=f"region {r}")
+        ax.plot(d["t"][sel], d[column][sel], ".", ms=2 if sel.sum() > 200 else 4, color=cmap((2 * i) % 20 + (i // 10) % 2), label=f"region {r}")
     ax.set_ylabel(ylabel)
     if 0 < len(regions) <= 12:
         ax.legend(fontsize=6, markerscale=3, loc="upper right", ncol=2)
@@ -140,10 +151,7 @@ def plot_run(run_dir, out=None, board=None) -> list[Path]:
             _per_region(ax, data[key], column, label)
             _mark_entries(ax, entries)
             ax.set_title(f"board {key[0]} {key[1]}: {label} per region", fontsize=9)
-            if column == "mean_error":
-                ax.set_yscale("symlog", linthresh=10)
-            else:
-                ax.set_yscale("symlog", linthresh=5)
+            _symlog(ax, 10 if column == "mean_error" else 5)
         axes[-1, 0].set_xlabel("time (s)")
         fig.tight_layout()
         p = out / name
@@ -162,7 +170,7 @@ def plot_run(run_dir, out=None, board=None) -> list[Path]:
     for i, key in enumerate(cluster):
         ax, strip = axes[2 * i, 0], axes[2 * i + 1, 0]
         _per_region(ax, data[key], "action_value", "action value")
-        ax.set_yscale("symlog", linthresh=5)
+        _symlog(ax, 5)
         _mark_entries(ax, entries)
         ax.set_title(f"{key[1]}", fontsize=9, loc="left")
         d = data[key]
