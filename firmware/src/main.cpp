@@ -13,6 +13,7 @@
 
 #include "board/board.h"
 #include "bus/can_frame.h"
+#include "bus/can_id.h"
 #include "config_store.h"
 #include "link/board_link.h"
 #include "pins.h"
@@ -99,17 +100,50 @@ void status_led() {
 
 // ------------------------------------------------------------ bus
 
+// TX mailboxes. With the RX FIFO on, MB0..7 belong to the FIFO and MB8..15
+// transmit (FlexCAN_T4's enableFIFO sets them up). MB8 is kept free for
+// IrShares; MB9..15 carry everything. Frames wait in BoardLink's priority
+// queue, never in FlexCAN_T4's FIFO-ordered TX ring, so an IrShare cannot get
+// stuck behind telemetry there; among loaded mailboxes the controller sends
+// the lowest id first (CTRL1.LBUF = 0, as setBaudRate leaves it). At most one
+// frame per CAN id is loaded at a time: equal ids go out in mailbox order,
+// which could put a transfer's frames out of sequence.
+constexpr uint8_t kIrMailbox = 8U;
+constexpr uint8_t kLastTxMailbox = 15U;
+uint32_t loaded_id[kLastTxMailbox + 1U] = {};  // id last written to each TX mailbox
+static_assert(kIrMailbox < kLastTxMailbox, "one mailbox for IrShares, at least one for the rest");
+
+bool mailbox_idle(uint8_t mb) {
+  return FLEXCAN_get_code(FLEXCANb_MBn_CS(CAN0, mb)) == FLEXCAN_MB_CODE_TX_INACTIVE;
+}
+
+// The mailbox for `f`, or -1 if it has to wait.
+int pick_mailbox(const bus::CanFrame& f) {
+  for (uint8_t mb = kIrMailbox; mb <= kLastTxMailbox; ++mb) {
+    if (!mailbox_idle(mb) && loaded_id[mb] == f.id) return -1;  // its predecessor is still pending
+  }
+  bus::CanId id;
+  const bool ir = bus::parse_id(f.id, &id) == bus::IdError::kOk && id.kind == bus::Kind::kIrShare;
+  if (ir && mailbox_idle(kIrMailbox)) return kIrMailbox;
+  for (uint8_t mb = kIrMailbox + 1U; mb <= kLastTxMailbox; ++mb) {
+    if (mailbox_idle(mb)) return mb;
+  }
+  return -1;
+}
+
 void flush_tx() {
   if (bus_off) return;  // frames wait in the link's queue (or are refused) until recovery
   while (const bus::CanFrame* f = bus_link.peek()) {
+    const int mb = pick_mailbox(*f);
+    if (mb < 0) break;  // the head waits; the queue behind it is lower priority
     CAN_message_t m;
     m.id = f->id;
     m.flags.extended = 1;
     m.len = f->len;
     for (uint8_t i = 0; i < f->len && i < sizeof(m.buf); ++i) m.buf[i] = f->data[i];
-    // write() takes a free mailbox or FlexCAN_T4's 16-frame TX ring; when
-    // both are full, keep ours for the next pass.
-    if (can0.write(m) <= 0) break;
+    // The mailbox is idle, so write() loads it at once (it never queues).
+    if (can0.write(static_cast<FLEXCAN_MAILBOX>(mb), m) != 1) break;
+    loaded_id[mb] = f->id;
     (void)bus_link.pop_frame(nullptr);
   }
 }
