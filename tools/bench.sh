@@ -8,3 +8,8 @@ for b in "$BUILD"/bench/bench_*; do
   echo "# $(basename "$b")"
   "$b"
 done
+# The paper's observations over 100 fresh seeds (the tests use seeds 1-10).
+PY=.venv/bin/python
+[[ -x $PY ]] || PY=python3
+echo "# experiments (seeds 101-200)"
+"$PY" -m cbla.experiments --seeds 101-200 --sim "$BUILD/cbla-sim"

@@ -180,6 +180,7 @@ void check_bus_state() {
   const uint32_t ecr = FLEXCANb_ECR(CAN0);
   can_tx_errors = ecr & 0xFFU;
   can_rx_errors = (ecr >> 8) & 0xFFU;
+  bus_link.note_controller_errors(can_tx_errors, can_rx_errors);
   const bool off = ((esr1 >> 4) & 0x3U) >= 2U;
   if (off && !bus_off) {
     bus_off = true;

@@ -55,16 +55,17 @@ def run_boards(opts, wait: float, as_json: bool) -> int:
                           for k, v in sorted(boards.items())}))
     else:
         t = Table(title=f"boards heard in {wait:g} s")
-        for c in ("id", "uptime s", "engines", "overruns", "rx drop/crc/toggle/timeout", "tx ovf", "cfg ver",
-                  "faults", "max step µs", "last seen"):
+        for c in ("id", "uptime s", "engines", "overruns", "rx drop/crc/toggle/timeout", "tx ovf", "CAN TEC/REC",
+                  "cfg ver", "faults", "max step µs", "last seen"):
             t.add_column(c)
         for bid, b in sorted(boards.items()):
             hb = b["heartbeat"] or {}
             modes = " ".join(mode_name(m) for m in hb.get("engine_mode", [])) or "?"
             errs = "/".join(str(hb.get(k, "?")) for k in ("rx_dropped", "crc_errors", "toggle_errors", "timeouts"))
             age = f"{time.monotonic() - b['host_seen']:.1f} s ago"
+            can = "/".join(str(hb.get(k, "?")) for k in ("can_tx_error_count", "can_rx_error_count"))
             t.add_row(str(bid), str(hb.get("uptime_s", "?")), modes, str(hb.get("step_overruns", "?")), errs,
-                      str(hb.get("tx_overflow", "?")), str(hb.get("config_version", "?")),
+                      str(hb.get("tx_overflow", "?")), can, str(hb.get("config_version", "?")),
                       f"0x{int(hb.get('fault_flags', 0)):x}", str(hb.get("max_step_time_us", "?")), age)
         out.print(t)
     if not boards:

@@ -14,6 +14,8 @@ from pathlib import Path
 
 import pytest
 
+from cbla.experiments import exp1_checks, exp2_checks, protocell
+
 ROOT = Path(__file__).resolve().parents[2]
 BUILD = Path(os.environ.get("CBLA_BUILD_DIR", ROOT / "build" / "native"))
 SIM = BUILD / "cbla-sim"
@@ -49,16 +51,10 @@ def exp2_runs(tmp_path_factory):
     return [run(tmp, "exp2", s) for s in SEEDS]
 
 
-def protocell(s):
-    return s["nodes"]["1/protocell"]
-
-
-def lowest_led_leaf(n):
-    """The final leaf whose steps had the lowest mean LED duty."""
-    leaves = {l["id"]: l for l in n["leaves"]}
-    stats = [r for r in n["region_stats"] if r["id"] in leaves and r["steps"] >= 20]
-    low = min(stats, key=lambda r: r["mean_m"])
-    return low, leaves
+def check_share(runs, checks, name):
+    """Asserts that observation `name` holds on all runs but ALLOWED_MISSES."""
+    ok = [checks(r)[name] for r in runs]
+    assert passes(ok) >= len(ok) - ALLOWED_MISSES, (name, ok)
 
 
 def test_exp1_runs_2500_steps_without_idle(exp1_runs):
@@ -70,47 +66,27 @@ def test_exp1_runs_2500_steps_without_idle(exp1_runs):
 
 
 def test_exp1_action_rises_from_first_quarter_to_second_half(exp1_runs):
-    ok = [protocell(s)["mean_action_first_quarter"] < protocell(s)["mean_action_second_half"] for s in exp1_runs]
-    assert passes(ok) >= len(ok) - ALLOWED_MISSES, [(protocell(s)["mean_action_first_quarter"],
-                                                     protocell(s)["mean_action_second_half"]) for s in exp1_runs]
+    check_share(exp1_runs, exp1_checks, "rise")
 
 
 def test_exp1_splits_into_at_least_two_regions(exp1_runs):
-    ok = [protocell(s)["region_count"] >= 3 for s in exp1_runs]
-    assert passes(ok) >= len(ok) - ALLOWED_MISSES
+    check_share(exp1_runs, exp1_checks, "regions")
 
 
 def test_exp1_dimmest_region_is_best_predicted(exp1_runs):
-    ok = []
-    for s in exp1_runs:
-        low, leaves = lowest_led_leaf(protocell(s))
-        ok.append(leaves[low["id"]]["mean_error"] <= min(l["mean_error"] for l in leaves.values()))
-    assert passes(ok) >= len(ok) - ALLOWED_MISSES
+    check_share(exp1_runs, exp1_checks, "dimmest_best")
 
 
 def test_exp1_dimmest_region_value_falls_after_its_error_drops(exp1_runs):
-    ok = []
-    for s in exp1_runs:
-        low, _ = lowest_led_leaf(protocell(s))
-        ok.append(low["action_value_first_fifth"] > low["action_value_last_fifth"])
-    assert passes(ok) >= len(ok) - ALLOWED_MISSES
+    check_share(exp1_runs, exp1_checks, "value_falls")
 
 
 def test_exp2_idle_before_entry_wake_together_idle_at_end(exp2_runs):
-    checks = {"idle_at_entry": [], "wake": [], "together": [], "idle_at_end": []}
     for s in exp2_runs:
-        entry = s["entry"]["first_entry_s"]
-        assert entry == pytest.approx(390.0)
-        nodes = s["entry"]["nodes"]
-        assert len(nodes) == 4
-        checks["idle_at_entry"].append(all(v["idle_at_entry"] for v in nodes.values()))
-        exits = [v["left_idle_at_s"] for v in nodes.values()]
-        woke = all(x is not None and entry <= x <= entry + 60 for x in exits)
-        checks["wake"].append(woke)
-        checks["together"].append(woke and max(exits) - min(exits) <= 25)
-        checks["idle_at_end"].append(all(v["idle_at_end"] for v in nodes.values()))
-    for name, ok in checks.items():
-        assert passes(ok) >= len(ok) - ALLOWED_MISSES, (name, ok)
+        assert s["entry"]["first_entry_s"] == pytest.approx(390.0)
+        assert len(s["entry"]["nodes"]) == 4
+    for name in ("idle_at_entry", "wake", "together", "idle_at_end"):
+        check_share(exp2_runs, exp2_checks, name)
 
 
 def test_exp2_steps_csv_matches_summary(exp2_runs):

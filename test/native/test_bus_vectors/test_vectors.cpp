@@ -236,6 +236,8 @@ bool fill(const Vector& v, bus::Message* m) {
     h.tx_overflow = r.u("tx_overflow");
     h.config_version = r.u("config_version");
     h.max_step_time_us = r.u("max_step_time_us");
+    h.can_tx_error_count = r.u("can_tx_error_count");
+    h.can_rx_error_count = r.u("can_rx_error_count");
     h.fault_flags = r.u("fault_flags");
   } else if (v.message == "StepTelemetry") {
     m->kind = bus::Kind::kStepTelemetry;

@@ -560,6 +560,26 @@ TEST(BoardLink, TelemetryDecimationFollowsTelemetryRate) {
   EXPECT_GT(rig.count(bus::Kind::kIrShare, from), 500U);  // IR shares go on regardless
 }
 
+TEST(BoardLink, HeartbeatCarriesTheControllerErrorCounters) {
+  MemoryConfigStore store;
+  Rig rig(&store);
+  rig.run(1500000);
+  ASSERT_GE(rig.count(bus::Kind::kHeartbeat, 0), 1U);
+  for (size_t i = 0; i < rig.rx.size(); ++i) {
+    if (rig.rx[i].msg.kind != bus::Kind::kHeartbeat) continue;
+    EXPECT_EQ(rig.rx[i].msg.heartbeat.can_tx_error_count, 0U);  // nothing reported yet
+  }
+  rig.link->note_controller_errors(96U, 300U);  // REC beyond the 8-bit counter: clamped
+  const size_t from = rig.rx.size();
+  rig.run(1100000);
+  ASSERT_GE(rig.count(bus::Kind::kHeartbeat, from), 1U);
+  for (size_t i = from; i < rig.rx.size(); ++i) {
+    if (rig.rx[i].msg.kind != bus::Kind::kHeartbeat) continue;
+    EXPECT_EQ(rig.rx[i].msg.heartbeat.can_tx_error_count, 96U);
+    EXPECT_EQ(rig.rx[i].msg.heartbeat.can_rx_error_count, 255U);
+  }
+}
+
 TEST(BoardLink, HeartbeatOncePerSecondOfBoardTime) {
   MemoryConfigStore store;
   Rig rig(&store);

@@ -500,6 +500,8 @@ void BoardLink::send_heartbeat(uint64_t now_us) {
   m.config_version = board_ != nullptr ? board_->config_version() : 0U;
   m.max_step_time_us = max_step_us_;
   m.fault_flags = fault_flags_;
+  m.can_tx_error_count = can_tec_;
+  m.can_rx_error_count = can_rec_;
   max_step_us_ = 0U;  // a maximum per heartbeat interval
   if (bus::send(sender_, bus::kBroadcastId, m)) ++counters_.heartbeats;
 }

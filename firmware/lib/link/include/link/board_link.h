@@ -190,6 +190,13 @@ class BoardLink final {
     if (us > max_step_us_) max_step_us_ = us;
   }
   void note_rx_rejected() { ++counters_.rx_rejected; }
+  // The CAN controller's transmit / receive error counters (TEC, REC), for
+  // the heartbeat: a rising TEC points at wiring or termination before the
+  // board goes bus-off. Clamped to the counters' 0..255 range.
+  void note_controller_errors(uint32_t tec, uint32_t rec) {
+    can_tec_ = tec > 255U ? 255U : static_cast<uint8_t>(tec);
+    can_rec_ = rec > 255U ? 255U : static_cast<uint8_t>(rec);
+  }
 
   // What sink() forwards: telemetry (decimated) and the IrShare.
   void on_step(const board::StepEvent& ev);
@@ -258,6 +265,8 @@ class BoardLink final {
   uint64_t next_heartbeat_us_ = 0U;
   uint32_t fault_flags_ = 0U;
   uint32_t max_step_us_ = 0U;
+  uint8_t can_tec_ = 0U;
+  uint8_t can_rec_ = 0U;
   uint16_t next_dump_id_ = 0U;
   Dump dump_{};
   LinkCounters counters_{};
