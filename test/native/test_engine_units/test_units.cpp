@@ -185,13 +185,18 @@ TEST(RegionTree, SplitCriteriaAtThresholds) {
   EXPECT_FALSE(f->tree.wants_split(0, f->p)) << "<e> = 6 is not > τ2 = 6";
 }
 
+// 60 exemplars whose S(t+1) steps from 100 to 3000 at M = 50, each with error 50.
+static void append_two_halves(TreeFixture& f, Prng& prng) {
+  for (int i = 0; i < 60; ++i) {
+    const float m = prng.uniform(0.0f, 100.0f);
+    f.append(prng.uniform(0.0f, 4095.0f), m, m < 50.0f ? 100.0f : 3000.0f, 50.0f);
+  }
+}
+
 TEST(RegionTree, SplitPartitionsExemplarsExactlyAndGrowsTau1) {
   auto f = std::make_unique<TreeFixture>(10.0f, 1.0f);
   Prng prng(9);
-  for (int i = 0; i < 60; ++i) {
-    const float m = prng.uniform(0.0f, 100.0f);
-    f->append(prng.uniform(0.0f, 4095.0f), m, m < 50.0f ? 100.0f : 3000.0f, 50.0f);
-  }
+  append_two_halves(*f, prng);
   ASSERT_EQ(f->tree.split(0, f->p, SplitSearch::kExactSweep, f->prng, 60), SplitOutcome::kSplit);
   const Region& root = f->tree.region(0);
   ASSERT_FALSE(root.is_leaf());
@@ -218,10 +223,7 @@ TEST(RegionTree, SplitPartitionsExemplarsExactlyAndGrowsTau1) {
 TEST(RegionTree, ChildrenInheritTheParentsErrorHistory) {
   auto f = std::make_unique<TreeFixture>(10.0f, 1.0f);
   Prng prng(4);
-  for (int i = 0; i < 60; ++i) {
-    const float m = prng.uniform(0.0f, 100.0f);
-    f->append(prng.uniform(0.0f, 4095.0f), m, m < 50.0f ? 100.0f : 3000.0f, 50.0f);
-  }
+  append_two_halves(*f, prng);
   const float parent_mean = f->tree.region(0).kga.mean_error;
   const float parent_value = f->tree.region(0).action_value;
   ASSERT_FLOAT_EQ(parent_mean, 50.0f);
