@@ -55,6 +55,16 @@ def positive_float(s: str) -> float:
     return v
 
 
+def nonneg_float(s: str) -> float:
+    try:
+        v = float(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {s}") from None
+    if not v >= 0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0: {s}")
+    return v
+
+
 def nonneg_int(s: str) -> int:
     try:
         v = int(s, 0)
@@ -147,6 +157,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("source", type=Path, metavar="RUN_OR_LOG",
                    help="cbla-sim run folder (steps.csv ...) or a bus recording (python-can log or .jsonl)")
     s.add_argument("--out", required=True, type=Path, metavar="DIR", help="folder for the figures")
+    s.add_argument("--entry", action="append", type=nonneg_float, metavar="S",
+                   help="mark a person entering at S seconds (repeatable; a run folder's summary.json "
+                        "gives them by default, a recording has none)")
 
     s = sub.add_parser("sim", help="run the simulator (wraps the cbla-sim binary)",
                        description="Runs $CBLA_BUILD_DIR/cbla-sim (default build dir "
@@ -185,7 +198,7 @@ def dispatch(args) -> int:
         return run_decode(args.file, args.format, args.output, args.kind)
     if cmd == "plot":
         from cbla.plotting import run_plot
-        return run_plot(args.source, args.out)
+        return run_plot(args.source, args.out, args.entry)
     if cmd == "sim":
         from cbla.plotting import run_sim
         return run_sim(args.sim_args)

@@ -114,7 +114,10 @@ def _mark_entries(ax, entries):
         ax.axvline(e, color="k", ls="--", lw=0.8)
 
 
-def plot_run(run_dir, out=None, board=None) -> list[Path]:
+def plot_run(run_dir, out=None, board=None, entries=None) -> list[Path]:
+    """Draws the figures of a run folder into `out` (default RUN/figures).
+    `entries`: times (s) to mark as a person entering; default: the
+    occupants in summary.json (a recording has none)."""
     run_dir = Path(run_dir)
     out = Path(out) if out else run_dir / "figures"
     out.mkdir(parents=True, exist_ok=True)
@@ -124,7 +127,7 @@ def plot_run(run_dir, out=None, board=None) -> list[Path]:
         keys = [k for k in keys if k[0] == str(board)]
     if not keys:
         raise ValueError(f"{run_dir}: no steps to plot")
-    entries = _entries(run_dir)
+    entries = _entries(run_dir) if entries is None else list(entries)
     written = []
 
     # Action against time.
@@ -180,7 +183,8 @@ def plot_run(run_dir, out=None, board=None) -> list[Path]:
         strip.set_yticks([])
         strip.set_ylabel("idle", rotation=0, fontsize=7, labelpad=12)
     axes[-1, 0].set_xlabel("time (s)")
-    fig.suptitle(f"board {b0}: action value per region, idle periods (red); dashed = person enters", fontsize=10)
+    entered = "; dashed = person enters" if entries else ""
+    fig.suptitle(f"board {b0}: action value per region, idle periods (red){entered}", fontsize=10)
     fig.tight_layout()
     p = out / "fig13.png"
     fig.savefig(p, dpi=110)

@@ -9,7 +9,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-from cbla.busio import EXIT_ERROR, EXIT_FILE, CliError
+from cbla.busio import EXIT_FILE, CliError
 
 
 def build_dir() -> Path:
@@ -74,36 +74,26 @@ def recording_to_run(path: Path, run_dir: Path) -> Path:
     return run_dir
 
 
-def _call_plot(run_dir: Path, out: Path) -> None:
+def _call_plot(run_dir: Path, out: Path, entries: list[float] | None) -> None:
+    from cbla import plot  # matplotlib is imported only when plotting
     try:
-        from cbla import plot  # the simulator team's module
-    except ImportError as e:
-        raise CliError(EXIT_ERROR, f"cbla.plot is not available: {e}") from None
-    for name in ("plot_run", "plot_run_folder", "make_figures", "plot"):
-        fn = getattr(plot, name, None)
-        if callable(fn):
-            fn(run_dir, out)
-            return
-    if callable(getattr(plot, "main", None)):
-        rc = plot.main([str(run_dir), "--out", str(out)])
-        if rc:
-            raise CliError(EXIT_ERROR, f"cbla.plot failed ({rc})")
-        return
-    raise CliError(EXIT_ERROR, "cbla.plot has no known entry point (plot_run(run_dir, out) or main(argv))")
+        plot.plot_run(run_dir, out, entries=entries)
+    except ValueError as e:
+        raise CliError(EXIT_FILE, str(e)) from None
 
 
-def run_plot(source: Path, out: Path) -> int:
+def run_plot(source: Path, out: Path, entries: list[float] | None = None) -> int:
     if not source.exists():
         raise CliError(EXIT_FILE, f"{source}: no such file or folder")
     out.mkdir(parents=True, exist_ok=True)
     if source.is_dir():
         if not (source / "steps.csv").exists():
             raise CliError(EXIT_FILE, f"{source}: not a run folder (no steps.csv)")
-        _call_plot(source, out)
+        _call_plot(source, out, entries)
     else:
         with tempfile.TemporaryDirectory() as tmp:
             run = recording_to_run(source, Path(tmp) / "run")
-            _call_plot(run, out)
+            _call_plot(run, out, entries)
     print(f"figures in {out}")
     return 0
 

@@ -150,6 +150,11 @@ def test_plot_a_recording(tmp_path):
     out = tmp_path / "fig"
     assert main(["plot", str(rec), "--out", str(out)]) == EXIT_OK
     assert any(p.suffix == ".png" and p.stat().st_size > 1000 for p in out.iterdir())
+    # a recording does not know when people came in: --entry marks it
+    assert main(["plot", str(rec), "--out", str(tmp_path / "fig_entry"), "--entry", "1.5", "--entry", "2"]) == EXIT_OK
+    assert (tmp_path / "fig_entry" / "fig13.png").stat().st_size > 1000
+    for bad in ("-1", "nan", "inf", "soon"):
+        assert main(["plot", str(rec), "--out", str(out), "--entry", bad]) == EXIT_USAGE
     # a recording without telemetry is refused clearly
     hb = tmp_path / "hb.asc"
     _write_session(hb, [(1, 0, pb.Heartbeat(uptime_s=1))])
