@@ -203,6 +203,7 @@ TEST(BoardLink, ConfigGetReturnsTheDefaults) {
   MemoryConfigStore store;
   Rig rig(&store);
   EXPECT_EQ(rig.load, LoadResult::kMissing);
+  EXPECT_EQ(rig.link->counters().store_faults, 0U) << "a blank store on first boot is not a fault";
   EXPECT_GT(store.size(), 0U) << "first boot writes the defaults";
   for (uint8_t node = 0; node < board::kNodesPerBoard; ++node) {
     const cbla_ConfigReply r = rig.get(node);

@@ -96,8 +96,7 @@ LoadResult BoardLink::attach(board::Board* b, uint64_t now_us) {
   const bool got = store_->load(buf, sizeof(buf), &len);
   StoredLinkConfig stored;
   const BlobError e = got ? decode_blob(buf, len, &stored) : BlobError::kMissing;
-  if (e == BlobError::kMissing) {
-    ++counters_.store_faults;
+  if (e == BlobError::kMissing) {  // first boot (or an erased chip): not a fault
     if (cfg_.write_defaults_on_missing) (void)persist();  // first boot: the next load is kOk
     return LoadResult::kMissing;
   }

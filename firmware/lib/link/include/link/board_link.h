@@ -137,7 +137,7 @@ struct LinkCounters {
   uint32_t heartbeats = 0U;
   uint32_t tree_regions = 0U;       // TreeRegion transfers queued
   uint32_t tree_restarts = 0U;      // dumps restarted (new dump id) because the tree split meanwhile
-  uint32_t store_faults = 0U;       // missing / corrupt / refused blob at load, failed saves
+  uint32_t store_faults = 0U;       // corrupt / refused blob at load, failed saves (not a blank store)
 };
 
 enum class LoadResult : uint8_t {
