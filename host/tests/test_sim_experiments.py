@@ -145,3 +145,28 @@ def test_row4_boards_wake_in_the_order_the_occupant_passes(tmp_path):
         for node, t in r["wake_order"][0]["left_idle_at_s"].items():
             if node.endswith("/protocell"):
                 assert t is not None and 300.0 <= t <= 312.0, (node, t)
+
+
+def test_thinned_output_leaves_the_results_alone(tmp_path):
+    full = run(tmp_path, "exp2", 4, "--duration", "200")
+    thin = run(tmp_path, "exp2", 4, "--duration", "200", "--steps-every", "7", "--no-bus-log")
+    assert not (thin["_dir"] / "bus.log").exists() and (full["_dir"] / "bus.log").exists()
+    with open(thin["_dir"] / "steps.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert rows and all(int(r["step"]) % 7 == 0 for r in rows)
+    with open(full["_dir"] / "steps.csv", newline="") as f:
+        kept = [r for r in csv.DictReader(f) if int(r["step"]) % 7 == 0]
+    assert rows == kept, "the rows kept are the full run's rows"
+    for s in (full, thin):
+        for k in ("_dir", "wall_s", "sim_speed"):
+            s.pop(k, None)
+    assert thin == full, "summary.json counts every step either way"
+
+
+def test_bad_thinning_arguments_are_refused(tmp_path):
+    for bad in ("0", "-3", "2.5", "many"):
+        r = subprocess.run([str(SIM), "exp1", "--out", str(tmp_path / "o"), "--steps-every", bad],
+                           capture_output=True, text=True)
+        assert r.returncode == 2 and "--steps-every" in r.stderr, (bad, r.stderr)
+    r = subprocess.run([str(SIM), "--help"], capture_output=True, text=True)
+    assert r.returncode == 0 and "--steps-every" in r.stdout and "--no-bus-log" in r.stdout

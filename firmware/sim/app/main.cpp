@@ -1,5 +1,5 @@
 // cbla-sim SCENARIO --out DIR [--seed N] [--policy cbla|random] [--duration S]
-//          [--realtime] [--socketcand HOST:PORT] [--quiet]
+//          [--realtime] [--socketcand HOST:PORT] [--steps-every N] [--no-bus-log] [--quiet]
 // Exit codes: 0 ok, 1 runtime error, 2 bad arguments or scenario, 130 interrupted.
 #include <csignal>
 #include <cstdio>
@@ -17,13 +17,36 @@ namespace {
 std::atomic<bool> g_stop{false};
 void on_signal(int) { g_stop.store(true); }
 
+constexpr const char* kUsage =
+    "usage: cbla-sim SCENARIO --out DIR [--seed N] [--policy cbla|random] [--duration S]\n"
+    "                [--realtime] [--socketcand HOST:PORT] [--steps-every N] [--no-bus-log] [--quiet]\n";
+
 int usage(const char* msg) {
-  if (msg) std::fprintf(stderr, "cbla-sim: %s\n", msg);
-  std::fprintf(stderr,
-               "usage: cbla-sim SCENARIO --out DIR [--seed N] [--policy cbla|random] [--duration S]\n"
-               "                [--realtime] [--socketcand HOST:PORT] [--quiet]\n"
-               "SCENARIO is a JSON file or a name in scenarios/ (e.g. exp2).\n");
+  std::fprintf(stderr, "cbla-sim: %s\n%srun cbla-sim --help for the options\n", msg, kUsage);
   return 2;
+}
+
+void help() {
+  std::printf(
+      "%s"
+      "\nRuns the board application of every board in SCENARIO against the physical\n"
+      "models, in virtual time, as fast as the machine allows (deterministic for a seed).\n"
+      "\n"
+      "  SCENARIO             a JSON file, or a name in scenarios/ (exp1, exp1_band, exp2, row4)\n"
+      "  --out DIR            run folder: steps.csv, summary.json, trees/, bus.log, config/\n"
+      "  --seed N             0..4294967295 (default: the scenario's)\n"
+      "  --policy P           cbla (default) or random, the baseline\n"
+      "  --duration S         virtual seconds, 0.1..604800 (default: the scenario's)\n"
+      "  --realtime           pace virtual time to the wall clock (to watch or attach live)\n"
+      "  --socketcand H:P     serve the simulated bus to python-can's socketcand client\n"
+      "  --steps-every N      steps.csv keeps every Nth step of each engine (default 1);\n"
+      "                       summary.json still counts every step. For long runs.\n"
+      "  --no-bus-log         do not write bus.log (about 140 MB per simulated day for exp2)\n"
+      "  --quiet              no progress line\n"
+      "\n"
+      "Ctrl-C stops the run and still writes summary.json (\"interrupted\": true).\n"
+      "Exit: 0 done, 1 runtime error, 2 bad arguments or scenario, 130 interrupted.\n",
+      kUsage);
 }
 
 bool parse_number(const char* s, double lo, double hi, double* out) {
@@ -74,8 +97,16 @@ int main(int argc, char** argv) {
       const char* v = value("--socketcand");
       if (!v || std::strchr(v, ':') == nullptr) return usage("--socketcand needs HOST:PORT");
       opt.socketcand = v;
+    } else if (a == "--steps-every") {
+      const char* v = value("--steps-every");
+      double d;
+      if (!v || !parse_number(v, 1, 1000000, &d) || d != static_cast<double>(static_cast<uint32_t>(d)))
+        return usage("--steps-every needs an integer 1..1000000");
+      opt.steps_every = static_cast<uint32_t>(d);
+    } else if (a == "--no-bus-log") {
+      opt.bus_log = false;
     } else if (a == "-h" || a == "--help") {
-      usage(nullptr);
+      help();
       return 0;
     } else if (!a.empty() && a[0] == '-') {
       return usage(("unknown option " + a).c_str());

@@ -1,4 +1,5 @@
 #include "sim.h"
+#include "thinned_series.h"
 
 #include <sys/stat.h>
 
@@ -107,14 +108,14 @@ class SimHal final : public board::Hal {
 struct RegionStats {
   uint64_t n = 0;
   double sum_m = 0.0;
-  std::vector<float> value, error;  // per step in this region (Protocell only)
+  ThinnedSeries value, error;  // per step in this region
   double first_t = 0.0, last_t = 0.0;
 };
 
 struct NodeStats {
   std::string key;
   bool protocell = false;
-  std::vector<float> t, m;  // time series for the quarter/half metrics
+  ThinnedSeries m;  // M(t) per step, for the quarter/half metrics
   std::vector<std::pair<double, double>> idle_intervals;
   bool in_idle = false;
   double idle_start = 0.0;
@@ -194,14 +195,16 @@ void Runner::setup_bus() {
     b.port = bus_->attach("board" + std::to_string(b.spec.id));
     if (b.port == simbus::kInvalidPort) throw std::runtime_error("bus: cannot attach board " + std::to_string(b.spec.id));
   }
-  buslog_ = std::fopen((opt_.out_dir + "/bus.log").c_str(), "w");
-  if (buslog_ == nullptr) throw std::runtime_error("cannot write " + opt_.out_dir + "/bus.log");
-  // python-can "candump -L" log: (timestamp) channel ID#DATA; virtual seconds.
-  bus_->add_listener([this](const simbus::Delivery& d) {
-    std::fprintf(buslog_, "(%.6f) can0 %08X#", static_cast<double>(d.timestamp_us) * 1e-6, d.frame.id);
-    for (uint8_t i = 0; i < d.frame.len && i < bus::kMaxFrameData; ++i) std::fprintf(buslog_, "%02X", d.frame.data[i]);
-    std::fputc('\n', buslog_);
-  });
+  if (opt_.bus_log) {
+    buslog_ = std::fopen((opt_.out_dir + "/bus.log").c_str(), "w");
+    if (buslog_ == nullptr) throw std::runtime_error("cannot write " + opt_.out_dir + "/bus.log");
+    // python-can "candump -L" log: (timestamp) channel ID#DATA; virtual seconds.
+    bus_->add_listener([this](const simbus::Delivery& d) {
+      std::fprintf(buslog_, "(%.6f) can0 %08X#", static_cast<double>(d.timestamp_us) * 1e-6, d.frame.id);
+      for (uint8_t i = 0; i < d.frame.len && i < bus::kMaxFrameData; ++i) std::fprintf(buslog_, "%02X", d.frame.data[i]);
+      std::fputc('\n', buslog_);
+    });
+  }
   if (!opt_.socketcand.empty()) {
     const size_t colon = opt_.socketcand.rfind(':');
     simbus::SocketcandServerConfig sc;
@@ -258,8 +261,7 @@ void Runner::on_step(size_t bi, const board::StepEvent& ev) {
   const double ts = static_cast<double>(ev.t_select_us) * 1e-6;  // idle is a property of the choice
   ++step_count_;
   NodeStats& ns = stats(bi, ev.node);
-  ns.t.push_back(static_cast<float>(t));
-  ns.m.push_back(r.m[0]);
+  ns.m.push(r.m[0]);
   if (r.idle && !ns.in_idle) {
     ns.in_idle = true;
     ns.idle_start = ts;
@@ -278,9 +280,9 @@ void Runner::on_step(size_t bi, const board::StepEvent& ev) {
   rs.last_t = t;
   ++rs.n;
   rs.sum_m += r.m[0];
-  rs.value.push_back(r.action_value);
-  rs.error.push_back(r.mean_error);
-  if (steps_ != nullptr) {
+  rs.value.push(r.action_value);
+  rs.error.push(r.mean_error);
+  if (steps_ != nullptr && r.step % opt_.steps_every == 0U) {
     std::fprintf(steps_, "%.3f,%.3f,%u,%s,%u,%.4g,%.4g,%d,%u,%.5g,%.5g,%.5g,%.5g,%.5g,%.4g,%u,%d,%d", t, ts,
                  static_cast<unsigned>(boards_[bi].spec.id), kNodeNames[ev.node], r.step, static_cast<double>(r.m[0]),
                  static_cast<double>(ev.applied_m), r.idle ? 1 : 0, r.region, static_cast<double>(r.error),
@@ -334,13 +336,6 @@ void Runner::write_trees(const std::string& suffix) {
   }
 }
 
-double mean_range(const std::vector<float>& v, size_t a, size_t b) {
-  if (b <= a) return 0.0;
-  double s = 0.0;
-  for (size_t i = a; i < b; ++i) s += v[i];
-  return s / static_cast<double>(b - a);
-}
-
 void Runner::write_summary(const RunResult& res) {
   json nodes = json::object();
   for (size_t bi = 0; bi < boards_.size(); ++bi) {
@@ -350,18 +345,18 @@ void Runner::write_summary(const RunResult& res) {
       NodeStats& ns = stats(bi, n);
       auto intervals = ns.idle_intervals;
       if (ns.in_idle) intervals.emplace_back(ns.idle_start, static_cast<double>(clock_us_) * 1e-6);
-      const size_t N = ns.m.size();
+      const uint64_t N = ns.m.size();
       json regions = json::array();
       for (auto& [id, rs] : ns.regions) {
-        const size_t k = rs.value.size(), fifth = std::max<size_t>(1, k / 5);
+        const uint64_t k = rs.value.size(), fifth = std::min<uint64_t>(k, std::max<uint64_t>(1, k / 5));
         regions.push_back({{"id", id}, {"steps", rs.n}, {"mean_m", rs.n ? rs.sum_m / rs.n : 0.0},
                            {"first_t", rs.first_t}, {"last_t", rs.last_t},
-                           {"final_mean_error", k ? rs.error.back() : 0.0f},
-                           {"mean_error_first_fifth", mean_range(rs.error, 0, std::min(k, fifth))},
-                           {"mean_error_last_fifth", mean_range(rs.error, k - std::min(k, fifth), k)},
-                           {"action_value_first_fifth", mean_range(rs.value, 0, std::min(k, fifth))},
-                           {"action_value_last_fifth", mean_range(rs.value, k - std::min(k, fifth), k)},
-                           {"action_value_max", k ? *std::max_element(rs.value.begin(), rs.value.end()) : 0.0f}});
+                           {"final_mean_error", rs.error.last()},
+                           {"mean_error_first_fifth", rs.error.mean(0, fifth)},
+                           {"mean_error_last_fifth", rs.error.mean(k - fifth, k)},
+                           {"action_value_first_fifth", rs.value.mean(0, fifth)},
+                           {"action_value_last_fifth", rs.value.mean(k - fifth, k)},
+                           {"action_value_max", rs.value.max()}});
       }
       json leaves = json::array();
       for (uint8_t id = 0; id < cbla::kMaxRegions; ++id) {
@@ -373,9 +368,9 @@ void Runner::write_summary(const RunResult& res) {
                  {"regions", e->tree().leaf_count()}, {"region_count", ns.last_region_count},
                  {"idle_intervals", intervals}, {"idle_fraction", N ? double(ns.idle_steps) / N : 0.0},
                  {"stale_steps", ns.stale_steps},
-                 {"mean_action", mean_range(ns.m, 0, N)},
-                 {"mean_action_first_quarter", mean_range(ns.m, 0, N / 4)},
-                 {"mean_action_second_half", mean_range(ns.m, N / 2, N)},
+                 {"mean_action", ns.m.mean(0, N)},
+                 {"mean_action_first_quarter", ns.m.mean(0, N / 4)},
+                 {"mean_action_second_half", ns.m.mean(N / 2, N)},
                  {"region_stats", regions}, {"leaves", leaves}};
       if (ns.protocell && sc_.protocell_physics.band_enabled) jn["band_fraction"] = N ? double(ns.band_steps) / N : 0.0;
       nodes[std::to_string(boards_[bi].spec.id) + "/" + kNodeNames[n]] = jn;

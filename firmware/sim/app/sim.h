@@ -19,6 +19,8 @@ struct RunOptions {
   std::string socketcand;    // "HOST:PORT" or empty
   bool progress = true;
   bool write_steps = true;
+  uint32_t steps_every = 1;  // steps.csv keeps every Nth step of each engine (summary uses all)
+  bool bus_log = true;       // bus.log of every frame
   const std::atomic<bool>* stop = nullptr;  // set by SIGINT
 };
 
