@@ -1,6 +1,7 @@
 // cbla-sim SCENARIO --out DIR [--seed N] [--policy cbla|random] [--duration S]
 //          [--realtime] [--socketcand HOST:PORT] [--steps-every N] [--no-bus-log] [--quiet]
 // Exit codes: 0 ok, 1 runtime error, 2 bad arguments or scenario, 130 interrupted.
+#include <cerrno>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
@@ -56,6 +57,16 @@ bool parse_number(const char* s, double lo, double hi, double* out) {
   *out = v;
   return true;
 }
+// A whole number in [lo, hi]; false for null, fractions, signs or junk.
+bool parse_integer(const char* s, uint64_t lo, uint64_t hi, uint64_t* out) {
+  if (s == nullptr || *s < '0' || *s > '9') return false;
+  char* end = nullptr;
+  errno = 0;
+  const unsigned long long v = std::strtoull(s, &end, 10);
+  if (errno != 0 || *end != '\0' || v < lo || v > hi) return false;
+  *out = v;
+  return true;
+}
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -73,11 +84,7 @@ int main(int argc, char** argv) {
       if (!v) return usage("--out needs a directory");
       opt.out_dir = v;
     } else if (a == "--seed") {
-      const char* v = value("--seed");
-      double d;
-      if (!v || !parse_number(v, 0, 4294967295.0, &d) || d != static_cast<double>(static_cast<uint64_t>(d)))
-        return usage("--seed needs an integer 0..4294967295");
-      opt.seed = static_cast<uint64_t>(d);
+      if (!parse_integer(value("--seed"), 0, 4294967295U, &opt.seed)) return usage("--seed needs an integer 0..4294967295");
       opt.seed_given = true;
     } else if (a == "--policy") {
       const char* v = value("--policy");
@@ -98,11 +105,9 @@ int main(int argc, char** argv) {
       if (!v || std::strchr(v, ':') == nullptr) return usage("--socketcand needs HOST:PORT");
       opt.socketcand = v;
     } else if (a == "--steps-every") {
-      const char* v = value("--steps-every");
-      double d;
-      if (!v || !parse_number(v, 1, 1000000, &d) || d != static_cast<double>(static_cast<uint32_t>(d)))
-        return usage("--steps-every needs an integer 1..1000000");
-      opt.steps_every = static_cast<uint32_t>(d);
+      uint64_t n = 0;
+      if (!parse_integer(value("--steps-every"), 1, 1000000, &n)) return usage("--steps-every needs an integer 1..1000000");
+      opt.steps_every = static_cast<uint32_t>(n);
     } else if (a == "--no-bus-log") {
       opt.bus_log = false;
     } else if (a == "-h" || a == "--help") {
