@@ -210,60 +210,38 @@ CBLA_BUS_CODEC(TreeRegion)
 CBLA_BUS_CODEC(FaultReport)
 #undef CBLA_BUS_CODEC
 
+namespace {
+// The one place that maps a kind to the Message member carrying it: calls
+// f(member) and returns its result, or `unknown` for a kind outside the enum.
+template <typename M, typename F, typename R>
+R with_member(Kind kind, M& m, F&& f, R unknown) {
+  switch (kind) {
+    case Kind::kIrShare: return f(m.ir_share);
+    case Kind::kFaultReport: return f(m.fault_report);
+    case Kind::kConfigSet: return f(m.config_set);
+    case Kind::kConfigGet: return f(m.config_get);
+    case Kind::kTelemetryRate: return f(m.telemetry_rate);
+    case Kind::kConfigReply: return f(m.config_reply);
+    case Kind::kHeartbeat: return f(m.heartbeat);
+    case Kind::kTreeRequest: return f(m.tree_request);
+    case Kind::kStepTelemetry: return f(m.step_telemetry);
+    case Kind::kTreeRegion: return f(m.tree_region);
+  }
+  return unknown;
+}
+}  // namespace
+
 DecodeStatus decode_message(Kind kind, const uint8_t* payload, size_t len, Message* out) {
   if (out == nullptr) {
     return DecodeStatus::kUndecodable;
   }
   out->kind = kind;
-  switch (kind) {
-    case Kind::kIrShare:
-      return decode(payload, len, &out->ir_share);
-    case Kind::kFaultReport:
-      return decode(payload, len, &out->fault_report);
-    case Kind::kConfigSet:
-      return decode(payload, len, &out->config_set);
-    case Kind::kConfigGet:
-      return decode(payload, len, &out->config_get);
-    case Kind::kTelemetryRate:
-      return decode(payload, len, &out->telemetry_rate);
-    case Kind::kConfigReply:
-      return decode(payload, len, &out->config_reply);
-    case Kind::kHeartbeat:
-      return decode(payload, len, &out->heartbeat);
-    case Kind::kTreeRequest:
-      return decode(payload, len, &out->tree_request);
-    case Kind::kStepTelemetry:
-      return decode(payload, len, &out->step_telemetry);
-    case Kind::kTreeRegion:
-      return decode(payload, len, &out->tree_region);
-  }
-  return DecodeStatus::kUndecodable;
+  return with_member(kind, *out, [&](auto& member) { return decode(payload, len, &member); },
+                     DecodeStatus::kUndecodable);
 }
 
 bool encode_message(const Message& m, uint8_t* buf, size_t cap, size_t* len) {
-  switch (m.kind) {
-    case Kind::kIrShare:
-      return encode(m.ir_share, buf, cap, len);
-    case Kind::kFaultReport:
-      return encode(m.fault_report, buf, cap, len);
-    case Kind::kConfigSet:
-      return encode(m.config_set, buf, cap, len);
-    case Kind::kConfigGet:
-      return encode(m.config_get, buf, cap, len);
-    case Kind::kTelemetryRate:
-      return encode(m.telemetry_rate, buf, cap, len);
-    case Kind::kConfigReply:
-      return encode(m.config_reply, buf, cap, len);
-    case Kind::kHeartbeat:
-      return encode(m.heartbeat, buf, cap, len);
-    case Kind::kTreeRequest:
-      return encode(m.tree_request, buf, cap, len);
-    case Kind::kStepTelemetry:
-      return encode(m.step_telemetry, buf, cap, len);
-    case Kind::kTreeRegion:
-      return encode(m.tree_region, buf, cap, len);
-  }
-  return false;
+  return with_member(m.kind, m, [&](const auto& member) { return encode(member, buf, cap, len); }, false);
 }
 
 bool decode_transfer(const RxTransfer& t, Message* out, RxCounters* counters) {
