@@ -157,8 +157,9 @@ class Fields {
     EXPECT_TRUE(vals->at(0) == "true" || vals->at(0) == "false") << name;
     return vals->at(0) == "true";
   }
-  template <size_t N>
-  pb_size_t floats(const std::string& name, float (&out)[N]) {
+  // A repeated field: each value parsed by `parse`, at most N of them.
+  template <typename T, size_t N, typename Parse>
+  pb_size_t repeated(const std::string& name, T (&out)[N], Parse parse) {
     const auto* vals = get(name);
     if (vals == nullptr) {
       return 0;
@@ -166,39 +167,28 @@ class Fields {
     EXPECT_LE(vals->size(), N) << name;
     const size_t n = std::min(vals->size(), N);
     for (size_t i = 0; i < n; ++i) {
-      out[i] = std::strtof(vals->at(i).c_str(), nullptr);
+      out[i] = parse(vals->at(i));
     }
     return static_cast<pb_size_t>(n);
+  }
+  template <size_t N>
+  pb_size_t floats(const std::string& name, float (&out)[N]) {
+    return repeated(name, out, [](const std::string& v) { return std::strtof(v.c_str(), nullptr); });
   }
   template <typename E, size_t N>
   pb_size_t enums(const std::string& name, E (&out)[N]) {
-    const auto* vals = get(name);
-    if (vals == nullptr) {
-      return 0;
-    }
-    EXPECT_LE(vals->size(), N) << name;
-    const size_t n = std::min(vals->size(), N);
-    for (size_t i = 0; i < n; ++i) {
-      out[i] = static_cast<E>(std::stoi(vals->at(i)));
-    }
-    return static_cast<pb_size_t>(n);
+    return repeated(name, out, [](const std::string& v) { return static_cast<E>(std::stoi(v)); });
   }
   template <size_t N>
   pb_size_t params(const std::string& name, cbla_ParamValue (&out)[N]) {
-    const auto* vals = get(name);
-    if (vals == nullptr) {
-      return 0;
-    }
-    EXPECT_LE(vals->size(), N) << name;
-    const size_t n = std::min(vals->size(), N);
-    for (size_t i = 0; i < n; ++i) {
-      const std::string& pair = vals->at(i);
+    return repeated(name, out, [](const std::string& pair) {
       const size_t colon = pair.find(':');
       EXPECT_NE(colon, std::string::npos) << pair;
-      out[i].id = static_cast<uint8_t>(std::stoi(pair.substr(0, colon)));
-      out[i].value = std::strtof(pair.substr(colon + 1).c_str(), nullptr);
-    }
-    return static_cast<pb_size_t>(n);
+      cbla_ParamValue p = cbla_ParamValue_init_zero;
+      p.id = static_cast<uint8_t>(std::stoi(pair.substr(0, colon)));
+      p.value = std::strtof(pair.substr(colon + 1).c_str(), nullptr);
+      return p;
+    });
   }
   template <size_t N>
   void str(const std::string& name, char (&out)[N]) {
