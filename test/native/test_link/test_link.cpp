@@ -156,6 +156,17 @@ class Rig {
     return r;
   }
 
+  // TelemetryRate request; returns the board's reply.
+  cbla_ConfigReply set_rate(uint32_t node, uint32_t decimation) {
+    cbla_TelemetryRate tr = cbla_TelemetryRate_init_zero;
+    tr.node = node;
+    tr.decimation = decimation;
+    request(tr);
+    cbla_ConfigReply r = cbla_ConfigReply_init_zero;
+    EXPECT_TRUE(await_reply(&r));
+    return r;
+  }
+
   size_t count(bus::Kind kind, size_t from = 0, int node = -1) const {
     size_t n = 0;
     for (size_t i = from; i < rx.size(); ++i) {
@@ -286,13 +297,7 @@ TEST(BoardLink, ASetInvalidAsAWholeIsRejectedWhateverTheOrder) {
   const cbla::EngineParams after = rig.board->engine(0)->params();
   EXPECT_EQ(std::memcmp(&after, &before, sizeof(after)), 0);
   // Telemetry rate for a node that does not exist changes nothing either.
-  cbla_TelemetryRate tr = cbla_TelemetryRate_init_zero;
-  tr.node = 7;
-  tr.decimation = 3;
-  rig.request(tr);
-  cbla_ConfigReply t = cbla_ConfigReply_init_zero;
-  ASSERT_TRUE(rig.await_reply(&t));
-  EXPECT_EQ(t.reason, cbla_ReasonCode_REASON_UNKNOWN_NODE);
+  EXPECT_EQ(rig.set_rate(7, 3).reason, cbla_ReasonCode_REASON_UNKNOWN_NODE);
   for (uint8_t n = 0; n < 4; ++n) EXPECT_EQ(rig.link->decimation(n), n == 0 ? 10U : 1U);
 }
 
@@ -348,13 +353,7 @@ TEST(BoardLink, ConfigSurvivesARestart) {
   const cbla_ConfigReply r =
       rig.set(2, {{pid(cbla::ParamId::kRidge), 0.002f}, {pid(cbla::ParamId::kIdleWindow), 12.0f}});
   ASSERT_TRUE(r.accepted) << r.reason_text;
-  cbla_TelemetryRate tr = cbla_TelemetryRate_init_zero;
-  tr.node = 0;
-  tr.decimation = 4;
-  rig.request(tr);
-  cbla_ConfigReply rr = cbla_ConfigReply_init_zero;
-  ASSERT_TRUE(rig.await_reply(&rr));
-  ASSERT_TRUE(rr.accepted);
+  ASSERT_TRUE(rig.set_rate(0, 4).accepted);
   rig.run(300000);
 
   rig.boot();  // power cycle: new Board and BoardLink, same store memory
@@ -536,12 +535,7 @@ TEST(BoardLink, TelemetryDecimationFollowsTelemetryRate) {
       EXPECT_EQ(rig.rx[i].msg.step_telemetry.step % 10U, 0U);
     }
   }
-  cbla_TelemetryRate tr = cbla_TelemetryRate_init_zero;
-  tr.node = 0;
-  tr.decimation = 2;
-  rig.request(tr);
-  cbla_ConfigReply r = cbla_ConfigReply_init_zero;
-  ASSERT_TRUE(rig.await_reply(&r));
+  cbla_ConfigReply r = rig.set_rate(0, 2);
   EXPECT_TRUE(r.accepted);
   EXPECT_EQ(r.telemetry_decimation, 2U);
   from = rig.rx.size();
@@ -550,11 +544,7 @@ TEST(BoardLink, TelemetryDecimationFollowsTelemetryRate) {
   // Tentacles: every step by default (12.5 s period), off after node 255 / 0.
   const size_t tentacle_msgs = rig.count(bus::Kind::kStepTelemetry, 0, 1);
   EXPECT_GE(tentacle_msgs, 1U);
-  tr.node = bus::kWholeBoard;
-  tr.decimation = 0;
-  rig.request(tr);
-  ASSERT_TRUE(rig.await_reply(&r));
-  EXPECT_TRUE(r.accepted);
+  EXPECT_TRUE(rig.set_rate(bus::kWholeBoard, 0).accepted);
   from = rig.rx.size();
   rig.run(30000000);
   EXPECT_EQ(rig.count(bus::Kind::kStepTelemetry, from), 0U);
