@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <map>
 #include <vector>
 
@@ -44,7 +45,14 @@ class Rx : public ::testing::Test {
     for (const auto& f : fs) {
       push(f, now);
     }
+  }  // Frames of a and b alternating (a first), as two senders on one bus.
+  void push_interleaved(const std::vector<CanFrame>& a, const std::vector<CanFrame>& b, uint32_t now) {
+    for (size_t i = 0; i < std::max(a.size(), b.size()); ++i) {
+      if (i < a.size()) push(a[i], now);
+      if (i < b.size()) push(b[i], now);
+    }
   }
+
   const RxCounters& c() const { return rx.counters(); }
 
   // Counters except frames/transfers/discarded must all be zero but `field`.
@@ -201,12 +209,7 @@ TEST_F(Rx, WrongToggleIsDroppedAndCounted) {
   const auto good = frames_of(id_of(Kind::kHeartbeat, 9), 2, pattern(20, 7));
   auto fa = frames_of(id_of(Kind::kHeartbeat, 8), 1, a);
   fa[2].data[7] ^= bus::kTailToggle;  // frame 3 claims the toggle of frame 2
-  for (size_t i = 0; i < fa.size(); ++i) {
-    push(fa[i], 1);
-    if (i < good.size()) {
-      push(good[i], 1);
-    }
-  }
+  push_interleaved(fa, good, 1);
   ASSERT_EQ(done.size(), 1u);
   EXPECT_EQ(done[0].source, 9);
   expect_only(&RxCounters::toggle_errors, 1);
@@ -252,12 +255,7 @@ TEST_F(Rx, OversizeTransferIsDroppedWithoutOverrun) {
     fs.push_back(f);
   }
   const auto good = frames_of(id_of(Kind::kTreeRegion, 12, kLocal), 4, pattern(300, 3));
-  for (size_t i = 0; i < fs.size(); ++i) {
-    push(fs[i], 1);
-    if (i < good.size()) {
-      push(good[i], 1);
-    }
-  }
+  push_interleaved(fs, good, 1);
   ASSERT_EQ(done.size(), 1u);
   EXPECT_EQ(done[0].source, 12);
   EXPECT_EQ(done[0].payload, pattern(300, 3));
