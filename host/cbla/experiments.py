@@ -58,9 +58,10 @@ def exp2_checks(summary: dict, wake_within_s: float = 60.0, together_s: float = 
     }
 
 
-def run_sim(sim: Path, scenario: str, seed: int, out: Path, *extra: str) -> dict:
+def run_sim(sim: Path, scenario: str, seed: int, out: Path, *extra: str, timeout_s: float = 600.0) -> dict:
+    """Runs cbla-sim into `out` and returns its summary.json."""
     r = subprocess.run([str(sim), scenario, "--out", str(out), "--seed", str(seed), "--quiet", *extra],
-                       capture_output=True, text=True, timeout=600)
+                       capture_output=True, text=True, timeout=timeout_s)
     if r.returncode != 0:
         raise RuntimeError(f"cbla-sim {scenario} --seed {seed} failed: {r.stderr.strip()}")
     return json.loads((out / "summary.json").read_text())

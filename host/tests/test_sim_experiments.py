@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from cbla.experiments import exp1_checks, exp2_checks, protocell
+from cbla.experiments import exp1_checks, exp2_checks, protocell, run_sim
 
 ROOT = Path(__file__).resolve().parents[2]
 BUILD = Path(os.environ.get("CBLA_BUILD_DIR", ROOT / "build" / "native"))
@@ -27,10 +27,7 @@ pytestmark = pytest.mark.skipif(not SIM.exists(), reason=f"{SIM} not built")
 
 def run(tmp: Path, scenario: str, seed: int, *extra: str) -> dict:
     out = tmp / f"{scenario}-{seed}-{'-'.join(extra) or 'cbla'}"
-    r = subprocess.run([str(SIM), scenario, "--out", str(out), "--seed", str(seed), "--quiet", *extra],
-                       capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0, r.stderr
-    s = json.loads((out / "summary.json").read_text())
+    s = run_sim(SIM, scenario, seed, out, *extra, timeout_s=120)
     s["_dir"] = out
     return s
 
