@@ -169,18 +169,22 @@ void Board::protocell_boundary(uint64_t now) {
   }
   protocell_stale_ = stale;
   float cand[ProtocellNode::kCandidates];
-  const uint16_t n = protocell_node_.possible_actions(s, cand, ProtocellNode::kCandidates);
+  select_and_actuate(e, protocell_node_, s, cand, ProtocellNode::kCandidates);
+  protocell_select_us_ = now;
+  led_applied_ = limit_led(protocell_node_.requested(), cfg_.safety, &safety_counters_);
+  hal_->set_led_duty(led_applied_);
+}
+
+void Board::select_and_actuate(cbla::Engine& e, cbla::Node& node, const float* s, float* cand, uint16_t cap) {
+  const uint16_t n = node.possible_actions(s, cand, cap);
   float idle[1];
-  protocell_node_.idle_action(idle);
+  node.idle_action(idle);
   float m[1] = {0.0f};
   if (!e.select(cand, n, idle, m)) {
     ++counters_.engine_errors;
     m[0] = idle[0];
   }
-  protocell_node_.actuate(m);
-  protocell_select_us_ = now;
-  led_applied_ = limit_led(protocell_node_.requested(), cfg_.safety, &safety_counters_);
-  hal_->set_led_duty(led_applied_);
+  node.actuate(m);
 }
 
 void Board::tentacle_sample(uint64_t now) {
@@ -234,15 +238,7 @@ void Board::tentacle_boundary(uint64_t now) {
       }
     }
     float cand[4];
-    const uint16_t n = node.possible_actions(s, cand, 4U);
-    float idle[1];
-    node.idle_action(idle);
-    float m[1] = {0.0f};
-    if (!e.select(cand, n, idle, m)) {
-      ++counters_.engine_errors;
-      m[0] = idle[0];
-    }
-    node.actuate(m);
+    select_and_actuate(e, node, s, cand, 4U);
     motion_[k] = node.motion();
   }
   tentacle_started_ = true;

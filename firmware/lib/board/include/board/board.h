@@ -131,6 +131,10 @@ class Board {
   void tentacle_sample(uint64_t now);
   void tentacle_boundary(uint64_t now);
   void drive_smas(uint64_t now);
+  // The engine picks M among the node's candidates for state s (the idle
+  // action if it refuses, counted as an engine error); the node takes it.
+  // `cand` holds `cap` candidates of one motor dimension each.
+  void select_and_actuate(cbla::Engine& e, cbla::Node& node, const float* s, float* cand, uint16_t cap);
   void emit(uint8_t node, NodeKind kind, uint64_t t, uint64_t t_select, const cbla::StepRecord& rec, bool stale, float applied);
 
   Hal* hal_ = nullptr;
