@@ -74,6 +74,8 @@ bool BoardLink::init(const LinkConfig& config, ConfigStore* store, board::BoardS
   counters_ = LinkCounters{};
   fault_flags_ = 0U;
   max_step_us_ = 0U;
+  can_tec_ = 0U;
+  can_rec_ = 0U;
   ir_seq_ = 0U;
   dump_ = Dump{};
   for (uint8_t n = 0U; n < kNodes; ++n) decimation_[n] = cfg_.decimation[n];
