@@ -487,6 +487,7 @@ void Runner::write_summary(const RunResult& res) {
 RunResult Runner::run() {
   seed_ = opt_.seed_given ? opt_.seed : sc_.seed;
   duration_ = opt_.duration_s > 0 ? opt_.duration_s : sc_.duration_s;
+  const bool with_bus = sc_.bus_enabled || !opt_.socketcand.empty();  // --socketcand implies the bus
   make_dir(opt_.out_dir);
   for (const auto& p : sc_.occupants) {
     if (const char* e = room_.add(p)) throw ScenarioError(std::string("occupant: ") + e);
@@ -517,7 +518,7 @@ RunResult Runner::run() {
     cfg.neighbour_count = static_cast<uint8_t>(b.spec.neighbours.size());
     for (size_t k = 0; k < b.spec.neighbours.size() && k < board::kMaxNeighbours; ++k) cfg.neighbours[k] = b.spec.neighbours[k];
     board::BoardSink* sink = b.sink.get();
-    if (sc_.bus_enabled || !opt_.socketcand.empty()) {
+    if (with_bus) {
       // The board's bus service; what it hears from the board it passes on
       // to the Sink (CSV, metrics). Config persists in DIR/config/.
       make_dir(opt_.out_dir + "/config");
@@ -548,7 +549,7 @@ RunResult Runner::run() {
       ns.protocell = n == 0;
     }
   }
-  if (sc_.bus_enabled || !opt_.socketcand.empty()) setup_bus();
+  if (with_bus) setup_bus();
   if (opt_.write_steps) {
     steps_ = std::fopen((opt_.out_dir + "/steps.csv").c_str(), "w");
     if (steps_ == nullptr) throw std::runtime_error("cannot write " + opt_.out_dir + "/steps.csv");
