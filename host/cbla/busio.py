@@ -67,6 +67,10 @@ def make_record(kind: ids.Kind, cid: ids.CanId, transfer_id: int, timestamp: flo
     }
 
 
+# Node index on a board -> name, as cbla-sim's steps.csv and summary.json spell it.
+NODE_NAMES = ("protocell", "tentacle1", "tentacle2", "tentacle3")
+
+
 def mode_name(v) -> str:
     """Engine mode as a short name; the wire carries EngineMode numbers."""
     if isinstance(v, str):

@@ -25,7 +25,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.ticker import FixedLocator, NullLocator  # noqa: E402
 
-NODE_ORDER = ("protocell", "tentacle1", "tentacle2", "tentacle3")
+from cbla.busio import NODE_NAMES  # noqa: E402
+
 M_LABEL = {"protocell": "LED duty (%)"}
 
 
@@ -62,7 +63,7 @@ def _order(keys):
     def k(key):
         board, node = key
         b = int(board) if board.isdigit() else 0
-        n = NODE_ORDER.index(node) if node in NODE_ORDER else 99
+        n = NODE_NAMES.index(node) if node in NODE_NAMES else 99
         return (b, n, node)
     return sorted(keys, key=k)
 

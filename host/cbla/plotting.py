@@ -9,7 +9,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-from cbla.busio import EXIT_FILE, CliError
+from cbla.busio import EXIT_FILE, NODE_NAMES, CliError
 
 
 def build_dir() -> Path:
@@ -30,7 +30,6 @@ def sim_binary() -> Path:
 STEPS_COLUMNS = ("t", "board", "node", "step", "m0", "applied_m", "idle", "region", "error", "mean_error",
                  "action_value", "best_action_value", "reward", "epsilon", "region_count", "explored", "stale",
                  "s0", "s1", "s2", "s3", "s4")
-NODE_NAMES = ("protocell", "tentacle1", "tentacle2", "tentacle3")
 
 
 def node_name(index: int) -> str:

@@ -14,13 +14,12 @@ import time
 
 import pytest
 
-from cbla.busio import mode_name, EXIT_OK, EXIT_REJECTED, EXIT_UNKNOWN
+from cbla.busio import NODE_NAMES, mode_name, EXIT_OK, EXIT_REJECTED, EXIT_UNKNOWN
 from test_cli_support import REPO, bus_args, cli, cli_bg, sim_binary, simulator, stop
 
 pytestmark = pytest.mark.skipif(not sim_binary().exists(),
                                 reason=f"cbla-sim not built at {sim_binary()} (set CBLA_BUILD_DIR)")
 
-NODE_NAMES = ("protocell", "tentacle1", "tentacle2", "tentacle3")
 
 
 class Session:
