@@ -45,34 +45,22 @@ def epilog() -> str:
             "Simulator example:  cbla -i socketcand --bus-kwargs host=127.0.0.1 port=29536 boards")
 
 
-def positive_float(s: str) -> float:
-    try:
-        v = float(s)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {s}") from None
-    if not v > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0: {s}")
-    return v
+def _number(parse, kind: str, ok, need: str):
+    """An argparse type: `parse` the text, then require `ok(value)`."""
+    def convert(s: str):
+        try:
+            v = parse(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not {kind}: {s}") from None
+        if not ok(v):
+            raise argparse.ArgumentTypeError(f"must be {need}: {s}")
+        return v
+    return convert
 
 
-def nonneg_float(s: str) -> float:
-    try:
-        v = float(s)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {s}") from None
-    if not v >= 0 or v == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0: {s}")
-    return v
-
-
-def nonneg_int(s: str) -> int:
-    try:
-        v = int(s, 0)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {s}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0: {s}")
-    return v
+positive_float = _number(float, "a number", lambda v: v > 0, "> 0")
+nonneg_float = _number(float, "a number", lambda v: 0 <= v < float("inf"), "a finite number >= 0")
+nonneg_int = _number(lambda s: int(s, 0), "an integer", lambda v: v >= 0, ">= 0")
 
 
 def build_parser() -> argparse.ArgumentParser:
