@@ -2,6 +2,7 @@
 // staleness, runtime configuration.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <memory>
 #include <vector>
 
@@ -166,7 +167,9 @@ TEST(Board, RandomPolicyNeverDrivesWiresBeyondLimitsOrLedAboveCap) {
   const auto& c = b->safety_counters();
   EXPECT_GT(c.sma_on_time_clips, 0u);
   EXPECT_GT(c.sma_cooldown_clips, 0u);
-  EXPECT_GT(c.led_clips, 0u);
+  // Candidates stay below the LED cap, so the limit never had to clip: what
+  // the engine chose is what the LED got, and what it learned from.
+  EXPECT_EQ(c.led_clips, 0u);
 }
 
 TEST(Board, SyncGroupsRunAtTheirPeriods) {
@@ -301,3 +304,47 @@ TEST(Board, AccelFailuresAreCounted) {
 }
 
 }  // namespace
+
+// ------------------------------------------------- what the engines learn from
+
+TEST(Board, EnginesLearnOnlyActionsTheLedReallyApplied) {
+  // With the LED capped at 50 %, no exemplar may record a duty above it: the
+  // candidates stay under the cap, and the duty the LED had is what is learned.
+  auto b = std::make_unique<board::Board>();
+  TestHal hal;
+  board::BoardConfig cfg = config();
+  cfg.policy = cbla::Policy::kRandom;
+  cfg.safety.led_duty_cap_pct = 50.0f;
+  ASSERT_TRUE(b->init(&hal, nullptr, cfg));
+  run_until(*b, hal, 20000000);
+  const cbla::RegionTree& tree = b->engine(0)->tree();
+  const cbla::ExemplarPool& pool = tree.pool();
+  const uint8_t led = b->engine(0)->spec().n_s;  // M follows S in an exemplar
+  uint32_t seen = 0;
+  float max_duty = 0.0f;
+  for (uint8_t id = 0; id < tree.capacity(); ++id) {
+    if (!tree.valid(id) || !tree.region(id).is_leaf()) continue;
+    for (uint16_t e = tree.region(id).exemplars.head; e != cbla::kNoExemplar; e = pool.next(e)) {
+      max_duty = std::max(max_duty, pool.value(e, led));
+      ++seen;
+    }
+  }
+  EXPECT_GT(seen, 300u);
+  EXPECT_LE(max_duty, 50.0f);
+  EXPECT_GT(max_duty, 45.0f) << "the whole allowed range is still explored";
+}
+
+TEST(Board, LoneBoardDoesNotCountItsOwnIrTwice) {
+  // Without neighbours the paper's inputs: Protocell [light, IR], Tentacle
+  // [accel x, y, z, IR]. The neighbours' IR is added only where there are some.
+  for (const uint8_t neighbours : {0, 1}) {
+    auto b = std::make_unique<board::Board>();
+    TestHal hal;
+    board::BoardConfig cfg = config();
+    cfg.neighbour_count = neighbours;
+    cfg.neighbours[0] = 2;
+    ASSERT_TRUE(b->init(&hal, nullptr, cfg));
+    EXPECT_EQ(b->engine(0)->spec().n_s, neighbours ? 3 : 2) << neighbours << " neighbours";
+    EXPECT_EQ(b->engine(1)->spec().n_s, neighbours ? 5 : 4) << neighbours << " neighbours";
+  }
+}

@@ -178,11 +178,11 @@ struct TreeFixture {
 TEST(RegionTree, SplitCriteriaAtThresholds) {
   auto f = std::make_unique<TreeFixture>(10.0f, 5.0f);
   for (int i = 0; i < 10; ++i) f->append(0, static_cast<float>(i * 10), static_cast<float>(i), 6.0f);
-  EXPECT_FALSE(f->tree.wants_split(0, f->p)) << "N = 10 is not > τ1 = 10";
+  EXPECT_FALSE(f->tree.wants_split(0, f->p, 0)) << "N = 10 is not > τ1 = 10";
   f->append(0, 50, 5, 6.0f);
-  EXPECT_TRUE(f->tree.wants_split(0, f->p)) << "N = 11 > τ1 and <e> = 6 > τ2 = 5";
+  EXPECT_TRUE(f->tree.wants_split(0, f->p, 0)) << "N = 11 > τ1 and <e> = 6 > τ2 = 5";
   f->p.split_error_threshold = 6.0f;
-  EXPECT_FALSE(f->tree.wants_split(0, f->p)) << "<e> = 6 is not > τ2 = 6";
+  EXPECT_FALSE(f->tree.wants_split(0, f->p, 0)) << "<e> = 6 is not > τ2 = 6";
 }
 
 // 60 exemplars whose S(t+1) steps from 100 to 3000 at M = 50, each with error 50.
@@ -210,8 +210,9 @@ TEST(RegionTree, SplitPartitionsExemplarsExactlyAndGrowsTau1) {
   for (uint16_t e = l.exemplars.head; e != kNoExemplar; e = pool.next(e)) EXPECT_LT(pool.value(e, root.split_dim), root.split_value);
   for (uint16_t e = r.exemplars.head; e != kNoExemplar; e = pool.next(e)) EXPECT_GE(pool.value(e, root.split_dim), root.split_value);
   EXPECT_EQ(f->tree.exemplars_in_leaves(), pool.used());
-  // Grandchildren grow again.
-  for (int i = 0; i < 40; ++i) {
+  // Grandchildren grow again (enough new data that the cut explains more
+  // than half of what the first one did: the child's quality bar).
+  for (int i = 0; i < 200; ++i) {
     const float m = prng.uniform(0.0f, 49.0f);
     f->append(prng.uniform(0.0f, 4095.0f), m, m < 25.0f ? 0.0f : 1000.0f, 50.0f);
   }
@@ -264,7 +265,7 @@ TEST(RegionTree, CapacityNeverExceededUnder100kAppends) {
     const uint8_t leaf = f->tree.find_leaf(sm);
     const float sv[] = {s}, mv[] = {m}, nv[] = {m * 30.0f + (m > 50.0f ? 600.0f : 0.0f) + 20.0f * prng.gaussian()};
     f->tree.append(leaf, sv, mv, nv, 30.0f, f->p);
-    if (f->tree.wants_split(leaf, f->p)) f->tree.split(leaf, f->p, SplitSearch::kExactSweep, prng, i);
+    if (f->tree.wants_split(leaf, f->p, i)) f->tree.split(leaf, f->p, SplitSearch::kExactSweep, prng, i);
     max_used = std::max<uint32_t>(max_used, f->tree.pool().used());
     ASSERT_LE(f->tree.count(), f->tree.capacity());
   }
@@ -289,7 +290,7 @@ TEST(RegionTree, SplittingStopsCleanlyAtRegionCap) {
     const uint8_t leaf = tree.find_leaf(sm);
     const float sv[] = {0.0f}, mv[] = {m}, nv[] = {m * 40.0f};
     tree.append(leaf, sv, mv, nv, 10.0f, p);
-    if (tree.wants_split(leaf, p)) tree.split(leaf, p, SplitSearch::kExactSweep, prng, static_cast<uint32_t>(i));
+    if (tree.wants_split(leaf, p, static_cast<uint32_t>(i))) tree.split(leaf, p, SplitSearch::kExactSweep, prng, static_cast<uint32_t>(i));
   }
   EXPECT_EQ(tree.count(), 3);
   EXPECT_GT(tree.counters().splits_refused_full, 0U);
@@ -451,4 +452,168 @@ TEST(Params, WriteChecksOnlyTheFieldSetValidatesTheWhole) {
   EXPECT_EQ(q.kga_window, p.kga_window);
   param_write(q, static_cast<ParamId>(99), 1.0f, &known);
   EXPECT_FALSE(known);
+}
+
+// ------------------------------------------ fidelity to the paper / 2015 code
+
+TEST(RegionTree, EmptyRegionPredictsTheCurrentState) {
+  // 2015 code: an untrained expert predicts S(t+1) = S(t). Predicting 0 made
+  // the first error the whole reading (~1000 counts) and the first reward huge.
+  auto f = std::make_unique<TreeFixture>();
+  const float sm[] = {1234.0f, 40.0f};
+  float pred[1] = {0.0f};
+  f->tree.predict(0, sm, f->p.ridge, pred);
+  EXPECT_FLOAT_EQ(pred[0], 1234.0f);
+}
+
+TEST(LinearModel, NarrowRegionKeepsItsSlope) {
+  // A region 2 % of the input range wide (normalised x in [0.90, 0.92]) with
+  // slope 3200 counts per unit and noise σ = 2: the default ridge must not
+  // flatten it, and the residual must be the noise.
+  constexpr uint8_t F = 2, O = 1;
+  float st[linear_model::stats_size(F, O)];
+  linear_model::clear(st, F, O);
+  Prng prng(11);
+  float xs[300], ys[300];
+  for (int i = 0; i < 300; ++i) {
+    xs[i] = prng.uniform(0.90f, 0.92f);
+    ys[i] = 400.0f + 3200.0f * xs[i] + 2.0f * prng.gaussian();
+    const float x[] = {1.0f, xs[i]}, y[] = {ys[i]};
+    linear_model::accumulate(st, F, O, x, y, 1.0f);
+  }
+  float w[F * O];
+  ASSERT_TRUE(linear_model::solve(st, F, O, EngineParams::protocell_defaults().ridge, w));
+  EXPECT_NEAR(w[1], 3200.0f, 0.05f * 3200.0f);
+  float sq = 0.0f;
+  for (int i = 0; i < 300; ++i) {
+    const float x[] = {1.0f, xs[i]};
+    float p[1];
+    linear_model::predict(w, F, O, x, p);
+    sq += (ys[i] - p[0]) * (ys[i] - p[0]);
+  }
+  EXPECT_LT(std::sqrt(sq / 300.0f), 2.0f * 1.1f) << "RMS residual should be the noise";
+}
+
+namespace {
+// Two leaves split at M = 50; the left one is pure noise (its cuts explain
+// nothing), the right one a clean step at M = 75.
+void two_leaves_one_useless(TreeFixture& f, Prng& prng) {
+  for (int i = 0; i < 100; ++i) {
+    const float m = prng.uniform(0.0f, 100.0f);
+    f.append(0.0f, m, m < 50.0f ? 100.0f : 3000.0f, 50.0f);
+  }
+  ASSERT_EQ(f.tree.split(0, f.p, SplitSearch::kExactSweep, f.prng, 100), SplitOutcome::kSplit);
+  for (int i = 0; i < 200; ++i) {
+    const float m = prng.uniform(0.0f, 100.0f);
+    const float s_next = m < 50.0f ? 100.0f + 30.0f * prng.gaussian() : (m < 75.0f ? 2000.0f : 3500.0f);
+    f.append(0.0f, m, s_next, 50.0f);
+  }
+}
+}  // namespace
+
+TEST(RegionTree, RetractionLocksOnlyTheRegionThatFailed) {
+  // 2015 code: a cancelled split locks that expert alone; before, one
+  // retraction stopped splitting in the whole engine.
+  auto f = std::make_unique<TreeFixture>(10.0f, 1.0f);
+  f->p.split_quality_threshold = 0.3f;
+  f->p.split_lock_steps = 250;
+  Prng prng(3);
+  two_leaves_one_useless(*f, prng);
+  const Region& root = f->tree.region(0);
+  const uint8_t noisy = root.left, clean = root.right;
+  ASSERT_TRUE(f->tree.wants_split(noisy, f->p, 300));
+  EXPECT_EQ(f->tree.split(noisy, f->p, SplitSearch::kExactSweep, f->prng, 300), SplitOutcome::kRetracted);
+  EXPECT_FALSE(f->tree.wants_split(noisy, f->p, 301)) << "the failed region is locked";
+  EXPECT_FALSE(f->tree.wants_split(noisy, f->p, 550));
+  EXPECT_TRUE(f->tree.wants_split(noisy, f->p, 551)) << "for split_lock_steps only";
+  ASSERT_TRUE(f->tree.wants_split(clean, f->p, 301)) << "the other region is not";
+  EXPECT_EQ(f->tree.split(clean, f->p, SplitSearch::kExactSweep, f->prng, 301), SplitOutcome::kSplit);
+}
+
+TEST(RegionTree, SplitLockSurvivesAWrapOfTheStepCounter) {
+  auto f = std::make_unique<TreeFixture>(10.0f, 1.0f);
+  f->p.split_quality_threshold = 0.3f;
+  f->p.split_lock_steps = 250;
+  Prng prng(3);
+  two_leaves_one_useless(*f, prng);
+  const uint8_t noisy = f->tree.region(0).left;
+  const uint32_t near_wrap = 0xFFFFFFF0U;
+  EXPECT_EQ(f->tree.split(noisy, f->p, SplitSearch::kExactSweep, f->prng, near_wrap), SplitOutcome::kRetracted);
+  EXPECT_FALSE(f->tree.wants_split(noisy, f->p, 5U)) << "21 steps later, after the wrap: still locked";
+  EXPECT_TRUE(f->tree.wants_split(noisy, f->p, near_wrap + 251U));
+}
+
+TEST(RegionTree, ChildMustExplainHalfOfWhatItsParentsSplitDid) {
+  auto f = std::make_unique<TreeFixture>(10.0f, 1.0f);
+  f->p.split_quality_threshold = 0.0f;  // only the region's own bar can refuse
+  Prng prng(3);
+  two_leaves_one_useless(*f, prng);
+  const Region& root = f->tree.region(0);
+  const Region& left = f->tree.region(root.left);
+  EXPECT_GT(left.split_quality_bar, 0.45f) << "the first split explained almost everything";
+  EXPECT_FLOAT_EQ(left.split_quality_bar, f->tree.region(root.right).split_quality_bar);
+  // The noisy half's best cut explains something, but far less than its bar.
+  uint32_t scratch[600];
+  Prng probe(1);
+  const SplitCandidate cut = Splitter::find(f->tree.pool(), left.exemplars, scratch, 600, 3, SplitSearch::kExactSweep, probe);
+  ASSERT_TRUE(cut.found);
+  EXPECT_GT(cut.quality(), 0.0f);
+  EXPECT_LT(cut.quality(), left.split_quality_bar);
+  EXPECT_EQ(f->tree.split(root.left, f->p, SplitSearch::kExactSweep, f->prng, 300), SplitOutcome::kRetracted);
+}
+
+TEST(RegionTree, ExperienceCountsBeyondWhatThePoolHolds) {
+  // τ1 larger than the whole pool: the region still splits once it has seen
+  // more than τ1 exemplars (it keeps the most recent ones).
+  cbla_test::Memory<EngineStorage<1, 1, 15, 64, 16, 40>> mem;
+  RegionTree tree;
+  EngineParams p = EngineParams::protocell_defaults();
+  p.split_threshold = 100.0f;
+  p.split_error_threshold = 1.0f;
+  ASSERT_TRUE(tree.init(led_spec(), mem.get(), p, 0));
+  Prng prng(4);
+  for (int i = 0; i < 101; ++i) {
+    const float m = prng.uniform(0.0f, 100.0f);
+    const float sv[] = {0.0f}, mv[] = {m}, nv[] = {m < 50.0f ? 100.0f : 3000.0f};
+    tree.append(0, sv, mv, nv, 50.0f, p);
+    if (i == 99) {
+      EXPECT_FALSE(tree.wants_split(0, p, i)) << "N = 100 is not > τ1";
+    }
+  }
+  EXPECT_EQ(tree.region(0).exemplars.count, 64);
+  EXPECT_TRUE(tree.wants_split(0, p, 101));
+  EXPECT_EQ(tree.split(0, p, SplitSearch::kExactSweep, prng, 101), SplitOutcome::kSplit);
+}
+
+TEST(Splitter, OutputUnitsDoNotDecideTheCut) {
+  // S = [small, large], M. `small` (accelerometer-like units) steps by 20 at
+  // M = 50 with noise 1; `large` (IR-like counts) has noise 300 and a step of
+  // 150 at S0 = 0. In raw units the cut on S0 removes more squared error;
+  // each output relative to its own variance, the cut on M explains far more.
+  NodeSpec spec;
+  spec.n_s = 2;
+  spec.n_m = 1;
+  spec.s[0] = {"small", -512.0f, 511.0f};
+  spec.s[1] = {"large", 0.0f, 4095.0f};
+  spec.m[0] = {"m", 0.0f, 100.0f};
+  static int16_t values[400 * 5];
+  static uint16_t links[400];
+  static uint32_t scratch[400];
+  ExemplarPool pool;
+  ASSERT_TRUE(pool.init(spec, values, links, 400));
+  ExemplarList all;
+  Prng prng(8);
+  for (int i = 0; i < 400; ++i) {
+    const float s0 = prng.uniform(-100.0f, 100.0f);
+    const float m = prng.uniform(0.0f, 100.0f);
+    const float s[] = {s0, 2000.0f};
+    const float mv[] = {m};
+    const float next[] = {(m < 50.0f ? 0.0f : 20.0f) + prng.gaussian(),
+                          2000.0f + (s0 < 0.0f ? 0.0f : 150.0f) + 300.0f * prng.gaussian()};
+    pool.push_back(all, pool.store(s, mv, next));
+  }
+  const SplitCandidate c = Splitter::find(pool, all, scratch, 400, 4, SplitSearch::kExactSweep, prng);
+  ASSERT_TRUE(c.found);
+  EXPECT_EQ(c.dim, 2) << "cut on M";
+  EXPECT_NEAR(c.value, 50.0f, 3.0f);
 }

@@ -421,7 +421,9 @@ TEST(BoardLink, StoreWriteFailureRejectsAndKeepsTheOldConfig) {
 TEST(BoardLink, TreeRequestReturnsEveryRegionAsTheEngineHasIt) {
   MemoryConfigStore store;
   Rig rig(&store);
-  ASSERT_TRUE(rig.set(0, {{pid(cbla::ParamId::kSplitThreshold), 20.0f}}).accepted);
+  // Low thresholds: this environment's noise alone gives a mean error of ~9.
+  ASSERT_TRUE(rig.set(0, {{pid(cbla::ParamId::kSplitThreshold), 20.0f}, {pid(cbla::ParamId::kSplitErrorThreshold), 2.0f}})
+                  .accepted);
   rig.run(60000000);  // a minute of board time: the Protocell tree splits
   const cbla::Engine* e = rig.board->engine(0);
   ASSERT_GT(e->tree().count(), 1U) << "environment should make the tree split";

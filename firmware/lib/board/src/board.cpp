@@ -50,7 +50,13 @@ bool Board::init(Hal* hal, BoardSink* sink, const BoardConfig& config, const cha
   hal_ = hal;
   sink_ = sink;
   cfg_ = config;
-  protocell_node_.set_input_count(cfg_.protocell_inputs);
+  // The neighbours' IR is an input only where there are neighbours: a lone
+  // board would otherwise feed its own IR in twice, and the IR would count
+  // double in every error and every cut (the paper's inputs are [light, IR]
+  // and [accel x, y, z, IR]).
+  const bool has_neighbours = cfg_.neighbour_count > 0U;
+  protocell_node_.set_input_count(has_neighbours || cfg_.protocell_inputs < 3U ? cfg_.protocell_inputs : 2U);
+  for (TentacleNode& t : tentacle_nodes_) t.set_input_count(has_neighbours ? 5U : 4U);
   for (uint8_t n = 0U; n < kNodesPerBoard; ++n) {
     if (!has_node(n)) continue;
     cbla::EngineOptions opt;
@@ -72,6 +78,7 @@ bool Board::init(Hal* hal, BoardSink* sink, const BoardConfig& config, const cha
     }
   }
   protocell_node_.set_candidate_span(cfg_.protocell_candidate_span);
+  protocell_node_.set_duty_limit(cfg_.safety.led_duty_cap_pct);
   protocell_period_us_ = to_us(cfg_.protocell_period_s);
   tentacle_period_us_ = to_us(cfg_.tentacle_period_s);
   sample_period_us_ = to_us(cfg_.sample_period_s);
@@ -161,7 +168,8 @@ void Board::protocell_boundary(uint64_t now) {
     protocell_started_ = true;
   } else {
     cbla::StepRecord rec;
-    if (e.learn(s, &rec)) {
+    // The engine learns from the duty the LED really had (after the limit).
+    if (e.learn(s, &rec, &led_applied_)) {
       emit(0U, NodeKind::kProtocell, now, protocell_select_us_, rec, protocell_stale_ || stale, led_applied_);
     } else {
       ++counters_.engine_errors;
@@ -332,6 +340,7 @@ bool Board::set_safety(const SafetyLimits& limits) {
     return false;
   }
   cfg_.safety = limits;
+  protocell_node_.set_duty_limit(limits.led_duty_cap_pct);
   ++config_version_;
   return true;
 }

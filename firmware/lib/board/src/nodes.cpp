@@ -12,9 +12,9 @@ ProtocellNode::ProtocellNode() {
 }
 
 uint16_t ProtocellNode::possible_actions(const float*, float* out, uint16_t max_candidates) {
-  if (!(span_ > 0.0f)) return cbla::grid_candidates(0.0f, 100.0f, kCandidates, out, max_candidates);
+  if (!(span_ > 0.0f)) return cbla::grid_candidates(0.0f, max_duty_, kCandidates, out, max_candidates);
   const float lo = requested_ - span_ < 0.0f ? 0.0f : requested_ - span_;
-  const float hi = requested_ + span_ > 100.0f ? 100.0f : requested_ + span_;
+  const float hi = requested_ + span_ > max_duty_ ? max_duty_ : requested_ + span_;
   return cbla::grid_candidates(lo, hi, kCandidates, out, max_candidates);
 }
 
@@ -55,7 +55,7 @@ void TentacleNode::actuate(const float* m) {
 }
 
 void TentacleNode::report(float* s) {
-  for (uint8_t i = 0U; i < 5U; ++i) s[i] = s_[i];
+  for (uint8_t i = 0U; i < spec_.n_s && i < 5U; ++i) s[i] = s_[i];
 }
 
 void TentacleNode::set_state(const float* s5) {

@@ -25,7 +25,6 @@ bool Engine::init(const NodeSpec& spec, const EngineParams& params, const TreeMe
   idle_.reset(0);
   counters_ = EngineCounters{};
   step_ = 0;
-  split_locked_until_ = 0;
   started_ = false;
   selected_ = false;
   return true;
@@ -109,11 +108,27 @@ bool Engine::select(const float* candidates, uint16_t n, const float* idle_actio
   return true;
 }
 
-bool Engine::learn(const float* s_next_in, StepRecord* rec) {
+void Engine::take_applied(const float* applied_m) {
+  bool changed = false;
+  for (uint8_t j = 0; j < spec_.n_m; ++j) {
+    const VarSpec& var = spec_.m[j];
+    float v = applied_m[j];
+    if (!std::isfinite(v)) continue;  // nothing known about this actuator: keep M(t)
+    v = v < var.lo ? var.lo : (v > var.hi ? var.hi : v);
+    if (v != m_[j]) {
+      m_[j] = v;
+      changed = true;
+    }
+  }
+  if (changed) ++counters_.actions_replaced;
+}
+
+bool Engine::learn(const float* s_next_in, StepRecord* rec, const float* applied_m) {
   if (!selected_ || s_next_in == nullptr) {
     ++counters_.bad_calls;
     return false;
   }
+  if (applied_m != nullptr) take_applied(applied_m);
   const uint8_t n_s = spec_.n_s;
   const uint8_t n_m = spec_.n_m;
   float s_next[kMaxSensors];
@@ -129,10 +144,7 @@ bool Engine::learn(const float* s_next_in, StepRecord* rec) {
   const float reward = tree_.append(leaf, s_, m_, s_next, error, params_);
 
   SplitOutcome outcome = SplitOutcome::kNone;
-  if (step_ >= split_locked_until_ && tree_.wants_split(leaf, params_)) {
-    outcome = tree_.split(leaf, params_, options_.search, prng_, step_);
-    if (outcome == SplitOutcome::kRetracted) split_locked_until_ = step_ + 1U + params_.split_lock_steps;
-  }
+  if (tree_.wants_split(leaf, params_, step_)) outcome = tree_.split(leaf, params_, options_.search, prng_, step_);
 
   if (rec != nullptr) {
     rec->step = step_;

@@ -6,6 +6,10 @@ namespace cbla {
 namespace linear_model {
 
 namespace {
+// Variance (in units of the normalised input range squared) below which an
+// input is treated as constant in a region.
+constexpr float kMinInputVariance = 1e-8f;
+
 inline uint16_t tri_index(uint8_t i, uint8_t j, uint8_t n) {
   // Row-major upper triangle, i <= j.
   return static_cast<uint16_t>(i * n - i * (i - 1) / 2 + (j - i));
@@ -32,41 +36,81 @@ float count(const float* stats) { return stats[0]; }
 bool solve(const float* stats, uint8_t features, uint8_t outputs, float ridge, float* weights) {
   if (features == 0U || features > kMaxFeatures || outputs > kMaxSensors) return false;
   const uint16_t tri = static_cast<uint16_t>(features * (features + 1) / 2);
+  const float* b = stats + tri;
+  const float n = stats[0];
+  for (uint16_t k = 0; k < static_cast<uint16_t>(features * outputs); ++k) weights[k] = 0.0f;
+  if (!(n >= 1.0f)) return false;  // no data: the caller decides what an empty model predicts
+  const float inv_n = 1.0f / n;
+  // Solve in coordinates centred on the region's own mean: the bias becomes
+  // the mean output, and the slopes come from the centred covariance. The
+  // ridge is relative to each input's spread in this region, so a narrow
+  // region is shrunk no more than a wide one (an absolute ridge on inputs
+  // normalised to the whole range would flatten the slope of a region a few
+  // percent wide and leave it with an error well above the noise).
+  const uint8_t p = static_cast<uint8_t>(features - 1U);
+  float mu[kMaxFeatures] = {};
+  for (uint8_t j = 0; j < p; ++j) mu[j] = stats[tri_index(0, static_cast<uint8_t>(j + 1U), features)] * inv_n;
+  float c[kMaxFeatures][kMaxFeatures] = {};
+  bool informative[kMaxFeatures] = {};
+  for (uint8_t i = 0; i < p; ++i) {
+    for (uint8_t j = i; j < p; ++j) {
+      const float a = stats[tri_index(static_cast<uint8_t>(i + 1U), static_cast<uint8_t>(j + 1U), features)];
+      c[i][j] = a - n * mu[i] * mu[j];
+      c[j][i] = c[i][j];
+    }
+    // Below this spread (a standard deviation of ~1e-4 of the input's range,
+    // under the 12-bit quantisation step) an input carries no information
+    // here, only round-off: its weight stays zero.
+    informative[i] = c[i][i] > n * kMinInputVariance;
+  }
+  for (uint8_t i = 0; i < p; ++i) {
+    for (uint8_t j = 0; j < p; ++j) {
+      if (!informative[i] || !informative[j]) c[i][j] = (i == j) ? 1.0f : 0.0f;
+    }
+    if (informative[i]) c[i][i] += ridge * c[i][i];
+  }
+  // Cholesky C = L Lᵀ in place (lower triangle).
   float l[kMaxFeatures][kMaxFeatures] = {};
-  // Cholesky A' = L Lᵀ. The bias (feature 0) is not regularised, so a region
-  // with few exemplars predicts their mean rather than shrinking towards 0.
-  for (uint8_t j = 0; j < features; ++j) {
-    float diag = stats[tri_index(j, j, features)] + (j == 0U ? 0.0f : ridge);
+  for (uint8_t j = 0; j < p; ++j) {
+    float diag = c[j][j];
     for (uint8_t k = 0; k < j; ++k) diag -= l[j][k] * l[j][k];
-    // A pivot this small means the direction carries no data; pin it so the
-    // weight becomes zero instead of blowing up.
-    if (!(diag > 1e-6f)) diag = 1e-6f;
+    // Collinear inputs leave only the ridge on the pivot; keep it positive.
+    const float floor = 1e-6f * (c[j][j] > 0.0f ? c[j][j] : 1.0f);
+    if (!(diag > floor)) diag = floor;
     const float ljj = std::sqrt(diag);
     l[j][j] = ljj;
-    for (uint8_t i = static_cast<uint8_t>(j + 1U); i < features; ++i) {
-      float v = stats[tri_index(j, i, features)];
+    for (uint8_t i = static_cast<uint8_t>(j + 1U); i < p; ++i) {
+      float v = c[i][j];
       for (uint8_t k = 0; k < j; ++k) v -= l[i][k] * l[j][k];
       l[i][j] = v / ljj;
     }
   }
-  const float* b = stats + tri;
   bool ok = true;
   for (uint8_t o = 0; o < outputs; ++o) {
+    const float y_mean = b[o] * inv_n;
     float z[kMaxFeatures] = {};
-    for (uint8_t i = 0; i < features; ++i) {  // L z = b
-      float v = b[i * outputs + o];
+    for (uint8_t i = 0; i < p; ++i) {  // L z = centred Σ x y
+      float v = informative[i] ? b[(i + 1U) * outputs + o] - n * mu[i] * y_mean : 0.0f;
       for (uint8_t k = 0; k < i; ++k) v -= l[i][k] * z[k];
       z[i] = v / l[i][i];
     }
-    for (int i = features - 1; i >= 0; --i) {  // Lᵀ w = z
+    float bias = y_mean;
+    for (int i = p - 1; i >= 0; --i) {  // Lᵀ w = z
       float v = z[i];
-      for (uint8_t k = static_cast<uint8_t>(i + 1); k < features; ++k) v -= l[k][i] * weights[k * outputs + o];
+      for (uint8_t k = static_cast<uint8_t>(i + 1); k < p; ++k) v -= l[k][i] * weights[(k + 1U) * outputs + o];
+      v /= l[i][i];
       if (!std::isfinite(v)) {
         v = 0.0f;
         ok = false;
       }
-      weights[i * outputs + o] = v / l[i][i];
+      weights[(i + 1) * outputs + o] = v;
+      bias -= v * mu[i];
     }
+    if (!std::isfinite(bias)) {
+      bias = 0.0f;
+      ok = false;
+    }
+    weights[o] = bias;
   }
   return ok;
 }

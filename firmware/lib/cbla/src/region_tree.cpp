@@ -63,8 +63,8 @@ uint8_t RegionTree::take_stats_slot() {
 }
 
 float* RegionTree::stats(uint8_t id) const {
-  // Every leaf holds a slot (allocation is checked in split()); slot 0 is a
-  // harmless fallback that keeps a corrupt id inside the array.
+  // Every leaf holds a slot (allocation is checked in split()); slot 0 keeps
+  // a corrupt id inside the array.
   uint8_t slot = id < mem_.region_capacity ? mem_.regions[id].stats_slot : 0U;
   if (slot >= mem_.stats_capacity) slot = 0U;
   return mem_.model_stats + static_cast<uint32_t>(slot) * mem_.model_stride;
@@ -122,7 +122,13 @@ void RegionTree::predict(uint8_t leaf, const float* sm, float ridge, float* s_pr
     const float q = pool_.quantize_roundtrip(v, sm[v]);  // same clamping and rounding as stored exemplars
     x[v + 1U] = (q - pool_.lo(v)) / (pool_.hi(v) - pool_.lo(v));
   }
-  (void)weights(leaf, ridge, w);
+  if (!weights(leaf, ridge, w)) {
+    // No model yet (a region without exemplars): predict that nothing
+    // changes, S'(t+1) = S(t), as the 2015 code did, rather than 0, which
+    // would make the first error the whole reading.
+    for (uint8_t i = 0; i < pool_.n_s(); ++i) s_pred[i] = sm[i];
+    return;
+  }
   linear_model::predict(w, features_, pool_.n_s(), x, s_pred);
 }
 
@@ -178,15 +184,18 @@ float RegionTree::append(uint8_t leaf, const float* s, const float* m, const flo
     add_to_stats(leaf, e, 1.0f);
     ++counters_.appends;
   }
+  if (r.experience < 0xFFFFFFFFU) ++r.experience;
   const float reward = kga_.update(r.kga, ring(leaf), error, params.kga_window, params.kga_delay);
   r.action_value += params.value_smoothing * (reward - r.action_value);
   return reward;
 }
 
-bool RegionTree::wants_split(uint8_t leaf, const EngineParams& params) const {
+bool RegionTree::wants_split(uint8_t leaf, const EngineParams& params, uint32_t step) const {
   if (!valid(leaf)) return false;
   const Region& r = mem_.regions[leaf];
-  return r.is_leaf() && static_cast<float>(r.exemplars.count) > r.tau1 && r.kga.mean_error > params.split_error_threshold;
+  // Unsigned difference: correct across a wrap of the step counter.
+  if (r.split_locked && step - r.split_locked_at <= params.split_lock_steps) return false;
+  return r.is_leaf() && static_cast<float>(r.experience) > r.tau1 && r.kga.mean_error > params.split_error_threshold;
 }
 
 SplitOutcome RegionTree::split(uint8_t leaf, const EngineParams& params, SplitSearch search, Prng& prng,
@@ -200,9 +209,15 @@ SplitOutcome RegionTree::split(uint8_t leaf, const EngineParams& params, SplitSe
   // squares problem would be under-determined.
   const SplitCandidate cut = Splitter::find(pool_, mem_.regions[leaf].exemplars, mem_.scratch,
                                             mem_.scratch_capacity, features_, search, prng);
-  if (!cut.found || cut.quality() < params.split_quality_threshold) {
+  Region& target = mem_.regions[leaf];
+  const float bar = target.split_quality_bar > params.split_quality_threshold ? target.split_quality_bar
+                                                                              : params.split_quality_threshold;
+  if (!cut.found || cut.quality() < bar) {
     // The cut does not explain enough of the variance: the split is retracted
-    // before it takes effect, and the region keeps its exemplars and model.
+    // before it takes effect, the region keeps its exemplars and model, and
+    // only this region waits split_lock_steps before it tries again.
+    target.split_locked = true;
+    target.split_locked_at = step;
     ++counters_.retractions;
     return SplitOutcome::kRetracted;
   }
@@ -217,6 +232,7 @@ SplitOutcome RegionTree::split(uint8_t leaf, const EngineParams& params, SplitSe
     child->parent = leaf;
     child->depth = static_cast<uint8_t>(parent.depth + 1U);
     child->tau1 = parent.tau1 * params.split_threshold_growth;
+    child->split_quality_bar = cut.quality() * kSplitQualityDecay;
     child->action_value = parent.action_value;
   }
   while (parent.exemplars.count > 0U) {
@@ -224,6 +240,8 @@ SplitOutcome RegionTree::split(uint8_t leaf, const EngineParams& params, SplitSe
     if (e == kNoExemplar) break;
     pool_.push_back(pool_.value(e, cut.dim) < cut.value ? left.exemplars : right.exemplars, e);
   }
+  left.experience = left.exemplars.count;
+  right.experience = right.exemplars.count;
   // The parent becomes internal. Its statistics slot passes to the larger
   // child, which gets parent − smaller: one pass over the smaller child's
   // exemplars instead of a refit of both (the split step is the engine's

@@ -38,7 +38,7 @@ void heap_sort(uint32_t* a, uint32_t n) {
   }
 }
 
-// Between-halves sum of squares of the centred outputs, in real units².
+// Between-halves sum of squares of the centred outputs, each output weighed.
 inline float between(const int32_t* left, const int32_t* total, const float* unit2, uint8_t n_s, uint32_t n_left,
                      uint32_t n) {
   const float inv_l = 1.0f / static_cast<float>(n_left);
@@ -68,14 +68,12 @@ SplitCandidate Splitter::find(const ExemplarPool& pool, const ExemplarList& regi
   // Centre the outputs on their integer mean so every running sum fits int32
   // (|deviation| < 2^16, n < 2^12) and float round-off stays relative to the
   // spread, not to the absolute level.
-  float unit2[kMaxSensors] = {};
+  float unit2[kMaxSensors] = {};  // weight of each output's squared deviations (fixed-point units)
   int32_t mean[kMaxSensors] = {};
   int32_t total[kMaxSensors] = {};
   float parent = 0.0f;
   for (uint8_t o = 0; o < n_s; ++o) {
     const uint8_t v = static_cast<uint8_t>(base + o);
-    const float r = pool.resolution(v);
-    unit2[o] = r * r;
     int64_t sum = 0;
     for (uint16_t i = 0; i < n; ++i) sum += pool.raw_unchecked(index_of(scratch[i]), v);
     mean[o] = static_cast<int32_t>(sum / static_cast<int64_t>(n));
@@ -87,9 +85,21 @@ SplitCandidate Splitter::find(const ExemplarPool& pool, const ExemplarList& regi
       sq += static_cast<int64_t>(d) * d;
     }
     total[o] = tot;
-    // Exact n·Σd² − (Σd)², then one division.
+    // Exact n·Σd² − (Σd)², then one division: the output's sum of squares
+    // in fixed-point units².
     const int64_t num = static_cast<int64_t>(n) * sq - static_cast<int64_t>(tot) * tot;
-    parent += static_cast<float>(num) / static_cast<float>(n) * unit2[o];
+    const float sse = static_cast<float>(num) / static_cast<float>(n);
+    // Each output is weighed by its own spread in this region, so the cut
+    // minimises the sum of relative variances and an output in large units
+    // (IR counts beside accelerometer counts) cannot decide it alone. An
+    // output that is constant here (variance under a quarter of its
+    // resolution step²) has nothing to explain and is left out.
+    if (sse > 0.25f * static_cast<float>(n)) {
+      unit2[o] = 1.0f / sse;
+      parent += 1.0f;
+    } else {
+      unit2[o] = 0.0f;
+    }
   }
   best.parent_sse = parent;
   float best_g = -1.0f;

@@ -12,7 +12,7 @@ namespace board {
 // S = [ambient_light, ir, ir_neighbours] (12-bit counts), M = [LED duty 0..100].
 class ProtocellNode final : public cbla::Node {
  public:
-  static constexpr uint16_t kCandidates = 100U;  // evenly spaced over 0..100
+  static constexpr uint16_t kCandidates = 100U;  // evenly spaced over 0..duty limit
   ProtocellNode();
   const cbla::NodeSpec& spec() const override { return spec_; }
   uint16_t possible_actions(const float* s, float* out, uint16_t max_candidates) override;
@@ -24,6 +24,9 @@ class ProtocellNode final : public cbla::Node {
   // 0: candidates span the whole 0..100 range; > 0: they span last M ± span
   // (the 2015 code's "around the last M": the LED wanders instead of jumping).
   void set_candidate_span(float span) { span_ = span; }
+  // Candidates never exceed the LED's safety cap: the engine is offered only
+  // actions the board will apply as asked.
+  void set_duty_limit(float max_pct) { max_duty_ = max_pct > 100.0f ? 100.0f : (max_pct > 0.0f ? max_pct : 0.0f); }
   static constexpr uint8_t kMaxInputs = 3U;
   // Uses the first n of [ambient_light, ir, ir_neighbours] as S (1..3).
   void set_input_count(uint8_t n) { spec_.n_s = n < 1U ? 1U : (n > kMaxInputs ? kMaxInputs : n); }
@@ -33,10 +36,12 @@ class ProtocellNode final : public cbla::Node {
   float s_[3] = {};
   float requested_ = 0.0f;
   float span_ = 0.0f;
+  float max_duty_ = 100.0f;
 };
 
-// S = [accel x, y, z mean over the period (counts), ir mean, ir_neighbours mean],
-// M = [motion 0..3: rest, left, right, centre].
+// S = [accel x, y, z mean over the period (counts), ir mean, ir_neighbours mean]
+// (the last only on a board with neighbours), M = [motion 0..3: rest, left,
+// right, centre].
 class TentacleNode final : public cbla::Node {
  public:
   TentacleNode();
@@ -47,6 +52,8 @@ class TentacleNode final : public cbla::Node {
   void report(float* s) override;
   void set_state(const float* s5);
   uint8_t motion() const { return motion_; }
+  // 4: [accel x, y, z, ir] (the paper's inputs); 5: + ir_neighbours.
+  void set_input_count(uint8_t n) { spec_.n_s = n < 4U ? 4U : (n > 5U ? 5U : n); }
 
  private:
   cbla::NodeSpec spec_;

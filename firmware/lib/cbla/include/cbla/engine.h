@@ -73,6 +73,7 @@ struct RegionSnapshot {
 struct EngineCounters {
   uint32_t inputs_clamped = 0;  // sensor values outside the spec or not finite
   uint32_t bad_calls = 0;       // select/learn called out of order or with bad arguments
+  uint32_t actions_replaced = 0;  // learn() told that the applied action differed from M(t)
 };
 
 class Engine {
@@ -86,8 +87,10 @@ class Engine {
 
   // Phase 1. candidates: n rows of n_m values. idle_action: n_m values.
   bool select(const float* candidates, uint16_t n, const float* idle_action, float* m_out);
-  // Phase 2. s_next: n_s values. rec may be null.
-  bool learn(const float* s_next, StepRecord* rec);
+  // Phase 2. s_next: n_s values. rec may be null. applied_m (n_m values, may
+  // be null): the action the actuators really received, when a safety limit
+  // changed M(t); the exemplar then records what was done, not what was asked.
+  bool learn(const float* s_next, StepRecord* rec, const float* applied_m = nullptr);
   // Whole step around a node (Figure 7).
   bool step(Node& node, StepRecord* rec);
 
@@ -110,6 +113,7 @@ class Engine {
 
  private:
   void sanitize(const float* in, float* out);
+  void take_applied(const float* applied_m);
 
   NodeSpec spec_;
   EngineParams params_{};
@@ -121,7 +125,6 @@ class Engine {
   uint8_t window_capacity_ = 0;
   uint8_t delay_capacity_ = 0;
   uint32_t step_ = 0;
-  uint32_t split_locked_until_ = 0;
   bool started_ = false;
   bool selected_ = false;
   float s_[kMaxSensors] = {};

@@ -3,8 +3,9 @@
 //
 // The region keeps only sufficient statistics, A = Σ x xᵀ (upper triangle) and
 // B = Σ x yᵀ, in a caller-owned float span, updated by every append and every
-// eviction; W is solved on demand by Cholesky with a small ridge on the
-// non-bias weights. Memory is independent of the number of exemplars.
+// eviction; W is solved on demand, centred on the region's mean, by Cholesky
+// with a ridge relative to each input's spread in the region (so narrow
+// regions are not flattened). Memory is independent of the number of exemplars.
 #pragma once
 #include <cstdint>
 
@@ -24,8 +25,10 @@ void clear(float* stats, uint8_t features, uint8_t outputs);
 void accumulate(float* stats, uint8_t features, uint8_t outputs, const float* x, const float* y, float weight);
 // Sample count as seen by the statistics (A[0][0]).
 float count(const float* stats);
-// Solves (A + ridge·I') W = B; W is features × outputs (row = feature).
-// Returns false only when the system is unusable even after regularisation.
+// Least squares with the bias unregularised and each slope's ridge equal to
+// `ridge` × that input's centred sum of squares; W is features × outputs
+// (row = feature, row 0 = bias). Returns false (W = 0) when there is no
+// sample, or when the solution is not finite.
 bool solve(const float* stats, uint8_t features, uint8_t outputs, float ridge, float* weights);
 void predict(const float* weights, uint8_t features, uint8_t outputs, const float* x, float* y);
 

@@ -32,7 +32,15 @@ struct Region {
   uint8_t stats_slot = kNoRegion;  // model statistics slot; only leaves hold one
   float split_value = 0.0f;
   float tau1 = 0.0f;          // split threshold of this region
+  float split_quality_bar = 0.0f;  // a split of this region must explain at least this much
   float action_value = 0.0f;
+  // Experience N of criterion 1: exemplars this region has received (its
+  // share of the parent's at the split, plus every append since). It keeps
+  // counting when the pool makes the region forget its oldest exemplars, so
+  // a region can reach a τ1 larger than what it can store.
+  uint32_t experience = 0;
+  uint32_t split_locked_at = 0;    // step of the last retraction (valid when split_locked)
+  bool split_locked = false;
   uint16_t downdates = 0;     // evictions since the statistics were rebuilt
   uint32_t created_step = 0;
   ExemplarList exemplars;
@@ -62,6 +70,10 @@ struct TreeMemory {
 
 enum class SplitOutcome : uint8_t { kNone = 0, kSplit = 1, kRetracted = 2 };
 
+// A child's split must explain at least this fraction of what its parent's
+// split explained (the 2015 code's split_quality_decay).
+constexpr float kSplitQualityDecay = 0.5f;
+
 struct TreeCounters {
   uint32_t appends = 0;
   uint32_t evictions = 0;
@@ -83,10 +95,14 @@ class RegionTree {
   // statistics and KGA with `error`; returns the reward.
   float append(uint8_t leaf, const float* s, const float* m, const float* s_next, float error,
                const EngineParams& params);
-  // Split criteria N > τ1 and <e> > τ2 (split lock and free slots are the caller's business).
-  bool wants_split(uint8_t leaf, const EngineParams& params) const;
+  // Split criteria N > τ1 and <e> > τ2, and the region's own split lock
+  // (free slots are split()'s business). Wrap-safe in `step`.
+  bool wants_split(uint8_t leaf, const EngineParams& params, uint32_t step) const;
   // Attempts the split of `leaf`: finds the best cut; keeps it when its
-  // quality reaches the threshold, otherwise retracts it.
+  // quality reaches both the threshold and the region's own bar (its
+  // parent's split quality × kSplitQualityDecay, as in the 2015 code),
+  // otherwise retracts it and locks splitting of this region alone for
+  // split_lock_steps.
   SplitOutcome split(uint8_t leaf, const EngineParams& params, SplitSearch search, Prng& prng, uint32_t step);
 
   uint8_t capacity() const { return mem_.region_capacity; }

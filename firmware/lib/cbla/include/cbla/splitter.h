@@ -1,5 +1,7 @@
 // Region splitter: finds the cut (dimension of SM, value) that minimises the
-// exemplar-weighted variance of S(t+1) in the two halves.
+// exemplar-weighted variance of S(t+1) in the two halves, each output of
+// S(t+1) measured relative to its own variance in the region (as the 2015
+// code normalised each dimension), so no output's units dominate the cut.
 //
 // Two searches, both over the region's exemplars:
 //  - kExactSweep: per dimension, sort the exemplars by that input and sweep
@@ -25,7 +27,8 @@ struct SplitCandidate {
   bool found = false;        // a cut leaving min_side exemplars on each side exists
   uint8_t dim = 0;           // index into SM (0..n_s+n_m-1)
   float value = 0.0f;        // exemplars with SM[dim] < value go left
-  float parent_sse = 0.0f;   // Σ squared deviation of S(t+1) in the region
+  float parent_sse = 0.0f;   // Σ squared deviation of S(t+1) in the region, relative per output
+                             // (= the number of outputs that vary in the region)
   float split_sse = 0.0f;    // same, summed over the two halves
   uint16_t left_count = 0;
   uint16_t right_count = 0;
