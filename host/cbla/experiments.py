@@ -1,26 +1,88 @@
-"""The observations of the paper's experiments, read from cbla-sim summaries.
+"""The observations of the paper's experiments, measured against the random policy.
 
-Each check takes one run's ``summary.json`` (as a dict) and returns one bool
-per observation, so the test suite (10 fixed seeds) and the benchmark (many
-fresh seeds) judge runs the same way.
+Every observation is measured on runs of the real ``cbla-sim`` with the CBLA
+policy and with ``--policy random`` on the same seeds, so a pattern that
+chance alone produces cannot pass for curiosity. The test suite (10 fixed
+seeds) and the benchmark (100 fresh seeds) judge runs with the same functions.
 
-    python -m cbla.experiments --seeds 101-200     # share of runs per check
+    python -m cbla.experiments --seeds 101-200     # name=value unit lines
+
+Observations (paper Figures 9-13):
+
+- exp1 (a lone Protocell): share of first-quarter actions below 50 % duty
+  (the dim, predictable range first); rise = mean action of the second half
+  minus the first quarter (then the brighter range); lag-1 autocorrelation
+  of M (the paper's "non-random activations"); mean prediction error over
+  the last quarter; leaves formed; the dimmest leaf's action value falls.
+- exp1_band: share of steps spent in an unlearnable band of LED values.
+- exp2 (one cluster): per node, whether it was idle at the entry, left idle
+  within its budget (Protocell 2 s, Tentacles 3 of their 12.5 s periods) and
+  is idle again at the end, for entries at four phases of the Tentacle
+  period and for a person standing on the IR axis from 0.4 to 1.0 m.
 """
 from __future__ import annotations
 
 import argparse
+import csv
 import json
+import math
+import os
 import subprocess
 import sys
 import tempfile
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_SIM = ROOT / "build" / "native" / "cbla-sim"
+SCENARIOS = ROOT / "scenarios"
+
+PROTOCELL = "1/protocell"
+PROTOCELL_PERIOD_S = 0.05
+TENTACLE_PERIOD_S = 12.5
+PROTOCELL_WAKE_BUDGET_S = 2.0
+TENTACLE_WAKE_BUDGET_PERIODS = 3
+# exp2 variants: entry phases within the Tentacle period, and surface
+# distances of a person on the IR axis.
+ENTRY_PHASES = (0.0, 0.25, 0.5, 0.75)
+DISTANCES_M = (0.4, 0.6, 0.8, 1.0)
+SHARE_TARGET = 0.95
+
+
+# --------------------------------------------------------------- running
+
+def run_sim(sim: Path, scenario: str | Path, seed: int, out: Path, *extra: str, timeout_s: float = 600.0) -> dict:
+    """Runs cbla-sim into `out` and returns its summary.json."""
+    r = subprocess.run([str(sim), str(scenario), "--out", str(out), "--seed", str(seed), "--quiet", *extra],
+                       capture_output=True, text=True, timeout=timeout_s)
+    if r.returncode != 0:
+        raise RuntimeError(f"cbla-sim {scenario} --seed {seed} failed: {r.stderr.strip()}")
+    return json.loads((out / "summary.json").read_text())
 
 
 def protocell(summary: dict) -> dict:
-    return summary["nodes"]["1/protocell"]
+    return summary["nodes"][PROTOCELL]
+
+
+def node_steps(run_dir: Path, node: str = "protocell", board: str = "1") -> list[dict[str, str]]:
+    """Rows of steps.csv for one engine, in step order."""
+    with (run_dir / "steps.csv").open(newline="") as f:
+        return [row for row in csv.DictReader(f) if row["node"] == node and row["board"] == board]
+
+
+# --------------------------------------------------------------- exp1
+
+def lag1_autocorrelation(xs: Sequence[float]) -> float:
+    n = len(xs)
+    if n < 3:
+        return 0.0
+    mean = sum(xs) / n
+    var = sum((x - mean) ** 2 for x in xs)
+    if var == 0.0:
+        return 0.0
+    return sum((xs[i] - mean) * (xs[i + 1] - mean) for i in range(n - 1)) / var
 
 
 def lowest_led_leaf(node: dict) -> tuple[dict, dict]:
@@ -32,39 +94,241 @@ def lowest_led_leaf(node: dict) -> tuple[dict, dict]:
     return min(stats, key=lambda r: r["mean_m"]), leaves
 
 
-def exp1_checks(summary: dict) -> dict[str, bool]:
-    """Figures 10-12: the action rises, >= 2 regions, the dimmest region is best predicted and its value falls."""
-    n = protocell(summary)
-    low, leaves = lowest_led_leaf(n)
+def exp1_metrics(summary: dict, run_dir: Path) -> dict[str, float]:
+    """One exp1 run's observations (numbers; the booleans as 0/1)."""
+    rows = node_steps(run_dir)
+    m = [float(r["applied_m"]) for r in rows]
+    err = [float(r["error"]) for r in rows]
+    n = len(m)
+    q = max(1, n // 4)
+    first, second_half, last = m[:q], m[n // 2:], err[n - q:]
+    node = protocell(summary)
+    low, _ = lowest_led_leaf(node)
     return {
-        "rise": n["mean_action_first_quarter"] < n["mean_action_second_half"],
-        "regions": n["region_count"] >= 3,  # a root and at least two leaves
-        "dimmest_best": leaves[low["id"]]["mean_error"] <= min(leaf["mean_error"] for leaf in leaves.values()),
-        "value_falls": low["action_value_first_fifth"] > low["action_value_last_fifth"],
+        "early_low_share": sum(1 for x in first if x < 50.0) / len(first),
+        "rise_pct": sum(second_half) / len(second_half) - sum(first) / len(first),
+        "autocorrelation": lag1_autocorrelation(m),
+        "late_error": sum(last) / len(last),
+        "leaves": float(len(node["leaves"])),
+        "dimmest_value_falls": float(low["action_value_first_fifth"] > low["action_value_last_fifth"]),
     }
 
 
-def exp2_checks(summary: dict, wake_within_s: float = 60.0, together_s: float = 25.0) -> dict[str, bool]:
-    """Figure 13: all idle before the entry, all wake within a minute and together, all idle at the end."""
+def exp1_band_metrics(summary: dict, run_dir: Path) -> dict[str, float]:
+    return {"band_share": protocell(summary)["band_fraction"]}
+
+
+# --------------------------------------------------------------- exp2
+
+@dataclass(frozen=True)
+class Exp2Variant:
+    name: str
+    enter_s: float | None = None   # None: the scenario's own entry
+    distance_m: float | None = None  # surface distance on the IR axis; None: the scenario's
+
+
+def exp2_variants() -> list[Exp2Variant]:
+    base = json.loads((SCENARIOS / "exp2.json").read_text())
+    enter = base["occupants"][0]["enter_s"]
+    grid = math.floor(enter / TENTACLE_PERIOD_S) * TENTACLE_PERIOD_S
+    out = [Exp2Variant("exp2")]
+    out += [Exp2Variant(f"exp2_phase{int(p * 100):02d}", enter_s=grid + p * TENTACLE_PERIOD_S) for p in ENTRY_PHASES]
+    out += [Exp2Variant(f"exp2_at{int(round(d * 100)):03d}cm", distance_m=d) for d in DISTANCES_M]
+    return out
+
+
+def write_exp2_variant(v: Exp2Variant, folder: Path) -> Path:
+    """exp2.json with the entry moved in time or the person moved along the IR axis."""
+    sc = json.loads((SCENARIOS / "exp2.json").read_text())
+    occ = sc["occupants"][0]
+    board = sc["boards"][0]
+    if v.enter_s is not None:
+        occ["enter_s"] = v.enter_s
+        occ["waypoints"] = [[v.enter_s, *wp[1:]] for wp in occ["waypoints"]]
+    if v.distance_m is not None:
+        heading = math.radians(board.get("facing_deg", 0.0))
+        x0, y0 = board["position"]
+        r = v.distance_m + occ.get("radius_m", 0.2)
+        occ["waypoints"] = [[occ["enter_s"], x0 + r * math.cos(heading), y0 + r * math.sin(heading)]]
+    sc["name"] = v.name
+    path = folder / f"{v.name}.json"
+    path.write_text(json.dumps(sc))
+    return path
+
+
+def wake_budget_s(node: str) -> float:
+    return PROTOCELL_WAKE_BUDGET_S if node.endswith("protocell") else TENTACLE_WAKE_BUDGET_PERIODS * TENTACLE_PERIOD_S
+
+
+def node_period_s(node: str) -> float:
+    return PROTOCELL_PERIOD_S if node.endswith("protocell") else TENTACLE_PERIOD_S
+
+
+def exp2_metrics(summary: dict, run_dir: Path | None = None) -> dict[str, float]:
+    """Per node: idle at entry, woke within budget, latency in own periods, idle at end."""
     entry = summary["entry"]["first_entry_s"]
-    nodes = summary["entry"]["nodes"].values()
-    exits = [v["left_idle_at_s"] for v in nodes]
-    woke = all(x is not None and entry <= x <= entry + wake_within_s for x in exits)
-    return {
-        "idle_at_entry": all(v["idle_at_entry"] for v in nodes),
-        "wake": woke,
-        "together": woke and max(exits) - min(exits) <= together_s,
-        "idle_at_end": all(v["idle_at_end"] for v in nodes),
-    }
+    out: dict[str, float] = {}
+    for key, v in summary["entry"]["nodes"].items():
+        name = key.split("/", 1)[1]
+        left = v["left_idle_at_s"]
+        latency = (left - entry) if (v["idle_at_entry"] and left is not None) else math.inf
+        out[f"{name}_idle_at_entry"] = float(v["idle_at_entry"])
+        out[f"{name}_wake"] = float(latency <= wake_budget_s(key) + 1e-9)
+        out[f"{name}_latency_periods"] = latency / node_period_s(key)
+        out[f"{name}_idle_at_end"] = float(v["idle_at_end"])
+    return out
 
 
-def run_sim(sim: Path, scenario: str, seed: int, out: Path, *extra: str, timeout_s: float = 600.0) -> dict:
-    """Runs cbla-sim into `out` and returns its summary.json."""
-    r = subprocess.run([str(sim), scenario, "--out", str(out), "--seed", str(seed), "--quiet", *extra],
-                       capture_output=True, text=True, timeout=timeout_s)
-    if r.returncode != 0:
-        raise RuntimeError(f"cbla-sim {scenario} --seed {seed} failed: {r.stderr.strip()}")
-    return json.loads((out / "summary.json").read_text())
+# --------------------------------------------------------------- statistics
+
+# Two-sided 95 % quantiles of Student's t for 1..30 degrees of freedom.
+_T975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145,
+         2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048,
+         2.045, 2.042)
+
+
+def t_quantile_975(dof: int) -> float:
+    """Two-sided 95 % quantile of Student's t: the table to 30, then a Cornish-Fisher expansion (< 0.01 % off)."""
+    if dof <= 0:
+        return math.inf
+    if dof <= len(_T975):
+        return _T975[dof - 1]
+    z = 1.959964
+    g1 = (z ** 3 + z) / 4
+    g2 = (5 * z ** 5 + 16 * z ** 3 + 3 * z) / 96
+    g3 = (3 * z ** 7 + 19 * z ** 5 + 17 * z ** 3 - 15 * z) / 384
+    return z + g1 / dof + g2 / dof ** 2 + g3 / dof ** 3
+
+
+@dataclass(frozen=True)
+class Paired:
+    """CBLA and random on the same seeds: means and the paired difference with its 95 % interval."""
+    cbla: float
+    random: float
+    diff: float
+    lo: float
+    hi: float
+    n: int
+
+
+def paired(cbla: Sequence[float], random: Sequence[float]) -> Paired:
+    if len(cbla) != len(random) or not cbla:
+        raise ValueError("paired samples must be equally long and non-empty")
+    n = len(cbla)
+    d = [a - b for a, b in zip(cbla, random)]
+    mean_d = sum(d) / n
+    sd = math.sqrt(sum((x - mean_d) ** 2 for x in d) / (n - 1)) if n > 1 else math.inf
+    half = t_quantile_975(n - 1) * sd / math.sqrt(n) if n > 1 else math.inf
+    return Paired(sum(cbla) / n, sum(random) / n, mean_d, mean_d - half, mean_d + half, n)
+
+
+# --------------------------------------------------------------- the report
+
+@dataclass
+class Check:
+    name: str
+    passed: bool
+    target: str
+
+
+class Report:
+    """Collects `name=value unit` lines and the target checks."""
+
+    def __init__(self, emit: Callable[[str], None] = print) -> None:
+        self.emit = emit
+        self.checks: list[Check] = []
+
+    def value(self, name: str, value: float, unit: str) -> None:
+        self.emit(f"{name}={value:.4g} {unit}".rstrip())
+
+    def paired(self, name: str, p: Paired, unit: str) -> None:
+        self.value(f"{name}_cbla", p.cbla, unit)
+        self.value(f"{name}_random", p.random, unit)
+        self.emit(f"{name}_diff={p.diff:+.4g} {unit} (95% CI {p.lo:+.4g} .. {p.hi:+.4g}, n={p.n})".replace("  ", " "))
+
+    def share(self, name: str, hits: int, n: int) -> float:
+        self.emit(f"{name}={hits}/{n} runs")
+        return hits / n if n else 0.0
+
+    def check(self, name: str, passed: bool, target: str) -> None:
+        self.checks.append(Check(name, passed, target))
+        self.emit(f"check_{name}={'met' if passed else 'MISSED'} (target: {target})")
+
+
+def _parallel(jobs: int, fn: Callable, items: Iterable) -> list:
+    with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
+        return list(pool.map(fn, items))
+
+
+def measure(sim: Path, scenario: str | Path, seeds: Iterable[int], metrics: Callable[[dict, Path], dict[str, float]],
+            tmp: Path, jobs: int, extra: Sequence[str] = ()) -> list[dict[str, float]]:
+    """One metrics dict per seed (in seed order), each run in its own folder."""
+    tag = Path(str(scenario)).stem + "-" + ("-".join(e.strip("-") for e in extra) or "cbla")
+
+    def one(seed: int) -> dict[str, float]:
+        out = tmp / f"{tag}-{seed}"
+        summary = run_sim(sim, scenario, seed, out, *extra)
+        return metrics(summary, out)
+
+    return _parallel(jobs, one, list(seeds))
+
+
+def exp1_report(rep: Report, cbla: list[dict[str, float]], rnd: list[dict[str, float]], prefix: str = "exp1") -> None:
+    def col(runs: list[dict[str, float]], k: str) -> list[float]:
+        return [r[k] for r in runs]
+
+    n = len(cbla)
+    early = paired(col(cbla, "early_low_share"), col(rnd, "early_low_share"))
+    rep.paired(f"{prefix}_early_low_share", early, "share")
+    rep.check(f"{prefix}_early_low", early.lo > 0.0, "first-quarter share below 50 % duty above random, CI excludes 0")
+    rise = paired(col(cbla, "rise_pct"), col(rnd, "rise_pct"))
+    rep.paired(f"{prefix}_rise", rise, "% duty")
+    rep.check(f"{prefix}_rise", rise.lo > 0.0, "rise above random, CI excludes 0")
+    ac = paired(col(cbla, "autocorrelation"), col(rnd, "autocorrelation"))
+    rep.paired(f"{prefix}_autocorrelation", ac, "")
+    rep.check(f"{prefix}_autocorrelation", ac.lo > 0.1, "lag-1 autocorrelation of M above random's by > 0.1, CI included")
+    err = paired(col(cbla, "late_error"), col(rnd, "late_error"))
+    rep.paired(f"{prefix}_late_error", err, "counts")
+    leaves = paired(col(cbla, "leaves"), col(rnd, "leaves"))
+    rep.paired(f"{prefix}_leaves", leaves, "leaves")
+    four = sum(1 for r in cbla if r["leaves"] >= 4)
+    rep.share(f"{prefix}_four_leaves_cbla", four, n)
+    rep.share(f"{prefix}_four_leaves_random", sum(1 for r in rnd if r["leaves"] >= 4), n)
+    rep.check(f"{prefix}_refines", four >= SHARE_TARGET * n, ">= 4 leaves on >= 95 % of runs")
+    rep.share(f"{prefix}_dimmest_value_falls_cbla", int(sum(col(cbla, "dimmest_value_falls"))), n)
+    rep.share(f"{prefix}_dimmest_value_falls_random", int(sum(col(rnd, "dimmest_value_falls"))), n)
+
+
+def band_report(rep: Report, cbla: list[dict[str, float]], rnd: list[dict[str, float]]) -> None:
+    n = len(cbla)
+    p = paired([r["band_share"] for r in cbla], [r["band_share"] for r in rnd])
+    rep.paired("exp1_band_share", p, "share")
+    below = sum(1 for a, b in zip(cbla, rnd) if a["band_share"] < b["band_share"])
+    rep.share("exp1_band_cbla_below_random", below, n)
+    rep.check("exp1_band", below >= SHARE_TARGET * n, "band share below random on >= 95 % of seeds")
+
+
+EXP2_NODES = ("protocell", "tentacle1", "tentacle2", "tentacle3")
+
+
+def exp2_report(rep: Report, variant: str, runs: list[dict[str, float]], rnd: list[dict[str, float]] | None = None) -> None:
+    n = len(runs)
+    for node in EXP2_NODES:
+        if f"{node}_wake" not in runs[0]:
+            continue
+        budget = "2 s" if node == "protocell" else f"{TENTACLE_WAKE_BUDGET_PERIODS} periods"
+        for obs, target in (("idle_at_entry", "idle at entry"), ("wake", f"leaves idle within {budget}"),
+                            ("idle_at_end", "idle at the end")):
+            hits = int(sum(r[f"{node}_{obs}"] for r in runs))
+            rep.share(f"{variant}_{node}_{obs}", hits, n)
+            if rnd is not None:
+                rep.share(f"{variant}_{node}_{obs}_random", int(sum(r[f"{node}_{obs}"] for r in rnd)), n)
+            rep.check(f"{variant}_{node}_{obs}", hits >= SHARE_TARGET * n, f"{target} on >= 95 % of runs")
+        lat = sorted(r[f"{node}_latency_periods"] for r in runs)
+        finite = [x for x in lat if math.isfinite(x)]
+        if finite:
+            rep.value(f"{variant}_{node}_wake_latency_median", lat[len(lat) // 2], "periods")
+            rep.value(f"{variant}_{node}_wake_latency_max", max(finite), "periods (of runs that woke)")
 
 
 def seed_range(text: str) -> range:
@@ -78,50 +342,53 @@ def seed_range(text: str) -> range:
     return r
 
 
+EXPERIMENTS = ("exp1", "exp1_band", "exp2")
+
+
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m cbla.experiments",
-                                 description="Share of seeds on which each observation of the paper's "
-                                             "experiments holds; prints `name=value unit` lines.")
-    ap.add_argument("--seeds", type=seed_range, default=seed_range("101-200"), help="N-M (default 101-200)")
-    ap.add_argument("--sim", type=Path, default=DEFAULT_SIM, help=f"cbla-sim binary (default {DEFAULT_SIM})")
-    ap.add_argument("--only", choices=("exp1", "exp1_band", "exp2"), action="append",
+    ap = argparse.ArgumentParser(
+        prog="python -m cbla.experiments",
+        description="Runs the paper's experiments with CBLA and with the random policy on the same seeds and "
+                    "prints, per observation, both values and the paired difference with its 95 %% interval, "
+                    "then whether each target is met. One `name=value unit` per line.")
+    ap.add_argument("--seeds", type=seed_range, default=seed_range("101-200"), help="N or N-M (default 101-200)")
+    ap.add_argument("--sim", type=Path, default=DEFAULT_SIM, help="cbla-sim binary (default: build/native/cbla-sim)")
+    ap.add_argument("--only", choices=EXPERIMENTS, action="append",
                     help="limit to these experiments (repeatable; default all)")
+    ap.add_argument("-j", "--jobs", type=int, default=os.cpu_count() or 1, help="simulator runs in parallel")
+    ap.add_argument("--strict", action="store_true", help="exit 1 when a target is missed")
     a = ap.parse_args(argv)
     if not a.sim.exists():
         print(f"{a.sim} not found: build first (make build)", file=sys.stderr)
         return 2
-    only = a.only or ["exp1", "exp1_band", "exp2"]
-    seeds = a.seeds
-    n = len(seeds)
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "run"
+    if a.jobs < 1:
+        print("--jobs must be at least 1", file=sys.stderr)
+        return 2
+    only = a.only or list(EXPERIMENTS)
+    seeds = list(a.seeds)
+    rep = Report(lambda line: print(line, flush=True))
+    with tempfile.TemporaryDirectory() as tmpdir:
+        tmp = Path(tmpdir)
         if "exp1" in only:
-            counts: dict[str, int] = {}
-            gap = 0.0
-            for s in seeds:
-                summary = run_sim(a.sim, "exp1", s, out)
-                for k, ok in exp1_checks(summary).items():
-                    counts[k] = counts.get(k, 0) + ok
-                p = protocell(summary)
-                gap += p["mean_action_second_half"] - p["mean_action_first_quarter"]
-            for k, c in counts.items():
-                print(f"exp1_{k}_seeds={c}/{n} seeds")
-            print(f"exp1_mean_rise_pct={gap / n:.1f} % duty (second half minus first quarter)")
+            c = measure(a.sim, "exp1", seeds, exp1_metrics, tmp, a.jobs)
+            r = measure(a.sim, "exp1", seeds, exp1_metrics, tmp, a.jobs, ("--policy", "random"))
+            exp1_report(rep, c, r)
         if "exp1_band" in only:
-            fewer = 0
-            for s in seeds:
-                c = protocell(run_sim(a.sim, "exp1_band", s, out))["band_fraction"]
-                r = protocell(run_sim(a.sim, "exp1_band", s, out, "--policy", "random"))["band_fraction"]
-                fewer += c < r
-            print(f"exp1_band_cbla_below_random_seeds={fewer}/{n} seeds")
+            c = measure(a.sim, "exp1_band", seeds, exp1_band_metrics, tmp, a.jobs)
+            r = measure(a.sim, "exp1_band", seeds, exp1_band_metrics, tmp, a.jobs, ("--policy", "random"))
+            band_report(rep, c, r)
         if "exp2" in only:
-            counts = {}
-            for s in seeds:
-                for k, ok in exp2_checks(run_sim(a.sim, "exp2", s, out)).items():
-                    counts[k] = counts.get(k, 0) + ok
-            for k, c in counts.items():
-                print(f"exp2_{k}_seeds={c}/{n} seeds")
-    return 0
+            fast = ("--no-bus-log", "--steps-every", "100000")
+            for v in exp2_variants():
+                path = write_exp2_variant(v, tmp)
+                c = measure(a.sim, path, seeds, exp2_metrics, tmp, a.jobs, fast)
+                r = None
+                if v.name == "exp2":  # the random policy never idles: one baseline is enough
+                    r = measure(a.sim, path, seeds, exp2_metrics, tmp, a.jobs, (*fast, "--policy", "random"))
+                exp2_report(rep, v.name, c, r)
+    missed = [ch for ch in rep.checks if not ch.passed]
+    print(f"targets_met={len(rep.checks) - len(missed)}/{len(rep.checks)} checks")
+    return 1 if (a.strict and missed) else 0
 
 
 if __name__ == "__main__":

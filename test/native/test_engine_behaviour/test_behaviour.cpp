@@ -81,11 +81,11 @@ TEST(EngineBehaviour, ExploresLowNoiseFirstAndSplitsByNoise) {
   for (int seed = 1; seed <= seeds; ++seed) {
     const int steps = 2500;
     const EngineRun run = run_engine(static_cast<uint64_t>(seed), steps);
-    // Until the root holds τ1 = 250 exemplars there is one region and every
-    // candidate ties, so choices are uniform; after the first split the
+    // Until the root has seen τ1 = 100 exemplars there is one region and
+    // every candidate ties, so choices are uniform; after the first split the
     // engine should prefer the dim, predictable half.
-    const double early = mean_action(run, 300, 1000);
-    const double uniform_start = mean_action(run, 0, 200);
+    const double early = mean_action(run, 200, 1000);
+    const double uniform_start = mean_action(run, 0, 95);
     // The leaf that holds the dimmest actions.
     const RegionSnapshot* low = nullptr;
     float low_error = 1e30f;

@@ -7,8 +7,9 @@ namespace cbla {
 
 namespace {
 
-// Values both node types share: the 2015 code's ε mapping, idle-action
-// probability, split quality threshold and a small ridge.
+// Values both node types share: the 2015 code's ε mapping, idle exit
+// threshold and idle-action probability, the split quality threshold and a
+// ridge of 0.1 % of each input's spread in its region.
 EngineParams common_defaults() {
   EngineParams p{};
   p.split_quality_threshold = 0.05f;
@@ -26,37 +27,46 @@ EngineParams common_defaults() {
 
 }  // namespace
 
+// One set per node type, serving every scenario. Each value with its reason;
+// the paper-era (2015 code) value in brackets. docs/engine.md has the table.
 EngineParams EngineParams::protocell_defaults() {
   EngineParams p = common_defaults();
-  // 2015 code: τ1 400 / growth 1.5. Our pool holds 384 exemplars, so a root
-  // threshold of 400 could never be reached; 250 lets the root split once the
-  // pool is two-thirds full. exp1 (a lone Protocell) uses smaller thresholds
-  // in its scenario file; see docs/simulator.md.
-  p.split_threshold = 250.0f;
-  p.split_threshold_growth = 1.5f;
-  p.split_error_threshold = 20.0f;
-  p.split_lock_steps = 250;
-  p.kga_window = 10;
-  p.kga_delay = 30;
-  p.idle_window = 20;
-  p.idle_enter_threshold = 5.0f;
-  p.idle_exit_change_threshold = 60.0f;
-  p.idle_min_active_steps = 200;
+  // τ1 counts experience (exemplars the region received), not what it still
+  // stores, so it is not bounded by the 384-exemplar pool. 100 = 5 s of a
+  // 0.05 s loop and 25 exemplars per model feature [400 at 3000 stored per
+  // expert; with it a 2500-step run refines once at most].
+  p.split_threshold = 100.0f;
+  p.split_threshold_growth = 1.5f;  // [1.5]
+  p.split_error_threshold = 20.0f;  // raw counts: ~ the sensor noise at 50 % duty [20]
+  p.split_lock_steps = 250;         // per region now [250]
+  // [10 / 30 steps of the code's 0.03 s loop = 0.3 s / 0.9 s]: the same
+  // times at the paper's 0.05 s loop.
+  p.kga_window = 6;
+  p.kga_delay = 18;
+  p.idle_window = 20;                     // [20]
+  p.idle_enter_threshold = 5.0f;          // [5]
+  p.idle_exit_change_threshold = 60.0f;   // [60]
+  p.idle_min_active_steps = 200;          // 10 s [300 steps of 0.03 s = 9 s]
   return p;
 }
 
 EngineParams EngineParams::tentacle_defaults() {
   EngineParams p = common_defaults();
-  p.split_threshold = 25.0f;
-  p.split_threshold_growth = 1.2f;
-  p.split_error_threshold = 1.8f;
-  p.split_lock_steps = 1;
-  p.kga_window = 3;
-  p.kga_delay = 5;
-  p.idle_window = 3;
-  p.idle_enter_threshold = 1.0f;
-  p.idle_exit_change_threshold = 100.0f;
-  p.idle_min_active_steps = 4;
+  // 8 exemplars per model feature (bias, accel x/y/z, IR, motion): both
+  // children of a split can hold a determined model [25].
+  p.split_threshold = 48.0f;
+  p.split_threshold_growth = 1.2f;  // [1.2]
+  p.split_error_threshold = 1.8f;   // accelerometer counts [1.8]
+  p.split_lock_steps = 1;           // [1]
+  // Each Tentacle step is already the mean of 125 samples over 12.5 s, so its
+  // error needs no further averaging: δ = τ = 1 lets the reward answer a
+  // change within one period [3 / 5 periods = 62 s behind the room].
+  p.kga_window = 1;
+  p.kga_delay = 1;
+  p.idle_window = 1;                      // [1: the code used the latest best value]
+  p.idle_enter_threshold = 1.0f;          // [1]
+  p.idle_exit_change_threshold = 100.0f;  // [100]
+  p.idle_min_active_steps = 4;            // 50 s [10]
   return p;
 }
 
