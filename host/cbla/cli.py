@@ -149,6 +149,42 @@ def build_parser() -> argparse.ArgumentParser:
                    help="mark a person entering at S seconds (repeatable; a run folder's summary.json "
                         "gives them by default, a recording has none)")
 
+    s = sub.add_parser("web", help="serve a live web page of the whole sculpture", formatter_class=fmt,
+                       description=textwrap.dedent("""\
+                           Serves a live page of every board heard on the bus (same bus options as the other
+                           commands): nodes active/idle with their action, action value and mean error as
+                           trailing charts, every heartbeat counter, "last heard", bus frames/s and load; a
+                           node's region tree on click; an "someone entered" marker; a download of what the
+                           page has seen as a python-can .log file. Read-only unless --allow-config.
+
+                           Access: with --allow-config a random token is printed at start; opening the printed
+                           URL (?token=...) stores it in a cookie, and every configuration request needs it
+                           (401 without). Without --allow-config configuration answers 403. A --bind other than
+                           loopback makes every request need the token, configuration or not.
+
+                           Simulator: cbla-sim row4 --realtime --socketcand 127.0.0.1:29536 &
+                                      cbla --bus-kwargs host=127.0.0.1 port=29536 web --layout scenarios/row4.json"""))
+    s.add_argument("--bind", default="127.0.0.1", metavar="ADDR",
+                   help="address to listen on (default 127.0.0.1; anything but loopback requires the token "
+                        "on every request)")
+    s.add_argument("--port", type=_number(int, "an integer", lambda v: 1 <= v <= 65535, "1..65535"), default=8080,
+                   help="TCP port of the page (default 8080)")
+    s.add_argument("--allow-config", action="store_true",
+                   help="let the page read and change node parameters (ConfigGet/ConfigSet); prints the "
+                        "access token those requests need")
+    s.add_argument("--layout", type=Path, metavar="FILE",
+                   help="board positions: JSON {\"<board id>\": [x, y], ...} or a cbla-sim scenario file "
+                        "(boards[].position); default: boards in id order")
+    s.add_argument("--keep-frames", type=_number(int, "an integer", lambda v: v >= 1000, ">= 1000"),
+                   default=500_000, metavar="N",
+                   help="frames kept for the page's log download (default 500000: about 2 min of a 78-board "
+                        "bus, hours of a small one)")
+    s.add_argument("--push-interval", type=_number(float, "a number", lambda v: 0.05 <= v <= 1.0, "0.05..1"),
+                   default=0.25, metavar="S", help="how often the page is updated, 0.05..1 s (default 0.25)")
+    s.add_argument("--stale-after", type=positive_float, default=3.0, metavar="S",
+                   help="a board unheard this long is shown as stale (default 3 s; heartbeats come every 1 s)")
+    s.add_argument("--open", dest="open_browser", action="store_true", help="also open the page in a browser")
+
     s = sub.add_parser("sim", help="run the simulator (wraps the cbla-sim binary)",
                        description="Runs $CBLA_BUILD_DIR/cbla-sim (default build dir "
                                    "/work/main/build/native) with the given arguments, e.g. "
@@ -206,6 +242,10 @@ def dispatch(args) -> int:
             return config.run_config_get(opts, args.board, args.node, args.keys, args.timeout, args.retries, args.json)
         return config.run_config_set(opts, args.board, args.node, args.assignments, args.file, args.timeout,
                                      args.retries, args.json)
+    if cmd == "web":
+        from cbla.web.server import run_web
+        return run_web(opts, args.bind, args.port, args.allow_config, args.layout, args.keep_frames,
+                       args.push_interval, args.stale_after, args.open_browser)
     if cmd == "tree":
         from cbla.tree import run_tree
         return run_tree(opts, args.board, args.node, args.json, None, args.timeout, args.retries)

@@ -106,21 +106,26 @@ def check_reply(m) -> None:
     raise CliError(code, f"board rejected the request: {reason_of(m)}")
 
 
-def print_reply(m, rec, keys: list[str] | None, as_json: bool, title: str) -> None:
+def reply_dict(m, rec, keys: list[str] | None) -> dict:
+    """A ConfigReply as JSON: what `config get/set --json` prints and `cbla web` serves."""
     vals = reply_values(m)
     if keys:
         vals = {k: vals[k] for k in keys if k in vals}
+    return {"board": rec["source"], "node": m.node, "accepted": m.accepted, "config_version": m.config_version,
+            "telemetry_decimation": m.telemetry_decimation, "values": vals, "reply": rec["message"]}
+
+
+def print_reply(m, rec, keys: list[str] | None, as_json: bool, title: str) -> None:
+    out = reply_dict(m, rec, keys)
     if as_json:
-        print(json.dumps({"board": rec["source"], "node": m.node, "accepted": m.accepted,
-                          "config_version": m.config_version, "telemetry_decimation": m.telemetry_decimation,
-                          "values": vals, "reply": rec["message"]}))
+        print(json.dumps(out))
         return
     t = Table(title=f"{title} — board {rec['source']} node {m.node}, config version {m.config_version}, "
               f"telemetry every {m.telemetry_decimation} steps")
     t.add_column("parameter")
     t.add_column("id", justify="right")
     t.add_column("value", justify="right")
-    for k, v in vals.items():
+    for k, v in out["values"].items():
         t.add_row(k, str(P.BY_NAME.get(k, "?")), P.format_value(k, v))
     Console().print(t)
 
@@ -206,26 +211,31 @@ def parse_assignments(items: list[str], file: Path | None) -> tuple[dict[str, fl
     return values, decimation
 
 
+def apply_config(req: Requester, board: int, node: int, values: dict[str, float], decimation: int | None,
+                 timeout: float, retries: int):
+    """ConfigSet of `values` (all or none), then TelemetryRate if asked. Returns
+    the last (ConfigReply, record); a refusal is returned, not raised."""
+    last = None
+    if values:
+        msg = pb.ConfigSet(node=node, values=[pb.ParamValue(id=P.BY_NAME[k], value=v) for k, v in values.items()])
+        last = request_reply(req, ids.Kind.CONFIG_SET, board, msg, node, timeout, retries)
+        if not last[0].accepted:
+            return last
+    if decimation is not None:
+        msg = pb.TelemetryRate(node=node, decimation=decimation)
+        last = request_reply(req, ids.Kind.TELEMETRY_RATE, board, msg, node, timeout, retries)
+    return last
+
+
 def run_config_set(opts, board: int, node: int, items: list[str], file: Path | None, timeout: float,
                    retries: int, as_json: bool) -> int:
     check_target(board, node)
     values, decimation = parse_assignments(items, file)
     bus = open_bus(opts)
     try:
-        req = Requester(bus, opts.host_id)
-        last = None
-        if values:
-            msg = pb.ConfigSet(node=node, values=[pb.ParamValue(id=P.BY_NAME[k], value=v) for k, v in values.items()])
-            m, rec = request_reply(req, ids.Kind.CONFIG_SET, board, msg, node, timeout, retries)
-            check_reply(m)
-            last = (m, rec)
-        if decimation is not None:
-            msg = pb.TelemetryRate(node=node, decimation=decimation)
-            m, rec = request_reply(req, ids.Kind.TELEMETRY_RATE, board, msg, node, timeout, retries)
-            check_reply(m)
-            last = (m, rec)
+        m, rec = apply_config(Requester(bus, opts.host_id), board, node, values, decimation, timeout, retries)
     finally:
         bus.shutdown()
-    m, rec = last
+    check_reply(m)
     print_reply(m, rec, list(values) or None, as_json, "accepted")
     return EXIT_OK

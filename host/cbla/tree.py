@@ -42,28 +42,33 @@ class Dumps:
         return None
 
 
+def request_tree(req: Requester, board: int, node: int, timeout: float, retries: int) -> dict:
+    """Sends a TreeRequest through `req` and returns the first complete dump
+    of that node addressed to the host; CliError(EXIT_TIMEOUT) otherwise."""
+    for _ in range(retries + 1):
+        dumps = Dumps()
+        req.send(ids.Kind.TREE_REQUEST, board, pb.TreeRequest(node=node))
+        deadline = time.monotonic() + timeout
+        for _m, rec in req.receive(deadline):
+            if rec["kind"] != "tree_region" or rec["source"] != board or rec["destination"] != req.host_id:
+                continue
+            if int(rec["message"].get("node", 0)) != node:
+                continue
+            # The first region extends the wait: a big tree is many transfers.
+            deadline = max(deadline, time.monotonic() + 1.0)
+            dump = dumps.add(rec)
+            if dump is not None:
+                return dump
+    heard = sorted(req.heard_boards)
+    raise CliError(EXIT_TIMEOUT, f"board {board} sent no complete tree for node {node} after {retries + 1} "
+                   f"tries of {timeout:g} s (boards heard: {heard or 'none'})")
+
+
 def fetch_tree(opts, board: int, node: int, timeout: float, retries: int) -> dict:
     check_target(board, node)
     bus = open_bus(opts)
     try:
-        req = Requester(bus, opts.host_id)
-        for _ in range(retries + 1):
-            dumps = Dumps()
-            req.send(ids.Kind.TREE_REQUEST, board, pb.TreeRequest(node=node))
-            deadline = time.monotonic() + timeout
-            for _m, rec in req.receive(deadline):
-                if rec["kind"] != "tree_region" or rec["source"] != board or rec["destination"] != req.host_id:
-                    continue
-                if int(rec["message"].get("node", 0)) != node:
-                    continue
-                # The first region extends the wait: a big tree is many transfers.
-                deadline = max(deadline, time.monotonic() + 1.0)
-                dump = dumps.add(rec)
-                if dump is not None:
-                    return dump
-        heard = sorted(req.heard_boards)
-        raise CliError(EXIT_TIMEOUT, f"board {board} sent no complete tree for node {node} after {retries + 1} "
-                       f"tries of {timeout:g} s (boards heard: {heard or 'none'})")
+        return request_tree(Requester(bus, opts.host_id), board, node, timeout, retries)
     finally:
         bus.shutdown()
 

@@ -1,0 +1,419 @@
+// The live page of `cbla web`. Plain DOM and SVG, no library: galleries are
+// often offline. State comes as server-sent events from /api/stream: each
+// message holds what changed since the previous one of the same stream.
+"use strict";
+
+const WINDOW_S = 120;        // trailing chart span
+const CHART_W = 280, CHART_H = 34;
+const SVG_NS = "http://www.w3.org/2000/svg";
+const HB_LABELS = {          // heartbeat fields with a short label; any other field is shown by its name
+  uptime_s: "uptime s", config_version: "config ver", fault_flags: "faults", step_overruns: "overruns",
+  max_step_time_us: "max step µs", rx_dropped: "rx dropped", crc_errors: "crc errors",
+  toggle_errors: "toggle errors", timeouts: "rx timeouts", tx_overflow: "tx overflow",
+  can_tx_error_count: "CAN TEC", can_rx_error_count: "CAN REC",
+};
+const GOOD_ZERO = new Set(["fault_flags", "step_overruns", "rx_dropped", "crc_errors", "toggle_errors", "timeouts",
+  "tx_overflow", "can_tx_error_count", "can_rx_error_count"]);
+
+const view = {
+  info: null, t: 0, tPerf: 0, openedAt: null, boards: new Map(), entries: [], selected: null,
+  firstOfStream: true, lastChartDraw: 0, shownDump: null,
+};
+// Read by the browser tests and the benchmark: what the page has drawn.
+window.cblaStats = { updates: 0, latencyMs: [], lastSeq: 0 };
+
+const $ = (id) => document.getElementById(id);
+function el(tag, cls, text) {
+  const e = document.createElement(tag);
+  if (cls) e.className = cls;
+  if (text !== undefined) e.textContent = text;
+  return e;
+}
+function svg(tag, attrs) {
+  const e = document.createElementNS(SVG_NS, tag);
+  for (const [k, v] of Object.entries(attrs || {})) e.setAttribute(k, v);
+  return e;
+}
+function fmt(v, digits = 4) {
+  if (v === null || v === undefined) return "–";
+  const n = Number(v);
+  return Number.isInteger(n) ? String(n) : String(+n.toPrecision(digits));
+}
+function serverNow() { return view.t + (performance.now() - view.tPerf) / 1000; }
+
+// ------------------------------------------------------------------ boards
+function boardTile(id) {
+  let b = view.boards.get(id);
+  if (b) return b;
+  const root = el("div", "board not-heard");
+  root.dataset.board = id;
+  const head = el("div", "board-head");
+  head.append(el("span", "board-id", `board ${id}`));
+  const heard = el("span", "last-heard", "not heard");
+  head.append(heard);
+  const nodes = el("div", "nodes");
+  const counters = el("table", "counters");
+  root.append(head, nodes, counters);
+  b = { id, root, heard, nodesEl: nodes, counters, nodes: new Map(), lastHeard: null, heardOnce: false, cells: {} };
+  view.boards.set(id, b);
+  placeBoards();
+  return b;
+}
+
+function nodeRow(b, n) {
+  let r = b.nodes.get(n.index);
+  if (r) return r;
+  const root = el("div", "node");
+  root.dataset.node = n.index;
+  root.dataset.board = b.id;
+  const name = el("span", "node-name", n.name);
+  const mode = el("span", "mode", n.mode);
+  const nums = el("span", "node-nums");
+  const chart = svg("svg", { class: "chart", viewBox: `0 0 ${CHART_W} ${CHART_H}`, preserveAspectRatio: "none" });
+  root.append(name, mode, nums, chart);
+  root.addEventListener("click", () => selectNode(b.id, n.index, n.name));
+  r = { root, mode, nums, chart, points: [], name: n.name, dirty: true };
+  b.nodes.set(n.index, r);
+  const rows = [...b.nodes.keys()].sort((x, y) => x - y);
+  b.nodesEl.replaceChildren(...rows.map((k) => b.nodes.get(k).root));
+  return r;
+}
+
+function updateCounters(b, hb) {
+  if (!hb) return;
+  for (const [k, v] of Object.entries(hb)) {
+    if (k === "engine_mode") continue;
+    let cell = b.cells[k];
+    if (!cell) {
+      // Two counters per row, in the order the heartbeat lists them.
+      let row = b.counters.rows[b.counters.rows.length - 1];
+      if (!row || row.cells.length >= 4) row = b.counters.insertRow();
+      row.insertCell().textContent = HB_LABELS[k] || k.replace(/_/g, " ");
+      cell = row.insertCell();
+      cell.className = "v";
+      cell.dataset.key = k;
+      b.cells[k] = cell;
+    }
+    cell.textContent = k === "fault_flags" ? "0x" + Number(v).toString(16) : String(v);
+    cell.classList.toggle("bad", GOOD_ZERO.has(k) && Number(v) !== 0);
+  }
+}
+
+function applyBoard(msg) {
+  const b = boardTile(msg.id);
+  b.lastHeard = msg.last_heard;
+  if (!b.heardOnce) {
+    b.heardOnce = true;
+    b.root.classList.remove("not-heard");
+  }
+  updateCounters(b, msg.heartbeat);
+  for (const n of msg.nodes) {
+    if (n.mode === "absent" && !b.nodes.has(n.index)) continue;
+    const r = nodeRow(b, n);
+    r.mode.textContent = n.mode;
+    r.mode.className = "mode " + n.mode;
+    r.root.dataset.mode = n.mode;
+    r.nums.textContent = `M ${fmt(n.action, 3)}  value ${fmt(n.action_value, 3)}  error ${fmt(n.mean_error, 3)}`;
+    r.nums.title = `step ${n.step ?? "–"}, region ${n.region ?? "–"} of ${n.region_count ?? "–"}`;
+    if (n.points.length) {
+      r.points.push(...n.points);
+      r.dirty = true;
+    }
+  }
+}
+
+function placeBoards() {
+  const box = $("boards");
+  const layout = view.info ? view.info.layout : {};
+  const ids = [...view.boards.keys()].sort((a, b) => a - b);
+  const placed = ids.filter((id) => layout[id]);
+  if (!placed.length) {
+    box.classList.remove("positioned");
+    box.replaceChildren(...ids.map((id) => view.boards.get(id).root));
+    return;
+  }
+  // Plan view: columns by x, rows by y (ranks keep order and never overlap).
+  const xs = [...new Set(placed.map((id) => layout[id][0]))].sort((a, b) => a - b);
+  const ys = [...new Set(placed.map((id) => layout[id][1]))].sort((a, b) => a - b);
+  box.classList.add("positioned");
+  box.style.gridTemplateColumns = `repeat(${Math.max(xs.length, 1)}, 310px)`;
+  const rest = ids.filter((id) => !layout[id]);
+  for (const id of placed) {
+    const s = view.boards.get(id).root.style;
+    s.gridColumn = String(xs.indexOf(layout[id][0]) + 1);
+    s.gridRow = String(ys.indexOf(layout[id][1]) + 1);
+  }
+  rest.forEach((id, i) => {
+    const s = view.boards.get(id).root.style;
+    s.gridColumn = String((i % Math.max(xs.length, 1)) + 1);
+    s.gridRow = String(ys.length + 1 + Math.floor(i / Math.max(xs.length, 1)));
+  });
+  box.replaceChildren(...ids.map((id) => view.boards.get(id).root));
+}
+
+// ------------------------------------------------------------------ charts
+function drawChart(r, now) {
+  const t0 = now - WINDOW_S;
+  r.points = r.points.filter((p) => p[0] >= t0 - 15);  // keep one step before the window for the line start
+  const x = (t) => ((t - t0) / WINDOW_S) * CHART_W;
+  const parts = [];
+  // idle spans: from an idle point to the next point
+  for (let i = 0; i < r.points.length; i++) {
+    if (!r.points[i][4]) continue;
+    const a = Math.max(0, x(r.points[i][0]));
+    const b = i + 1 < r.points.length ? x(r.points[i + 1][0]) : x(now);
+    if (b > a) parts.push(svg("rect", { class: "idle-span", x: a, y: 0, width: b - a, height: CHART_H }));
+  }
+  for (const [col, cls] of [[1, "line-av"], [2, "line-me"]]) {
+    const vals = r.points.filter((p) => p[col] !== null);
+    if (!vals.length) continue;
+    let lo = Math.min(...vals.map((p) => p[col])), hi = Math.max(...vals.map((p) => p[col]));
+    if (hi - lo < 1e-12) { lo -= 1; hi += 1; }
+    const y = (v) => CHART_H - 2 - ((v - lo) / (hi - lo)) * (CHART_H - 4);
+    const pts = vals.map((p) => `${x(p[0]).toFixed(1)},${y(p[col]).toFixed(1)}`);
+    if (pts.length === 1) pts.push(`${x(now).toFixed(1)},${y(vals[0][col]).toFixed(1)}`);
+    parts.push(svg("polyline", { class: cls, points: pts.join(" ") }));
+  }
+  for (const e of view.entries) {
+    if (e < t0) continue;
+    parts.push(svg("line", { class: "entry-marker", x1: x(e), x2: x(e), y1: 0, y2: CHART_H, "data-t": e }));
+  }
+  r.chart.replaceChildren(...parts);
+  r.dirty = false;
+}
+
+function drawCharts(force) {
+  const now = serverNow();
+  for (const b of view.boards.values()) {
+    for (const r of b.nodes.values()) if (force || r.dirty) drawChart(r, now);
+  }
+}
+
+// ------------------------------------------------------------------ updates
+function applySnapshot(s) {
+  view.t = s.t;
+  view.tPerf = performance.now();
+  if (view.openedAt === null) {
+    view.openedAt = s.t;
+    $("download").href = `/api/log?since=${s.t}`;
+  }
+  if (view.firstOfStream) {
+    // A new stream starts with everything it has: replace, do not append.
+    for (const b of view.boards.values()) for (const r of b.nodes.values()) r.points = [];
+    view.firstOfStream = false;
+  }
+  for (const b of s.boards) applyBoard(b);
+  const bus = s.bus;
+  $("bus-fps").textContent = fmt(bus.frames_per_s);
+  $("bus-load").textContent = bus.load_pct.toFixed(2);
+  $("bus-frames").textContent = bus.frames;
+  $("bus-drops").textContent = bus.host_drops;
+  $("bus-boards").textContent = s.board_ids.length;
+  $("bus-lost").hidden = !bus.bus_lost;
+  $("bus-lost").textContent = bus.bus_lost ? `bus lost: ${bus.bus_lost}` : "";
+  const stale = view.info.stale_after_s;
+  for (const b of view.boards.values()) {
+    if (b.lastHeard === null) continue;
+    const age = s.t - b.lastHeard;
+    b.heard.textContent = `heard ${age.toFixed(1)} s ago`;
+    b.root.classList.toggle("stale", age > stale);
+    b.root.dataset.age = age.toFixed(2);
+  }
+  const full = performance.now() - view.lastChartDraw > 1000;
+  drawCharts(full);
+  if (full) view.lastChartDraw = performance.now();
+  if (view.selected) {
+    const key = `${view.selected.board}/${view.selected.node}`;
+    if (s.dumps[key] !== undefined && view.shownDump !== `${key}#${s.dumps[key]}`) loadLatestTree();
+  }
+  const st = window.cblaStats;
+  st.updates++;
+  st.lastSeq = s.seq;
+  if (s.newest_frame_wall) {
+    const newest = s.newest_frame_wall;
+    requestAnimationFrame(() => {
+      st.latencyMs.push(Date.now() - newest * 1000);
+      if (st.latencyMs.length > 2000) st.latencyMs.shift();
+    });
+  }
+}
+
+function connect() {
+  const es = new EventSource("/api/stream");
+  es.onopen = () => { view.firstOfStream = true; $("conn").textContent = "live"; $("conn").className = "conn live"; };
+  es.onerror = () => { $("conn").textContent = "reconnecting…"; $("conn").className = "conn down"; };
+  es.onmessage = (ev) => applySnapshot(JSON.parse(ev.data));
+}
+
+// ------------------------------------------------------------------ tree
+function selectNode(board, node, name) {
+  document.querySelectorAll(".node.selected").forEach((e) => e.classList.remove("selected"));
+  const row = view.boards.get(board).nodes.get(node);
+  if (row) row.root.classList.add("selected");
+  view.selected = { board, node };
+  view.shownDump = null;
+  $("panel").hidden = false;
+  $("panel-title").textContent = `board ${board} · ${name} (node ${node})`;
+  $("tree").replaceChildren();
+  requestTree();
+  loadConfig();
+}
+
+async function requestTree() {
+  const sel = view.selected;
+  $("tree-info").textContent = "asking the board for its region tree…";
+  const r = await fetch(`/api/tree/${sel.board}/${sel.node}`);
+  const body = await r.json();
+  if (sel !== view.selected) return;
+  if (!r.ok) { $("tree-info").textContent = `no tree: ${body.error}`; return; }
+  showTree(body);
+}
+
+async function loadLatestTree() {
+  const sel = view.selected;
+  const r = await fetch(`/api/tree/${sel.board}/${sel.node}/latest`);
+  if (r.ok && sel === view.selected) showTree(await r.json());
+}
+
+function showTree(dump) {
+  const key = `${dump.board}/${dump.node}`;
+  view.shownDump = `${key}#${dump.dump_id}`;
+  $("tree-info").textContent = `dump ${dump.dump_id}: ${dump.regions.length} regions, received at ` +
+    `${fmt(dump.received_at)} s (the newest dump heard on the bus is shown, whoever asked for it)`;
+  const t = $("tree");
+  t.dataset.dumpId = dump.dump_id;
+  t.dataset.board = dump.board;
+  t.dataset.node = dump.node;
+  const NONE = 255, W = 150, H = 58, GX = 10, GY = 34;
+  const byId = new Map(dump.regions.map((r) => [r.region_id ?? 0, r]));
+  const root = dump.regions.find((r) => (r.parent ?? NONE) === NONE) || dump.regions[0];
+  const pos = new Map();
+  let nextLeaf = 0, depthMax = 0;
+  const seen = new Set();
+  function place(r, depth) {       // leaves left to right, parents centred above their children
+    const id = r.region_id ?? 0;
+    if (seen.has(id)) return null;
+    seen.add(id);
+    depthMax = Math.max(depthMax, depth);
+    const kids = r.is_leaf ? [] : [r.left, r.right].filter((c) => byId.has(c)).map((c) => place(byId.get(c), depth + 1))
+      .filter((p) => p);
+    const x = kids.length ? (kids[0].x + kids[kids.length - 1].x) / 2 : (nextLeaf++) * (W + GX);
+    const p = { x, y: depth * (H + GY), r, kids };
+    pos.set(id, p);
+    return p;
+  }
+  place(root, 0);
+  const parts = [];
+  for (const p of pos.values()) {
+    for (const k of p.kids) {
+      parts.push(svg("path", { class: "edge", d: `M${p.x + W / 2},${p.y + H} C${p.x + W / 2},${p.y + H + GY / 2} ` +
+        `${k.x + W / 2},${k.y - GY / 2} ${k.x + W / 2},${k.y}` }));
+    }
+  }
+  for (const p of pos.values()) {
+    const r = p.r;
+    const g = svg("g", { class: "region" + (r.is_leaf ? " leaf" : ""), transform: `translate(${p.x},${p.y})`,
+      "data-region-id": r.region_id ?? 0, "data-exemplars": r.exemplar_count ?? 0 });
+    g.append(svg("rect", { class: "box", width: W, height: H, rx: 4 }));
+    const lines = [
+      [`region ${r.region_id ?? 0}`, "rid"],
+      [`exemplars ${r.exemplar_count ?? 0}`, "exemplars"],
+      [`error ${fmt(r.mean_error ?? 0)}  value ${fmt(r.action_value ?? 0)}`, "ev"],
+      [r.is_leaf ? `leaf, ${(r.coefficients || []).length} coefficients` :
+        `SM[${r.split_dim ?? 0}] ≤ ${fmt(r.split_value ?? 0)}`, "split"],
+    ];
+    lines.forEach(([text, cls], i) => {
+      const tx = svg("text", { x: 6, y: 13 + i * 12.5, class: cls });
+      tx.textContent = text;
+      g.append(tx);
+    });
+    parts.push(g);
+  }
+  t.setAttribute("width", Math.max(nextLeaf, 1) * (W + GX));
+  t.setAttribute("height", (depthMax + 1) * (H + GY));
+  t.replaceChildren(...parts);
+}
+
+// ------------------------------------------------------------------ configuration
+async function loadConfig() {
+  const info = view.info;
+  $("config").hidden = true;
+  $("config-result").textContent = "";
+  const note = $("config-note");
+  note.hidden = false;
+  if (!info.config_allowed) { note.textContent = "read-only: configuration needs `cbla web --allow-config`"; return; }
+  if (!info.authorized) { note.textContent = "configuration needs the access token: open the URL `cbla web` printed"; return; }
+  note.hidden = true;
+  const sel = view.selected;
+  const r = await fetch(`/api/config/${sel.board}/${sel.node}`);
+  const body = await r.json();
+  if (sel !== view.selected) return;
+  if (!r.ok) { note.hidden = false; note.textContent = `no parameters: ${body.reason || body.error}`; return; }
+  showConfig(body);
+}
+
+function showConfig(reply) {
+  $("config").hidden = false;
+  $("config-version").textContent = `config version ${reply.config_version}, telemetry every ${reply.telemetry_decimation} steps`;
+  const table = $("config-table");
+  table.replaceChildren();
+  for (const [k, v] of Object.entries(reply.values)) {
+    const row = table.insertRow();
+    row.insertCell().textContent = k;
+    const input = el("input");
+    input.name = k;
+    input.value = fmt(v);
+    input.dataset.original = input.value;
+    input.addEventListener("input", () => input.classList.toggle("changed", input.value !== input.dataset.original));
+    row.insertCell().append(input);
+  }
+}
+
+async function applyConfig(ev) {
+  ev.preventDefault();
+  const values = {};
+  for (const input of $("config-table").querySelectorAll("input")) {
+    if (input.value !== input.dataset.original) values[input.name] = input.value;
+  }
+  const res = $("config-result");
+  if (!Object.keys(values).length) { res.textContent = "nothing changed"; res.className = "config-result"; return; }
+  const sel = view.selected;
+  res.textContent = "sending…";
+  const r = await fetch(`/api/config/${sel.board}/${sel.node}`, {
+    method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify({ values }) });
+  const body = await r.json();
+  if (r.ok) {
+    res.textContent = `accepted: config version ${body.config_version}`;
+    res.className = "config-result accepted";
+    showConfig(body);
+  } else if (body.reason) {
+    res.textContent = `refused by board ${sel.board}: ${body.reason}`;
+    res.className = "config-result refused";
+  } else {
+    res.textContent = `not sent: ${body.error}`;
+    res.className = "config-result refused";
+  }
+}
+
+// ------------------------------------------------------------------ start
+async function start() {
+  view.info = await (await fetch("/api/info")).json();
+  for (const id of Object.keys(view.info.layout)) boardTile(Number(id));  // boards expected but not heard yet
+  $("access").textContent = view.info.config_allowed ? (view.info.authorized ? "configuration allowed" :
+    "configuration: token needed") : "read-only";
+  $("entry-btn").addEventListener("click", () => {
+    const t = serverNow();
+    view.entries.push(t);
+    $("entries").textContent = "entered at " + view.entries.map((e) => `${e.toFixed(1)} s`).join(", ");
+    drawCharts(true);
+  });
+  $("panel-close").addEventListener("click", () => {
+    $("panel").hidden = true;
+    view.selected = null;
+    document.querySelectorAll(".node.selected").forEach((e) => e.classList.remove("selected"));
+  });
+  $("panel-refresh").addEventListener("click", () => view.selected && requestTree());
+  $("config-form").addEventListener("submit", applyConfig);
+  connect();
+}
+start();
