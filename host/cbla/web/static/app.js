@@ -3,8 +3,8 @@
 // message holds what changed since the previous one of the same stream.
 "use strict";
 
-const WINDOW_S = 120;        // trailing chart span
-const CHART_W = 280, CHART_H = 34;
+const WINDOW_S = 120;        // trailing chart span (s)
+const CHART_W = 272, CHART_H = 34;
 const SVG_NS = "http://www.w3.org/2000/svg";
 const HB_LABELS = {          // heartbeat fields with a short label; any other field is shown by its name
   uptime_s: "uptime s", config_version: "config ver", fault_flags: "faults", step_overruns: "overruns",
@@ -116,6 +116,7 @@ function applyBoard(msg) {
     r.nums.textContent = `M ${fmt(n.action, 3)}  value ${fmt(n.action_value, 3)}  error ${fmt(n.mean_error, 3)}`;
     r.nums.title = `step ${n.step ?? "–"}, region ${n.region ?? "–"} of ${n.region_count ?? "–"}`;
     if (n.points.length) {
+      view.firstPointT = Math.min(view.firstPointT ?? Infinity, n.points[0][0]);
       r.points.push(...n.points);
       r.dirty = true;
     }
@@ -136,7 +137,7 @@ function placeBoards() {
   const xs = [...new Set(placed.map((id) => layout[id][0]))].sort((a, b) => a - b);
   const ys = [...new Set(placed.map((id) => layout[id][1]))].sort((a, b) => a - b);
   box.classList.add("positioned");
-  box.style.gridTemplateColumns = `repeat(${Math.max(xs.length, 1)}, 310px)`;
+  box.style.gridTemplateColumns = `repeat(${Math.max(xs.length, 1)}, 292px)`;
   const rest = ids.filter((id) => !layout[id]);
   for (const id of placed) {
     const s = view.boards.get(id).root.style;
@@ -153,9 +154,11 @@ function placeBoards() {
 
 // ------------------------------------------------------------------ charts
 function drawChart(r, now) {
-  const t0 = now - WINDOW_S;
+  // The window grows with what the page has seen, up to WINDOW_S.
+  const span = Math.min(WINDOW_S, Math.max(30, now - (view.firstPointT ?? now)));
+  const t0 = now - span;
   r.points = r.points.filter((p) => p[0] >= t0 - 15);  // keep one step before the window for the line start
-  const x = (t) => ((t - t0) / WINDOW_S) * CHART_W;
+  const x = (t) => ((t - t0) / span) * CHART_W;
   const parts = [];
   // idle spans: from an idle point to the next point
   for (let i = 0; i < r.points.length; i++) {
@@ -338,6 +341,7 @@ function showTree(dump) {
 async function loadConfig() {
   const info = view.info;
   $("config").hidden = true;
+  $("config-table").replaceChildren();
   $("config-result").textContent = "";
   const note = $("config-note");
   note.hidden = false;
@@ -357,6 +361,8 @@ function showConfig(reply) {
   $("config-version").textContent = `config version ${reply.config_version}, telemetry every ${reply.telemetry_decimation} steps`;
   const table = $("config-table");
   table.replaceChildren();
+  table.dataset.board = reply.board;
+  table.dataset.node = reply.node;
   for (const [k, v] of Object.entries(reply.values)) {
     const row = table.insertRow();
     row.insertCell().textContent = k;
