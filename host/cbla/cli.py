@@ -151,11 +151,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("web", help="serve a live web page of the whole sculpture", formatter_class=fmt,
                        description=textwrap.dedent("""\
-                           Serves a live page of every board heard on the bus (same bus options as the other
-                           commands): nodes active/idle with their action, action value and mean error as
-                           trailing charts, every heartbeat counter, "last heard", bus frames/s and load; a
-                           node's region tree on click; an "someone entered" marker; a download of what the
-                           page has seen as a python-can .log file. Read-only unless --allow-config.
+                           Serves a live page of every board heard on the bus (the bus options -i/-c/-b/
+                           --bus-kwargs/--host-id go before `web`, as for every command): nodes active/idle
+                           with their action, action value and mean error as trailing charts, every heartbeat
+                           counter, "last heard" (stale boards marked), bus frames/s and load; a node's region
+                           tree on click; a "someone entered" button that marks the charts; a download of what
+                           the page has seen as a python-can .log file. Read-only unless --allow-config.
 
                            Access: with --allow-config a random token is printed at start; opening the printed
                            URL (?token=...) stores it in a cookie, and every configuration request needs it

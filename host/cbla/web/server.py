@@ -41,10 +41,9 @@ from cbla.bus import ids
 from cbla.bus.proto import pb
 from cbla.busio import (EXIT_BUS_LOST, EXIT_OK, EXIT_REJECTED, EXIT_TIMEOUT, EXIT_UNKNOWN, EXIT_USAGE, CliError,
                         Requester, bus_alive, open_bus)
-from cbla.logging_ import json_default
 from cbla.params import PARAMS
 from cbla.tree import request_tree
-from cbla.web.state import LiveView
+from cbla.web.state import LiveView, json_safe
 
 STATIC = Path(__file__).parent / "static"
 TOKEN_COOKIE = "cbla_token"
@@ -117,6 +116,10 @@ class AccessMiddleware:
             return await _deny(401, "this server needs the access token: open the URL `cbla web` printed",
                                scope, receive, send)
         await self.app(scope, receive, send)
+
+
+def to_json(obj) -> str:
+    return json.dumps(json_safe(obj), separators=(",", ":"), allow_nan=False)
 
 
 def _host_name(host: str) -> str:
@@ -254,8 +257,7 @@ class WebApp:
                              "stale_after_s": self.stale_after, "host_id": self.host_id})
 
     def _json(self, obj, status: int = 200) -> Response:
-        return Response(json.dumps(obj, default=json_default, separators=(",", ":")), status_code=status,
-                        media_type="application/json")
+        return Response(to_json(obj), status_code=status, media_type="application/json")
 
     async def state(self, request: Request) -> Response:
         return self._json(self.view.snapshot(0))
@@ -266,7 +268,7 @@ class WebApp:
             while True:
                 snap = self.view.snapshot(since)
                 since = snap["seq"]
-                yield f"data: {json.dumps(snap, default=json_default, separators=(',', ':'))}\n\n"
+                yield f"data: {to_json(snap)}\n\n"
                 await asyncio.sleep(self.push_interval)
                 if await request.is_disconnected():
                     return

@@ -35,6 +35,18 @@ def finite(v):
     return f if math.isfinite(f) else None
 
 
+def json_safe(obj):
+    """`obj` with every non-finite float replaced by None (the page parses
+    strict JSON; a board's NaN must not break it)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    return obj
+
+
 class NodeView:
     def __init__(self, index: int, series_len: int):
         self.index = index
