@@ -14,7 +14,7 @@ APT_PACKAGES=(cmake ninja-build g++ make libgtest-dev
   gcc-arm-none-eabi libnewlib-arm-none-eabi libstdc++-arm-none-eabi-newlib
   qemu-system-arm nanopb protobuf-compiler clang libclang-rt-14-dev cppcheck
   python3-venv xz-utils nlohmann-json3-dev
-  chromium chromium-driver)  # headless browser + WebDriver for the `cbla web` tests
+  chromium chromium-driver fonts-dejavu-core)  # headless browser + WebDriver for the `cbla web` tests
 
 missing=()
 for p in "${APT_PACKAGES[@]}"; do

@@ -5,6 +5,7 @@
 
 const WINDOW_S = 120;        // trailing chart span (s)
 const CHART_W = 272, CHART_H = 34;
+const TILE_W = 292;          // px, as .board in app.css
 const SVG_NS = "http://www.w3.org/2000/svg";
 const HB_LABELS = {          // heartbeat fields with a short label; any other field is shown by its name
   uptime_s: "uptime s", config_version: "config ver", fault_flags: "faults", step_overruns: "overruns",
@@ -128,17 +129,21 @@ function placeBoards() {
   const layout = view.info ? view.info.layout : {};
   const ids = [...view.boards.keys()].sort((a, b) => a - b);
   const placed = ids.filter((id) => layout[id]);
-  if (!placed.length) {
+  const xs = [...new Set(placed.map((id) => layout[id][0]))].sort((a, b) => a - b);
+  const ys = [...new Set(placed.map((id) => layout[id][1]))].sort((a, b) => a - b);
+  const rest = ids.filter((id) => !layout[id]);
+  for (const id of ids) view.boards.get(id).root.style.gridColumn = view.boards.get(id).root.style.gridRow = "";
+  if (!placed.length || xs.length * (TILE_W + 10) > Math.max(box.clientWidth, 600)) {
+    // No positions, or a plan wider than the screen (a long row): wrap the
+    // tiles in position order (by y, then x), the others after in id order.
     box.classList.remove("positioned");
-    box.replaceChildren(...ids.map((id) => view.boards.get(id).root));
+    const order = placed.sort((a, b) => layout[a][1] - layout[b][1] || layout[a][0] - layout[b][0]);
+    box.replaceChildren(...order.concat(rest).map((id) => view.boards.get(id).root));
     return;
   }
   // Plan view: columns by x, rows by y (ranks keep order and never overlap).
-  const xs = [...new Set(placed.map((id) => layout[id][0]))].sort((a, b) => a - b);
-  const ys = [...new Set(placed.map((id) => layout[id][1]))].sort((a, b) => a - b);
   box.classList.add("positioned");
-  box.style.gridTemplateColumns = `repeat(${Math.max(xs.length, 1)}, 292px)`;
-  const rest = ids.filter((id) => !layout[id]);
+  box.style.gridTemplateColumns = `repeat(${xs.length}, ${TILE_W}px)`;
   for (const id of placed) {
     const s = view.boards.get(id).root.style;
     s.gridColumn = String(xs.indexOf(layout[id][0]) + 1);
@@ -146,8 +151,8 @@ function placeBoards() {
   }
   rest.forEach((id, i) => {
     const s = view.boards.get(id).root.style;
-    s.gridColumn = String((i % Math.max(xs.length, 1)) + 1);
-    s.gridRow = String(ys.length + 1 + Math.floor(i / Math.max(xs.length, 1)));
+    s.gridColumn = String((i % xs.length) + 1);
+    s.gridRow = String(ys.length + 1 + Math.floor(i / xs.length));
   });
   box.replaceChildren(...ids.map((id) => view.boards.get(id).root));
 }
@@ -255,7 +260,7 @@ function selectNode(board, node, name) {
   if (row) row.root.classList.add("selected");
   view.selected = { board, node };
   view.shownDump = null;
-  $("panel").hidden = false;
+  if ($("panel").hidden) { $("panel").hidden = false; placeBoards(); }
   $("panel-title").textContent = `board ${board} · ${name} (node ${node})`;
   $("tree").replaceChildren();
   requestTree();
@@ -415,11 +420,13 @@ async function start() {
   });
   $("panel-close").addEventListener("click", () => {
     $("panel").hidden = true;
+    placeBoards();
     view.selected = null;
     document.querySelectorAll(".node.selected").forEach((e) => e.classList.remove("selected"));
   });
   $("panel-refresh").addEventListener("click", () => view.selected && requestTree());
   $("config-form").addEventListener("submit", applyConfig);
+  window.addEventListener("resize", placeBoards);
   connect();
 }
 start();
