@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # Bounded libFuzzer run over the bus receive path (fuzz/fuzz_bus_rx.cpp).
 #   tools/fuzz.sh [SECONDS]     default 60
-# Builds with Debian's clang (-fsanitize=fuzzer,address,undefined) into
-# build/fuzz, starts from the checked-in seeds in fuzz/corpus (new inputs go
-# to build/fuzz/corpus, never into the tree), prints `fuzz_executions=N` and
-# fails on any crash, sanitizer report or leak (reproducer in build/fuzz/artifacts).
+# CMake builds it with Debian's clang (-fsanitize=fuzzer,address,undefined)
+# into build/fuzz (-DCBLA_FUZZ=ON); the run starts from the checked-in seeds
+# in fuzz/corpus (new inputs go to build/fuzz/corpus, never into the tree),
+# prints `fuzz_executions=N` and fails on any crash, sanitizer report or leak
+# (reproducer in build/fuzz/artifacts).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$PWD
@@ -15,41 +16,26 @@ if ! [[ $SECONDS_TO_RUN =~ ^[0-9]+$ ]] || ((SECONDS_TO_RUN < 1)); then
 fi
 
 OUT=$ROOT/build/fuzz
-NANOPB_DIR=${NANOPB_DIR:-$ROOT/build/deps/nanopb-0.4.7}
 CXX=${FUZZ_CXX:-clang++}
 CC=${FUZZ_CC:-clang}
-GEN=/usr/bin/nanopb_generator.py
-for tool in "$CXX" "$CC" "$GEN"; do
+for tool in "$CXX" "$CC"; do
   command -v "$tool" >/dev/null || { echo "fuzz: $tool not found; run tools/setup.sh" >&2; exit 1; }
 done
-[[ -f $NANOPB_DIR/pb_decode.c ]] || { echo "fuzz: nanopb runtime missing in $NANOPB_DIR; run tools/setup.sh" >&2; exit 1; }
 
-mkdir -p "$OUT/gen" "$OUT/obj" "$OUT/corpus" "$OUT/artifacts"
-"$GEN" -q --error-on-unmatched -I proto -D "$OUT/gen" -f proto/cbla.options proto/cbla.proto
-
-SAN=(-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
-DEFS=(-DPB_BUFFER_ONLY=1 -DPB_VALIDATE_UTF8=1)
-INC=(-I firmware/lib/bus/include -I firmware/lib/cbla/include -I "$OUT/gen" -isystem "$NANOPB_DIR")
-objs=()
-# Library code as for the firmware (warnings are errors), instrumented for coverage.
-for src in firmware/lib/bus/src/*.cpp; do
-  o=$OUT/obj/$(basename "$src" .cpp).o
-  "$CXX" -std=c++17 -g -O1 -fsanitize=fuzzer-no-link "${SAN[@]}" "${DEFS[@]}" "${INC[@]}" \
-    -Wall -Wextra -Werror -Wshadow -Wconversion -Wno-sign-conversion -fno-exceptions -fno-rtti -c "$src" -o "$o"
-  objs+=("$o")
-done
-for src in "$OUT/gen/cbla.pb.c" "$NANOPB_DIR"/pb_common.c "$NANOPB_DIR"/pb_encode.c "$NANOPB_DIR"/pb_decode.c; do
-  o=$OUT/obj/$(basename "$src" .c).c.o
-  "$CC" -g -O1 -fsanitize=fuzzer-no-link "${SAN[@]}" "${DEFS[@]}" "${INC[@]}" -c "$src" -o "$o"
-  objs+=("$o")
-done
-"$CXX" -std=c++17 -g -O1 -fsanitize=fuzzer "${SAN[@]}" "${DEFS[@]}" "${INC[@]}" -Wall -Wextra -Werror \
-  fuzz/fuzz_bus_rx.cpp "${objs[@]}" -o "$OUT/fuzz_bus_rx"
+# CMake's fuzz build (CBLA_FUZZ): the bus library with the firmware's flags
+# (warnings are errors), nanopb, the harness; all instrumented.
+mkdir -p "$OUT/corpus" "$OUT/artifacts"
+BUILD_LOG=$OUT/build.log
+if ! { cmake -S . -B "$OUT" -G Ninja -DCBLA_FUZZ=ON -DCMAKE_C_COMPILER="$CC" -DCMAKE_CXX_COMPILER="$CXX" &&
+       cmake --build "$OUT" --target fuzz_bus_rx; } >"$BUILD_LOG" 2>&1; then
+  cat "$BUILD_LOG" >&2; echo "fuzz: build failed" >&2; exit 1
+fi
+FUZZER=$OUT/fuzz/fuzz_bus_rx
 
 LOG=$OUT/fuzz.log
 set +e
 ASAN_OPTIONS=detect_leaks=1:abort_on_error=0 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
-  "$OUT/fuzz_bus_rx" -max_total_time="$SECONDS_TO_RUN" -print_final_stats=1 -timeout=10 -rss_limit_mb=2048 \
+  "$FUZZER" -max_total_time="$SECONDS_TO_RUN" -print_final_stats=1 -timeout=10 -rss_limit_mb=2048 \
   -max_len=4096 -artifact_prefix="$OUT/artifacts/" "$OUT/corpus" fuzz/corpus >"$LOG" 2>&1
 rc=$?
 set -e

@@ -4,13 +4,14 @@
 #   - Debian packages: with apt-get when run as root, otherwise the exact
 #     command to run is printed and the script stops.
 #   - nanopb's C runtime (0.4.7, Debian source package) into build/deps/.
-#   - Python packages into the project virtual environment .venv/.
+#   - Python packages into the project virtual environment .venv/, with
+#     PlatformIO Core and the SCons it runs (tools/pio.sh supplies the rest).
 # Idempotent: a second run only checks.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$PWD
 
-APT_PACKAGES=(cmake ninja-build g++ make libgtest-dev
+APT_PACKAGES=(cmake ninja-build g++ make libgtest-dev googletest
   gcc-arm-none-eabi libnewlib-arm-none-eabi libstdc++-arm-none-eabi-newlib
   qemu-system-arm nanopb protobuf-compiler clang libclang-rt-14-dev cppcheck
   python3-venv xz-utils nlohmann-json3-dev)
@@ -73,4 +74,14 @@ if [[ ! -f $stamp || host/pyproject.toml -nt $stamp ]]; then
     "$ROOT/.venv/bin/pip" install -q pytest
   fi
   touch "$stamp"
+fi
+
+# PlatformIO Core and SCons, pinned together: PlatformIO 6.2.0 runs SCons
+# 4.11.x as its tool-scons package (tools/pio/supply.py checks the pair).
+PIO_PINS="platformio==6.2.0 scons==4.11.1"
+pio_stamp=$ROOT/.venv/.cbla-pio-installed
+if [[ "$(cat "$pio_stamp" 2>/dev/null)" != "$PIO_PINS" ]]; then
+  # shellcheck disable=SC2086 # one word per pin
+  "$ROOT/.venv/bin/pip" install -q $PIO_PINS
+  echo "$PIO_PINS" >"$pio_stamp"
 fi

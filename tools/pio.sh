@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# PlatformIO Core (PyPI's `platformio`, in .venv/) on a machine without the
+# PlatformIO registry: a project-local core and workspace under build/, filled
+# by tools/pio/supply.py with what the registry would have provided (the
+# `native` platform, tool-scons, GoogleTest, Nanopb) from PyPI and Debian.
+# Nothing outside the repository changes. With internet, plain `pio` needs none
+# of this.
+#
+#   bash tools/pio.sh test -e native        (what `make test` runs)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ROOT=$PWD
+[[ -x .venv/bin/pio ]] || { echo "pio: .venv/bin/pio missing; run tools/setup.sh" >&2; exit 1; }
+export PLATFORMIO_CORE_DIR=$ROOT/build/pio-core
+export PLATFORMIO_WORKSPACE_DIR=$ROOT/build/pio
+# no upgrade check nor telemetry: both would ask PlatformIO's servers
+export PLATFORMIO_DISABLE_UPGRADE_CHECK=true
+export PLATFORMIO_SETTING_ENABLE_TELEMETRY=no
+# nanopb: the version pinned in platformio.ini, whose sources tools/setup.sh unpacks
+nanopb_version=$(sed -n 's|^ *nanopb/Nanopb@\([0-9.]*\)$|\1|p' platformio.ini)
+.venv/bin/python tools/pio/supply.py "$PLATFORMIO_CORE_DIR" "$PLATFORMIO_WORKSPACE_DIR/libdeps/native" \
+  --nanopb "build/deps/nanopb-$nanopb_version" --googletest /usr/src/googletest
+exec .venv/bin/pio "$@"
