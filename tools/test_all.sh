@@ -1,11 +1,15 @@
 #!/usr/bin/env bash
 # Runs every test of the project; what `make test` and CI run.
 #   1. native build + GoogleTest suites (ctest)
-#   2. cppcheck over the firmware code
-#   3. host pytest suites (drive the real simulator and python-can)
-#   4. the emulated board: Cortex-M4 build with the Teensy flags, no heap,
+#   2. the same suites under PlatformIO (`pio test -e native`, with the
+#      packages tools/pio.sh supplies), and the checks that CMake and
+#      PlatformIO describe the same builds (suites and cases, firmware flags,
+#      nanopb version; tools/check_builds.py and its tests)
+#   3. cppcheck over the firmware code
+#   4. host pytest suites (drive the real simulator and python-can)
+#   5. the emulated board: Cortex-M4 build with the Teensy flags, no heap,
 #      the MK20DX256 memory limits, run under QEMU (make target)
-#   5. a short fuzz run over the bus receive path
+#   6. a short fuzz run over the bus receive path
 # Stops at the first failing stage and exits non-zero.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -20,6 +24,17 @@ cmake --build "$BUILD" -j "$(nproc)"
 
 stage "native unit tests (GoogleTest via ctest)"
 ctest --test-dir "$BUILD" --output-on-failure -j "$(nproc)"
+
+stage "native unit tests under PlatformIO (pio test -e native)"
+PIO_REPORT=build/pio/test-report.json
+rm -f "$PIO_REPORT"
+bash tools/pio.sh test -e native --json-output-path "$PWD/$PIO_REPORT"
+
+stage "CMake and PlatformIO describe the same builds"
+ctest --test-dir "$BUILD" --show-only=json-v1 >build/pio/ctest-tests.json
+.venv/bin/python tools/check_builds.py suites --ctest-json build/pio/ctest-tests.json --pio-report "$PIO_REPORT"
+.venv/bin/python tools/check_builds.py flags
+.venv/bin/python -m pytest -q tools/tests
 
 stage "static analysis (cppcheck)"
 bash tools/lint.sh
