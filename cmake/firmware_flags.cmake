@@ -1,7 +1,7 @@
 # The firmware's warning and code-generation flags, written once for CMake:
 # the native, fuzz and target (QEMU image) builds take them from the
 # INTERFACE targets below. platformio.ini has to write them a second time
-# (PlatformIO cannot read this file); tools/check_build_flags.py compares the
+# (PlatformIO cannot read this file); tools/check_builds.py compares the
 # two and fails `make test` when they differ.
 #
 # Included by CMakeLists.txt, or run as a script to print the lists for the

@@ -27,9 +27,9 @@ quiet() {  # quiet <command>...: its output only if it fails
   if ! "$@" >"$LOG" 2>&1; then cat "$LOG"; return 1; fi
 }
 
-# The image: CMake with the arm-none-eabi toolchain file; the firmware flags
-# are cmake/firmware_flags.cmake's, the Teensy 3.1's CPU flags the toolchain
-# file's (the same as PlatformIO's teensy31 env, tools/check_build_flags.py).
+# The image: CMake with the arm-none-eabi toolchain file (the Teensy 3.1's
+# CPU flags) and cmake/firmware_flags.cmake's firmware flags, which
+# tools/check_builds.py holds to PlatformIO's teensy31 env.
 quiet cmake -S . -B "$ARM_BUILD" -G Ninja -DCMAKE_TOOLCHAIN_FILE=cmake/arm-none-eabi.cmake \
   -DICOUNT_SHIFT="$ICOUNT_SHIFT"
 quiet cmake --build "$ARM_BUILD" --target cbla_qemu

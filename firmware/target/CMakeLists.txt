@@ -31,9 +31,8 @@ endforeach()
 function(cbla_image name main linker_script)
   # Objects, not archives, in the order the hand-written link had them
   # (startup, main, engine, environments, board, bus, bus service, the
-  # generated messages, nanopb),
-  # so that the image is the same byte for byte: of the copies of an inline
-  # function the first is kept.
+  # generated messages, nanopb), so that the image is the same byte for
+  # byte: of the copies of an inline function the linker keeps the first.
   set(objects $<TARGET_OBJECTS:target_startup> $<TARGET_OBJECTS:target_semihost>
     $<TARGET_OBJECTS:target_${main}> $<TARGET_OBJECTS:cbla_engine>)
   foreach(env ${ARGN})

@@ -329,7 +329,8 @@ TEST(SocketcandServer, TooManyClientsAndAbruptDisconnects) {
     Conn c(s.port());
     EXPECT_EQ(c.recv_once(), "< error too many clients >");
     EXPECT_TRUE(c.closed_by_peer());
-    EXPECT_EQ(s.stats().clients_rejected, 1u);
+    // The server counts the refusal after closing the socket: wait for it.
+    EXPECT_TRUE(wait_for([&] { return s.stats().clients_rejected == 1u; }));
     for (int i = 0; i < 1000; ++i) s.publish(frame(0x300, static_cast<uint8_t>(i)), 1);
     b.send_text("< open can");  // half a message, then gone
   }  // a and b vanish without closing their sessions
