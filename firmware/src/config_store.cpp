@@ -19,7 +19,9 @@ struct __attribute__((packed)) Header {
 
 constexpr uint32_t kCrcOffset = kBase + sizeof(Header) + sizeof(StoredConfig);
 static_assert(kCrcOffset + 2U <= kLinkBlobOffset, "identity area ends before the link blob");
-static_assert(kLinkBlobOffset + boardlink::kBlobSize <= 2048U, "fits the 2 KB EEPROM emulation");
+constexpr size_t kEepromSize = 2048U;
+static_assert(kLinkBlobOffset + boardlink::slot_area_size(boardlink::kBlobSize) <= kEepromSize,
+              "both slots fit the 2 KB EEPROM emulation");
 static_assert(sizeof(StoredConfig) < 0xFFFFU, "size field");
 
 uint16_t crc_of(const Header& h, const StoredConfig& c) {
@@ -76,22 +78,14 @@ void config_apply(const StoredConfig& s, board::BoardConfig* cfg) {
   for (uint8_t i = 0; i < board::kMaxNeighbours; ++i) cfg->neighbours[i] = s.neighbours[i];
 }
 
-bool EepromConfigStore::load(uint8_t* buf, size_t cap, size_t* len) {
-  if (buf == nullptr || len == nullptr || cap < boardlink::kBlobSize) return false;
-  *len = 0U;
-  eeprom_read_block(buf, reinterpret_cast<const void*>(kLinkBlobOffset), boardlink::kBlobSize);
-  bool blank = true;
-  for (size_t i = 0; i < boardlink::kBlobSize; ++i) blank = blank && buf[i] == 0xFFU;
-  if (blank) return false;  // erased: nothing stored yet (BoardLink writes the defaults)
-  *len = boardlink::kBlobSize;
+bool EepromMedium::read(size_t offset, uint8_t* buf, size_t len) {
+  if (buf == nullptr || offset + len > kEepromSize - kLinkBlobOffset) return false;
+  eeprom_read_block(buf, reinterpret_cast<const void*>(kLinkBlobOffset + offset), len);
   return true;
 }
 
-bool EepromConfigStore::save(const uint8_t* buf, size_t len) {
-  if (buf == nullptr || len != boardlink::kBlobSize) return false;
-  // eeprom_write_block skips unchanged bytes, sparing the FlexRAM's wear.
-  eeprom_write_block(buf, reinterpret_cast<void*>(kLinkBlobOffset), len);
-  uint8_t back[boardlink::kBlobSize];
-  eeprom_read_block(back, reinterpret_cast<const void*>(kLinkBlobOffset), len);
-  return memcmp(back, buf, len) == 0;
+bool EepromMedium::write(size_t offset, const uint8_t* buf, size_t len) {
+  if (buf == nullptr || offset + len > kEepromSize - kLinkBlobOffset) return false;
+  eeprom_write_block(buf, reinterpret_cast<void*>(kLinkBlobOffset + offset), len);
+  return true;  // TwoSlotStore reads the slot back after the commit
 }

@@ -6,8 +6,10 @@
 //   header + payload;
 // - offset kLinkBlobOffset: the bus-configurable part (engine parameters per
 //   node, telemetry decimation) as boardlink's versioned, CRC-protected blob,
-//   written by EepromConfigStore whenever a ConfigSet / TelemetryRate is
-//   accepted, loaded and checked by BoardLink::attach().
+//   kept in two slots with a sequence number (link/slot_store.h) so power
+//   lost in the middle of a write leaves the previous configuration; written
+//   when a ConfigSet / TelemetryRate changes something, loaded and checked
+//   by BoardLink::attach().
 //
 // Anything that does not check out (blank chip, older layout, torn write)
 // gives the defaults, and FAULT_CONFIG_CORRUPT is reported.
@@ -17,6 +19,7 @@
 
 #include "board/board.h"
 #include "link/board_link.h"
+#include "link/slot_store.h"
 
 // Packed: the CRC and the read-back compare cover every byte, so no padding.
 struct __attribute__((packed)) StoredConfig {
@@ -37,10 +40,22 @@ void config_apply(const StoredConfig& s, board::BoardConfig* cfg);
 
 constexpr uint32_t kLinkBlobOffset = 512U;
 
-// boardlink::ConfigStore on the EEPROM emulation: the blob at
-// kLinkBlobOffset, written only where bytes change, read back after writing.
+// The EEPROM emulation as the two-slot store's raw medium: offsets relative
+// to kLinkBlobOffset; eeprom_write_block skips unchanged bytes.
+class EepromMedium final : public boardlink::ByteMedium {
+ public:
+  bool read(size_t offset, uint8_t* buf, size_t len) override;
+  bool write(size_t offset, const uint8_t* buf, size_t len) override;
+};
+
+// boardlink::ConfigStore for the link blob: two slots on EepromMedium.
 class EepromConfigStore final : public boardlink::ConfigStore {
  public:
-  bool load(uint8_t* buf, size_t cap, size_t* len) override;
-  bool save(const uint8_t* buf, size_t len) override;
+  bool load(uint8_t* buf, size_t cap, size_t* len) override { return slots_.load(buf, cap, len); }
+  bool save(const uint8_t* buf, size_t len) override { return slots_.save(buf, len); }
+  uint32_t writes() const override { return slots_.writes(); }
+
+ private:
+  EepromMedium medium_;
+  boardlink::TwoSlotStore slots_{&medium_, 0U, boardlink::kBlobSize};
 };

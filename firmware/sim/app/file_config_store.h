@@ -1,50 +1,91 @@
 // boardlink::ConfigStore on a file (the simulator's stand-in for a board's
 // EEPROM): DIR/config/board<N>.bin in the run folder, so a configuration set
 // over the bus is there again when the board (the simulator) restarts on the
-// same folder. Writes go to a temporary file renamed over the old one, so a
-// killed simulator leaves the old blob or the new one, never half of each.
+// same folder. The file is an image of the board's EEPROM area with the same
+// two-slot layout (link/slot_store.h), written in place byte range by byte
+// range as the EEPROM is: a write cut short (a killed simulator, or a power
+// cut injected with cut_next_write_after) leaves the previous configuration.
 #pragma once
 #include <cstdint>
 #include <cstdio>
 #include <string>
+#include <vector>
 
 #include "link/board_link.h"
+#include "link/slot_store.h"
 
 namespace cbla::sim {
 
-class FileConfigStore final : public boardlink::ConfigStore {
+// The image file as a ByteMedium. A missing file reads as erased EEPROM
+// (0xFF); the first write creates it erased at full size. A file shorter
+// than the image (truncated, emptied) reads 0x00 past its end, so it is
+// "something stored, unreadable", never "nothing stored".
+class FileMedium final : public boardlink::ByteMedium {
  public:
-  explicit FileConfigStore(std::string path) : path_(std::move(path)) {}
+  FileMedium(std::string path, size_t size) : path_(std::move(path)), size_(size) {}
 
-  bool load(uint8_t* buf, size_t cap, size_t* len) override {
-    if (buf == nullptr || len == nullptr) return false;
-    *len = 0U;
+  bool read(size_t offset, uint8_t* buf, size_t len) override {
+    if (buf == nullptr || offset + len > size_) return false;
     std::FILE* f = std::fopen(path_.c_str(), "rb");
-    if (f == nullptr) return false;  // no file: nothing stored
-    if (std::fseek(f, 0, SEEK_END) != 0) {
-      std::fclose(f);
-      return false;
+    if (f == nullptr) {
+      for (size_t i = 0; i < len; ++i) buf[i] = 0xFFU;
+      return true;
     }
-    const long size = std::ftell(f);
-    if (size <= 0) {
-      std::fclose(f);
-      return false;
-    }
-    *len = static_cast<size_t>(size);
-    if (*len <= cap) {
-      std::rewind(f);
-      if (std::fread(buf, 1, *len, f) != *len) *len = 0U;  // unreadable: treated as missing
-    }  // else: too long, reported by size (BoardLink reads it as corrupt)
+    size_t got = 0;
+    if (std::fseek(f, static_cast<long>(offset), SEEK_SET) == 0) got = std::fread(buf, 1, len, f);
     std::fclose(f);
-    return *len != 0U;
+    for (size_t i = got; i < len; ++i) buf[i] = 0x00U;
+    return true;
   }
 
-  bool save(const uint8_t* buf, size_t len) override {
-    if (buf == nullptr) return false;
+  bool write(size_t offset, const uint8_t* buf, size_t len) override {
+    if (buf == nullptr || offset + len > size_ || power_lost_) return false;
+    if (!exists() && !create_erased()) return false;
+    size_t n = len;
+    if (cut_armed_) {  // injected power cut: only the first bytes make it
+      n = cut_after_ < len ? cut_after_ : len;
+      cut_after_ -= n;
+    }
+    std::FILE* f = std::fopen(path_.c_str(), "r+b");
+    if (f == nullptr) return false;
+    bool ok = std::fseek(f, static_cast<long>(offset), SEEK_SET) == 0 && std::fwrite(buf, 1, n, f) == n;
+    ok = std::fclose(f) == 0 && ok;
+    if (n < len) {
+      power_lost_ = true;
+      cut_armed_ = false;
+      return false;
+    }
+    return ok;
+  }
+
+  // The next writes stop after `bytes` more bytes, as if power failed there;
+  // power_lost() then stays true and every write fails until restore_power().
+  void cut_next_write_after(size_t bytes) {
+    cut_armed_ = true;
+    cut_after_ = bytes;
+  }
+  bool power_lost() const { return power_lost_; }
+  void restore_power() {
+    power_lost_ = false;
+    cut_armed_ = false;
+  }
+  const std::string& path() const { return path_; }
+
+ private:
+  bool exists() const {
+    std::FILE* f = std::fopen(path_.c_str(), "rb");
+    if (f == nullptr) return false;
+    std::fclose(f);
+    return true;
+  }
+  // Written to a temporary file renamed into place, so the file is never
+  // half-created.
+  bool create_erased() {
     const std::string tmp = path_ + ".tmp";
     std::FILE* f = std::fopen(tmp.c_str(), "wb");
     if (f == nullptr) return false;
-    const bool ok = std::fwrite(buf, 1, len, f) == len && std::fflush(f) == 0;
+    const std::vector<uint8_t> erased(size_, 0xFFU);
+    const bool ok = std::fwrite(erased.data(), 1, erased.size(), f) == erased.size();
     if (std::fclose(f) != 0 || !ok) {
       std::remove(tmp.c_str());
       return false;
@@ -52,10 +93,29 @@ class FileConfigStore final : public boardlink::ConfigStore {
     return std::rename(tmp.c_str(), path_.c_str()) == 0;
   }
 
-  const std::string& path() const { return path_; }
+  std::string path_;
+  size_t size_;
+  bool cut_armed_ = false;
+  size_t cut_after_ = 0;
+  bool power_lost_ = false;
+};
+
+class FileConfigStore final : public boardlink::ConfigStore {
+ public:
+  static constexpr size_t kImageSize = boardlink::slot_area_size(boardlink::kBlobSize);
+
+  explicit FileConfigStore(std::string path) : medium_(std::move(path), kImageSize) {}
+
+  bool load(uint8_t* buf, size_t cap, size_t* len) override { return slots_.load(buf, cap, len); }
+  bool save(const uint8_t* buf, size_t len) override { return slots_.save(buf, len); }
+  uint32_t writes() const override { return slots_.writes(); }
+
+  FileMedium& medium() { return medium_; }
+  const std::string& path() const { return medium_.path(); }
 
  private:
-  std::string path_;
+  FileMedium medium_;
+  boardlink::TwoSlotStore slots_{&medium_, 0U, boardlink::kBlobSize};
 };
 
 }  // namespace cbla::sim

@@ -228,6 +228,7 @@ bool fill(const Vector& v, bus::Message* m) {
     h.max_step_time_us = r.u("max_step_time_us");
     h.can_tx_error_count = r.u("can_tx_error_count");
     h.can_rx_error_count = r.u("can_rx_error_count");
+    h.store_writes = r.u("store_writes");
     h.fault_flags = r.u("fault_flags");
   } else if (v.message == "StepTelemetry") {
     m->kind = bus::Kind::kStepTelemetry;

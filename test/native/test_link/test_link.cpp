@@ -14,6 +14,8 @@
 #include "bus/transfer.h"
 #include "cbla/prng.h"
 #include "link/board_link.h"
+#include "link/slot_store.h"
+#include "../support/ram_medium.h"
 #include "simbus/sim_bus.h"
 
 namespace {
@@ -40,7 +42,7 @@ struct Received {
 // host-side transfer layer, and a third port for another board's frames.
 class Rig {
  public:
-  explicit Rig(MemoryConfigStore* store, uint8_t tentacles = board::kTentacles, bool restart_only = false)
+  explicit Rig(boardlink::ConfigStore* store, uint8_t tentacles = board::kTentacles, bool restart_only = false)
       : store_(store), tentacles_(tentacles) {
     (void)restart_only;
     bus_ = std::make_unique<cbla::simbus::SimBus>();
@@ -180,7 +182,7 @@ class Rig {
   // Sends a frame from the "other" port (another board, or a forged echo).
   void inject(const bus::CanFrame& f) { ASSERT_TRUE(bus_->send(other_port, f)); }
 
-  MemoryConfigStore* store_;
+  boardlink::ConfigStore* store_;
   uint8_t tentacles_;
   std::unique_ptr<cbla::simbus::SimBus> bus_;
   int host_port = -1, board_port = -1, other_port = -1;
@@ -414,6 +416,84 @@ TEST(BoardLink, StoreWriteFailureRejectsAndKeepsTheOldConfig) {
   EXPECT_EQ(r.reason, cbla_ReasonCode_REASON_STORAGE_ERROR);
   EXPECT_EQ(rig.board->engine(0)->params().ridge, old);
   EXPECT_EQ(value_of(r, cbla::ParamId::kRidge), old);
+}
+
+TEST(BoardLink, ARequestThatChangesNothingWritesNothing) {
+  MemoryConfigStore store;
+  Rig rig(&store);
+  ASSERT_TRUE(rig.set(0, {{pid(cbla::ParamId::kRidge), 0.02f}}).accepted);
+  const uint32_t saves = store.saves;
+  const uint32_t version = rig.board->config_version();
+  // The same value again, an empty set, and the decimation in force: all
+  // accepted, none rewrites the store or bumps the version.
+  const cbla_ConfigReply same = rig.set(0, {{pid(cbla::ParamId::kRidge), 0.02f}});
+  EXPECT_TRUE(same.accepted);
+  EXPECT_EQ(value_of(same, cbla::ParamId::kRidge), 0.02f);
+  EXPECT_TRUE(rig.set(0, {}).accepted);
+  EXPECT_TRUE(rig.set_rate(0, rig.link->decimation(0)).accepted);
+  EXPECT_EQ(store.saves, saves);
+  EXPECT_EQ(rig.board->config_version(), version);
+  EXPECT_EQ(rig.link->counters().config_unchanged, 3U);
+  // A real change still writes.
+  EXPECT_TRUE(rig.set(0, {{pid(cbla::ParamId::kRidge), 0.03f}}).accepted);
+  EXPECT_EQ(store.saves, saves + 1U);
+}
+
+TEST(BoardLink, HeartbeatReportsTheStoreWrites) {
+  cbla_test::RamMedium medium(boardlink::slot_area_size(boardlink::kBlobSize));
+  boardlink::TwoSlotStore store(&medium, 0U, boardlink::kBlobSize);
+  Rig rig(&store);  // first boot writes the defaults: write 1
+  ASSERT_TRUE(rig.set(0, {{pid(cbla::ParamId::kRidge), 0.02f}}).accepted);
+  ASSERT_TRUE(rig.set(1, {{pid(cbla::ParamId::kRidge), 0.02f}}).accepted);
+  rig.boot();  // the count lives in the store, not in RAM
+  const size_t from = rig.rx.size();
+  rig.run(1500000);
+  size_t heartbeats = 0;
+  for (size_t i = from; i < rig.rx.size(); ++i) {
+    if (rig.rx[i].msg.kind != bus::Kind::kHeartbeat) continue;
+    ++heartbeats;
+    EXPECT_EQ(rig.rx[i].msg.heartbeat.store_writes, 3U);
+  }
+  EXPECT_GE(heartbeats, 1U);
+}
+
+TEST(BoardLink, UnreadableStoreIsCorruptNotMissing) {
+  cbla_test::RamMedium medium(boardlink::slot_area_size(boardlink::kBlobSize));
+  medium.bytes.assign(medium.bytes.size(), 0x00U);  // written, but no valid slot
+  boardlink::TwoSlotStore store(&medium, 0U, boardlink::kBlobSize);
+  Rig rig(&store);
+  EXPECT_EQ(rig.load, LoadResult::kCorrupt);
+  EXPECT_EQ(rig.link->counters().store_faults, 1U);
+  EXPECT_NE(rig.link->fault_flags() & (1U << cbla_FaultCode_FAULT_CONFIG_CORRUPT), 0U);
+}
+
+// Power lost at every byte of the store write a ConfigSet causes: after the
+// restart the board runs the configuration set before, never the defaults.
+TEST(BoardLink, PowerCutDuringAConfigWriteKeepsThePreviousConfig) {
+  cbla_test::RamMedium medium(boardlink::slot_area_size(boardlink::kBlobSize));
+  boardlink::TwoSlotStore store(&medium, 0U, boardlink::kBlobSize);
+  Rig rig(&store);
+  ASSERT_TRUE(rig.set(0, {{pid(cbla::ParamId::kRidge), 0.02f}}).accepted);
+  const std::vector<uint8_t> pristine = medium.bytes;
+  const size_t total = boardlink::kBlobSize + boardlink::kSlotOverhead + 2U;
+  for (size_t cut = 0; cut <= total; cut += (cut < 24 || cut + 24 > total) ? 1 : 7) {
+    medium.bytes = pristine;
+    medium.powered_off = false;
+    medium.budget = static_cast<long>(cut);
+    rig.boot();
+    ASSERT_EQ(rig.load, LoadResult::kOk);
+    (void)rig.set(0, {{pid(cbla::ParamId::kRidge), 0.05f}});  // power fails inside the write
+    medium.powered_off = false;
+    medium.budget = -1;
+    rig.boot();
+    EXPECT_EQ(rig.load, LoadResult::kOk) << "cut " << cut;
+    const float ridge = rig.board->engine(0)->params().ridge;
+    if (cut < total) {
+      EXPECT_EQ(ridge, 0.02f) << "power lost after " << cut << " bytes";
+    } else {
+      EXPECT_EQ(ridge, 0.05f);
+    }
+  }
 }
 
 // ------------------------------------------------------------------ tree

@@ -25,6 +25,17 @@ static_assert(sizeof(cbla_Heartbeat{}.engine_mode) / sizeof(cbla_Heartbeat{}.eng
 
 bool param_id_ok(uint32_t id) { return id >= 1U && id <= cbla::kParamCount; }
 
+// Equal as far as the bus can see: every parameter in the table reads the same.
+bool same_params(const cbla::EngineParams& a, const cbla::EngineParams& b) {
+  const cbla::ParamInfo* table = cbla::param_table();
+  for (uint8_t i = 0U; i < cbla::kParamCount; ++i) {
+    float va = 0.0f, vb = 0.0f;
+    const bool ha = cbla::param_get(a, table[i].id, &va), hb = cbla::param_get(b, table[i].id, &vb);
+    if (ha != hb || (ha && va != vb)) return false;
+  }
+  return true;
+}
+
 // Which parameter a whole-struct error points at (for ConfigReply.param).
 cbla::ParamId param_of(cbla::ParamError e) {
   switch (e) {
@@ -97,7 +108,8 @@ LoadResult BoardLink::attach(board::Board* b, uint64_t now_us) {
   size_t len = 0U;
   const bool got = store_->load(buf, sizeof(buf), &len);
   StoredLinkConfig stored;
-  const BlobError e = got ? decode_blob(buf, len, &stored) : BlobError::kMissing;
+  // Something stored but unreadable (len 0) is corrupt, never "nothing stored".
+  const BlobError e = !got ? BlobError::kMissing : (len == 0U ? BlobError::kCorrupt : decode_blob(buf, len, &stored));
   if (e == BlobError::kMissing) {  // first boot (or an erased chip): not a fault
     if (cfg_.write_defaults_on_missing) (void)persist();  // first boot: the next load is kOk
     return LoadResult::kMissing;
@@ -249,6 +261,14 @@ void BoardLink::config_set(uint8_t from, const cbla_ConfigSet& m) {
     reply(from, m.node, kOutOfRange, static_cast<uint8_t>(param_of(fit)), cbla::describe(fit));
     return;
   }
+  if (same_params(trial, before)) {
+    // Nothing changes (an empty set, or the current values again): accepted,
+    // but neither the engine nor the store is touched (EEPROM wear).
+    ++counters_.config_accepted;
+    ++counters_.config_unchanged;
+    reply(from, m.node, kOk, 0U, "");
+    return;
+  }
   const cbla::ParamError applied = board_->set_params(m.node, trial);
   if (applied != cbla::ParamError::kOk) {
     ++counters_.config_rejected;
@@ -275,9 +295,17 @@ void BoardLink::telemetry_rate(uint8_t from, const cbla_TelemetryRate& m) {
     return;
   }
   uint16_t before[kNodes];
+  bool changed = false;
   for (uint8_t n = 0U; n < kNodes; ++n) {
     before[n] = decimation_[n];
     if (all || m.node == n) decimation_[n] = m.decimation;
+    changed = changed || decimation_[n] != before[n];
+  }
+  if (!changed) {
+    ++counters_.config_accepted;
+    ++counters_.config_unchanged;
+    reply(from, all ? 0U : m.node, kOk, 0U, "");
+    return;
   }
   if (!persist()) {
     for (uint8_t n = 0U; n < kNodes; ++n) decimation_[n] = before[n];
@@ -503,6 +531,7 @@ void BoardLink::send_heartbeat(uint64_t now_us) {
   m.fault_flags = fault_flags_;
   m.can_tx_error_count = can_tec_;
   m.can_rx_error_count = can_rec_;
+  m.store_writes = store_ != nullptr ? store_->writes() : 0U;
   max_step_us_ = 0U;  // a maximum per heartbeat interval
   if (bus::send(sender_, bus::kBroadcastId, m)) ++counters_.heartbeats;
 }

@@ -35,12 +35,16 @@ static_assert(kNodes <= bus::kMaxNodesPerBoard, "the wire carries at most 4 node
 class ConfigStore {
  public:
   // Copies the stored blob into buf[0..cap); *len = its size. False when
-  // nothing is stored or the medium fails (both count as "missing"). A
+  // nothing is stored or the medium fails (both count as "missing"). True
+  // with *len = 0: something is stored but it is unreadable (corrupt). A
   // stored blob longer than cap: copy nothing, return true with *len = its
-  // real size (it then reads as corrupt).
+  // real size (it then reads as corrupt too).
   virtual bool load(uint8_t* buf, size_t cap, size_t* len) = 0;
   // Replaces the stored blob; false when the write (or its read-back) failed.
   virtual bool save(const uint8_t* buf, size_t len) = 0;
+  // Writes made to the medium so far (wear), for the heartbeat; 0 where the
+  // store cannot tell.
+  virtual uint32_t writes() const { return 0U; }
 
  protected:
   ~ConfigStore() = default;
@@ -94,6 +98,7 @@ class MemoryConfigStore final : public ConfigStore {
     ++saves;
     return true;
   }
+  uint32_t writes() const override { return saves; }
   void erase() { len_ = 0U; }
   // For fault-injection tests: the raw backing bytes.
   uint8_t* bytes() { return data_; }
@@ -138,6 +143,7 @@ struct LinkCounters {
   uint32_t tree_regions = 0U;       // TreeRegion transfers queued
   uint32_t tree_restarts = 0U;      // dumps restarted (new dump id) because the tree split meanwhile
   uint32_t store_faults = 0U;       // corrupt / refused blob at load, failed saves (not a blank store)
+  uint32_t config_unchanged = 0U;   // accepted requests that changed nothing (so nothing was written)
 };
 
 enum class LoadResult : uint8_t {
