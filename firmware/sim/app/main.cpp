@@ -50,7 +50,13 @@ void help() {
       kUsage);
 }
 
+// A decimal number in [lo, hi]: digits, one point, an exponent; no hex, no
+// inf/nan, no trailing garbage.
 bool parse_number(const char* s, double lo, double hi, double* out) {
+  if (s == nullptr || *s == '\0') return false;
+  for (const char* c = s; *c != '\0'; ++c) {
+    if (std::strchr("0123456789.eE+-", *c) == nullptr) return false;
+  }
   char* end = nullptr;
   const double v = std::strtod(s, &end);
   if (end == s || *end != '\0' || !(v >= lo && v <= hi)) return false;
@@ -102,7 +108,10 @@ int main(int argc, char** argv) {
       opt.progress = false;
     } else if (a == "--socketcand") {
       const char* v = value("--socketcand");
-      if (!v || std::strchr(v, ':') == nullptr) return usage("--socketcand needs HOST:PORT");
+      std::string host;
+      uint16_t port = 0;
+      if (!v || !cbla::sim::parse_host_port(v, &host, &port))
+        return usage("--socketcand needs IPV4:PORT, a numeric address and a decimal port 0..65535");
       opt.socketcand = v;
     } else if (a == "--steps-every") {
       uint64_t n = 0;
@@ -129,7 +138,7 @@ int main(int argc, char** argv) {
   try {
     path = cbla::sim::resolve_scenario_path(scenario_arg, sdir ? sdir : CBLA_SOURCE_DIR "/scenarios");
     sc = cbla::sim::load_scenario(path);
-  } catch (const cbla::sim::ScenarioError& e) {
+  } catch (const std::exception& e) {  // ScenarioError, or anything else a malformed file provokes
     std::fprintf(stderr, "cbla-sim: %s\n", e.what());
     return 2;
   }

@@ -33,6 +33,13 @@ double num(const json& j, const std::string& where, double lo, double hi) {
   return v;
 }
 
+// A whole number in [lo, hi] (1 and 1.0 are fine, 1.5 is not).
+uint64_t integer(const json& j, const std::string& where, double lo, double hi) {
+  const double v = num(j, where, lo, hi);
+  if (std::floor(v) != v) fail(where, "must be a whole number");
+  return static_cast<uint64_t>(v);
+}
+
 float numf(const json& j, const std::string& where, double lo, double hi) {
   return static_cast<float>(num(j, where, lo, hi));
 }
@@ -155,7 +162,7 @@ Scenario parse_scenario(const std::string& text, const std::string& origin) {
   json j;
   try {
     j = json::parse(text);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {  // syntax, and numbers beyond double (1e999: out_of_range)
     throw ScenarioError(origin + ": not valid JSON: " + e.what());
   }
   Scenario s;
@@ -173,17 +180,15 @@ Scenario parse_scenario(const std::string& text, const std::string& origin) {
   }
   if (!j.contains("duration_s")) fail(w + ".duration_s", "missing");
   s.duration_s = numf(j["duration_s"], w + ".duration_s", 0.1, 7 * 24 * 3600.0);
-  if (j.contains("seed")) s.seed = static_cast<uint64_t>(num(j["seed"], w + ".seed", 0, 4294967295.0));
+  if (j.contains("seed")) s.seed = integer(j["seed"], w + ".seed", 0, 4294967295.0);
   if (j.contains("tick_s")) s.tick_s = numf(j["tick_s"], w + ".tick_s", 0.001, 0.05);
   if (j.contains("tree_snapshot_every_s")) s.tree_every_s = numf(j["tree_snapshot_every_s"], w + ".tree_snapshot_every_s", 0, 1e6);
-  if (j.contains("telemetry_every")) s.telemetry_every = static_cast<int>(num(j["telemetry_every"], w + ".telemetry_every", 1, 100000));
+  if (j.contains("telemetry_every")) s.telemetry_every = static_cast<int>(integer(j["telemetry_every"], w + ".telemetry_every", 1, 100000));
   if (j.contains("idle")) s.idle = boolean(j["idle"], w + ".idle");
   if (j.contains("sma_activation_s")) s.sma_activation_s = numf(j["sma_activation_s"], w + ".sma_activation_s", 0.1, 10);
   if (j.contains("neighbour_timeout_s")) s.neighbour_timeout_s = numf(j["neighbour_timeout_s"], w + ".neighbour_timeout_s", 0.01, 60);
   if (j.contains("protocell_inputs")) {
-    const double n = num(j["protocell_inputs"], w + ".protocell_inputs", 1, 3);
-    if (n != static_cast<double>(static_cast<int>(n))) fail(w + ".protocell_inputs", "must be 1, 2 or 3");
-    s.protocell_inputs = static_cast<uint8_t>(n);
+    s.protocell_inputs = static_cast<uint8_t>(integer(j["protocell_inputs"], w + ".protocell_inputs", 1, 3));
   }
   if (j.contains("protocell_candidate_span"))
     s.protocell_candidate_span = numf(j["protocell_candidate_span"], w + ".protocell_candidate_span", 0, 100);
@@ -201,8 +206,7 @@ Scenario parse_scenario(const std::string& text, const std::string& origin) {
     check_keys(b, bw, {"id", "position", "facing_deg", "nodes", "neighbours", "params"});
     BoardSpec spec;
     if (!b.contains("id")) fail(bw + ".id", "missing");
-    spec.id = static_cast<uint8_t>(num(b["id"], bw + ".id", 1, 126));
-    if (std::floor(b["id"].get<double>()) != b["id"].get<double>()) fail(bw + ".id", "must be an integer");
+    spec.id = static_cast<uint8_t>(integer(b["id"], bw + ".id", 1, 126));
     if (!ids.insert(spec.id).second) fail(bw + ".id", "duplicate board id");
     if (b.contains("position")) {
       const physics::Vec2 p = point(b["position"], bw + ".position");
@@ -229,7 +233,7 @@ Scenario parse_scenario(const std::string& text, const std::string& origin) {
     if (b.contains("neighbours")) {
       if (!b["neighbours"].is_array() || b["neighbours"].size() > board::kMaxNeighbours)
         fail(bw + ".neighbours", "must be an array of at most 8 board ids");
-      for (const json& n : b["neighbours"]) spec.neighbours.push_back(static_cast<uint8_t>(num(n, bw + ".neighbours", 1, 126)));
+      for (const json& n : b["neighbours"]) spec.neighbours.push_back(static_cast<uint8_t>(integer(n, bw + ".neighbours", 1, 126)));
     }
     if (b.contains("params")) {
       check_keys(b["params"], bw + ".params", {"protocell", "tentacle"});
@@ -300,7 +304,7 @@ Scenario parse_scenario(const std::string& text, const std::string& origin) {
     const json& b = j["bus"];
     check_keys(b, w + ".bus", {"enabled", "bitrate", "faults"});
     if (b.contains("enabled")) s.bus_enabled = boolean(b["enabled"], w + ".bus.enabled");
-    if (b.contains("bitrate")) s.bitrate = static_cast<uint32_t>(num(b["bitrate"], w + ".bus.bitrate", 10000, 1000000));
+    if (b.contains("bitrate")) s.bitrate = static_cast<uint32_t>(integer(b["bitrate"], w + ".bus.bitrate", 10000, 1000000));
     if (b.contains("faults")) {
       const json& f = b["faults"];
       check_keys(f, w + ".bus.faults", {"drop_probability", "bitflip_probability", "error_frame_probability"});

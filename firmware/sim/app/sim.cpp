@@ -1,6 +1,7 @@
 #include "sim.h"
 #include "thinned_series.h"
 
+#include <arpa/inet.h>
 #include <sys/stat.h>
 
 #include <chrono>
@@ -42,6 +43,7 @@ void make_dir(const std::string& p) {
 }
 
 const char* kNodeNames[board::kNodesPerBoard] = {"protocell", "tentacle1", "tentacle2", "tentacle3"};
+constexpr uint32_t kHostMailboxDepth = 64U;  // socketcand clients' frames on their way to the bus
 
 // Hal on the physical models of one cluster.
 class SimHal final : public board::Hal {
@@ -206,16 +208,15 @@ void Runner::setup_bus() {
     });
   }
   if (!opt_.socketcand.empty()) {
-    const size_t colon = opt_.socketcand.rfind(':');
     simbus::SocketcandServerConfig sc;
-    sc.host = opt_.socketcand.substr(0, colon);
-    const long port = std::strtol(opt_.socketcand.substr(colon + 1).c_str(), nullptr, 10);
-    if (port < 0 || port > 65535) throw ScenarioError("--socketcand: bad port");
-    sc.port = static_cast<uint16_t>(port);
+    if (!parse_host_port(opt_.socketcand, &sc.host, &sc.port))
+      throw ScenarioError("--socketcand needs IPV4:PORT (port 0..65535), got '" + opt_.socketcand + "'");
     server_ = std::make_unique<simbus::SocketcandServer>(sc);
     std::string err;
     if (!server_->start(&err)) throw std::runtime_error("socketcand: " + err);
-    host_port_ = bus_->attach("host");
+    // Deep enough for a whole 56-frame transfer in one tick; what does not
+    // fit waits in the server's inbox (socketcand_bridge.h).
+    host_port_ = bus_->attach("host", kHostMailboxDepth);
     simbus::bridge_bus_to_server(*bus_, *server_, host_port_);
     std::fprintf(stderr, "cbla-sim: socketcand endpoint %s:%u channel can0\n", sc.host.c_str(),
                  static_cast<unsigned>(server_->port()));
@@ -415,6 +416,20 @@ void Runner::write_summary(const RunResult& res) {
                                 {"dropped", bus_->bus_stats().dropped}, {"error_frames", bus_->bus_stats().error_frames}}
                          : json(nullptr)},
             {"nodes", nodes}};
+  if (server_) {
+    // Every frame a client sent is on the bus or counted as refused here.
+    const simbus::SocketcandStats st = server_->stats();
+    const simbus::PortStats hp = bus_->port_stats(host_port_);
+    s["socketcand"] = {{"clients_accepted", st.clients_accepted}, {"clients_rejected", st.clients_rejected},
+                       {"clients_reaped_handshake", st.clients_reaped_handshake},
+                       {"clients_reaped_stalled", st.clients_reaped_stalled},
+                       {"clients_dropped_overlong", st.clients_dropped_overlong},
+                       {"clients_dropped_garbage", st.clients_dropped_garbage}, {"bad_messages", st.bad_messages},
+                       {"garbage_bytes", st.garbage_bytes}, {"frames_from_clients", st.frames_from_clients},
+                       {"inbox_overflow", st.inbox_overflow}, {"frames_to_bus", hp.tx_queued},
+                       {"frames_refused_by_bus", hp.tx_overflow + hp.tx_rejected_invalid},
+                       {"frames_dropped_slow_clients", st.frames_dropped_slow}};
+  }
   // Experiment 2 metrics: relative to the first occupant's entry.
   if (room_.size() > 0) {
     const double enter = room_.path(0).enter_s;
@@ -604,13 +619,40 @@ RunResult Runner::run() {
   steps_ = nullptr;
   if (buslog_ != nullptr) std::fclose(buslog_);
   buslog_ = nullptr;
-  if (server_) server_->stop();
+  if (server_) {
+    server_->stop();
+    const simbus::SocketcandStats st = server_->stats();
+    std::fprintf(stderr,
+                 "cbla-sim: socketcand: %llu clients (%llu turned away: table full, %llu closed: no handshake, %llu "
+                 "closed: not reading), %llu frames from clients, %llu refused (inbox full)\n",
+                 static_cast<unsigned long long>(st.clients_accepted), static_cast<unsigned long long>(st.clients_rejected),
+                 static_cast<unsigned long long>(st.clients_reaped_handshake),
+                 static_cast<unsigned long long>(st.clients_reaped_stalled),
+                 static_cast<unsigned long long>(st.frames_from_clients), static_cast<unsigned long long>(st.inbox_overflow));
+  }
   write_trees("");
   write_summary(res);
   return res;
 }
 
 }  // namespace
+
+bool parse_host_port(const std::string& text, std::string* host, uint16_t* port) {
+  const size_t colon = text.rfind(':');
+  if (colon == std::string::npos || colon == 0U) return false;
+  const std::string h = text.substr(0, colon), p = text.substr(colon + 1U);
+  if (p.empty() || p.size() > 5U) return false;
+  unsigned long v = 0U;
+  for (char c : p) {
+    if (c < '0' || c > '9') return false;  // no sign, no hex, no trailing garbage
+    v = v * 10U + static_cast<unsigned long>(c - '0');
+  }
+  in_addr addr{};
+  if (v > 65535U || inet_pton(AF_INET, h.c_str(), &addr) != 1) return false;
+  *host = h;
+  *port = static_cast<uint16_t>(v);
+  return true;
+}
 
 RunResult run(const Scenario& scenario, const std::string& scenario_path, const RunOptions& options) {
   Runner r(scenario, scenario_path, options);

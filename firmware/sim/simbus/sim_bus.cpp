@@ -106,6 +106,12 @@ size_t SimBus::tx_pending(int port) const {
   return ports_[port].tx.size() + (own_in_flight ? 1U : 0U);
 }
 
+size_t SimBus::tx_room(int port) const {
+  if (!valid_port(port) || !ports_[port].online) return 0U;
+  const size_t pending = tx_pending(port);
+  return pending >= ports_[port].tx_depth ? 0U : ports_[port].tx_depth - pending;
+}
+
 bool SimBus::receive(int port, Delivery* out) {
   if (!valid_port(port) || out == nullptr) return false;
   Port& p = ports_[port];

@@ -143,6 +143,7 @@ class SimBus {
   // the per-port FIFO order holds). Lets a caller schedule within a step.
   bool send_at(int port, const bus::CanFrame& frame, uint64_t t_us, uint32_t tag = 0U);
   size_t tx_pending(int port) const;  // queued frames, the one in flight included
+  size_t tx_room(int port) const;     // frames send() would accept now (0 when offline)
 
   // Receive side. Without a callback frames wait in the port's RX queue.
   bool receive(int port, Delivery* out);

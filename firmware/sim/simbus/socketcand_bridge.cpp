@@ -13,9 +13,11 @@ size_t inject_client_frames(SocketcandServer& server, SimBus& bus, int host_port
   size_t taken = 0U;
   bus::CanFrame frame;
   uint32_t client = 0U;
-  while (taken < max_frames && server.pop_client_frame(&frame, &client)) {
+  // Only as many as the host mailbox takes now: the rest stay queued in the
+  // server's inbox (bounded, refusals counted there) for the next call.
+  while (taken < max_frames && bus.tx_room(host_port) > 0U && server.pop_client_frame(&frame, &client)) {
     ++taken;
-    (void)bus.send(host_port, frame, client);  // refusals are counted by the bus
+    (void)bus.send(host_port, frame, client);  // an invalid frame is counted by the bus
   }
   return taken;
 }

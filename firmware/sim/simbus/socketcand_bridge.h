@@ -24,8 +24,9 @@ namespace cbla::simbus {
 int bridge_bus_to_server(SimBus& bus, SocketcandServer& server, int host_port);
 
 // Moves up to `max_frames` frames from the server's inbox onto the bus from
-// `host_port` at the bus's current time. Frames the host mailbox cannot take
-// are counted in that port's tx_overflow. Returns how many were taken from
+// `host_port` at the bus's current time, no more than the host mailbox has
+// room for: the others stay in the inbox, in order, for the next call (a
+// client's frames are never dropped here). Returns how many were taken from
 // the inbox. Call from the thread that owns the bus.
 size_t inject_client_frames(SocketcandServer& server, SimBus& bus, int host_port, size_t max_frames = 256U);
 

@@ -71,6 +71,9 @@ struct SocketcandServer::Client {
   Clock::time_point quiet_until{};
   uint64_t garbage_seen = 0U;
   bool closing = false;
+  bool reached_raw = false;           // the handshake was completed once
+  Clock::time_point connected_at{};
+  Clock::time_point last_progress{};  // output last drained or moved
 
   explicit Client(size_t max_len) : splitter(max_len) {}
   size_t pending() const { return out.size() - out_off; }
@@ -207,8 +210,11 @@ bool SocketcandServer::pop_client_frame(bus::CanFrame* frame, uint32_t* client_i
   std::lock_guard<std::mutex> lock(inbox_mu_);
   if (inbox_.empty()) return false;
   *frame = inbox_.front().frame;
-  if (client_id != nullptr) *client_id = inbox_.front().client_id;
+  const uint32_t from = inbox_.front().client_id;
+  if (client_id != nullptr) *client_id = from;
   inbox_.pop_front();
+  auto it = inbox_per_client_.find(from);
+  if (it != inbox_per_client_.end() && --it->second == 0U) inbox_per_client_.erase(it);
   return true;
 }
 
@@ -227,6 +233,8 @@ SocketcandStats SocketcandServer::stats() const {
   s.frames_published = n_.frames_published.load();
   s.frames_queued_to_clients = n_.frames_queued_to_clients.load();
   s.frames_dropped_slow = n_.frames_dropped_slow.load();
+  s.clients_reaped_handshake = n_.clients_reaped_handshake.load();
+  s.clients_reaped_stalled = n_.clients_reaped_stalled.load();
   s.clients_now = clients_now_.load();
   return s;
 }
@@ -257,6 +265,14 @@ void SocketcandServer::accept_clients() {
     if (config_.socket_send_buffer > 0) {
       (void)setsockopt(fd, SOL_SOCKET, SO_SNDBUF, &config_.socket_send_buffer, sizeof config_.socket_send_buffer);
     }
+#ifdef TCP_USER_TIMEOUT
+    // A peer that vanished without closing (half-open) stops acknowledging:
+    // the kernel then ends the connection after the stall timeout.
+    if (config_.stall_timeout_ms > 0U) {
+      const unsigned int user_timeout = config_.stall_timeout_ms;
+      (void)setsockopt(fd, IPPROTO_TCP, TCP_USER_TIMEOUT, &user_timeout, sizeof user_timeout);
+    }
+#endif
     std::lock_guard<std::mutex> lock(mu_);
     if (clients_.size() >= config_.max_clients) {
       const ssize_t r = send(fd, kErrTooMany, sizeof kErrTooMany - 1U, kSendFlags);
@@ -267,6 +283,8 @@ void SocketcandServer::accept_clients() {
     }
     auto c = std::make_unique<Client>(config_.max_message_len);
     c->fd = fd;
+    c->connected_at = Clock::now();
+    c->last_progress = c->connected_at;
     c->id = next_client_id_++;
     if (next_client_id_ == 0U) next_client_id_ = 1U;  // 0 means "nobody"
     queue_text(*c, kHi, sizeof kHi - 1U);
@@ -284,12 +302,15 @@ bool SocketcandServer::handle_message(Client& c, const char* body, size_t len) {
   if (cmd.kind == K::kSend && c.state != S::kGreeted) {
     ++n_.messages;
     std::lock_guard<std::mutex> lock(inbox_mu_);
-    if (inbox_.size() >= config_.inbox_capacity) {
-      ++n_.inbox_overflow;
+    size_t& mine = inbox_per_client_[c.id];
+    if (inbox_.size() >= config_.inbox_capacity || mine >= config_.inbox_per_client) {
+      ++n_.inbox_overflow;  // refused, and counted: one client cannot fill the inbox for all
     } else {
       inbox_.push_back(InboxItem{cmd.frame, c.id});
+      ++mine;
       ++n_.frames_from_clients;
     }
+    if (mine == 0U) inbox_per_client_.erase(c.id);
     // Fall through to the quiet-period check below.
   }
 
@@ -328,6 +349,7 @@ bool SocketcandServer::handle_message(Client& c, const char* body, size_t len) {
         ++n_.messages;
         reply(kOk, sizeof kOk - 1U);
         ++raw_clients_;
+        c.reached_raw = true;
         if (config_.rawmode_quiet_ms == 0U) {
           c.state = S::kRaw;
         } else {
@@ -408,11 +430,30 @@ bool SocketcandServer::read_client(Client& c) {
   return true;
 }
 
+void SocketcandServer::reap_idle_locked() {
+  const Clock::time_point now = Clock::now();
+  for (auto& cp : clients_) {
+    Client& c = *cp;
+    if (c.closing) continue;
+    if (!c.reached_raw && config_.handshake_timeout_ms > 0U &&
+        now - c.connected_at > std::chrono::milliseconds(config_.handshake_timeout_ms)) {
+      c.closing = true;
+      ++n_.clients_reaped_handshake;
+    } else if (c.pending() > 0U && config_.stall_timeout_ms > 0U &&
+               now - c.last_progress > std::chrono::milliseconds(config_.stall_timeout_ms)) {
+      c.closing = true;
+      ++n_.clients_reaped_stalled;
+    }
+  }
+}
+
 bool SocketcandServer::flush_client(Client& c) {
+  if (c.pending() == 0U) c.last_progress = Clock::now();  // nothing owed: not stalled
   while (c.pending() > 0U) {
     const ssize_t n = send(c.fd, c.out.data() + c.out_off, c.pending(), kSendFlags);
     if (n > 0) {
       c.out_off += static_cast<size_t>(n);
+      c.last_progress = Clock::now();
       continue;
     }
     if (n < 0 && errno == EINTR) continue;
@@ -455,6 +496,8 @@ void SocketcandServer::run() {
         const short events = static_cast<short>(POLLIN | (c.pending() > 0U ? POLLOUT : 0));
         fds.push_back(pollfd{c.fd, events, 0});
       }
+      // Wake often enough to apply the handshake and stall timeouts.
+      if (!clients_.empty() && timeout_ms > 250) timeout_ms = 250;
     }
     const int pr = poll(fds.data(), static_cast<nfds_t>(fds.size()), timeout_ms);
     if (stop_.load()) break;
@@ -490,6 +533,7 @@ void SocketcandServer::run() {
     for (auto& cp : clients_) {
       if (!cp->closing && !flush_client(*cp)) cp->closing = true;
     }
+    reap_idle_locked();
     for (size_t i = clients_.size(); i > 0U; --i) {
       if (clients_[i - 1U]->closing) close_client_locked(i - 1U);
     }

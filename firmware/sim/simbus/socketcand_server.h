@@ -23,7 +23,14 @@
 // max_garbage_bytes of junk, drops that client only. Each client has a
 // bounded output buffer; a client that does not read loses frames (counted),
 // it never blocks the simulation. Extra clients beyond max_clients get
-// "< error too many clients >" and are closed.
+// "< error too many clients >" and are closed. A client slot is never held
+// for long by a client that does nothing useful: one that has not reached
+// raw mode within handshake_timeout_ms is closed, and so is one whose
+// pending output has not moved for stall_timeout_ms (it does not read, or
+// its host vanished: the socket's TCP_USER_TIMEOUT is the same). Frames a
+// client sends wait in a bounded inbox (at most inbox_per_client of them
+// per client); a send beyond that is refused and counted (inbox_overflow),
+// never lost silently.
 //
 // Threading contract:
 // - start()/stop() from the owning thread (stop() is also run by the
@@ -38,6 +45,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <deque>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -59,6 +67,9 @@ struct SocketcandServerConfig {
   int socket_send_buffer = 65536;        // SO_SNDBUF per client (0 = kernel default): bounds
                                          // what hides in the kernel beyond the limit above
   size_t inbox_capacity = 4096U;         // frames from clients awaiting pop_client_frame()
+  size_t inbox_per_client = 1024U;       // of those, at most this many from one client
+  uint32_t handshake_timeout_ms = 3000U; // connected but not in raw mode by then: closed
+  uint32_t stall_timeout_ms = 10000U;    // output pending and not one byte taken for this long: closed
   uint32_t rawmode_quiet_ms = 200U;      // see the quirk above
 };
 
@@ -72,7 +83,9 @@ struct SocketcandStats {
   uint64_t bad_messages = 0U;              // malformed, unknown or out of place
   uint64_t garbage_bytes = 0U;             // junk outside messages and broken partial messages
   uint64_t frames_from_clients = 0U;       // accepted into the inbox
-  uint64_t inbox_overflow = 0U;            // valid sends lost: inbox full
+  uint64_t inbox_overflow = 0U;            // valid sends refused: inbox (or the client's share) full
+  uint64_t clients_reaped_handshake = 0U;  // closed: no raw mode within handshake_timeout_ms
+  uint64_t clients_reaped_stalled = 0U;    // closed: output stuck for stall_timeout_ms
   uint64_t frames_published = 0U;          // publish() calls with a valid frame
   uint64_t frames_queued_to_clients = 0U;  // per-client copies queued
   uint64_t frames_dropped_slow = 0U;       // per-client copies lost: output buffer full
@@ -117,6 +130,7 @@ class SocketcandServer {
   bool flush_client(Client& c);   // false: close it; needs mu_
   void queue_text(Client& c, const char* text, size_t len);  // needs mu_
   void close_client_locked(size_t index);
+  void reap_idle_locked();  // marks clients past their handshake or stall timeout as closing
   void wake();
 
   SocketcandServerConfig config_;
@@ -140,6 +154,7 @@ class SocketcandServer {
     uint32_t client_id;
   };
   std::deque<InboxItem> inbox_;
+  std::map<uint32_t, size_t> inbox_per_client_;  // client id -> its frames in inbox_
 
   std::atomic<uint64_t> clients_now_{0U};
   std::atomic<uint64_t> raw_clients_{0U};
@@ -147,7 +162,8 @@ class SocketcandServer {
     std::atomic<uint64_t> clients_accepted{0U}, clients_rejected{0U}, clients_closed{0U},
         clients_dropped_overlong{0U}, clients_dropped_garbage{0U}, messages{0U}, bad_messages{0U},
         garbage_bytes{0U}, frames_from_clients{0U}, inbox_overflow{0U}, frames_published{0U},
-        frames_queued_to_clients{0U}, frames_dropped_slow{0U};
+        frames_queued_to_clients{0U}, frames_dropped_slow{0U}, clients_reaped_handshake{0U},
+        clients_reaped_stalled{0U};
   };
   Counters n_;
 };

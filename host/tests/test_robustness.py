@@ -1,0 +1,189 @@
+"""Hostile and careless inputs (issue 12) against the real simulator binary
+and the real python-can socketcand client: strict numbers in scenarios and
+on the command line, client frames queued (or refused and counted) instead of
+silently lost, silent connections reaped so a fresh client gets in."""
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+import cbla.bus as cbus
+from cbla.bus import ids
+from cbla.busio import EXIT_OK
+from test_cli_support import REPO, bus_args, cli, sim_binary, simulator
+
+can = pytest.importorskip("can")
+SIM = sim_binary()
+pytestmark = pytest.mark.skipif(not SIM.exists(), reason=f"cbla-sim not built at {SIM} (set CBLA_BUILD_DIR)")
+
+
+def run_sim(*args, timeout: float = 60) -> subprocess.CompletedProcess:
+    return subprocess.run([str(SIM), *map(str, args)], capture_output=True, text=True, timeout=timeout, cwd=REPO)
+
+
+def exp2_with(tmp_path: Path, raw_edit) -> Path:
+    """exp2.json with a textual edit (to write numbers JSON libraries would normalise)."""
+    text = (REPO / "scenarios" / "exp2.json").read_text()
+    edited = raw_edit(text)
+    assert edited != text, "the edit must change the scenario"
+    p = tmp_path / "edited.json"
+    p.write_text(edited)
+    return p
+
+
+def _set_field(text: str, key: str, value: str) -> str:
+    d = json.loads(text)
+    d[key] = "@@"
+    return json.dumps(d).replace('"@@"', value)
+
+
+@pytest.mark.parametrize("key,value,message", [
+    ("duration_s", "1e999", "number overflow"),   # used to abort (std::out_of_range, exit 134)
+    ("seed", "1.5", "whole number"),              # used to run as seed 1
+    ("seed", "-1", "seed"),
+    ("telemetry_every", "2.5", "whole number"),
+])
+def test_scenario_numbers_are_strict(tmp_path, key, value, message):
+    p = exp2_with(tmp_path, lambda t: _set_field(t, key, value))
+    r = run_sim(p, "--out", tmp_path / "o", "--quiet", "--duration", "1")
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    assert message in r.stderr and "terminate" not in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("option,value", [
+    ("--duration", "0x10"), ("--duration", "10s"), ("--duration", "inf"), ("--duration", "nan"),
+    ("--seed", "1.5"), ("--seed", "0x10"), ("--seed", "99999999999"),
+    ("--socketcand", "127.0.0.1:abc"),     # used to bind a random port and exit 0
+    ("--socketcand", "127.0.0.1:29652x"),  # used to bind 29652
+    ("--socketcand", "localhostx:29652"),  # used to exit 1
+    ("--socketcand", "127.0.0.1:70000"), ("--socketcand", "127.0.0.1:"), ("--socketcand", ":29652"),
+    ("--socketcand", "127.0.0.1:-1"),
+])
+def test_command_line_numbers_are_strict(tmp_path, option, value):
+    r = run_sim("exp2", "--out", tmp_path / "o", "--quiet", "--duration", "1", option, value, timeout=20)
+    assert r.returncode == 2, (option, value, r.returncode, r.stderr)
+    assert option in r.stderr, r.stderr
+
+
+# ------------------------------------------------------------------ live endpoint
+def socketcand_bus(port: int) -> "can.BusABC":
+    return can.Bus(interface="socketcand", host="127.0.0.1", port=port, channel="can0")
+
+
+def summary_after(out: Path, ctx) -> dict:
+    ctx.__exit__(None, None, None)
+    return json.loads((out / "summary.json").read_text())
+
+
+def test_a_56_frame_transfer_and_back_to_back_config_sets_get_through(tmp_path):
+    out = tmp_path / "run"
+    ctx = simulator(out, "exp2", duration=60)
+    port, _proc = ctx.__enter__()
+    try:
+        time.sleep(0.5)
+        sender, listener = socketcand_bus(port), socketcand_bus(port)
+        time.sleep(0.5)  # both past the rawmode quiet period
+        # The longest transfer the protocol allows, sent back to back. A kind
+        # boards do not consume, so only the other client and bus.log see it.
+        can_id = ids.make_id(ids.Kind.STEP_TELEMETRY, 125, 0, None)
+        frames = cbus.split_transfer(can_id, 7, bytes(range(256)) + bytes(cbus.MAX_TRANSFER_PAYLOAD - 256))
+        assert len(frames) == cbus.MAX_TRANSFER_FRAMES == 56
+        for f in frames:
+            sender.send(f.to_can())
+        got = []
+        deadline = time.monotonic() + 5
+        while len(got) < len(frames) and time.monotonic() < deadline:
+            m = listener.recv(timeout=0.2)
+            if m is not None and m.arbitration_id == can_id:
+                got.append(bytes(m.data))
+        assert got == [f.data for f in frames], f"{len(got)} of {len(frames)} frames arrived"
+        sender.shutdown()
+        listener.shutdown()
+        # Two 20-value ConfigSets back to back (to two nodes): both answered.
+        board = json.loads((REPO / "scenarios" / "exp2.json").read_text())["boards"][0]["id"]
+        values = {}
+        for node in (0, 1):
+            p = cli(*bus_args(port), "config", "get", board, node, "--json", check_rc=EXIT_OK)
+            values[node] = json.loads(p.stdout)["values"]
+        bus = socketcand_bus(port)
+        time.sleep(0.3)
+        from cbla.params import PARAMS
+        by_name = {name: pid for pid, name in PARAMS.items()}
+        for node in (0, 1):
+            msg = cbus.pb.ConfigSet(node=node, values=[cbus.pb.ParamValue(id=by_name[k], value=v)
+                                                       for k, v in values[node].items()])
+            assert len(msg.values) == 20
+            for f in cbus.message_frames(msg, source=126, destination=board, transfer_id=node):
+                bus.send(f.to_can())
+        dec = cbus.Reassembler(local_node_id=126)
+        replies = set()
+        deadline = time.monotonic() + 5
+        while len(replies) < 2 and time.monotonic() < deadline:
+            m = bus.recv(timeout=0.2)
+            if m is None or not m.is_extended_id:
+                continue
+            t = dec.push(cbus.Frame.from_can(m), int(m.timestamp * 1000) & 0xFFFFFFFF)
+            if t is not None and t.id.kind == ids.Kind.CONFIG_REPLY:
+                r = cbus.decode_transfer(t, dec.counters)
+                if r is not None and r.accepted:
+                    replies.add(r.node)
+        bus.shutdown()
+        assert replies == {0, 1}
+    finally:
+        s = summary_after(out, ctx)
+    sc = s["socketcand"]
+    assert sc["inbox_overflow"] == 0 and sc["frames_refused_by_bus"] == 0, sc
+    assert sc["frames_to_bus"] == sc["frames_from_clients"] >= 56 + 2 * 20, sc
+
+
+def test_frames_beyond_the_inbox_are_refused_and_counted(tmp_path):
+    out = tmp_path / "run"
+    ctx = simulator(out, "exp2", duration=60)
+    port, _proc = ctx.__enter__()
+    sent = 6000  # more than one client's share of the inbox, far more than the bus takes in the time
+    try:
+        s = socket.create_connection(("127.0.0.1", port))
+        s.recv(64)
+        s.sendall(b"< open can0 >< rawmode >")
+        time.sleep(0.3)
+        line = b"< send 1fffff00 8 0 1 2 3 4 5 6 7 >"
+        s.sendall(line * sent)
+        time.sleep(1.5)
+        s.close()
+    finally:
+        summary = summary_after(out, ctx)
+    sc = summary["socketcand"]
+    assert sc["inbox_overflow"] > 0, sc
+    assert sc["frames_from_clients"] + sc["inbox_overflow"] == sent, sc
+    assert sc["frames_to_bus"] == sc["frames_from_clients"], "what the inbox took reached the bus"
+
+
+def test_silent_connections_do_not_lock_clients_out(tmp_path):
+    out = tmp_path / "run"
+    ctx = simulator(out, "exp2", duration=60)
+    port, _proc = ctx.__enter__()
+    silent = []
+    try:
+        for _ in range(8):  # the server's client table is 8
+            silent.append(socket.create_connection(("127.0.0.1", port)))
+        time.sleep(0.3)
+        t0 = time.monotonic()
+        ok = None
+        while time.monotonic() - t0 < 10:
+            p = cli(*bus_args(port), "boards", "--wait", "1.5", "--json", timeout=30)
+            if p.returncode == EXIT_OK:
+                ok = time.monotonic() - t0
+                break
+            time.sleep(0.5)
+        assert ok is not None, "no client got in while 8 silent connections stayed open"
+        assert ok < 8.0
+    finally:
+        for s in silent:
+            s.close()
+        summary = summary_after(out, ctx)
+    assert summary["socketcand"]["clients_reaped_handshake"] >= 8, summary["socketcand"]
