@@ -61,6 +61,14 @@ def _number(parse, kind: str, ok, need: str):
 positive_float = _number(float, "a number", lambda v: v > 0, "> 0")
 nonneg_float = _number(float, "a number", lambda v: 0 <= v < float("inf"), "a finite number >= 0")
 nonneg_int = _number(lambda s: int(s, 0), "an integer", lambda v: v >= 0, ">= 0")
+# Requests are bounded: every try is a request the board must answer, and
+# tries shorter than a reply takes only flood its TX queue.
+MAX_RETRIES = 10
+retries_int = _number(lambda s: int(s, 10), "a decimal integer", lambda v: 0 <= v <= MAX_RETRIES,
+                      f"0..{MAX_RETRIES}")
+MIN_TIMEOUT_S, MAX_TIMEOUT_S = 0.05, 60.0
+request_timeout = _number(float, "a number", lambda v: MIN_TIMEOUT_S <= v <= MAX_TIMEOUT_S,
+                          f"{MIN_TIMEOUT_S:g}..{MAX_TIMEOUT_S:g} s")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -126,8 +134,10 @@ def build_parser() -> argparse.ArgumentParser:
             c.add_argument("assignments", nargs="*", metavar="KEY=VALUE", help="parameters to set")
             c.add_argument("--file", type=Path, metavar="PARAMS", help="parameters from a .toml or .json table "
                            "(name = value, optionally under [params]); KEY=VALUE arguments override it")
-        c.add_argument("--timeout", type=positive_float, default=0.5, metavar="S", help="wait per try (default 0.5 s)")
-        c.add_argument("--retries", type=nonneg_int, default=3, help="extra tries when unanswered (default 3)")
+        c.add_argument("--timeout", type=request_timeout, default=0.5, metavar="S",
+                       help=f"wait per try, {MIN_TIMEOUT_S:g}..{MAX_TIMEOUT_S:g} s (default 0.5 s)")
+        c.add_argument("--retries", type=retries_int, default=3,
+                       help=f"extra tries when unanswered, 0..{MAX_RETRIES} (default 3)")
         c.add_argument("--json", action="store_true", help="print the reply as JSON")
 
     s = sub.add_parser("tree", help="dump a node's region tree", formatter_class=fmt,
@@ -138,8 +148,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", type=Path, metavar="FILE", help="also save the dump as JSON")
     s.add_argument("--from", dest="from_log", type=Path, metavar="LOGFILE",
                    help="read the latest dump from a recording (python-can log or .jsonl) instead of the bus")
-    s.add_argument("--timeout", type=positive_float, default=2.0, metavar="S", help="wait per try (default 2 s)")
-    s.add_argument("--retries", type=nonneg_int, default=2, help="extra tries when incomplete (default 2)")
+    s.add_argument("--timeout", type=request_timeout, default=2.0, metavar="S",
+                   help=f"wait per try, {MIN_TIMEOUT_S:g}..{MAX_TIMEOUT_S:g} s (default 2 s)")
+    s.add_argument("--retries", type=retries_int, default=2,
+                   help=f"extra tries when incomplete, 0..{MAX_RETRIES} (default 2)")
 
     s = sub.add_parser("plot", help="draw the figures of a simulator run or a bus recording")
     s.add_argument("source", type=Path, metavar="RUN_OR_LOG",
@@ -200,6 +212,9 @@ def dispatch(args) -> int:
     if cmd == "boards":
         from cbla.config import run_boards
         return run_boards(opts, args.wait, args.json)
+    if cmd in ("config", "tree") and args.board == opts.host_id:
+        raise CliError(busio.EXIT_USAGE, f"--host-id {opts.host_id} is the id of the board addressed; the host "
+                       f"needs an id no board uses (default {DEFAULT_HOST_ID})")
     if cmd == "config":
         from cbla import config
         if args.config_command == "get":

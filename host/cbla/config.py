@@ -84,6 +84,9 @@ def request_reply(req: Requester, kind: ids.Kind, board: int, message, node: int
                     and m.node == node):
                 return m, rec
     heard = sorted(req.heard_boards)
+    if req.host_id in req.heard_boards:
+        raise CliError(EXIT_USAGE, f"a board on this bus uses the host id {req.host_id} (its frames were heard), so "
+                       f"replies to the host cannot be told apart; pick a --host-id no board uses")
     hint = f"boards heard: {heard}" if heard else "no board heard at all"
     raise CliError(EXIT_TIMEOUT, f"board {board} did not answer {kind.name} for node {node} after "
                    f"{retries + 1} tries of {timeout:g} s ({hint})")

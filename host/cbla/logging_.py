@@ -194,14 +194,28 @@ def iter_frames(path: Path):
         raise CliError(EXIT_FILE, f"{path}: {e}") from None
     except Exception as e:  # the readers raise many types on garbage
         raise CliError(EXIT_FILE, f"{path}: cannot read recording: {e}") from None
+    n = 0
     try:
         with reader:
             for msg in reader:
+                n += 1
                 yield msg
     except CliError:
         raise
     except Exception as e:
         raise CliError(EXIT_FILE, f"{path}: malformed recording: {type(e).__name__}: {e}") from None
+    check_complete(path, reader, n)
+
+
+def check_complete(path: Path, reader, frames: int) -> None:
+    """A BLF file's header counts its objects and bytes (written when the
+    logger closes it): fewer on disk means the file was cut."""
+    expected = int(getattr(reader, "object_count", 0) or 0)
+    size = int(getattr(reader, "file_size", 0) or 0)
+    actual = path.stat().st_size
+    if (expected and frames < expected) or (size and actual < size):
+        raise CliError(EXIT_FILE, f"{path}: truncated recording: {frames} of {expected} frames, "
+                       f"{actual} of {size} bytes (the file was cut; what was readable has been written)")
 
 
 def iter_records(path: Path, counters_out: dict | None = None):
@@ -276,6 +290,8 @@ def run_decode(path: Path, fmt: str | None, out: Path | None, kinds: list[str] |
             sink.flush()
     if path.suffix.lower() != ".jsonl" and not counters.get("frames"):
         raise CliError(EXIT_FILE, f"{path}: no CAN frames in this file (empty, truncated or not a recording)")
+    if path.suffix.lower() == ".jsonl" and n == 0 and not kinds:
+        raise CliError(EXIT_FILE, f"{path}: no records in this file (empty or not a cbla recording)")
     dropped = sum(v for k, v in counters.items() if k not in ("frames", "transfers", "ignored", "discarded"))
     Console(stderr=True).print(f"decoded {n} messages from {counters.get('frames', '?')} frames"
                                f"{'' if not counters else f', dropped {dropped}'}")

@@ -11,7 +11,7 @@ from rich.tree import Tree
 
 from cbla.bus import ids
 from cbla.bus.proto import pb
-from cbla.busio import EXIT_FILE, EXIT_OK, EXIT_TIMEOUT, CliError, Requester, open_bus
+from cbla.busio import EXIT_FILE, EXIT_OK, EXIT_TIMEOUT, EXIT_USAGE, CliError, Requester, open_bus
 from cbla.config import check_target
 
 NONE = 255
@@ -62,6 +62,9 @@ def fetch_tree(opts, board: int, node: int, timeout: float, retries: int) -> dic
                 if dump is not None:
                     return dump
         heard = sorted(req.heard_boards)
+        if req.host_id in req.heard_boards:
+            raise CliError(EXIT_USAGE, f"a board on this bus uses the host id {req.host_id} (its frames were heard); "
+                           "pick a --host-id no board uses")
         raise CliError(EXIT_TIMEOUT, f"board {board} sent no complete tree for node {node} after {retries + 1} "
                        f"tries of {timeout:g} s (boards heard: {heard or 'none'})")
     finally:

@@ -15,6 +15,7 @@ import pytest
 import cbla.bus as cbus
 from cbla.bus import ids
 from cbla.busio import EXIT_OK
+from cbla.params import BY_NAME
 from test_cli_support import REPO, bus_args, cli, sim_binary, simulator
 
 can = pytest.importorskip("can")
@@ -112,10 +113,8 @@ def test_a_56_frame_transfer_and_back_to_back_config_sets_get_through(tmp_path):
             values[node] = json.loads(p.stdout)["values"]
         bus = socketcand_bus(port)
         time.sleep(0.3)
-        from cbla.params import PARAMS
-        by_name = {name: pid for pid, name in PARAMS.items()}
         for node in (0, 1):
-            msg = cbus.pb.ConfigSet(node=node, values=[cbus.pb.ParamValue(id=by_name[k], value=v)
+            msg = cbus.pb.ConfigSet(node=node, values=[cbus.pb.ParamValue(id=BY_NAME[k], value=v)
                                                        for k, v in values[node].items()])
             assert len(msg.values) == 20
             for f in cbus.message_frames(msg, source=126, destination=board, transfer_id=node):
@@ -169,9 +168,18 @@ def test_silent_connections_do_not_lock_clients_out(tmp_path):
     port, _proc = ctx.__enter__()
     silent = []
     try:
-        for _ in range(8):  # the server's client table is 8
-            silent.append(socket.create_connection(("127.0.0.1", port)))
-        time.sleep(0.3)
+        # Silent connections until the server's client table (8) is full: the
+        # next connection is turned away.
+        full = False
+        while not full and len(silent) < 16:
+            c = socket.create_connection(("127.0.0.1", port), timeout=2.0)
+            greeting = c.recv(64)
+            full = b"too many clients" in greeting
+            if full:
+                c.close()
+            else:
+                silent.append(c)
+        assert full and len(silent) == 8, len(silent)
         t0 = time.monotonic()
         ok = None
         while time.monotonic() - t0 < 10:
@@ -186,4 +194,51 @@ def test_silent_connections_do_not_lock_clients_out(tmp_path):
         for s in silent:
             s.close()
         summary = summary_after(out, ctx)
-    assert summary["socketcand"]["clients_reaped_handshake"] >= 8, summary["socketcand"]
+    assert summary["socketcand"]["clients_reaped_handshake"] >= 8, json.dumps(summary["socketcand"])
+
+
+# ------------------------------------------------------------------ host tool
+def test_decode_fails_on_an_empty_jsonl_and_a_cut_blf(tmp_path):
+    from cbla.busio import EXIT_FILE
+    empty = tmp_path / "empty.jsonl"
+    empty.write_text("")
+    p = cli("decode", empty)
+    assert p.returncode == EXIT_FILE and "no records" in p.stderr, p.stderr
+    blf = tmp_path / "s.blf"
+    with can.Logger(str(blf)) as w:
+        for k in range(3000):
+            for f in cbus.message_frames(cbus.pb.Heartbeat(uptime_s=k, config_version=5), 3, 0, k % 32):
+                w.on_message_received(can.Message(timestamp=1000.0 + k * 0.01, arbitration_id=f.id,
+                                                  is_extended_id=True, data=f.data))
+    assert cli("decode", blf).returncode == EXIT_OK
+    data = blf.read_bytes()
+    cut = tmp_path / "cut.blf"
+    cut.write_bytes(data[: len(data) * 2 // 3])
+    p = cli("decode", cut)
+    assert p.returncode == EXIT_FILE and "truncated" in p.stderr, (p.returncode, p.stderr)
+    assert p.stdout.count("heartbeat") > 0, "what could be read is still written"
+
+
+@pytest.mark.parametrize("extra", [["--retries", "1000000"], ["--retries", "11"], ["--retries", "-1"],
+                                   ["--timeout", "0.001"], ["--timeout", "1e9"]])
+def test_request_retries_and_timeouts_are_bounded(extra):
+    from cbla.busio import EXIT_USAGE
+    from test_cli_support import free_port
+    port = free_port()  # nothing listens: the arguments are refused before the bus
+    for cmd in (["config", "get", "1", "0"], ["tree", "1", "0"]):
+        p = cli("--bus-kwargs", f"port={port}", *cmd, *extra, timeout=10)
+        assert p.returncode == EXIT_USAGE, (cmd, extra, p.returncode, p.stderr)
+
+
+def test_host_id_must_not_be_a_board_id(tmp_path):
+    from cbla.busio import EXIT_USAGE
+    from test_cli_support import free_port
+    p = cli("--host-id", "5", "--bus-kwargs", f"port={free_port()}", "config", "get", "5", "0", timeout=10)
+    assert p.returncode == EXIT_USAGE and "--host-id 5" in p.stderr, p.stderr
+    # A board elsewhere on the bus already uses the host id: say so, do not blame the board asked.
+    board = json.loads((REPO / "scenarios" / "exp2.json").read_text())["boards"][0]["id"]
+    with simulator(tmp_path / "run", "exp2", duration=30) as (port, _proc):
+        time.sleep(1.2)
+        p = cli("--host-id", str(board), *bus_args(port), "config", "get", "99", "0", "--retries", "0",
+                "--timeout", "1.5", timeout=20)
+    assert p.returncode == EXIT_USAGE and f"host id {board}" in p.stderr, (p.returncode, p.stderr)
