@@ -169,7 +169,7 @@ Scenario parse_scenario(const std::string& text, const std::string& origin) {
   const std::string w = origin;
   check_keys(j, w, {"name", "description", "duration_s", "seed", "tick_s", "tree_snapshot_every_s", "idle", "boards",
                     "params", "physics", "safety", "occupants", "bus", "sma_activation_s", "neighbour_timeout_s",
-                    "telemetry_every", "protocell_candidate_span", "protocell_inputs"});
+                    "telemetry_every", "protocell_candidate_span", "protocell_inputs", "power_cycles"});
   if (j.contains("name")) {
     if (!j["name"].is_string()) fail(w + ".name", "must be a string");
     s.name = j["name"].get<std::string>();
@@ -311,6 +311,26 @@ Scenario parse_scenario(const std::string& text, const std::string& origin) {
       if (f.contains("drop_probability")) s.drop_probability = numf(f["drop_probability"], w + ".bus.faults.drop_probability", 0, 1);
       if (f.contains("bitflip_probability")) s.bitflip_probability = numf(f["bitflip_probability"], w + ".bus.faults.bitflip_probability", 0, 1);
       if (f.contains("error_frame_probability")) s.error_frame_probability = numf(f["error_frame_probability"], w + ".bus.faults.error_frame_probability", 0, 1);
+    }
+  }
+  if (j.contains("power_cycles")) {
+    if (!j["power_cycles"].is_array()) fail(w + ".power_cycles", "must be an array");
+    size_t i = 0;
+    for (const json& pc : j["power_cycles"]) {
+      const std::string pw = w + ".power_cycles[" + std::to_string(i++) + "]";
+      check_keys(pc, pw, {"board", "at_s", "off_s", "during_config_write", "cut_after_bytes"});
+      PowerCycle c;
+      if (!pc.contains("board") || !pc.contains("at_s")) fail(pw, "needs board and at_s");
+      c.board = static_cast<uint8_t>(integer(pc["board"], pw + ".board", 1, 126));
+      if (!ids.count(c.board)) fail(pw + ".board", "no such board");
+      c.at_s = numf(pc["at_s"], pw + ".at_s", 0, 7 * 24 * 3600.0);
+      if (pc.contains("off_s")) c.off_s = numf(pc["off_s"], pw + ".off_s", 0.01, 3600);
+      if (pc.contains("during_config_write")) c.during_config_write = boolean(pc["during_config_write"], pw + ".during_config_write");
+      if (pc.contains("cut_after_bytes")) {
+        if (!c.during_config_write) fail(pw + ".cut_after_bytes", "only with during_config_write");
+        c.cut_after_bytes = static_cast<uint32_t>(integer(pc["cut_after_bytes"], pw + ".cut_after_bytes", 0, 4096));
+      }
+      s.power_cycles.push_back(c);
     }
   }
   // Engine overrides must produce valid params for every board.

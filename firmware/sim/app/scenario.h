@@ -29,6 +29,18 @@ struct BoardSpec {
   std::vector<std::pair<std::string, float>> tentacle_params;
 };
 
+// A board losing power (fault injection): off at at_s for off_s, then a
+// fresh start that loads its stored configuration. With during_config_write
+// the cut waits, from at_s on, for the board's next configuration write and
+// happens after cut_after_bytes bytes of it.
+struct PowerCycle {
+  uint8_t board = 1;
+  float at_s = 0.0f;
+  float off_s = 1.0f;
+  bool during_config_write = false;
+  uint32_t cut_after_bytes = 0;
+};
+
 struct Scenario {
   std::string name;
   std::string description;
@@ -53,6 +65,7 @@ struct Scenario {
   bool bus_enabled = true;
   uint32_t bitrate = 1000000;
   float drop_probability = 0.0f, bitflip_probability = 0.0f, error_frame_probability = 0.0f;
+  std::vector<PowerCycle> power_cycles;
 };
 
 // Resolves "exp2" to <scenarios_dir>/exp2.json when `arg` is not a file.

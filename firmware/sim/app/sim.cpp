@@ -149,6 +149,11 @@ struct SimBoard {
   std::unique_ptr<SimHal> hal;
   std::unique_ptr<board::Board> board;
   std::unique_ptr<Sink> sink;
+  // Power-cycle fault injection (scenario "power_cycles").
+  bool powered = true;
+  uint64_t back_on_us = 0;
+  uint32_t boots = 0;
+  uint32_t power_cuts = 0, power_cuts_mid_write = 0;
 };
 
 class Runner {
@@ -161,6 +166,9 @@ class Runner {
 
  private:
   void write_trees(const std::string& suffix);
+  void boot_board(size_t i, bool with_bus);
+  void power_off(size_t i, float off_s);
+  void apply_power_cycles();
   void setup_bus();
   void bus_tick();
   void write_summary(const RunResult& r);
@@ -181,6 +189,8 @@ class Runner {
   std::unique_ptr<simbus::SimBus> bus_;
   std::unique_ptr<simbus::SocketcandServer> server_;
   int host_port_ = simbus::kInvalidPort;
+  std::vector<bool> cycle_done_;   // per scenario power cycle
+  std::vector<bool> cycle_armed_;  // during_config_write cycles waiting for the write
 };
 
 void Runner::setup_bus() {
@@ -225,6 +235,7 @@ void Runner::setup_bus() {
 
 void Runner::bus_tick() {
   for (SimBoard& b : boards_) {
+    if (!b.powered) continue;
     b.link->poll(clock_us_);  // heartbeat, reassembly timeouts, paced tree dumps
     // Hand frames to the controller mailbox while it has room.
     while (const bus::CanFrame* f = b.link->peek()) {
@@ -234,9 +245,69 @@ void Runner::bus_tick() {
   }
   if (server_) simbus::inject_client_frames(*server_, *bus_, host_port_);
   bus_->advance_to(clock_us_);
-  for (SimBoard& b : boards_) {
+  for (size_t i = 0; i < boards_.size(); ++i) {
+    SimBoard& b = boards_[i];
     simbus::Delivery d;
-    while (bus_->receive(b.port, &d)) b.link->on_frame(d.frame, d.timestamp_us);
+    while (b.powered && bus_->receive(b.port, &d)) {
+      b.link->on_frame(d.frame, d.timestamp_us);
+      if (b.store && b.store->medium().power_lost()) {
+        // An injected cut hit the store write this frame caused: the board
+        // dies here, before it can answer.
+        float off_s = 1.0f;
+        for (size_t c = 0; c < sc_.power_cycles.size(); ++c) {
+          if (cycle_armed_[c] && !cycle_done_[c] && sc_.power_cycles[c].board == b.spec.id) {
+            cycle_done_[c] = true;
+            off_s = sc_.power_cycles[c].off_s;
+          }
+        }
+        ++b.power_cuts_mid_write;
+        power_off(i, off_s);
+      }
+    }
+  }
+}
+
+void Runner::power_off(size_t i, float off_s) {
+  SimBoard& b = boards_[i];
+  b.powered = false;
+  ++b.power_cuts;
+  b.back_on_us = clock_us_ + static_cast<uint64_t>(std::llround(static_cast<double>(off_s) * 1e6));
+  if (bus_) bus_->set_online(b.port, false);  // its mailbox is lost with it
+  // Unpowered outputs: LED dark, wires cold.
+  b.hal->set_led_duty(0.0f);
+  for (uint8_t t = 0; t < board::kTentacles; ++t) {
+    for (uint8_t w = 0; w < board::kWiresPerTentacle; ++w) b.hal->set_sma(t, w, false);
+  }
+  std::fprintf(stderr, "cbla-sim: board %u: power off at %.2f s%s\n", static_cast<unsigned>(b.spec.id),
+               static_cast<double>(clock_us_) * 1e-6,
+               b.store && b.store->medium().power_lost() ? " (in the middle of a configuration write)" : "");
+}
+
+void Runner::apply_power_cycles() {
+  for (size_t c = 0; c < sc_.power_cycles.size(); ++c) {
+    const PowerCycle& pc = sc_.power_cycles[c];
+    if (cycle_done_[c] || cycle_armed_[c] || static_cast<double>(clock_us_) < static_cast<double>(pc.at_s) * 1e6) continue;
+    for (size_t i = 0; i < boards_.size(); ++i) {
+      SimBoard& b = boards_[i];
+      if (b.spec.id != pc.board) continue;
+      if (!pc.during_config_write) {
+        cycle_done_[c] = true;
+        if (b.powered) power_off(i, pc.off_s);
+      } else if (b.store) {
+        cycle_armed_[c] = true;  // bus_tick cuts the power when the write happens
+        b.store->medium().cut_next_write_after(pc.cut_after_bytes);
+      } else {
+        cycle_done_[c] = true;  // no store (no bus): nothing is ever written
+      }
+    }
+  }
+  for (size_t i = 0; i < boards_.size(); ++i) {
+    SimBoard& b = boards_[i];
+    if (b.powered || clock_us_ < b.back_on_us) continue;
+    boot_board(i, bus_ != nullptr);
+    if (bus_) bus_->set_online(b.port, true);
+    std::fprintf(stderr, "cbla-sim: board %u: power on at %.2f s\n", static_cast<unsigned>(b.spec.id),
+                 static_cast<double>(clock_us_) * 1e-6);
   }
 }
 
@@ -251,7 +322,7 @@ void Runner::on_ir(size_t bi, uint16_t ir, uint64_t t_us) {
   for (size_t j = 0; j < boards_.size(); ++j) {
     if (j == bi) continue;
     for (uint8_t n : boards_[j].spec.neighbours) {
-      if (n == src) boards_[j].board->on_remote_ir(src, ir, t_us);
+      if (n == src && boards_[j].powered) boards_[j].board->on_remote_ir(src, ir, t_us);
     }
   }
 }
@@ -386,6 +457,7 @@ void Runner::write_summary(const RunResult& res) {
                     {"sma_duty_clips", sc.sma_duty_clips}, {"led_clips", sc.led_clips}}},
         {"stale_neighbour_samples", c.stale_neighbour_samples}, {"step_overruns", c.step_overruns},
         {"engine_errors", c.engine_errors},
+        {"boots", b.boots}, {"power_cuts", b.power_cuts}, {"power_cuts_mid_config_write", b.power_cuts_mid_write},
         {"bus", b.link ? json{{"ir_received", b.link->counters().remote_ir},
                               {"rx_dropped", b.link->rx_counters().dropped()},
                               {"tx_overflow", b.link->tx_counters().overflow},
@@ -413,7 +485,8 @@ void Runner::write_summary(const RunResult& res) {
             {"occupants", occupants},
             {"boards", boards},
             {"bus", bus_ ? json{{"frames", bus_->bus_stats().frames}, {"load_pct", bus_->bus_stats().load_pct()},
-                                {"dropped", bus_->bus_stats().dropped}, {"error_frames", bus_->bus_stats().error_frames}}
+                                {"dropped", bus_->bus_stats().dropped}, {"corrupted", bus_->bus_stats().corrupted},
+                                {"error_frames", bus_->bus_stats().error_frames}}
                          : json(nullptr)},
             {"nodes", nodes}};
   if (server_) {
@@ -499,6 +572,62 @@ void Runner::write_summary(const RunResult& res) {
   f << s.dump(1) << "\n";
 }
 
+// (Re)starts board i: a fresh Board (and BoardLink on the board's store),
+// as after power-on. The physics and the store outlive it.
+void Runner::boot_board(size_t i, bool with_bus) {
+  SimBoard& b = boards_[i];
+  b.board = std::make_unique<board::Board>();
+  b.powered = true;
+  ++b.boots;
+  board::BoardConfig cfg;
+  cfg.board_id = b.spec.id;
+  cfg.protocell = b.spec.protocell;
+  cfg.tentacles = b.spec.tentacles;
+  cfg.policy = opt_.policy;
+  cfg.seed = seed_;
+  cfg.protocell_params = build_params(cbla::EngineParams::protocell_defaults(), sc_.idle, sc_.protocell_params,
+                                      b.spec.protocell_params, "params.protocell");
+  cfg.tentacle_params = build_params(cbla::EngineParams::tentacle_defaults(), sc_.idle, sc_.tentacle_params,
+                                     b.spec.tentacle_params, "params.tentacle");
+  cfg.safety = sc_.safety;
+  cfg.sma_activation_s = sc_.sma_activation_s;
+  cfg.neighbour_timeout_s = sc_.neighbour_timeout_s;
+  cfg.protocell_candidate_span = sc_.protocell_candidate_span;
+  cfg.protocell_inputs = sc_.protocell_inputs;
+  cfg.neighbour_count = static_cast<uint8_t>(b.spec.neighbours.size());
+  for (size_t k = 0; k < b.spec.neighbours.size() && k < board::kMaxNeighbours; ++k) cfg.neighbours[k] = b.spec.neighbours[k];
+  board::BoardSink* sink = b.sink.get();
+  if (with_bus) {
+    // The board's bus service; what it hears from the board it passes on
+    // to the Sink (CSV, metrics). Config persists in DIR/config/.
+    if (!b.store) {
+      make_dir(opt_.out_dir + "/config");
+      b.store = std::make_unique<FileConfigStore>(opt_.out_dir + "/config/board" + std::to_string(b.spec.id) + ".bin");
+    }
+    b.store->medium().restore_power();
+    b.link = std::make_unique<boardlink::BoardLink>();
+    boardlink::LinkConfig lc;
+    lc.node_id = b.spec.id;
+    lc.decimation[0] = static_cast<uint16_t>(std::min(sc_.telemetry_every, 65535));  // decimated: the bus is shared (DESIGN.md)
+    lc.write_defaults_on_missing = false;  // the folder holds only configs set over the bus
+    if (!b.link->init(lc, b.store.get(), b.sink.get()))
+      throw ScenarioError("board " + std::to_string(b.spec.id) + ": bad CAN node id");
+    sink = b.link->sink();
+  }
+  const char* why = nullptr;
+  if (!b.board->init(b.hal.get(), sink, cfg, &why))
+    throw ScenarioError("board " + std::to_string(b.spec.id) + ": " + (why ? why : "init failed"));
+  if (b.link) {
+    const boardlink::LoadResult lr = b.link->attach(b.board.get(), clock_us_);
+    if (lr == boardlink::LoadResult::kOk)
+      std::fprintf(stderr, "cbla-sim: board %u: configuration from %s\n", static_cast<unsigned>(b.spec.id),
+                   b.store->path().c_str());
+    else if (lr == boardlink::LoadResult::kCorrupt || lr == boardlink::LoadResult::kRefused)
+      std::fprintf(stderr, "cbla-sim: board %u: %s is corrupt, defaults used (FAULT_CONFIG_CORRUPT)\n",
+                   static_cast<unsigned>(b.spec.id), b.store->path().c_str());
+  }
+}
+
 RunResult Runner::run() {
   seed_ = opt_.seed_given ? opt_.seed : sc_.seed;
   duration_ = opt_.duration_s > 0 ? opt_.duration_s : sc_.duration_s;
@@ -509,56 +638,14 @@ RunResult Runner::run() {
   }
   boards_.resize(sc_.boards.size());
   stats_.resize(sc_.boards.size() * board::kNodesPerBoard);
+  cycle_done_.assign(sc_.power_cycles.size(), false);
+  cycle_armed_.assign(sc_.power_cycles.size(), false);
   for (size_t i = 0; i < sc_.boards.size(); ++i) {
     SimBoard& b = boards_[i];
     b.spec = sc_.boards[i];
     b.hal = std::make_unique<SimHal>(sc_, b.spec, seed_, &clock_us_);
-    b.board = std::make_unique<board::Board>();
     b.sink = std::make_unique<Sink>(this, i);
-    board::BoardConfig cfg;
-    cfg.board_id = b.spec.id;
-    cfg.protocell = b.spec.protocell;
-    cfg.tentacles = b.spec.tentacles;
-    cfg.policy = opt_.policy;
-    cfg.seed = seed_;
-    cfg.protocell_params = build_params(cbla::EngineParams::protocell_defaults(), sc_.idle, sc_.protocell_params,
-                                        b.spec.protocell_params, "params.protocell");
-    cfg.tentacle_params = build_params(cbla::EngineParams::tentacle_defaults(), sc_.idle, sc_.tentacle_params,
-                                       b.spec.tentacle_params, "params.tentacle");
-    cfg.safety = sc_.safety;
-    cfg.sma_activation_s = sc_.sma_activation_s;
-    cfg.neighbour_timeout_s = sc_.neighbour_timeout_s;
-    cfg.protocell_candidate_span = sc_.protocell_candidate_span;
-    cfg.protocell_inputs = sc_.protocell_inputs;
-    cfg.neighbour_count = static_cast<uint8_t>(b.spec.neighbours.size());
-    for (size_t k = 0; k < b.spec.neighbours.size() && k < board::kMaxNeighbours; ++k) cfg.neighbours[k] = b.spec.neighbours[k];
-    board::BoardSink* sink = b.sink.get();
-    if (with_bus) {
-      // The board's bus service; what it hears from the board it passes on
-      // to the Sink (CSV, metrics). Config persists in DIR/config/.
-      make_dir(opt_.out_dir + "/config");
-      b.store = std::make_unique<FileConfigStore>(opt_.out_dir + "/config/board" + std::to_string(b.spec.id) + ".bin");
-      b.link = std::make_unique<boardlink::BoardLink>();
-      boardlink::LinkConfig lc;
-      lc.node_id = b.spec.id;
-      lc.decimation[0] = static_cast<uint16_t>(std::min(sc_.telemetry_every, 65535));  // decimated: the bus is shared (DESIGN.md)
-      lc.write_defaults_on_missing = false;  // the folder holds only configs set over the bus
-      if (!b.link->init(lc, b.store.get(), b.sink.get()))
-        throw ScenarioError("board " + std::to_string(b.spec.id) + ": bad CAN node id");
-      sink = b.link->sink();
-    }
-    const char* why = nullptr;
-    if (!b.board->init(b.hal.get(), sink, cfg, &why))
-      throw ScenarioError("board " + std::to_string(b.spec.id) + ": " + (why ? why : "init failed"));
-    if (b.link) {
-      const boardlink::LoadResult lr = b.link->attach(b.board.get(), clock_us_);
-      if (lr == boardlink::LoadResult::kOk)
-        std::fprintf(stderr, "cbla-sim: board %u: configuration from %s\n", static_cast<unsigned>(b.spec.id),
-                     b.store->path().c_str());
-      else if (lr == boardlink::LoadResult::kCorrupt || lr == boardlink::LoadResult::kRefused)
-        std::fprintf(stderr, "cbla-sim: board %u: %s is corrupt, defaults used (FAULT_CONFIG_CORRUPT)\n",
-                     static_cast<unsigned>(b.spec.id), b.store->path().c_str());
-    }
+    boot_board(i, with_bus);
     for (uint8_t n = 0; n < board::kNodesPerBoard; ++n) {
       NodeStats& ns = stats(i, n);
       ns.protocell = n == 0;
@@ -592,7 +679,10 @@ RunResult Runner::run() {
     if (tick > 0) {
       for (SimBoard& b : boards_) b.hal->advance(t, dt, &room_, b.spec.tentacles);
     }
-    for (SimBoard& b : boards_) b.board->tick();
+    if (!sc_.power_cycles.empty()) apply_power_cycles();
+    for (SimBoard& b : boards_) {
+      if (b.powered) b.board->tick();
+    }
     if (bus_) bus_tick();
     if (tree_us && clock_us_ >= next_tree) {
       write_trees("_t" + std::to_string(clock_us_ / 1000000));
