@@ -6,6 +6,8 @@
 #   4. the emulated board: Cortex-M4 build with the Teensy flags, no heap,
 #      the MK20DX256 memory limits, run under QEMU (make target)
 #   5. a short fuzz run over the bus receive path
+#   6. the fault-injected soak: sanitizer build of cbla-sim, faulty bus,
+#      power cuts, hostile socketcand clients beside `cbla log` (~1.5 min)
 # Stops at the first failing stage and exits non-zero.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -34,6 +36,9 @@ bash tools/target.sh build/arm
 
 stage "fuzz (short run)"
 bash tools/fuzz.sh "${FUZZ_SECONDS:-30}"
+
+stage "fault-injected soak (ASan/UBSan cbla-sim, 60 s real time)"
+bash tools/soak.sh build/asan
 
 echo
 echo "all test stages passed"

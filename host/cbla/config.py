@@ -56,7 +56,7 @@ def run_boards(opts, wait: float, as_json: bool) -> int:
     else:
         t = Table(title=f"boards heard in {wait:g} s")
         for c in ("id", "uptime s", "engines", "overruns", "rx drop/crc/toggle/timeout", "tx ovf", "CAN TEC/REC",
-                  "cfg ver", "faults", "max step µs", "last seen"):
+                  "cfg ver", "store writes", "faults", "max step µs", "last seen"):
             t.add_column(c)
         for bid, b in sorted(boards.items()):
             hb = b["heartbeat"] or {}
@@ -66,7 +66,7 @@ def run_boards(opts, wait: float, as_json: bool) -> int:
             can = "/".join(str(hb.get(k, "?")) for k in ("can_tx_error_count", "can_rx_error_count"))
             t.add_row(str(bid), str(hb.get("uptime_s", "?")), modes, str(hb.get("step_overruns", "?")), errs,
                       str(hb.get("tx_overflow", "?")), can, str(hb.get("config_version", "?")),
-                      f"0x{int(hb.get('fault_flags', 0)):x}", str(hb.get("max_step_time_us", "?")), age)
+                      str(hb.get("store_writes", "?")), f"0x{int(hb.get('fault_flags', 0)):x}", str(hb.get("max_step_time_us", "?")), age)
         out.print(t)
     if not boards:
         Console(stderr=True).print(f"[red]no board heard within {wait:g} s[/red]")

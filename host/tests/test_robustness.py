@@ -159,7 +159,8 @@ def test_frames_beyond_the_inbox_are_refused_and_counted(tmp_path):
     sc = summary["socketcand"]
     assert sc["inbox_overflow"] > 0, sc
     assert sc["frames_from_clients"] + sc["inbox_overflow"] == sent, sc
-    assert sc["frames_to_bus"] == sc["frames_from_clients"], "what the inbox took reached the bus"
+    assert sc["frames_to_bus"] + sc["frames_waiting_at_end"] == sc["frames_from_clients"], \
+        "what the inbox took reached the bus, or was still waiting when the run ended"
 
 
 def test_silent_connections_do_not_lock_clients_out(tmp_path):

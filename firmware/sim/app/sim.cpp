@@ -500,6 +500,7 @@ void Runner::write_summary(const RunResult& res) {
                        {"clients_dropped_garbage", st.clients_dropped_garbage}, {"bad_messages", st.bad_messages},
                        {"garbage_bytes", st.garbage_bytes}, {"frames_from_clients", st.frames_from_clients},
                        {"inbox_overflow", st.inbox_overflow}, {"frames_to_bus", hp.tx_queued},
+                       {"frames_waiting_at_end", server_->inbox_size()}, {"clients_closed", st.clients_closed},
                        {"frames_refused_by_bus", hp.tx_overflow + hp.tx_rejected_invalid},
                        {"frames_dropped_slow_clients", st.frames_dropped_slow}};
   }

@@ -218,6 +218,11 @@ bool SocketcandServer::pop_client_frame(bus::CanFrame* frame, uint32_t* client_i
   return true;
 }
 
+size_t SocketcandServer::inbox_size() const {
+  std::lock_guard<std::mutex> lock(inbox_mu_);
+  return inbox_.size();
+}
+
 SocketcandStats SocketcandServer::stats() const {
   SocketcandStats s;
   s.clients_accepted = n_.clients_accepted.load();
@@ -397,7 +402,7 @@ bool SocketcandServer::read_client(Client& c) {
     if (r < 0) {
       if (errno == EINTR) continue;
       if (errno == EAGAIN || errno == EWOULDBLOCK) return true;
-      ++n_.clients_closed;
+      count_socket_error(errno);
       return false;
     }
 #ifdef TCP_QUICKACK
@@ -430,6 +435,13 @@ bool SocketcandServer::read_client(Client& c) {
   return true;
 }
 
+void SocketcandServer::count_socket_error(int err) {
+  // ETIMEDOUT: the kernel gave up on a peer that took no data for the
+  // TCP_USER_TIMEOUT (the stall timeout): reaped as stalled.
+  if (err == ETIMEDOUT) ++n_.clients_reaped_stalled;
+  else ++n_.clients_closed;
+}
+
 void SocketcandServer::reap_idle_locked() {
   const Clock::time_point now = Clock::now();
   for (auto& cp : clients_) {
@@ -458,7 +470,7 @@ bool SocketcandServer::flush_client(Client& c) {
     }
     if (n < 0 && errno == EINTR) continue;
     if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK)) break;
-    ++n_.clients_closed;
+    count_socket_error(n < 0 ? errno : 0);
     return false;
   }
   if (c.out_off == c.out.size()) {

@@ -85,7 +85,8 @@ struct SocketcandStats {
   uint64_t frames_from_clients = 0U;       // accepted into the inbox
   uint64_t inbox_overflow = 0U;            // valid sends refused: inbox (or the client's share) full
   uint64_t clients_reaped_handshake = 0U;  // closed: no raw mode within handshake_timeout_ms
-  uint64_t clients_reaped_stalled = 0U;    // closed: output stuck for stall_timeout_ms
+  uint64_t clients_reaped_stalled = 0U;    // closed: output stuck for stall_timeout_ms (or the kernel's
+                                           // TCP_USER_TIMEOUT of the same length expired)
   uint64_t frames_published = 0U;          // publish() calls with a valid frame
   uint64_t frames_queued_to_clients = 0U;  // per-client copies queued
   uint64_t frames_dropped_slow = 0U;       // per-client copies lost: output buffer full
@@ -118,6 +119,8 @@ class SocketcandServer {
   bool pop_client_frame(bus::CanFrame* frame, uint32_t* client_id = nullptr);
 
   SocketcandStats stats() const;
+  // Frames accepted from clients and not yet popped.
+  size_t inbox_size() const;
   size_t client_count() const { return static_cast<size_t>(clients_now_.load()); }
   size_t raw_client_count() const { return static_cast<size_t>(raw_clients_.load()); }
 
@@ -130,7 +133,8 @@ class SocketcandServer {
   bool flush_client(Client& c);   // false: close it; needs mu_
   void queue_text(Client& c, const char* text, size_t len);  // needs mu_
   void close_client_locked(size_t index);
-  void reap_idle_locked();  // marks clients past their handshake or stall timeout as closing
+  void reap_idle_locked();
+  void count_socket_error(int err);  // closed by a socket error: which counter  // marks clients past their handshake or stall timeout as closing
   void wake();
 
   SocketcandServerConfig config_;
@@ -148,7 +152,7 @@ class SocketcandServer {
   mutable std::mutex mu_;
   std::vector<std::unique_ptr<Client>> clients_;
   uint32_t next_client_id_ = 1U;
-  std::mutex inbox_mu_;
+  mutable std::mutex inbox_mu_;
   struct InboxItem {
     bus::CanFrame frame;
     uint32_t client_id;

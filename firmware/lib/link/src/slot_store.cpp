@@ -104,7 +104,7 @@ bool TwoSlotStore::scan() {
   return true;
 }
 
-bool TwoSlotStore::load(uint8_t* buf, size_t cap, size_t* len) {
+bool TwoSlotStore::load_newest(uint8_t* buf, size_t cap, size_t* len) {
   if (buf == nullptr || len == nullptr) return false;
   *len = 0U;
   if (!scan()) return false;
@@ -115,7 +115,7 @@ bool TwoSlotStore::load(uint8_t* buf, size_t cap, size_t* len) {
   return true;
 }
 
-bool TwoSlotStore::save(const uint8_t* buf, size_t len) {
+bool TwoSlotStore::save_to_older(const uint8_t* buf, size_t len) {
   if (buf == nullptr || len == 0U || len > cap_ || medium_ == nullptr) return false;
   if (!scanned_ && !scan()) return false;
   if (newest_ >= 0 && newest_length_ == len && equals(slot_offset(newest_) + kSlotHeader, buf, len)) {

@@ -52,10 +52,12 @@ class TwoSlotStore final : public ConfigStore {
   // ConfigStore: false when both slots are erased (0xFF) or the medium
   // cannot be read; true with *len = 0 when something is stored but no slot
   // is valid (corrupt); else the newest valid payload.
-  bool load(uint8_t* buf, size_t cap, size_t* len) override;
+  // (The overrides are inline, as BoardLink::Sink's: code built with RTTI,
+  // e.g. the sanitizer build, then emits the type info this library cannot.)
+  bool load(uint8_t* buf, size_t cap, size_t* len) override { return load_newest(buf, cap, len); }
   // Writes into the older slot; a payload equal to the newest one is not
   // written again. False when the write or its read-back fails.
-  bool save(const uint8_t* buf, size_t len) override;
+  bool save(const uint8_t* buf, size_t len) override { return save_to_older(buf, len); }
   uint32_t writes() const override { return sequence_; }
 
   // -1 when no slot is valid (after the last load/save).
@@ -74,6 +76,8 @@ class TwoSlotStore final : public ConfigStore {
   bool crc_of(size_t offset, size_t len, uint16_t* crc);
   bool equals(size_t offset, const uint8_t* expect, size_t len);
   bool scan();
+  bool load_newest(uint8_t* buf, size_t cap, size_t* len);
+  bool save_to_older(const uint8_t* buf, size_t len);
 
   ByteMedium* medium_;
   size_t base_;
