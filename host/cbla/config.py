@@ -56,7 +56,7 @@ def run_boards(opts, wait: float, as_json: bool) -> int:
     else:
         t = Table(title=f"boards heard in {wait:g} s")
         for c in ("id", "uptime s", "engines", "overruns", "rx drop/crc/toggle/timeout", "tx ovf", "CAN TEC/REC",
-                  "cfg ver", "faults", "max step µs", "last seen"):
+                  "cfg ver", "store writes", "faults", "max step µs", "last seen"):
             t.add_column(c)
         for bid, b in sorted(boards.items()):
             hb = b["heartbeat"] or {}
@@ -66,7 +66,7 @@ def run_boards(opts, wait: float, as_json: bool) -> int:
             can = "/".join(str(hb.get(k, "?")) for k in ("can_tx_error_count", "can_rx_error_count"))
             t.add_row(str(bid), str(hb.get("uptime_s", "?")), modes, str(hb.get("step_overruns", "?")), errs,
                       str(hb.get("tx_overflow", "?")), can, str(hb.get("config_version", "?")),
-                      f"0x{int(hb.get('fault_flags', 0)):x}", str(hb.get("max_step_time_us", "?")), age)
+                      str(hb.get("store_writes", "?")), f"0x{int(hb.get('fault_flags', 0)):x}", str(hb.get("max_step_time_us", "?")), age)
         out.print(t)
     if not boards:
         Console(stderr=True).print(f"[red]no board heard within {wait:g} s[/red]")
@@ -84,6 +84,9 @@ def request_reply(req: Requester, kind: ids.Kind, board: int, message, node: int
                     and m.node == node):
                 return m, rec
     heard = sorted(req.heard_boards)
+    if req.host_id in req.heard_boards:
+        raise CliError(EXIT_USAGE, f"a board on this bus uses the host id {req.host_id} (its frames were heard), so "
+                       f"replies to the host cannot be told apart; pick a --host-id no board uses")
     hint = f"boards heard: {heard}" if heard else "no board heard at all"
     raise CliError(EXIT_TIMEOUT, f"board {board} did not answer {kind.name} for node {node} after "
                    f"{retries + 1} tries of {timeout:g} s ({hint})")
