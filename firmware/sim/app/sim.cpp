@@ -355,7 +355,7 @@ void Runner::on_step(size_t bi, const board::StepEvent& ev) {
   rs.value.push(r.action_value);
   rs.error.push(r.mean_error);
   if (steps_ != nullptr && r.step % opt_.steps_every == 0U) {
-    std::fprintf(steps_, "%.3f,%.3f,%u,%s,%u,%.6g,%.6g,%d,%u,%.5g,%.5g,%.5g,%.5g,%.5g,%.4g,%u,%d,%d", t, ts,
+    std::fprintf(steps_, "%.3f,%.3f,%u,%s,%u,%.6g,%.6g,%d,%u,%.5g,%.5g,%.5g,%.5g,%.5g,%.5g,%u,%d,%d", t, ts,
                  static_cast<unsigned>(boards_[bi].spec.id), kNodeNames[ev.node], r.step, static_cast<double>(r.m[0]),
                  static_cast<double>(ev.applied_m), r.idle ? 1 : 0, r.region, static_cast<double>(r.error),
                  static_cast<double>(r.mean_error), static_cast<double>(r.action_value),

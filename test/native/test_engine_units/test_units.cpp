@@ -376,6 +376,18 @@ TEST(IdleMode, ExitsOnChange) {
   EXPECT_LT(f.idle.windowed_value(), f.p.idle_exit_threshold);
 }
 
+TEST(IdleMode, ExitsOnALargeDropToo) {
+  // 2015 code: |Δ| > threshold. A person stepping in first makes every
+  // prediction worse: the value drops before it rises, and the drop can come
+  // a loop period earlier (a Tentacle's period is 12.5 s).
+  IdleFixture f;
+  f.p.idle_enter_threshold = 5.0f;
+  for (int i = 0; i < 6; ++i) f.feed(0);
+  ASSERT_TRUE(f.idle.idle());
+  EXPECT_EQ(f.feed(-100), IdleEvent::kNone);    // windowed −50, change −50
+  EXPECT_EQ(f.feed(-100), IdleEvent::kExited);  // windowed −100, change −100: |−100| > 60
+}
+
 TEST(IdleMode, StaysActiveForMinimumTimeAfterExit) {
   IdleFixture f;
   for (int i = 0; i < 4; ++i) f.feed(0);

@@ -36,7 +36,11 @@ IdleEvent IdleMode::update(const EngineParams& p, float best_value, uint32_t ste
   change_ = count_ >= 2U * window ? windowed_ - mean_of_window(window, window) : 0.0f;
 
   if (idle_) {
-    if (windowed_ > p.idle_exit_threshold || change_ > p.idle_exit_change_threshold) {
+    // A change of the windowed value in either direction wakes the engine
+    // (the 2015 code compared |Δ|): a person stepping in first makes the
+    // predictions worse, a drop that can come a period before the rise.
+    const float magnitude = change_ < 0.0f ? -change_ : change_;
+    if (windowed_ > p.idle_exit_threshold || magnitude > p.idle_exit_change_threshold) {
       idle_ = false;
       active_since_ = step;
       return IdleEvent::kExited;
