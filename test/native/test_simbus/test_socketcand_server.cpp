@@ -15,6 +15,7 @@
 #include <chrono>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include "simbus/sim_bus.h"
 #include "simbus/socketcand_bridge.h"
@@ -343,4 +344,100 @@ TEST(SocketcandServer, TooManyClientsAndAbruptDisconnects) {
   s.stop();  // with a client still connected
   EXPECT_FALSE(s.running());
   EXPECT_TRUE(d.closed_by_peer());
+}
+
+// Issue 12: a client's frames beyond what the host mailbox takes in one call
+// stay queued (in order) instead of being dropped.
+TEST(SocketcandServer, FramesBeyondTheHostMailboxWaitInTheInbox) {
+  cbla::simbus::SimBus bus;
+  const int board = bus.attach("board");
+  const int host = bus.attach("host", 8U);  // a small mailbox
+  SocketcandServer s(test_config());
+  ASSERT_TRUE(s.start());
+  Conn a(s.port());
+  a.handshake();
+  std::string burst;
+  for (int k = 0; k < 56; ++k) {
+    char line[48];
+    std::snprintf(line, sizeof line, "< send %08x 1 %x >", 0x100 + k, k);
+    burst += line;
+  }
+  a.send_text(burst);
+  ASSERT_TRUE(wait_for([&] { return s.stats().frames_from_clients == 56U; }));
+  std::vector<uint32_t> got;
+  for (uint64_t t = 1000; t < 200000 && got.size() < 56U; t += 1000) {
+    cbla::simbus::inject_client_frames(s, bus, host);
+    bus.advance_to(t);
+    cbla::simbus::Delivery d;
+    while (bus.receive(board, &d)) got.push_back(d.frame.id);
+  }
+  ASSERT_EQ(got.size(), 56U);
+  for (uint32_t k = 0; k < 56U; ++k) EXPECT_EQ(got[k], 0x100U + k);
+  EXPECT_EQ(bus.port_stats(host).tx_overflow, 0U) << "never offered more than the mailbox takes";
+  EXPECT_EQ(s.stats().inbox_overflow, 0U);
+}
+
+TEST(SocketcandServer, OneClientCannotFillTheInboxForAll) {
+  SocketcandServerConfig c = test_config();
+  c.inbox_per_client = 10U;
+  SocketcandServer s(c);
+  ASSERT_TRUE(s.start());
+  Conn flood(s.port()), fair(s.port());
+  flood.handshake();
+  fair.handshake();
+  std::string burst;
+  for (int k = 0; k < 25; ++k) burst += "< send 00000100 1 1 >";
+  flood.send_text(burst);
+  ASSERT_TRUE(wait_for([&] { return s.stats().inbox_overflow == 15U; }));
+  fair.send_text("< send 00000200 1 2 >");
+  ASSERT_TRUE(wait_for([&] { return s.stats().frames_from_clients == 11U; }));
+  EXPECT_EQ(s.stats().inbox_overflow, 15U) << "refused and counted, never lost silently";
+}
+
+TEST(SocketcandServer, SilentAndHalfOpenClientsAreReaped) {
+  SocketcandServerConfig c = test_config();
+  c.max_clients = 2U;
+  c.handshake_timeout_ms = 300U;
+  SocketcandServer s(c);
+  ASSERT_TRUE(s.start());
+  Conn silent(s.port());
+  Conn half(s.port());
+  ASSERT_EQ(silent.recv_once(), "< hi >");
+  ASSERT_EQ(half.recv_once(), "< hi >");
+  half.send_text("< open can0 >");
+  ASSERT_EQ(half.recv_once(), "< ok >");
+  {
+    Conn third(s.port());
+    EXPECT_NE(third.recv_once().find("too many clients"), std::string::npos);
+  }
+  EXPECT_TRUE(silent.closed_by_peer(2000));
+  EXPECT_TRUE(half.closed_by_peer(2000));
+  EXPECT_EQ(s.stats().clients_reaped_handshake, 2U);
+  Conn fresh(s.port());
+  fresh.handshake();  // gets in once the slots are free
+  ASSERT_TRUE(wait_for([&] { return s.raw_client_count() == 1U; }));
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  EXPECT_EQ(s.raw_client_count(), 1U) << "a client in raw mode is not reaped for being quiet";
+}
+
+TEST(SocketcandServer, AClientThatDoesNotReadIsClosedAfterTheStallTimeout) {
+  SocketcandServerConfig c = test_config();
+  c.stall_timeout_ms = 400U;
+  c.client_output_limit = 4096U;
+  c.socket_send_buffer = 4096;
+  SocketcandServer s(c);
+  ASSERT_TRUE(s.start());
+  Conn sleepy(s.port(), 2048);
+  sleepy.handshake();
+  ASSERT_TRUE(wait_for([&] { return s.raw_client_count() == 1U; }));
+  bus::CanFrame f = frame(0x55, 1);
+  f.len = 8;
+  const auto end = Clock::now() + std::chrono::seconds(5);
+  while (Clock::now() < end && s.client_count() == 1U) {
+    for (int k = 0; k < 50; ++k) s.publish(f, 1000U);
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  EXPECT_EQ(s.client_count(), 0U);
+  EXPECT_EQ(s.stats().clients_reaped_stalled, 1U);
+  EXPECT_GT(s.stats().frames_dropped_slow, 0U);
 }
