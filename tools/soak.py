@@ -30,6 +30,8 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "host" / "tests"))
+from test_cli_support import free_port, wait_port  # noqa: E402  (the CLI tests' helpers)
 SCENARIO = "soak4"
 DURATION_S = 60.0
 POWER_CYCLE_S = 20.0   # board 2, back on 1.5 s later (scenarios/soak4.json)
@@ -48,12 +50,6 @@ class SoakFailure(Exception):
 def check(cond: bool, what: str) -> None:
     if not cond:
         raise SoakFailure(what)
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def cbla(port: int, *args: str, timeout: float = 30.0) -> subprocess.CompletedProcess:
@@ -124,6 +120,22 @@ class Hostile:
                 self.count("closed_by_server")
                 return
 
+    def drain(self, s: socket.socket, seconds: float) -> bool:
+        """Reads what the server sends for `seconds`; False once it has closed `s`."""
+        s.settimeout(0.05)
+        end = time.monotonic() + seconds
+        while time.monotonic() < end and not self.stop.is_set():
+            try:
+                if s.recv(65536) == b"":
+                    self.count("closed_by_server")
+                    return False
+            except socket.timeout:
+                pass
+            except OSError:
+                self.count("closed_by_server")
+                return False
+        return True
+
     def loop(self, session, rcvbuf: int = 0) -> None:
         while not self.stop.is_set():
             s = self.connect(rcvbuf)
@@ -153,18 +165,12 @@ class Hostile:
                 junk = bytes(rng.randrange(256) for _ in range(2048)) + b"< send zz 9 >< frobnicate >< open"
                 try:
                     s.sendall(junk)
-                    self.count("garbage_bytes_sent", len(junk))
-                    s.settimeout(0.05)
-                    try:
-                        if s.recv(65536) == b"":
-                            self.count("closed_by_server")
-                            return
-                    except socket.timeout:
-                        pass
                 except OSError:
                     self.count("closed_by_server")
                     return
-                time.sleep(0.1)
+                self.count("garbage_bytes_sent", len(junk))
+                if not self.drain(s, 0.1):
+                    return
         self.loop(session)
 
     def non_reader(self) -> None:  # raw mode, then never reads a byte
@@ -186,21 +192,14 @@ class Hostile:
 
         def session(s):
             s.sendall(b"< open can0 >< rawmode >")
-            s.settimeout(0.05)
             while not self.stop.is_set():
                 try:
                     s.sendall(burst)
-                    self.count("flood_frames_sent", FLOOD_BURST)
-                    end = time.monotonic() + 2.0
-                    while time.monotonic() < end and not self.stop.is_set():  # reads, so it is not reaped
-                        try:
-                            if s.recv(65536) == b"":
-                                self.count("closed_by_server")
-                                return
-                        except socket.timeout:
-                            pass
                 except OSError:
                     self.count("closed_by_server")
+                    return
+                self.count("flood_frames_sent", FLOOD_BURST)
+                if not self.drain(s, 2.0):  # reads, so it is not reaped
                     return
         self.loop(session)
 
@@ -229,18 +228,6 @@ class Host:
         return float(json.loads(p.stdout)["values"]["ridge"])
 
 
-def wait_port(port: int, proc: subprocess.Popen, timeout: float = 30.0) -> None:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        check(proc.poll() is None, f"cbla-sim exited early ({proc.returncode})")
-        try:
-            with socket.create_connection(("127.0.0.1", port), timeout=0.5):
-                return
-        except OSError:
-            time.sleep(0.1)
-    raise SoakFailure(f"nothing listening on {port}")
-
-
 def sleep_until(t0: float, t: float) -> None:
     left = t0 + t - time.monotonic()
     if left > 0:
@@ -261,7 +248,10 @@ def soak(sim: Path, out: Path) -> dict:
     log = None
     figures: dict = {}
     try:
-        wait_port(port, proc)
+        try:
+            wait_port(port, proc, timeout=30.0)
+        except RuntimeError as e:
+            raise SoakFailure(str(e)) from None
         rec = out / "rec.blf"
         env_log = dict(os.environ)
         env_log.pop("CBLA_INTERFACE", None)
