@@ -141,10 +141,9 @@ def _probe_tcp(host: str, port: int) -> None:
     """python-can's socketcand client retries a refused connect for 10 s with
     a warning per attempt; probe once so the user gets a clear, fast error."""
     try:
-        port = int(port)
-        if not 0 < port < 65536:
-            raise ValueError(port)
-    except (TypeError, ValueError):
+        if isinstance(port, bool) or not isinstance(port, int) or not 0 < port < 65536:
+            raise ValueError(port)  # 29536.5 or "0x10" is not taken for some port
+    except ValueError:
         raise CliError(EXIT_INTERFACE, f"socketcand port must be 1..65535, got {port!r}") from None
     try:
         with socket.create_connection((str(host), port), timeout=3.0):

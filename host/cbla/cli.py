@@ -15,6 +15,7 @@ from pathlib import Path
 
 from cbla import busio
 from cbla.busio import EXIT_CODES, BusOptions, CliError
+from cbla.numbers import decimal_float, decimal_int
 from cbla.params import PARAMS
 
 DEFAULT_HOST_ID = 126
@@ -58,16 +59,17 @@ def _number(parse, kind: str, ok, need: str):
     return convert
 
 
-positive_float = _number(float, "a number", lambda v: v > 0, "> 0")
-nonneg_float = _number(float, "a number", lambda v: 0 <= v < float("inf"), "a finite number >= 0")
-nonneg_int = _number(lambda s: int(s, 0), "an integer", lambda v: v >= 0, ">= 0")
+positive_float = _number(decimal_float, "a decimal number", lambda v: v > 0, "> 0")
+nonneg_float = _number(decimal_float, "a decimal number", lambda v: v >= 0, "a finite number >= 0")
+nonneg_int = _number(decimal_int, "a decimal integer", lambda v: v >= 0, ">= 0")
+positive_int = _number(decimal_int, "a decimal integer", lambda v: v > 0, "> 0")
 # Requests are bounded: every try is a request the board must answer, and
 # tries shorter than a reply takes only flood its TX queue.
 MAX_RETRIES = 10
-retries_int = _number(lambda s: int(s, 10), "a decimal integer", lambda v: 0 <= v <= MAX_RETRIES,
+retries_int = _number(decimal_int, "a decimal integer", lambda v: 0 <= v <= MAX_RETRIES,
                       f"0..{MAX_RETRIES}")
 MIN_TIMEOUT_S, MAX_TIMEOUT_S = 0.05, 60.0
-request_timeout = _number(float, "a number", lambda v: MIN_TIMEOUT_S <= v <= MAX_TIMEOUT_S,
+request_timeout = _number(decimal_float, "a decimal number", lambda v: MIN_TIMEOUT_S <= v <= MAX_TIMEOUT_S,
                           f"{MIN_TIMEOUT_S:g}..{MAX_TIMEOUT_S:g} s")
 
 
@@ -79,11 +81,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="python-can interface: socketcand (simulator, default), slcan, gs_usb, pcan, kvaser, "
                         "socketcan, virtual ...")
     g.add_argument("-c", "--channel", default=None, help="channel for the interface (default can0)")
-    g.add_argument("-b", "--bitrate", type=int, default=None, help="bus bitrate in bit/s (default 1000000)")
+    g.add_argument("-b", "--bitrate", type=positive_int, default=None, help="bus bitrate in bit/s (default 1000000)")
     g.add_argument("--bus-kwargs", action="append", metavar="KEY=VALUE [KEY=VALUE ...]", default=None,
                    help="extra keyword arguments for can.Bus, e.g. host=127.0.0.1 port=29536 (socketcand); "
                         "numbers and true/false are converted")
-    g.add_argument("--host-id", type=int, default=None,
+    g.add_argument("--host-id", type=nonneg_int, default=None,
                    help=f"this host's node id on the bus for requests, 1..127 (default {DEFAULT_HOST_ID})")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
@@ -169,15 +171,22 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _whole(v) -> int:
+    """An integer from the command line, the environment or the TOML file."""
+    if isinstance(v, bool):
+        raise ValueError(f"not an integer: {v!r}")
+    return v if isinstance(v, int) else decimal_int(str(v))
+
+
 def bus_options(args) -> BusOptions:
     cfg = load_user_config()
     env = os.environ
     interface = args.interface or env.get("CBLA_INTERFACE") or cfg.get("interface") or "socketcand"
     channel = args.channel or env.get("CBLA_CHANNEL") or cfg.get("channel") or "can0"
     try:
-        bitrate = int(args.bitrate or env.get("CBLA_BITRATE") or cfg.get("bitrate") or 1000000)
-        host_id = int(args.host_id if args.host_id is not None else env.get("CBLA_HOST_ID") or cfg.get("host_id")
-                      or DEFAULT_HOST_ID)
+        bitrate = _whole(args.bitrate or env.get("CBLA_BITRATE") or cfg.get("bitrate") or 1000000)
+        host_id = _whole(args.host_id if args.host_id is not None else env.get("CBLA_HOST_ID") or cfg.get("host_id")
+                         or DEFAULT_HOST_ID)
     except ValueError as e:
         raise CliError(busio.EXIT_USAGE, f"bad bitrate or host id: {e}") from None
     kwargs = {}

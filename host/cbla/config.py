@@ -9,6 +9,7 @@ from rich.console import Console
 from rich.table import Table
 
 from cbla import params as P
+from cbla.numbers import decimal_int
 from cbla.bus import ids
 from cbla.bus.proto import pb
 from cbla.busio import (EXIT_FILE, EXIT_OK, EXIT_REJECTED, EXIT_TIMEOUT, EXIT_UNKNOWN, EXIT_USAGE, CliError,
@@ -195,7 +196,7 @@ def parse_assignments(items: list[str], file: Path | None) -> tuple[dict[str, fl
         key = k.strip().lower().replace("-", "_")
         if key == TELEMETRY_KEY:
             try:
-                decimation = int(str(v))
+                decimation = v if isinstance(v, int) and not isinstance(v, bool) else decimal_int(str(v))
             except ValueError:
                 raise CliError(EXIT_USAGE, f"{TELEMETRY_KEY} must be an integer, got '{v}'") from None
             if not 0 <= decimation <= 65535:

@@ -7,6 +7,10 @@ both C++ files so this table cannot drift from the engine's.
 """
 from __future__ import annotations
 
+import math
+
+from cbla.numbers import decimal_float
+
 # id -> name, in the engine's table order.
 PARAMS: dict[int, str] = {
     1: "split_threshold",
@@ -58,16 +62,22 @@ def parse_value(name: str, text) -> float:
     if isinstance(text, bool):
         return 1.0 if text else 0.0
     if isinstance(text, (int, float)):
-        return float(text)
-    s = str(text).strip().lower()
-    if name in BOOL_PARAMS and s in ("true", "on", "yes"):
-        return 1.0
-    if name in BOOL_PARAMS and s in ("false", "off", "no"):
-        return 0.0
-    try:
-        return float(s)
-    except ValueError:
-        raise ParamError(f"value for {name} is not a number: '{text}'") from None
+        v = float(text)
+    else:
+        s = str(text).strip().lower()
+        if name in BOOL_PARAMS and s in ("true", "on", "yes"):
+            return 1.0
+        if name in BOOL_PARAMS and s in ("false", "off", "no"):
+            return 0.0
+        try:
+            v = decimal_float(s)
+        except ValueError:
+            raise ParamError(f"value for {name} is not a decimal number: '{text}'") from None
+    if not math.isfinite(v):
+        raise ParamError(f"value for {name} is not finite: '{text}'")
+    if name in INTEGER_PARAMS and not v.is_integer():
+        raise ParamError(f"value for {name} must be a whole number, got '{text}'")
+    return v
 
 
 def format_value(name: str, v: float) -> str:

@@ -243,3 +243,27 @@ def test_host_id_must_not_be_a_board_id(tmp_path):
         p = cli("--host-id", str(board), *bus_args(port), "config", "get", "99", "0", "--retries", "0",
                 "--timeout", "1.5", timeout=20)
     assert p.returncode == EXIT_USAGE and f"host id {board}" in p.stderr, (p.returncode, p.stderr)
+
+
+@pytest.mark.parametrize("args,code", [
+    (["config", "get", "0x10", "0"], 2),                  # used to be board 16
+    (["config", "get", "1_0", "0"], 2),
+    (["config", "set", "1", "0", "kga_window=1.5"], 2),   # an integer parameter
+    (["config", "set", "1", "0", "ridge=inf"], 2),
+    (["config", "set", "1", "0", "ridge=0x1p-3"], 2),
+    (["config", "set", "1", "0", "telemetry_decimation=0x10"], 2),
+    (["-b", "1e6", "boards"], 2),
+    (["boards", "--wait", "inf"], 2),
+    (["--host-id", "0x7e", "boards"], 2),
+])
+def test_cli_numbers_are_strict(args, code):
+    from test_cli_support import free_port
+    p = cli("--bus-kwargs", f"port={free_port()}", *args, timeout=10)  # nothing listens: refused before the bus
+    assert p.returncode == code, (args, p.returncode, p.stderr)
+
+
+def test_a_fractional_port_is_not_rounded():
+    from cbla.busio import EXIT_INTERFACE
+    from test_cli_support import free_port
+    p = cli("--bus-kwargs", f"port={free_port()}.5", "boards", "--wait", "0.2", timeout=10)
+    assert p.returncode == EXIT_INTERFACE and "port" in p.stderr, (p.returncode, p.stderr)
