@@ -265,6 +265,8 @@ def soak(sim: Path, out: Path) -> dict:
         sleep_until(t0, 4.0)
         for board, ridge in RIDGE_BEFORE.items():
             host.request("config", "set", str(board), "0", f"ridge={ridge}")
+        check(time.monotonic() - t0 < POWER_CYCLE_S - 1.0,
+              "the machine is too slow: the configuration was not set before the first power cut")
         # Board 2 goes off at 20 s and comes back at 21.5 s; board 3 is cut
         # inside the write this request causes, so it never answers.
         sleep_until(t0, MID_WRITE_ARMED_S + 1.0)
