@@ -220,17 +220,20 @@ class Requester:
             left = deadline - time.monotonic()
             if left <= 0:
                 return
-            try:
-                msg = self.bus.recv(timeout=min(left, 0.2))
-            except can.CanError as e:
-                raise CliError(EXIT_BUS_LOST, f"bus lost: {e}") from None
-            if msg is None:
-                if not bus_alive(self.bus):
-                    raise CliError(EXIT_BUS_LOST, "bus lost: the server closed the connection")
-                continue
-            out = self.decoder.push(msg)
+            out = self.next_record(min(left, 0.2))
             if out is None:
                 continue
-            m, rec = out
-            self.heard_boards.add(rec["source"])
-            yield m, rec
+            self.heard_boards.add(out[1]["source"])
+            yield out
+
+    def next_record(self, timeout: float):
+        """The next decoded (message, record) within `timeout`, else None."""
+        try:
+            msg = self.bus.recv(timeout=timeout)
+        except can.CanError as e:
+            raise CliError(EXIT_BUS_LOST, f"bus lost: {e}") from None
+        if msg is None:
+            if not bus_alive(self.bus):
+                raise CliError(EXIT_BUS_LOST, "bus lost: the server closed the connection")
+            return None
+        return self.decoder.push(msg)

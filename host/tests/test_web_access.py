@@ -23,7 +23,8 @@ class App:
         self.board_side = can.Bus(interface="virtual", channel=channel)  # what a board would hear
         self.access = Access(allow_config, bind)
         self.view = LiveView()
-        self.web = WebApp(self.bus, self.view, self.access, host_id=126, request_timeout=0.1, request_retries=0)
+        self.web = WebApp(self.bus, self.view, self.access, host_id=126, request_timeout=0.1, request_retries=0,
+                         tree_timeout=0.2, tree_retries=0)
         self.web.start()
         host = "127.0.0.1" if is_loopback(bind) else bind
         self.client = TestClient(self.web.app, base_url=f"http://{host}:8080")

@@ -13,11 +13,11 @@ import math
 import os
 import re
 import shutil
+import signal
 import subprocess
 import time
 import urllib.error
 import urllib.request
-from pathlib import Path
 
 import pytest
 
@@ -313,3 +313,12 @@ def test_web_boards_turn_stale_when_the_bus_falls_silent(live):
     fps = summary["bus"]["frames"] / summary["duration_s"]
     assert 0.7 * fps < lv.seen["bus_fps"] < 1.3 * fps, (fps, lv.seen)
     assert 0.7 * summary["bus"]["load_pct"] < lv.seen["bus_load"] < 1.3 * summary["bus"]["load_pct"], lv.seen
+
+
+def test_web_ctrl_c_and_sigterm_stop_the_server_with_a_page_open(live):
+    lv = live
+    assert lv.driver.current_url.startswith(lv.ro.base)   # this page's event stream is open
+    for server, sig in ((lv.ro, signal.SIGINT), (lv.cfg, signal.SIGTERM)):
+        t = time.monotonic()
+        assert stop(server.proc, sig) == EXIT_OK
+        assert time.monotonic() - t < 4.0

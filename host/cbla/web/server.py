@@ -20,6 +20,7 @@ import ipaddress
 import json
 import queue
 import secrets
+import signal
 import socket
 import sys
 import threading
@@ -31,8 +32,7 @@ import can
 from starlette.applications import Starlette
 from starlette.concurrency import run_in_threadpool
 from starlette.requests import Request
-from starlette.responses import FileResponse, JSONResponse, PlainTextResponse, RedirectResponse, Response, \
-    StreamingResponse
+from starlette.responses import FileResponse, JSONResponse, RedirectResponse, Response, StreamingResponse
 from starlette.routing import Mount, Route
 from starlette.staticfiles import StaticFiles
 
@@ -134,7 +134,7 @@ async def _deny(status: int, text: str, scope, receive, send):
 
 class BusRequester(Requester):
     """A Requester on the bus the reader thread owns: sends under a lock and
-    receives the records addressed to the host from the LiveView."""
+    takes the records addressed to the host from the LiveView, not the bus."""
 
     def __init__(self, bus: can.BusABC, host_id: int, view: LiveView, send_lock: threading.Lock):
         super().__init__(bus, host_id)
@@ -149,25 +149,20 @@ class BusRequester(Requester):
         with self.send_lock:
             super().send(kind, board, message)
 
-    def receive(self, deadline: float):
-        while True:
-            left = deadline - time.monotonic()
-            if left <= 0:
-                return
-            try:
-                m, rec = self.queue.get(timeout=min(left, 0.2))
-            except queue.Empty:
-                if self.view.bus_lost:
-                    raise CliError(EXIT_BUS_LOST, f"bus lost: {self.view.bus_lost}")
-                continue
-            self.heard_boards.add(rec["source"])
-            yield m, rec
+    def next_record(self, timeout: float):
+        try:
+            return self.queue.get(timeout=timeout)
+        except queue.Empty:
+            if self.view.bus_lost:
+                raise CliError(EXIT_BUS_LOST, f"bus lost: {self.view.bus_lost}") from None
+            return None
 
 
 class WebApp:
     def __init__(self, bus: can.BusABC, view: LiveView, access: Access, host_id: int,
                  layout: dict[int, tuple[float, float]] | None = None, push_interval: float = 0.25,
-                 stale_after: float = 3.0, request_timeout: float = 0.5, request_retries: int = 3):
+                 stale_after: float = 3.0, request_timeout: float = 0.5, request_retries: int = 3,
+                 tree_timeout: float = 2.0, tree_retries: int = 1):
         self.bus = bus
         self.view = view
         self.access = access
@@ -177,10 +172,13 @@ class WebApp:
         self.stale_after = stale_after
         self.request_timeout = request_timeout
         self.request_retries = request_retries
+        self.tree_timeout = tree_timeout
+        self.tree_retries = tree_retries
         self.send_lock = threading.Lock()
         # One request per board at a time: its replies are told apart by board only.
         self.board_locks = {b: threading.Lock() for b in range(ids.MIN_NODE_ID, ids.MAX_NODE_ID + 1)}
         self.stop = threading.Event()
+        self.shutting_down = lambda: False  # run_web: true once uvicorn is asked to stop
         self.reader = threading.Thread(target=self._read_bus, name="cbla-web-bus", daemon=True)
         routes = [
             Route("/", self.index),
@@ -270,7 +268,7 @@ class WebApp:
                 since = snap["seq"]
                 yield f"data: {to_json(snap)}\n\n"
                 await asyncio.sleep(self.push_interval)
-                if await request.is_disconnected():
+                if self.shutting_down() or await request.is_disconnected():
                     return
         return StreamingResponse(events(), media_type="text/event-stream",
                                  headers={"Cache-Control": "no-store", "X-Accel-Buffering": "no"})
@@ -279,7 +277,8 @@ class WebApp:
         board, node = request.path_params["board"], request.path_params["node"]
         try:
             dump = await run_in_threadpool(self._request, board, node,
-                                           lambda req: request_tree(req, board, node, 2.0, 1))
+                                           lambda req: request_tree(req, board, node, self.tree_timeout,
+                                                                           self.tree_retries))
         except CliError as e:
             return self._error(e)
         heard = self.view.latest_tree(board, node)  # the same dump, stamped when the reader completed it
@@ -391,10 +390,17 @@ def run_web(opts, bind: str, port: int, allow_config: bool, layout: Path | None,
         import webbrowser
         webbrowser.open(url)
     server = uvicorn.Server(uvicorn.Config(web.app, host=bind, port=port, log_level="warning",
-                                           access_log=False, lifespan="off"))
+                                           access_log=False, lifespan="off", timeout_graceful_shutdown=2))
+    web.shutting_down = lambda: server.should_exit  # the event streams end themselves on Ctrl-C
+    # uvicorn catches SIGINT/SIGTERM while it runs and raises them again when
+    # it is done; these handlers take that second delivery, so Ctrl-C and
+    # SIGTERM end with exit 0 after the bus is closed, as for `cbla log`.
+    quiet = {s: signal.signal(s, lambda *_: None) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         server.run(sockets=[sock])
     finally:
+        for s, h in quiet.items():
+            signal.signal(s, h)
         web.stop.set()
         web.reader.join(timeout=2.0)
         bus.shutdown()
