@@ -158,19 +158,25 @@ def test_row4_boards_wake_as_the_occupant_passes(tmp_path):
     # Measured on seeds 1-30: 107 of the 120 resting Protocells wake during
     # the walk (89 %; a board sometimes sleeps through it: a known miss, see
     # docs/engine.md). Asserted here: at least 80 % on seeds 1-10.
-    woke, resting_total, ordered, seen = 0, 0, [], []
+    # Seeds 1-30: mean Kendall tau between position and wake time 0.79; the
+    # first board woke before the last on 29 of 29.
+    woke, resting_total, taus, first_before_last, seen = 0, 0, [], [], []
     for r in runs:
         t = r["wake_order"][0]["left_idle_at_s"]
         resting = [b for b in (1, 2, 3, 4) if r["entry"]["nodes"][f"{b}/protocell"]["idle_at_entry"]]
-        awake = [(b, t[f"{b}/protocell"]) for b in resting
-                 if t[f"{b}/protocell"] is not None and 300.0 <= t[f"{b}/protocell"] <= 312.0]
+        awake = {b: t[f"{b}/protocell"] for b in resting
+                 if t[f"{b}/protocell"] is not None and 300.0 <= t[f"{b}/protocell"] <= 312.0}
         seen.append(awake)
         resting_total += len(resting)
         woke += len(awake)
-        ordered.append(len(awake) < 3 or kendall_tau([b for b, _ in awake], [w for _, w in awake]) >= 0.6)
+        if len(awake) >= 2:
+            taus.append(kendall_tau(list(awake), list(awake.values())))
+        if 1 in awake and 4 in awake:
+            first_before_last.append(awake[1] < awake[4])
     assert resting_total >= 36, "most Protocells rest before the walk"
     assert woke >= 0.8 * resting_total, seen
-    assert passes(ordered) >= len(runs) - ALLOWED_MISSES, seen
+    assert sum(taus) / len(taus) >= 0.6, (taus, seen)
+    assert passes(first_before_last) >= len(first_before_last) - ALLOWED_MISSES, seen
 
 
 def test_thinned_output_leaves_the_results_alone(tmp_path):
