@@ -2,7 +2,8 @@
 # PlatformIO Core (PyPI's `platformio`, in .venv/) on a machine without the
 # PlatformIO registry: a project-local core and workspace under build/, filled
 # by tools/pio/supply.py with what the registry would have provided (the
-# `native` platform, tool-scons, GoogleTest, Nanopb) from PyPI and Debian.
+# `native` platform, tool-scons, GoogleTest, Nanopb, ArduinoEigen) from PyPI
+# and Debian.
 # Nothing outside the repository changes. With internet, plain `pio` needs none
 # of this.
 #
@@ -19,5 +20,6 @@ export PLATFORMIO_SETTING_ENABLE_TELEMETRY=no
 # nanopb: the version pinned in platformio.ini, whose sources tools/setup.sh unpacks
 nanopb_version=$(sed -n 's|^ *nanopb/Nanopb@\([0-9.]*\)$|\1|p' platformio.ini)
 .venv/bin/python tools/pio/supply.py "$PLATFORMIO_CORE_DIR" "$PLATFORMIO_WORKSPACE_DIR/libdeps/native" \
-  --nanopb "build/deps/nanopb-$nanopb_version" --googletest /usr/src/googletest
+  --nanopb "build/deps/nanopb-$nanopb_version" --googletest /usr/src/googletest \
+  --eigen /usr/include/eigen3
 exec .venv/bin/pio "$@"

@@ -6,6 +6,8 @@ made from packages of reachable registries:
   packages/tool-scons     PyPI's scons, already in PlatformIO's Python
   <libdeps>/googletest    Debian's googletest sources (/usr/src/googletest)
   <libdeps>/Nanopb        nanopb's sources (Debian's source package)
+  <libdeps>/ArduinoEigen  Debian's Eigen headers (libeigen3-dev) in
+                          ArduinoEigen's layout (tools/pio/arduinoeigen)
 
 PlatformIO treats a folder as an installed package when it holds a manifest
 (platform.json, package.json or library.json) and a `.piopm` record naming
@@ -14,7 +16,7 @@ never asks the registry. Run by tools/pio.sh, which points PlatformIO at
 these folders; a user with internet runs plain `pio` and gets the registry's
 packages instead.
 
-  python supply.py CORE_DIR LIBDEPS_ENV_DIR --nanopb DIR --googletest DIR
+  python supply.py CORE_DIR LIBDEPS_ENV_DIR --nanopb DIR --googletest DIR --eigen DIR
 """
 
 import argparse
@@ -77,12 +79,13 @@ def supply_scons(core: Path) -> None:
     record(dst, "tool", "platformio", "tool-scons", version)
 
 
-def supply_library(libdeps: Path, src: Path, manifest: Path, owner: str) -> None:
-    """Copies a library's sources; `manifest` is its library.json (the
-    sources' own, or one written here when they ship none)."""
+def supply_library(libdeps: Path, src: Path, manifest: Path, owner: str, into: str = "") -> None:
+    """Copies a library's sources (into the subfolder `into` of the library,
+    if given); `manifest` is its library.json (the sources' own, or one
+    written here when they ship none)."""
     meta = json.loads(manifest.read_text(encoding="utf-8"))
     dst = libdeps / meta["name"]
-    copy_tree(src, dst)
+    copy_tree(src, dst / into)
     if manifest.parent != src:
         shutil.copy(manifest, dst / "library.json")
     record(dst, "library", owner, meta["name"], meta["version"])
@@ -94,9 +97,11 @@ def main() -> None:
     ap.add_argument("libdeps_env_dir", type=Path)
     ap.add_argument("--nanopb", type=Path, required=True, help="nanopb source tree (with library.json)")
     ap.add_argument("--googletest", type=Path, required=True, help="GoogleTest source tree")
+    ap.add_argument("--eigen", type=Path, required=True, help="folder holding Eigen/ (Eigen's headers)")
     args = ap.parse_args()
     for label, tree, probe in (("nanopb", args.nanopb, "library.json"),
-                               ("googletest", args.googletest, "googletest/src/gtest-all.cc")):
+                               ("googletest", args.googletest, "googletest/src/gtest-all.cc"),
+                               ("Eigen", args.eigen, "Eigen/Core")):
         if not (tree / probe).is_file():
             sys.exit(f"pio supply: {label} sources not found ({tree / probe} missing); run tools/setup.sh")
 
@@ -105,6 +110,10 @@ def main() -> None:
     args.libdeps_env_dir.mkdir(parents=True, exist_ok=True)
     supply_library(args.libdeps_env_dir, args.googletest, HERE / "googletest" / "library.json", "google")
     supply_library(args.libdeps_env_dir, args.nanopb, args.nanopb / "library.json", "nanopb")
+    # ArduinoEigen keeps Eigen's headers in ArduinoEigen/Eigen/ under its
+    # root, the folder on the include path; the same here.
+    supply_library(args.libdeps_env_dir, args.eigen / "Eigen", HERE / "arduinoeigen" / "library.json",
+                   "hideakitai", into="ArduinoEigen/Eigen")
 
 
 if __name__ == "__main__":

@@ -2,6 +2,44 @@
 
 #include <cmath>
 
+// Eigen's configuration. This is the only file of the firmware that includes
+// Eigen, so every build (CMake's native, fuzz and QEMU builds, PlatformIO's
+// native and teensy31 envs) compiles Eigen with exactly these settings.
+//   EIGEN_NO_MALLOC        an Eigen heap allocation is an assertion failure
+//                          where assertions are on (native Debug builds); on
+//                          the target the link check of tools/target.sh
+//                          fails on malloc and operator new instead.
+//   EIGEN_DONT_VECTORIZE,  no SIMD on the host either: the native builds and
+//   EIGEN_MAX_ALIGN_BYTES  the Cortex-M4 (which has none) do the same float
+//                          operations in the same order, so the native and
+//                          target action digests agree bit for bit; nothing
+//                          to align for, so no padded stack frames.
+//   EIGEN_NO_DEBUG         on the board: Eigen's assertions would link
+//                          assert() and with it stdio.
+//   EIGEN_MPL2_ONLY        a compile error if an LGPL part of Eigen is used.
+#ifndef EIGEN_NO_MALLOC
+#define EIGEN_NO_MALLOC
+#endif
+#ifndef EIGEN_DONT_VECTORIZE
+#define EIGEN_DONT_VECTORIZE
+#endif
+#ifndef EIGEN_MAX_ALIGN_BYTES
+#define EIGEN_MAX_ALIGN_BYTES 0
+#endif
+#if defined(__MK20DX256__) && !defined(EIGEN_NO_DEBUG)
+#define EIGEN_NO_DEBUG
+#endif
+#ifndef EIGEN_MPL2_ONLY
+#define EIGEN_MPL2_ONLY
+#endif
+// Debian's libeigen3-dev in the CMake builds (Eigen3::Eigen); ArduinoEigen,
+// the same Eigen 3.4.0 under ArduinoEigen/, in the PlatformIO builds.
+#if __has_include(<ArduinoEigen/Eigen/Core>)
+#include <ArduinoEigen/Eigen/Core>
+#else
+#include <Eigen/Core>
+#endif
+
 namespace cbla {
 namespace linear_model {
 
@@ -9,16 +47,70 @@ namespace {
 // Variance (in units of the normalised input range squared) below which an
 // input is treated as constant in a region.
 constexpr float kMinInputVariance = 1e-8f;
+// A Cholesky pivot at or below this fraction of its diagonal entry is raised
+// to it (collinear inputs leave only the ridge on the pivot, round-off can
+// take even that away).
+constexpr float kPivotFloor = 1e-6f;
+
+// The centred system: one row and column per non-bias input, one right-hand
+// side per output. Dynamic sizes within fixed maxima: the storage is on the
+// stack, sized at compile time; only the used block is computed.
+using Index = Eigen::Index;
+using Square = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor, kMaxInputs, kMaxInputs>;
+using Vector = Eigen::Matrix<float, Eigen::Dynamic, 1, Eigen::ColMajor, kMaxInputs, 1>;
+using Mask = Eigen::Array<bool, Eigen::Dynamic, 1, Eigen::ColMajor, kMaxInputs, 1>;
+// The caller's spans: weights features × outputs (row = feature, row-major),
+// a feature vector x = [1, SM].
+using WeightMatrix = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor, kMaxFeatures, kMaxSensors>;
+using Features = Eigen::Matrix<float, Eigen::Dynamic, 1, Eigen::ColMajor, kMaxFeatures, 1>;
+
+static_assert(kMaxFeatures == kMaxInputs + 1, "the centred system drops the bias row");
 
 inline uint16_t tri_index(uint8_t i, uint8_t j, uint8_t n) {
   // Row-major upper triangle, i <= j.
   return static_cast<uint16_t>(i * n - i * (i - 1) / 2 + (j - i));
 }
+
+// L Lᵀ = C in the lower triangle of `c`, in place (the strictly upper
+// triangle is neither read nor written). Eigen's unblocked LLT, except that a
+// pivot at or below the floor is raised to it where LLT would stop.
+void factor_with_floor(Square& c) {
+  const Index p = c.rows();
+  for (Index j = 0; j < p; ++j) {
+    float diag = c(j, j);
+    if (j > 0) diag -= c.row(j).head(j).squaredNorm();
+    const float floor = kPivotFloor * (c(j, j) > 0.0f ? c(j, j) : 1.0f);
+    if (!(diag > floor)) diag = floor;
+    const float ljj = std::sqrt(diag);
+    c(j, j) = ljj;
+    const Index below = p - j - 1;
+    if (below == 0) continue;
+    if (j > 0) c.col(j).tail(below).noalias() -= c.bottomLeftCorner(below, j).lazyProduct(c.row(j).head(j).transpose());
+    c.col(j).tail(below) /= ljj;
+  }
+}
+
+// C x = r for C = L Lᵀ, in place in `z` (L: the lower triangle of `l`), by
+// forward and back substitution with Eigen's dot products. Eigen's
+// triangular solvers keep, for run-time sizes, a heap fallback for large
+// right-hand sides that the linker would pull in (free(), malloc()); a
+// system of at most kMaxInputs rows never needs it.
+void substitute(const Square& l, Vector& z) {
+  const Index p = l.rows();
+  for (Index i = 0; i < p; ++i) {  // L y = r
+    if (i > 0) z(i) -= l.row(i).head(i).dot(z.head(i));
+    z(i) /= l(i, i);
+  }
+  for (Index i = p - 1; i >= 0; --i) {  // Lᵀ x = y
+    const Index after = p - i - 1;
+    if (after > 0) z(i) -= l.col(i).tail(after).dot(z.tail(after));
+    z(i) /= l(i, i);
+  }
+}
 }  // namespace
 
 void clear(float* stats, uint8_t features, uint8_t outputs) {
-  const uint16_t n = stats_size(features, outputs);
-  for (uint16_t i = 0; i < n; ++i) stats[i] = 0.0f;
+  Eigen::Map<Eigen::VectorXf>(stats, stats_size(features, outputs)).setZero();
 }
 
 void accumulate(float* stats, uint8_t features, uint8_t outputs, const float* x, const float* y, float weight) {
@@ -38,7 +130,8 @@ bool solve(const float* stats, uint8_t features, uint8_t outputs, float ridge, f
   const uint16_t tri = static_cast<uint16_t>(features * (features + 1) / 2);
   const float* b = stats + tri;
   const float n = stats[0];
-  for (uint16_t k = 0; k < static_cast<uint16_t>(features * outputs); ++k) weights[k] = 0.0f;
+  Eigen::Map<WeightMatrix> w(weights, features, outputs);
+  w.setZero();
   if (!(n >= 1.0f)) return false;  // no data: the caller decides what an empty model predicts
   const float inv_n = 1.0f / n;
   // Solve in coordinates centred on the region's own mean: the bias becomes
@@ -48,79 +141,59 @@ bool solve(const float* stats, uint8_t features, uint8_t outputs, float ridge, f
   // normalised to the whole range would flatten the slope of a region a few
   // percent wide and leave it with an error well above the noise).
   const uint8_t p = static_cast<uint8_t>(features - 1U);
-  float mu[kMaxFeatures] = {};
-  for (uint8_t j = 0; j < p; ++j) mu[j] = stats[tri_index(0, static_cast<uint8_t>(j + 1U), features)] * inv_n;
-  float c[kMaxFeatures][kMaxFeatures] = {};
-  bool informative[kMaxFeatures] = {};
+  Vector mu(p);
+  for (uint8_t j = 0; j < p; ++j) mu(j) = stats[tri_index(0, static_cast<uint8_t>(j + 1U), features)] * inv_n;
+  const Vector n_mu = n * mu;
+  // C = Σ x xᵀ − n μ μᵀ over the inputs, lower triangle only.
+  Square c(p, p);
   for (uint8_t i = 0; i < p; ++i) {
-    for (uint8_t j = i; j < p; ++j) {
-      const float a = stats[tri_index(static_cast<uint8_t>(i + 1U), static_cast<uint8_t>(j + 1U), features)];
-      c[i][j] = a - n * mu[i] * mu[j];
-      c[j][i] = c[i][j];
+    for (uint8_t j = 0; j <= i; ++j) {
+      c(i, j) = stats[tri_index(static_cast<uint8_t>(j + 1U), static_cast<uint8_t>(i + 1U), features)];
     }
-    // Below this spread (a standard deviation of ~1e-4 of the input's range,
-    // under the 12-bit quantisation step) an input carries no information
-    // here, only round-off: its weight stays zero.
-    informative[i] = c[i][i] > n * kMinInputVariance;
   }
+  c.triangularView<Eigen::Lower>() -= mu.lazyProduct(n_mu.transpose());
+  // Below this spread (a standard deviation of ~1e-4 of the input's range,
+  // under the 12-bit quantisation step) an input carries no information
+  // here, only round-off: its row and column become the identity's, its
+  // right-hand side zero, so its weight stays zero.
+  const Mask informative = c.diagonal().array() > n * kMinInputVariance;
   for (uint8_t i = 0; i < p; ++i) {
-    for (uint8_t j = 0; j < p; ++j) {
-      if (!informative[i] || !informative[j]) c[i][j] = (i == j) ? 1.0f : 0.0f;
+    if (informative(i)) {
+      c(i, i) += ridge * c(i, i);
+      continue;
     }
-    if (informative[i]) c[i][i] += ridge * c[i][i];
+    c.row(i).head(i).setZero();
+    c.col(i).tail(p - i - 1).setZero();
+    c(i, i) = 1.0f;
   }
-  // Cholesky C = L Lᵀ in place (lower triangle).
-  float l[kMaxFeatures][kMaxFeatures] = {};
-  for (uint8_t j = 0; j < p; ++j) {
-    float diag = c[j][j];
-    for (uint8_t k = 0; k < j; ++k) diag -= l[j][k] * l[j][k];
-    // Collinear inputs leave only the ridge on the pivot; keep it positive.
-    const float floor = 1e-6f * (c[j][j] > 0.0f ? c[j][j] : 1.0f);
-    if (!(diag > floor)) diag = floor;
-    const float ljj = std::sqrt(diag);
-    l[j][j] = ljj;
-    for (uint8_t i = static_cast<uint8_t>(j + 1U); i < p; ++i) {
-      float v = c[i][j];
-      for (uint8_t k = 0; k < j; ++k) v -= l[i][k] * l[j][k];
-      l[i][j] = v / ljj;
-    }
-  }
+  factor_with_floor(c);
   bool ok = true;
+  Vector z(p);
   for (uint8_t o = 0; o < outputs; ++o) {
     const float y_mean = b[o] * inv_n;
-    float z[kMaxFeatures] = {};
-    for (uint8_t i = 0; i < p; ++i) {  // L z = centred Σ x y
-      float v = informative[i] ? b[(i + 1U) * outputs + o] - n * mu[i] * y_mean : 0.0f;
-      for (uint8_t k = 0; k < i; ++k) v -= l[i][k] * z[k];
-      z[i] = v / l[i][i];
-    }
-    float bias = y_mean;
-    for (int i = p - 1; i >= 0; --i) {  // Lᵀ w = z
-      float v = z[i];
-      for (uint8_t k = static_cast<uint8_t>(i + 1); k < p; ++k) v -= l[k][i] * weights[(k + 1U) * outputs + o];
-      v /= l[i][i];
-      if (!std::isfinite(v)) {
-        v = 0.0f;
+    for (uint8_t i = 0; i < p; ++i) z(i) = informative(i) ? b[(i + 1U) * outputs + o] - n_mu(i) * y_mean : 0.0f;
+    substitute(c, z);  // C w = centred Σ x y
+    for (uint8_t i = 0; i < p; ++i) {
+      if (!std::isfinite(z(i))) {
+        z(i) = 0.0f;
         ok = false;
       }
-      weights[(i + 1) * outputs + o] = v;
-      bias -= v * mu[i];
     }
+    float bias = y_mean - z.dot(mu);
     if (!std::isfinite(bias)) {
       bias = 0.0f;
       ok = false;
     }
-    weights[o] = bias;
+    w(0, o) = bias;
+    w.col(o).tail(p) = z;
   }
   return ok;
 }
 
 void predict(const float* weights, uint8_t features, uint8_t outputs, const float* x, float* y) {
-  for (uint8_t o = 0; o < outputs; ++o) {
-    float v = 0.0f;
-    for (uint8_t i = 0; i < features; ++i) v += weights[i * outputs + o] * x[i];
-    y[o] = v;
-  }
+  const Eigen::Map<const WeightMatrix> w(weights, features, outputs);
+  const Eigen::Map<const Features> xv(x, features);
+  for (uint8_t o = 0; o < outputs; ++o) y[o] = w.col(o).dot(xv);
 }
 
 }  // namespace linear_model
