@@ -94,18 +94,26 @@ void factor_with_floor(Square& c) {
 // forward and back substitution with Eigen's dot products. Eigen's
 // triangular solvers keep, for run-time sizes, a heap fallback for large
 // right-hand sides that the linker would pull in (free(), malloc()); a
-// system of at most kMaxInputs rows never needs it.
-void substitute(const Square& l, Vector& z) {
+// system of at most kMaxInputs rows never needs it. A weight that comes out
+// non-finite is set to 0 before the rows above use it; returns false if any
+// did.
+bool substitute(const Square& l, Vector& z) {
   const Index p = l.rows();
   for (Index i = 0; i < p; ++i) {  // L y = r
     if (i > 0) z(i) -= l.row(i).head(i).dot(z.head(i));
     z(i) /= l(i, i);
   }
+  bool finite = true;
   for (Index i = p - 1; i >= 0; --i) {  // Lᵀ x = y
     const Index after = p - i - 1;
     if (after > 0) z(i) -= l.col(i).tail(after).dot(z.tail(after));
     z(i) /= l(i, i);
+    if (!std::isfinite(z(i))) {
+      z(i) = 0.0f;
+      finite = false;
+    }
   }
+  return finite;
 }
 }  // namespace
 
@@ -172,13 +180,7 @@ bool solve(const float* stats, uint8_t features, uint8_t outputs, float ridge, f
   for (uint8_t o = 0; o < outputs; ++o) {
     const float y_mean = b[o] * inv_n;
     for (uint8_t i = 0; i < p; ++i) z(i) = informative(i) ? b[(i + 1U) * outputs + o] - n_mu(i) * y_mean : 0.0f;
-    substitute(c, z);  // C w = centred Σ x y
-    for (uint8_t i = 0; i < p; ++i) {
-      if (!std::isfinite(z(i))) {
-        z(i) = 0.0f;
-        ok = false;
-      }
-    }
+    if (!substitute(c, z)) ok = false;  // C w = centred Σ x y
     float bias = y_mean - z.dot(mu);
     if (!std::isfinite(bias)) {
       bias = 0.0f;
