@@ -2,7 +2,8 @@
 # Runs every test of the project; what `make test` and CI run.
 #   1. native build + GoogleTest suites (ctest)
 #   2. cppcheck over the firmware code
-#   3. host pytest suites (drive the real simulator and python-can)
+#   3. host pytest suites (drive the real simulator and python-can), then
+#      the web view's suites verbosely (browser tests in headless Chromium)
 #   4. the emulated board: Cortex-M4 build with the Teensy flags, no heap,
 #      the MK20DX256 memory limits, run under QEMU (make target)
 #   5. a short fuzz run over the bus receive path
@@ -26,7 +27,12 @@ bash tools/lint.sh
 
 if compgen -G "host/tests/test_*.py" >/dev/null; then
   stage "host tests (pytest)"
-  .venv/bin/python -m pytest -q host/tests
+  .venv/bin/python -m pytest -q host/tests --ignore-glob='host/tests/test_web_*.py'
+fi
+
+if compgen -G "host/tests/test_web_*.py" >/dev/null; then
+  stage "web view: cbla web on the simulator, in headless Chromium (pytest, one line per test)"
+  .venv/bin/python -m pytest -v -p no:cacheprovider host/tests/test_web_*.py
 fi
 
 stage "emulated board (Cortex-M4 under QEMU)"

@@ -70,10 +70,15 @@ function nodeRow(b, n) {
   const name = el("span", "node-name", n.name);
   const mode = el("span", "mode", n.mode);
   const nums = el("span", "node-nums");
+  const numAction = el("span", "num-m", "M –"), numValue = el("span", "num-av", "–"), numError = el("span", "num-me", "–");
+  numAction.title = "current action M";
+  numValue.title = "action value";
+  numError.title = "mean error";
+  nums.append(numAction, numValue, numError);
   const chart = svg("svg", { class: "chart", viewBox: `0 0 ${CHART_W} ${CHART_H}`, preserveAspectRatio: "none" });
   root.append(name, mode, nums, chart);
   root.addEventListener("click", () => selectNode(b.id, n.index, n.name));
-  r = { root, mode, nums, chart, points: [], name: n.name, dirty: true };
+  r = { root, mode, nums, numAction, numValue, numError, chart, points: [], name: n.name, dirty: true };
   b.nodes.set(n.index, r);
   const rows = [...b.nodes.keys()].sort((x, y) => x - y);
   b.nodesEl.replaceChildren(...rows.map((k) => b.nodes.get(k).root));
@@ -114,7 +119,9 @@ function applyBoard(msg) {
     r.mode.textContent = n.mode;
     r.mode.className = "mode " + n.mode;
     r.root.dataset.mode = n.mode;
-    r.nums.textContent = `M ${fmt(n.action, 3)}  value ${fmt(n.action_value, 3)}  error ${fmt(n.mean_error, 3)}`;
+    r.numAction.textContent = `M ${fmt(n.action, 3)}`;
+    r.numValue.textContent = fmt(n.action_value, 3);
+    r.numError.textContent = fmt(n.mean_error, 3);
     r.nums.title = `step ${n.step ?? "–"}, region ${n.region ?? "–"} of ${n.region_count ?? "–"}`;
     if (n.points.length) {
       view.firstPointT = Math.min(view.firstPointT ?? Infinity, n.points[0][0]);
@@ -199,6 +206,12 @@ function drawCharts(force) {
 
 // ------------------------------------------------------------------ updates
 function applySnapshot(s) {
+  if (view.firstOfStream && s.t < view.t) {
+    // The server restarted (its clock began again): start the page's span anew.
+    view.openedAt = null;
+    view.firstPointT = null;
+    view.entries = [];
+  }
   view.t = s.t;
   view.tPerf = performance.now();
   if (view.openedAt === null) {
