@@ -1,7 +1,8 @@
 """cbla — host tool for the CBLA sculpture bus.
 
 Logs the bus, decodes recordings, lists boards, reads and changes engine
-parameters, dumps region trees and plots runs. It never runs the learning.
+parameters, dumps region trees, plots runs and serves a live web page. It
+never runs the learning.
 Exit codes are listed in `cbla --help` and docs/host.md.
 """
 from __future__ import annotations
@@ -177,9 +178,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="board positions: JSON {\"<board id>\": [x, y], ...} or a cbla-sim scenario file "
                         "(boards[].position); default: boards in id order")
     s.add_argument("--keep-frames", type=_number(int, "an integer", lambda v: v >= 1000, ">= 1000"),
-                   default=500_000, metavar="N",
-                   help="frames kept for the page's log download (default 500000: about 2 min of a 78-board "
-                        "bus, hours of a small one)")
+                   default=300_000, metavar="N",
+                   help="frames kept for the page's log download, about 200 bytes each (default 300000: "
+                        "about 2 min of a 64-board bus, 2 h of one board)")
     s.add_argument("--push-interval", type=_number(float, "a number", lambda v: 0.05 <= v <= 1.0, "0.05..1"),
                    default=0.25, metavar="S", help="how often the page is updated, 0.05..1 s (default 0.25)")
     s.add_argument("--stale-after", type=positive_float, default=3.0, metavar="S",

@@ -82,7 +82,7 @@ class BoardView:
 class LiveView:
     """Thread-safe: the reader thread writes, request handlers read."""
 
-    def __init__(self, bitrate: int = 1_000_000, keep_frames: int = 500_000, series_len: int = 240,
+    def __init__(self, bitrate: int = 1_000_000, keep_frames: int = 300_000, series_len: int = 240,
                  host_id: int = 126, clock=time.monotonic):
         self.bitrate = int(bitrate)
         self.host_id = host_id
@@ -97,7 +97,8 @@ class LiveView:
         self.bits_total = 0
         self.window: deque = deque()  # (t, bits) of the last RATE_WINDOW_S
         self.window_bits = 0
-        # (host time since start, can.Message) for the download; oldest fall out
+        # (host time since start, frame timestamp, id, extended, data) for the
+        # download, about 200 bytes a frame; the oldest fall out
         self.history: deque = deque(maxlen=keep_frames)
         self.history_dropped = 0
         self.dumps = Dumps()
@@ -123,7 +124,7 @@ class LiveView:
             self._trim_window(t)
             if len(self.history) == self.history.maxlen:
                 self.history_dropped += 1
-            self.history.append((t, msg))
+            self.history.append((t, msg.timestamp, msg.arbitration_id, msg.is_extended_id, bytes(msg.data)))
             self.last_frame_t = t
             self.last_frame_wall = wall
             out = self.decoder.push(msg)
@@ -244,10 +245,11 @@ class LiveView:
         """Frames heard at or after `t_from` (server seconds), and whether the
         ring had already dropped some of that span."""
         with self.lock:
-            frames = [m for t, m in self.history if t >= t_from]
+            kept = [h for h in self.history if h[0] >= t_from]
             oldest = self.history[0][0] if self.history else None
             truncated = self.history_dropped > 0 and oldest is not None and oldest > t_from
-        return frames, truncated
+        return [can.Message(timestamp=ts, arbitration_id=i, is_extended_id=ext, data=data)
+                for _t, ts, i, ext, data in kept], truncated
 
 
 # ------------------------------------------------------------------ layout
