@@ -188,8 +188,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--open", dest="open_browser", action="store_true", help="also open the page in a browser")
 
     s = sub.add_parser("sim", help="run the simulator (wraps the cbla-sim binary)",
-                       description="Runs $CBLA_BUILD_DIR/cbla-sim (default build dir: build/native "
-                                   "of the checkout) with the given arguments, e.g. "
+                       description="Runs $CBLA_BUILD_DIR/cbla-sim (default build dir "
+                                   "build/native) with the given arguments, e.g. "
                                    "`cbla sim exp2 --out run --realtime --socketcand 127.0.0.1:29536`.")
     s.add_argument("sim_args", nargs=argparse.REMAINDER, metavar="ARGS", help="arguments for cbla-sim")
     return p
