@@ -178,6 +178,7 @@ class WebApp:
         # One request per board at a time: its replies are told apart by board only.
         self.board_locks = {b: threading.Lock() for b in range(ids.MIN_NODE_ID, ids.MAX_NODE_ID + 1)}
         self.stop = threading.Event()
+        self.reader_errors = 0
         self.shutting_down = lambda: False  # run_web: true once uvicorn is asked to stop
         self.reader = threading.Thread(target=self._read_bus, name="cbla-web-bus", daemon=True)
         routes = [
@@ -213,7 +214,13 @@ class WebApp:
                         self._lost("the server closed the connection")
                         return
                 continue
-            self.view.on_frame(msg)
+            try:
+                self.view.on_frame(msg)
+            except Exception as e:  # a defect must not freeze the page: report it, keep reading
+                self.reader_errors += 1
+                if self.reader_errors == 1:
+                    print(f"cbla web: frame {msg} not handled: {type(e).__name__}: {e} (please report)",
+                          file=sys.stderr, flush=True)
 
     def _lost(self, why: str) -> None:
         self.view.bus_lost = why
