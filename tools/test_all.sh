@@ -6,7 +6,8 @@
 #      PlatformIO describe the same builds (suites and cases, firmware flags,
 #      nanopb version; tools/check_builds.py and its tests)
 #   3. cppcheck over the firmware code
-#   4. host pytest suites (drive the real simulator and python-can)
+#   4. host pytest suites (drive the real simulator and python-can), then
+#      the web view's suites verbosely (browser tests in headless Chromium)
 #   5. the emulated board: Cortex-M4 build with the Teensy flags, no heap,
 #      the MK20DX256 memory limits, run under QEMU (make target)
 #   6. a short fuzz run over the bus receive path
@@ -43,7 +44,12 @@ bash tools/lint.sh
 
 if compgen -G "host/tests/test_*.py" >/dev/null; then
   stage "host tests (pytest)"
-  .venv/bin/python -m pytest -q host/tests
+  .venv/bin/python -m pytest -q host/tests --ignore-glob='host/tests/test_web_*.py'
+fi
+
+if compgen -G "host/tests/test_web_*.py" >/dev/null; then
+  stage "web view: cbla web on the simulator, in headless Chromium (pytest, one line per test)"
+  .venv/bin/python -m pytest -v -p no:cacheprovider host/tests/test_web_*.py
 fi
 
 stage "emulated board (Cortex-M4 under QEMU)"
