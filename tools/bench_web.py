@@ -1,6 +1,6 @@
-"""`cbla web` under the load of a big bus: the real simulator (a row of 64
+"""`cbla web` under the load of a big bus: the real simulator (a row of 78
 clusters, generated here with engine defaults, `--realtime --socketcand`;
-64 is the most boards a cbla-sim scenario takes), the real `cbla web` and a
+126 is the most boards a cbla-sim scenario takes), the real `cbla web` and a
 headless Chromium showing the page.
 
 Prints `name=value unit` lines:
@@ -11,7 +11,7 @@ Prints `name=value unit` lines:
                                   newest frame heard by the server -> the page has drawn the
                                   update holding it (the page is updated every --push-interval,
                                   so a frame waits up to that long more)
-usage: python tools/bench_web.py BUILD_DIR [--boards 64] [--seconds 20]
+usage: python tools/bench_web.py BUILD_DIR [--boards 78] [--seconds 20]
 """
 from __future__ import annotations
 
@@ -60,7 +60,7 @@ def frames_heard(base: str) -> int:
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("build", type=Path)
-    ap.add_argument("--boards", type=int, default=64, help="clusters in the row (cbla-sim: at most 64)")
+    ap.add_argument("--boards", type=int, default=78, help="clusters in the row (cbla-sim: at most 126)")
     ap.add_argument("--seconds", type=float, default=20.0)
     args = ap.parse_args()
     sim_bin = args.build / "cbla-sim"

@@ -198,7 +198,7 @@ Scenario parse_scenario(const std::string& text, const std::string& origin) {
     if (j["params"].contains("tentacle")) s.tentacle_params = param_list(j["params"]["tentacle"], w + ".params.tentacle");
   }
   if (!j.contains("boards") || !j["boards"].is_array() || j["boards"].empty()) fail(w + ".boards", "must be a non-empty array");
-  if (j["boards"].size() > 64) fail(w + ".boards", "at most 64 boards");
+  if (j["boards"].size() > 126) fail(w + ".boards", "at most 126 boards (ids 1..126)");
   std::set<int> ids;
   size_t bi = 0;
   for (const json& b : j["boards"]) {
