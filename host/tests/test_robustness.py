@@ -267,3 +267,25 @@ def test_a_fractional_port_is_not_rounded():
     from test_cli_support import free_port
     p = cli("--bus-kwargs", f"port={free_port()}.5", "boards", "--wait", "0.2", timeout=10)
     assert p.returncode == EXIT_INTERFACE and "port" in p.stderr, (p.returncode, p.stderr)
+
+
+def _row(n: int) -> dict:
+    return {"name": f"row{n}", "duration_s": 1, "seed": 1, "idle": True,
+            "boards": [{"id": i + 1, "position": [1.2 * i, 0], "nodes": ["protocell"]} for i in range(n)],
+            "bus": {"enabled": True}}
+
+
+def test_a_row_of_78_boards_runs_and_127_are_refused(tmp_path):
+    # 78 boards: the largest bus the web view and the bus benchmarks are sized
+    # for; board ids are 1..126, so 127 boards cannot be told apart.
+    ok = tmp_path / "row78.json"
+    ok.write_text(json.dumps(_row(78)))
+    r = run_sim(str(ok), "--out", str(tmp_path / "o78"), "--quiet", "--no-bus-log")
+    assert r.returncode == 0, r.stderr
+    assert len(json.loads((tmp_path / "o78" / "summary.json").read_text())["boards"]) == 78
+    bad = tmp_path / "row127.json"
+    rows = _row(127)
+    rows["boards"][-1]["id"] = 126  # ids must stay in range; the count alone is refused first
+    bad.write_text(json.dumps(rows))
+    r = run_sim(str(bad), "--out", str(tmp_path / "o127"), "--quiet")
+    assert r.returncode == 2 and "at most 126 boards" in r.stderr, r.stderr
