@@ -1,7 +1,8 @@
 // Region splitter: finds the cut (dimension of SM, value) that minimises the
 // exemplar-weighted variance of S(t+1) in the two halves, each output of
 // S(t+1) measured relative to its own variance in the region (as the 2015
-// code normalised each dimension), so no output's units dominate the cut.
+// code scaled each output, there by its mean square), so no output's units
+// dominate the cut.
 //
 // Two searches, both over the region's exemplars:
 //  - kExactSweep: per dimension, sort the exemplars by that input and sweep
