@@ -14,5 +14,5 @@ PY=.venv/bin/python
 echo "# experiments (seeds 101-200)"
 "$PY" -m cbla.experiments --seeds 101-200 --sim "$BUILD/cbla-sim"
 # The live web view on a big simulated bus, shown in headless Chromium.
-echo "# cbla web (64-board row on the simulator, headless Chromium)"
+echo "# cbla web (78-board row on the simulator, headless Chromium)"
 "$PY" tools/bench_web.py "$BUILD"
