@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <memory>
 #include <vector>
 
@@ -14,6 +15,13 @@ using namespace cbla;
 using Clock = std::chrono::steady_clock;
 
 namespace {
+
+// A benchmark whose engine refuses its set-up measures nothing: stop loudly.
+void require(bool ok, const char* what) {
+  if (ok) return;
+  std::fprintf(stderr, "bench_engine: %s failed\n", what);
+  std::exit(1);
+}
 
 // The board application's node definitions, so every build steps the
 // same sensorimotor spaces.
@@ -33,7 +41,7 @@ Timing time_engine(const NodeSpec& spec, EngineParams p, int steps, Env env, Spl
   Engine e;
   EngineOptions opt;
   opt.search = search;
-  e.init(spec, p, storage->memory(scratch->indices, scratch->kCapacity), opt);
+  require(e.init(spec, p, storage->memory(scratch->indices, scratch->kCapacity), opt), "engine init");
   float s[kMaxSensors] = {};
   env(0.0f, s);
   e.start(s);
@@ -46,10 +54,10 @@ Timing time_engine(const NodeSpec& spec, EngineParams p, int steps, Env env, Spl
     const auto t0 = Clock::now();
     float m[1];
     const float idle[1] = {0.0f};
-    e.select(cands, n, idle, m);
+    require(e.select(cands, n, idle, m), "select");
     env(m[0], s);
     StepRecord rec;
-    e.learn(s, &rec);
+    require(e.learn(s, &rec), "learn");
     const double ns = std::chrono::duration<double, std::nano>(Clock::now() - t0).count();
     total += ns;
     if (rec.split != SplitOutcome::kNone) t.split_max_ns = std::max(t.split_max_ns, ns);
@@ -91,7 +99,8 @@ int main() {
   auto storage = std::make_unique<ProtocellStorage>();
   auto scratch = std::make_unique<SplitScratch<ProtocellStorage::kExemplars>>();
   ExemplarPool pool;
-  pool.init(protocell_spec(), storage->exemplar_values, storage->exemplar_links, ProtocellStorage::kExemplars);
+  require(pool.init(protocell_spec(), storage->exemplar_values, storage->exemplar_links, ProtocellStorage::kExemplars),
+          "exemplar pool init");
   ExemplarList all;
   Prng prng(5);
   for (int i = 0; i < ProtocellStorage::kExemplars; ++i) {

@@ -185,7 +185,7 @@ uint32_t retractions_after(uint16_t lock_steps, int steps) {
   EXPECT_TRUE(engine.init(node.spec(), p, mem->get(), EngineOptions{}));
   const float s0[] = {2000.0f};
   engine.start(s0);
-  for (int i = 0; i < steps; ++i) engine.step(node, nullptr);
+  for (int i = 0; i < steps; ++i) EXPECT_TRUE(engine.step(node, nullptr));
   EXPECT_EQ(engine.tree().count(), 1) << "no useless split survives";
   return engine.tree().counters().retractions;
 }
@@ -210,7 +210,7 @@ TEST(EngineBehaviour, NewSplitThresholdRescalesTheWholeTree) {
   ASSERT_TRUE(engine.init(env.spec(), p, mem->get(), EngineOptions{}));
   const float s0[] = {300.0f};
   engine.start(s0);
-  for (int i = 0; i < 400 && engine.tree().count() < 3; ++i) engine.step(env, nullptr);
+  for (int i = 0; i < 400 && engine.tree().count() < 3; ++i) ASSERT_TRUE(engine.step(env, nullptr));
   ASSERT_GE(engine.tree().count(), 3) << "the tree should have split";
   const float child_tau1 = engine.tree().region(engine.tree().region(0).left).tau1;
   EXPECT_FLOAT_EQ(child_tau1, 15.0f);  // 10 × growth 1.5

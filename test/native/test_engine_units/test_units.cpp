@@ -94,7 +94,7 @@ TEST(LinearModel, FewSamplesPredictTheirMean) {
   const float x[] = {1.0f, 0.5f}, y[] = {1234.0f};
   linear_model::accumulate(st, F, O, x, y, 1.0f);
   float w[F * O], p[O];
-  linear_model::solve(st, F, O, 1e-3f, w);
+  ASSERT_TRUE(linear_model::solve(st, F, O, 1e-3f, w));
   linear_model::predict(w, F, O, x, p);
   EXPECT_NEAR(p[0], 1234.0f, 1.0f);
 }
@@ -106,7 +106,7 @@ struct PoolFixture {
   uint32_t scratch[600];
   ExemplarPool pool;
   ExemplarList all;
-  PoolFixture() { pool.init(led_spec(), values, links, 600); }
+  PoolFixture() { EXPECT_TRUE(pool.init(led_spec(), values, links, 600)); }
   void add(float s, float m, float s_next) {
     const float sv[] = {s}, mv[] = {m}, nv[] = {s_next};
     pool.push_back(all, pool.store(sv, mv, nv));
@@ -166,7 +166,7 @@ struct TreeFixture {
   TreeFixture(float tau1 = 10.0f, float tau2 = 1.0f) {
     p.split_threshold = tau1;
     p.split_error_threshold = tau2;
-    tree.init(led_spec(), mem.get(), p, 0);
+    EXPECT_TRUE(tree.init(led_spec(), mem.get(), p, 0));
   }
   void append(float s, float m, float s_next, float error) {
     const float sv[] = {s}, mv[] = {m}, nv[] = {s_next};
@@ -419,7 +419,7 @@ TEST(Params, DefaultsValidateAndBadValuesAreRejectedWithReason) {
   EXPECT_EQ(std::memcmp(&p, &before, sizeof(p)), 0) << "rejected sets change nothing";
   EXPECT_EQ(param_set(p, ParamId::kKgaDelay, 12.0f, &known), ParamError::kOk);
   EXPECT_EQ(p.kga_delay, 12);
-  param_set(p, static_cast<ParamId>(99), 1.0f, &known);
+  EXPECT_EQ(param_set(p, static_cast<ParamId>(99), 1.0f, &known), ParamError::kOk);
   EXPECT_FALSE(known);
   EXPECT_STRNE(describe(ParamError::kKgaWindow), "");
 }
@@ -462,7 +462,7 @@ TEST(Params, WriteChecksOnlyTheFieldSetValidatesTheWhole) {
   EXPECT_EQ(validate(q), ParamError::kOk);
   EXPECT_EQ(param_write(q, ParamId::kKgaWindow, 2.5f, &known), ParamError::kKgaWindow) << "integers stay whole";
   EXPECT_EQ(q.kga_window, p.kga_window);
-  param_write(q, static_cast<ParamId>(99), 1.0f, &known);
+  EXPECT_EQ(param_write(q, static_cast<ParamId>(99), 1.0f, &known), ParamError::kOk);
   EXPECT_FALSE(known);
 }
 

@@ -80,26 +80,26 @@ class Engine {
  public:
   // Validates spec, params and memory. On failure returns false and, if
   // `why` is given, a static reason string.
-  bool init(const NodeSpec& spec, const EngineParams& params, const TreeMemory& memory,
+  [[nodiscard]] bool init(const NodeSpec& spec, const EngineParams& params, const TreeMemory& memory,
             const EngineOptions& options, const char** why = nullptr);
   // Sets S(0).
   void start(const float* s0);
 
   // Phase 1. candidates: n rows of n_m values. idle_action: n_m values.
-  bool select(const float* candidates, uint16_t n, const float* idle_action, float* m_out);
+  [[nodiscard]] bool select(const float* candidates, uint16_t n, const float* idle_action, float* m_out);
   // Phase 2. s_next: n_s values. rec may be null. applied_m (n_m values, may
   // be null): the action the actuators really received, when a safety limit
   // changed M(t); the exemplar then records what was done, not what was asked.
-  bool learn(const float* s_next, StepRecord* rec, const float* applied_m = nullptr);
+  [[nodiscard]] bool learn(const float* s_next, StepRecord* rec, const float* applied_m = nullptr);
   // Whole step around a node (Figure 7).
-  bool step(Node& node, StepRecord* rec);
+  [[nodiscard]] bool step(Node& node, StepRecord* rec);
 
   // Replaces the parameters if they validate and fit this engine's memory.
   // A new split_threshold rescales the τ1 of every existing region.
-  ParamError set_params(const EngineParams& params);
+  [[nodiscard]] ParamError set_params(const EngineParams& params);
   // validate() plus the capacity of this engine's KGA rings.
-  ParamError check(const EngineParams& params) const;
-  bool snapshot(uint8_t region_id, RegionSnapshot* out) const;
+  [[nodiscard]] ParamError check(const EngineParams& params) const;
+  [[nodiscard]] bool snapshot(uint8_t region_id, RegionSnapshot* out) const;
 
   const EngineParams& params() const { return params_; }
   const NodeSpec& spec() const { return spec_; }

@@ -23,7 +23,7 @@ struct ExemplarList {
 class ExemplarPool {
  public:
   // `values` holds capacity × stride int16, `links` capacity uint16 (caller-owned).
-  bool init(const NodeSpec& spec, int16_t* values, uint16_t* links, uint16_t capacity);
+  [[nodiscard]] bool init(const NodeSpec& spec, int16_t* values, uint16_t* links, uint16_t capacity);
 
   uint8_t stride() const { return stride_; }  // 2·n_s + n_m
   uint16_t capacity() const { return capacity_; }

@@ -29,7 +29,7 @@ float count(const float* stats);
 // `ridge` × that input's centred sum of squares; W is features × outputs
 // (row = feature, row 0 = bias). Returns false (W = 0) when there is no
 // sample, or when the solution is not finite.
-bool solve(const float* stats, uint8_t features, uint8_t outputs, float ridge, float* weights);
+[[nodiscard]] bool solve(const float* stats, uint8_t features, uint8_t outputs, float ridge, float* weights);
 void predict(const float* weights, uint8_t features, uint8_t outputs, const float* x, float* y);
 
 }  // namespace linear_model

@@ -64,7 +64,7 @@ enum class ParamError : uint8_t {
 };
 
 // Returns kOk when every field is in range; otherwise the first bad field.
-ParamError validate(const EngineParams& p);
+[[nodiscard]] ParamError validate(const EngineParams& p);
 // Human-readable reason for a validation result (static string, never null).
 const char* describe(ParamError e);
 
@@ -101,16 +101,16 @@ struct ParamInfo {
 // Table of every parameter, in id order; kParamCount entries.
 const ParamInfo* param_table();
 // Looks up by name; returns false when unknown.
-bool param_id_from_name(const char* name, ParamId* out);
+[[nodiscard]] bool param_id_from_name(const char* name, ParamId* out);
 // Reads a parameter as float (integers and bools converted). False if unknown id.
-bool param_get(const EngineParams& p, ParamId id, float* value);
+[[nodiscard]] bool param_get(const EngineParams& p, ParamId id, float* value);
 // Writes one field only: its own type and integer checks, no cross-field
 // validation (for setting several values that are consistent together, then
 // validating once). `p` is changed only on kOk; `*known` as for param_set.
-ParamError param_write(EngineParams& p, ParamId id, float value, bool* known);
+[[nodiscard]] ParamError param_write(EngineParams& p, ParamId id, float value, bool* known);
 // Writes one parameter into a copy and validates the whole struct; `p` is
 // changed only when the result is kOk, so a rejected set changes nothing.
 // `*known` is set false (and `p` left alone) for an id that does not exist.
-ParamError param_set(EngineParams& p, ParamId id, float value, bool* known);
+[[nodiscard]] ParamError param_set(EngineParams& p, ParamId id, float value, bool* known);
 
 }  // namespace cbla

@@ -85,7 +85,7 @@ struct TreeCounters {
 
 class RegionTree {
  public:
-  bool init(const NodeSpec& spec, const TreeMemory& mem, const EngineParams& params, uint32_t step);
+  [[nodiscard]] bool init(const NodeSpec& spec, const TreeMemory& mem, const EngineParams& params, uint32_t step);
 
   // Leaf containing the sensorimotor point sm (n_s + n_m values).
   uint8_t find_leaf(const float* sm) const;
@@ -115,7 +115,7 @@ class RegionTree {
   uint8_t features() const { return features_; }
   uint8_t outputs() const { return pool_.n_s(); }
   // Solved model weights of a region (features × outputs floats); false if unusable.
-  bool weights(uint8_t id, float ridge, float* w) const;
+  [[nodiscard]] bool weights(uint8_t id, float ridge, float* w) const;
   // Multiplies every region's τ1 by `factor` (the root threshold changed).
   void scale_split_thresholds(float factor);
   // Rebuilds the model statistics of a region from its exemplars.
