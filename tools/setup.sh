@@ -44,15 +44,9 @@ if [[ ! -f $NANOPB_DIR/pb_decode.c ]]; then
       if [[ $(id -u) -ne 0 ]]; then
         echo "setup: nanopb sources need a deb-src entry; run this script as root once"; exit 1
       fi
-      # Same mirror and suite as the binary entries, source type only.
-      suite=$(. /etc/os-release && echo "${VERSION_CODENAME:-bookworm}")
-      cat > /etc/apt/sources.list.d/cbla-src.sources <<SRC
-Types: deb-src
-URIs: http://deb.debian.org/debian
-Suites: $suite
-Components: main
-Signed-By: /usr/share/keyrings/debian-archive-keyring.gpg
-SRC
+      # deb-src twins of the machine's own deb entries (tools/deb_src.sh):
+      # the same archives, wherever this machine takes its packages from.
+      bash tools/deb_src.sh /etc/apt /etc/apt/sources.list.d
       apt-get update -qq
     fi
     (cd "$ROOT/build/deps/dl" && apt-get source --download-only -qq nanopb=${NANOPB_VER}-2 2>/dev/null \
@@ -69,11 +63,7 @@ fi
 stamp=$ROOT/.venv/.cbla-installed
 if [[ ! -f $stamp || host/pyproject.toml -nt $stamp ]]; then
   "$ROOT/.venv/bin/pip" install -q --upgrade pip >/dev/null
-  if [[ -f host/pyproject.toml ]]; then
-    "$ROOT/.venv/bin/pip" install -q -e "host[test]"
-  else
-    "$ROOT/.venv/bin/pip" install -q pytest
-  fi
+  "$ROOT/.venv/bin/pip" install -q -e "host[test]"
   touch "$stamp"
 fi
 

@@ -79,7 +79,6 @@ if [[ $qemu_rc -ne 0 ]]; then echo "target: FAIL: QEMU exit status $qemu_rc"; fa
 for key in digest board_digest; do
   q=$(sed -n "s/^$key=//p" <<<"$qemu_out")
   n=$(sed -n "s/^$key=//p" <<<"$native_out")
-  [[ -z "$q" && -z "$n" ]] && continue  # board_digest only with the board application
   if [[ -z "$q" || "$q" != "$n" ]]; then
     echo "target: FAIL: $key on target (${q:-none}) != native (${n:-none})"; fail=1
   fi

@@ -41,10 +41,8 @@ ctest --test-dir "$BUILD" --show-only=json-v1 >build/pio/ctest-tests.json
 stage "static analysis (cppcheck)"
 bash tools/lint.sh
 
-if compgen -G "host/tests/test_*.py" >/dev/null; then
-  stage "host tests (pytest)"
-  .venv/bin/python -m pytest -q host/tests
-fi
+stage "host tests (pytest)"
+.venv/bin/python -m pytest -q host/tests
 
 stage "emulated board (Cortex-M4 under QEMU)"
 bash tools/target.sh build/arm

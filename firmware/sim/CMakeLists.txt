@@ -1,31 +1,22 @@
 # Native-only code: physical models, the simulated bus and socketcand server,
 # the scenario runner and the cbla-sim executable.
 file(GLOB physics_srcs ${CMAKE_CURRENT_SOURCE_DIR}/physics/*.cpp)
-if(physics_srcs)
-  add_library(cbla_physics STATIC ${physics_srcs})
-  target_include_directories(cbla_physics PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-  target_compile_options(cbla_physics PRIVATE ${CBLA_HOSTCODE_FLAGS} -Wdouble-promotion)
-  target_link_libraries(cbla_physics PUBLIC cbla_engine)
-  target_link_libraries(cbla_all INTERFACE cbla_physics)
-endif()
+add_library(cbla_physics STATIC ${physics_srcs})
+target_include_directories(cbla_physics PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_options(cbla_physics PRIVATE ${CBLA_HOSTCODE_FLAGS} -Wdouble-promotion)
+target_link_libraries(cbla_physics PUBLIC cbla_engine)
+target_link_libraries(cbla_all INTERFACE cbla_physics)
 
 file(GLOB simbus_srcs ${CMAKE_CURRENT_SOURCE_DIR}/simbus/*.cpp)
-if(simbus_srcs)
-  find_package(Threads REQUIRED)
-  add_library(cbla_simbus STATIC ${simbus_srcs})
-  target_include_directories(cbla_simbus PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-  target_compile_options(cbla_simbus PRIVATE ${CBLA_HOSTCODE_FLAGS})
-  target_link_libraries(cbla_simbus PUBLIC cbla_bus_frame Threads::Threads)
-  # cbla::Prng is header-only: take the engine's include path without linking it.
-  target_include_directories(cbla_simbus PUBLIC $<TARGET_PROPERTY:cbla_engine,INTERFACE_INCLUDE_DIRECTORIES>)
-  target_link_libraries(cbla_all INTERFACE cbla_simbus)
-endif()
+find_package(Threads REQUIRED)
+add_library(cbla_simbus STATIC ${simbus_srcs})
+target_include_directories(cbla_simbus PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_options(cbla_simbus PRIVATE ${CBLA_HOSTCODE_FLAGS})
+target_link_libraries(cbla_simbus PUBLIC cbla_bus_frame Threads::Threads)
+# cbla::Prng is header-only: take the engine's include path without linking it.
+target_include_directories(cbla_simbus PUBLIC $<TARGET_PROPERTY:cbla_engine,INTERFACE_INCLUDE_DIRECTORIES>)
+target_link_libraries(cbla_all INTERFACE cbla_simbus)
 
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/app/CMakeLists.txt)
-  add_subdirectory(app)
-endif()
-
+add_subdirectory(app)
 # Small native tools (socketcand test server).
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/tools/CMakeLists.txt)
-  add_subdirectory(tools)
-endif()
+add_subdirectory(tools)

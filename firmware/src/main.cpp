@@ -21,7 +21,7 @@
 
 namespace {
 
-constexpr uint32_t kCanBitrate = 1000000U;   // DESIGN.md: 1 Mbit/s classic CAN
+constexpr uint32_t kCanBitrate = 1000000U;   // 1 Mbit/s classic CAN (proto/README.md)
 constexpr uint32_t kTickMs = 10U;            // board tick; Protocell period is 5 ticks
 constexpr uint32_t kBusOffReinitMs = 2000U;  // hardware recovery failed for this long: re-init
 constexpr uint32_t kBootPatternMs = 1500U;

@@ -11,7 +11,6 @@ set(firmware_libs cbla_engine cbla_board cbla_bus cbla_link)
 
 if(NOT CBLA_TARGET_BUILD)
   add_executable(cbla_native_cluster native_main.cpp ${env_srcs})
-  target_compile_definitions(cbla_native_cluster PRIVATE TARGET_WITH_BOARD)
   target_link_libraries(cbla_native_cluster PRIVATE cbla_firmware_strict ${firmware_libs})
   return()
 endif()
@@ -22,7 +21,7 @@ set(ICOUNT_SHIFT 0 CACHE STRING "QEMU -icount shift the image is calibrated for"
 # each object on the link line.
 foreach(src startup semihost qemu_main mk20_main cluster_env board_env)
   add_library(target_${src} OBJECT ${src}.cpp)
-  target_compile_definitions(target_${src} PRIVATE TARGET_WITH_BOARD ICOUNT_SHIFT=${ICOUNT_SHIFT})
+  target_compile_definitions(target_${src} PRIVATE ICOUNT_SHIFT=${ICOUNT_SHIFT})
   target_link_libraries(target_${src} PRIVATE cbla_firmware_strict ${firmware_libs})
 endforeach()
 

@@ -4,9 +4,9 @@
    SRAM_U, used as one block as the Teensy core's own script does).
 
    The Teensy core with FlexCAN_T4 (RX_SIZE_256, TX_SIZE_16) takes about
-   12 KB flash and 14 KB RAM by itself (DESIGN.md), so those are reserved,
-   rounded up, and the stack gets 8 KB: what is left for the portable part is
-   40 KB of RAM, its budget. */
+   12 KB flash and 14 KB RAM by itself, so those are reserved, rounded up,
+   and the stack gets 8 KB: what is left for the portable part is 40 KB of
+   RAM, its budget (docs/firmware.md, "Memory budget"). */
 MEMORY
 {
   FLASH (rx)  : ORIGIN = 0x00000000, LENGTH = 256K - 16K

@@ -4,20 +4,16 @@
 #include <cstdio>
 
 #include "cluster_env.h"
-#ifdef TARGET_WITH_BOARD
 #include "board_env.h"
-#endif
 
 int main() {
   const target::ClusterResult r = target::run_cluster(target::StepProbe{});
   std::printf("protocell_steps=%u\ntentacle_steps=%u\nsplits=%u\ndigest=0x%08x\n", r.protocell_steps,
               r.tentacle_steps, r.splits, r.digest);
   bool ok = r.ok;
-#ifdef TARGET_WITH_BOARD
   const target::BoardResult b = target::run_board(target::StepProbe{});
   std::printf("board_protocell_steps=%u\nboard_tentacle_steps=%u\nboard_digest=0x%08x\n", b.protocell_steps,
               b.tentacle_steps, b.digest);
   ok = ok && b.ok;
-#endif
   return ok ? 0 : 1;
 }

@@ -10,9 +10,7 @@
 #include <cstdint>
 
 #include "cluster_env.h"
-#ifdef TARGET_WITH_BOARD
 #include "board_env.h"
-#endif
 #include "semihost.h"
 #include "stack_paint.h"
 
@@ -130,7 +128,6 @@ int main() {
     semihost::write("FAIL: an engine call failed\n");
     return 1;
   }
-#ifdef TARGET_WITH_BOARD
   // The same engines inside the board application, on the emulated Hal:
   // whole Board::tick() calls that stepped an engine.
   n_protocell = n_tentacle = split_max = split_steps = 0U;
@@ -152,7 +149,6 @@ int main() {
     semihost::write("FAIL: the board application reported engine errors\n");
     return 1;
   }
-#endif
   // Deepest stack use over both runs.
   semihost::line("stack_high_water_bytes", stack_paint::high_water_bytes());
   return 0;

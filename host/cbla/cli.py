@@ -200,7 +200,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("sim", help="run the simulator (wraps the cbla-sim binary)",
                        description="Runs $CBLA_BUILD_DIR/cbla-sim (default build dir "
-                                   "/work/main/build/native) with the given arguments, e.g. "
+                                   "build/native of this checkout) with the given arguments, e.g. "
                                    "`cbla sim exp2 --out run --realtime --socketcand 127.0.0.1:29536`.")
     s.add_argument("sim_args", nargs=argparse.REMAINDER, metavar="ARGS", help="arguments for cbla-sim")
     return p

@@ -6,7 +6,7 @@ Talker pattern, frame k at k/rate seconds of virtual time:
     id = 0x100 + (k % 8), data = k as 4 bytes big-endian + bitwise NOT of them.
 
 The server binary is looked up under $CBLA_BUILD_DIR (default
-<repo>/build/native, i.e. /work/main/build/native here), in
+<repo>/build/native), in
 firmware/sim/tools/; $CBLA_SOCKETCAND_TESTSERVER may name it directly. The
 tests skip only if it is not built.
 """

@@ -609,7 +609,7 @@ void Runner::boot_board(size_t i, bool with_bus) {
     b.link = std::make_unique<boardlink::BoardLink>();
     boardlink::LinkConfig lc;
     lc.node_id = b.spec.id;
-    lc.decimation[0] = static_cast<uint16_t>(std::min(sc_.telemetry_every, 65535));  // decimated: the bus is shared (DESIGN.md)
+    lc.decimation[0] = static_cast<uint16_t>(std::min(sc_.telemetry_every, 65535));  // decimated: the bus is shared (proto/README.md, "Bus load")
     lc.write_defaults_on_missing = false;  // the folder holds only configs set over the bus
     if (!b.link->init(lc, b.store.get(), b.sink.get()))
       throw ScenarioError("board " + std::to_string(b.spec.id) + ": bad CAN node id");

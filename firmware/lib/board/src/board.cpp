@@ -4,8 +4,9 @@
 
 namespace board {
 
-// DESIGN.md budgets the portable part at 40 KB of the Teensy's 64 KB RAM;
-// the Board object holds all of it (engine storage for 4 nodes, split scratch).
+// The portable part's budget is 40 KB of the Teensy's 64 KB RAM
+// (docs/firmware.md, "Memory budget"); the Board object holds all of it
+// (engine storage for 4 nodes, split scratch).
 static_assert(sizeof(Board) <= 40U * 1024U, "board RAM budget");
 
 namespace {
