@@ -19,6 +19,8 @@ else()
 endif()
 
 set(CMAKE_CXX_STANDARD 17)
+# compile_commands.json for clang-tidy (tools/lint.sh).
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 # The Teensy build is gnu++17 (PlatformIO's teensy31 env); the host builds ISO C++17.
 set(CMAKE_CXX_EXTENSIONS ${CBLA_TARGET_BUILD})

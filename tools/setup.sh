@@ -13,7 +13,7 @@ ROOT=$PWD
 
 APT_PACKAGES=(cmake ninja-build g++ make libgtest-dev googletest
   gcc-arm-none-eabi libnewlib-arm-none-eabi libstdc++-arm-none-eabi-newlib
-  qemu-system-arm nanopb protobuf-compiler clang libclang-rt-14-dev cppcheck
+  qemu-system-arm nanopb protobuf-compiler clang libclang-rt-14-dev cppcheck clang-tidy
   python3-venv xz-utils nlohmann-json3-dev
   chromium chromium-driver fonts-dejavu-core)  # headless browser + WebDriver for the `cbla web` tests
 
@@ -63,7 +63,7 @@ fi
 stamp=$ROOT/.venv/.cbla-installed
 if [[ ! -f $stamp || host/pyproject.toml -nt $stamp ]]; then
   "$ROOT/.venv/bin/pip" install -q --upgrade pip >/dev/null
-  "$ROOT/.venv/bin/pip" install -q -e "host[test]"
+  "$ROOT/.venv/bin/pip" install -q -e "host[test,dev]"  # dev: ruff, mypy (tools/lint.sh)
   touch "$stamp"
 fi
 

@@ -5,7 +5,8 @@
 #      packages tools/pio.sh supplies), and the checks that CMake and
 #      PlatformIO describe the same builds (suites and cases, firmware flags,
 #      nanopb version; tools/check_builds.py and its tests)
-#   3. cppcheck over the firmware code
+#   3. static analysis: cppcheck and clang-tidy over the firmware code,
+#      ruff and mypy over host/
 #   4. host pytest suites (drive the real simulator and python-can)
 #   5. the emulated board: Cortex-M4 build with the Teensy flags, no heap,
 #      the MK20DX256 memory limits, run under QEMU (make target)
@@ -38,7 +39,7 @@ ctest --test-dir "$BUILD" --show-only=json-v1 >build/pio/ctest-tests.json
 .venv/bin/python tools/check_builds.py flags
 .venv/bin/python -m pytest -q tools/tests
 
-stage "static analysis (cppcheck)"
+stage "static analysis (cppcheck, clang-tidy, ruff, mypy)"
 bash tools/lint.sh
 
 stage "host tests (pytest)"

@@ -107,7 +107,7 @@ ClusterResult run_cluster(const StepProbe& probe) {
   bool ok = protocell.init(protocell_spec(), cbla::EngineParams::protocell_defaults(),
                            protocell_storage.memory(scratch.indices, scratch.kCapacity), opt);
   for (int k = 0; k < kTentacles; ++k) {
-    opt.seed = static_cast<uint64_t>(k + 2);
+    opt.seed = static_cast<uint64_t>(k) + 2U;
     ok = ok && tentacles[k].init(tentacle_spec(), cbla::EngineParams::tentacle_defaults(),
                                  tentacle_storage[k].memory(scratch.indices, scratch.kCapacity), opt);
   }

@@ -11,8 +11,8 @@ from dataclasses import dataclass, field
 import can
 from google.protobuf import json_format
 
-from cbla.bus import ids
 import cbla.bus as cbus
+from cbla.bus import ids
 
 # ------------------------------------------------------------------ exit codes
 EXIT_OK = 0
@@ -149,7 +149,7 @@ def _probe_tcp(host: str, port: int) -> None:
     try:
         with socket.create_connection((str(host), port), timeout=3.0):
             pass
-    except (ConnectionRefusedError, socket.timeout, OSError) as e:
+    except (TimeoutError, ConnectionRefusedError, OSError) as e:
         raise CliError(EXIT_NO_BUS, f"cannot connect to socketcand at {host}:{port}: {e}") from None
 
 

@@ -92,7 +92,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "(.blf .asc .log .csv .db; can.Logger / can.SizedRotatingLogger) and every "
                                    "decoded message as JSON Lines in FILE.jsonl. Ctrl-C, SIGTERM, --duration or "
                                    "a lost bus end the session; files are always flushed and closed.")
-    s.add_argument("-o", "--output", required=True, type=Path, metavar="FILE", help="recording file; suffix picks the format")
+    s.add_argument("-o", "--output", required=True, type=Path, metavar="FILE",
+                   help="recording file; suffix picks the format")
     s.add_argument("--duration", type=positive_float, metavar="S", help="stop after S seconds (default: until Ctrl-C)")
     r = s.add_mutually_exclusive_group()
     r.add_argument("--rotate-size", type=positive_float, metavar="MB", help="start a new file every MB megabytes")

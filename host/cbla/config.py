@@ -11,8 +11,18 @@ from rich.table import Table
 from cbla import params as P
 from cbla.bus import ids
 from cbla.bus.proto import pb
-from cbla.busio import (EXIT_FILE, EXIT_OK, EXIT_REJECTED, EXIT_TIMEOUT, EXIT_UNKNOWN, EXIT_USAGE, CliError,
-                        Requester, message_to_dict, mode_name, open_bus)
+from cbla.busio import (
+    EXIT_FILE,
+    EXIT_OK,
+    EXIT_REJECTED,
+    EXIT_TIMEOUT,
+    EXIT_UNKNOWN,
+    EXIT_USAGE,
+    CliError,
+    Requester,
+    mode_name,
+    open_bus,
+)
 
 MAX_NODES = 4
 TELEMETRY_KEY = "telemetry_decimation"
@@ -31,7 +41,7 @@ def collect_boards(opts, wait: float) -> dict[int, dict]:
     try:
         req = Requester(bus, opts.host_id)
         boards: dict[int, dict] = {}
-        for m, rec in req.receive(time.monotonic() + wait):
+        for _msg, rec in req.receive(time.monotonic() + wait):
             src = rec["source"]
             b = boards.setdefault(src, {"heartbeat": None, "last_seen": None, "host_seen": None,
                                           "messages": 0, "telemetry": 0})
@@ -66,7 +76,8 @@ def run_boards(opts, wait: float, as_json: bool) -> int:
             can = "/".join(str(hb.get(k, "?")) for k in ("can_tx_error_count", "can_rx_error_count"))
             t.add_row(str(bid), str(hb.get("uptime_s", "?")), modes, str(hb.get("step_overruns", "?")), errs,
                       str(hb.get("tx_overflow", "?")), can, str(hb.get("config_version", "?")),
-                      str(hb.get("store_writes", "?")), f"0x{int(hb.get('fault_flags', 0)):x}", str(hb.get("max_step_time_us", "?")), age)
+                      str(hb.get("store_writes", "?")), f"0x{int(hb.get('fault_flags', 0)):x}",
+                      str(hb.get("max_step_time_us", "?")), age)
         out.print(t)
     if not boards:
         Console(stderr=True).print(f"[red]no board heard within {wait:g} s[/red]")

@@ -16,8 +16,7 @@ from rich.console import Console
 from rich.live import Live
 from rich.text import Text
 
-from cbla.busio import (EXIT_BUS_LOST, EXIT_FILE, EXIT_OK, EXIT_USAGE, CliError, Decoder, bus_alive, mode_name,
-                        open_bus)
+from cbla.busio import EXIT_BUS_LOST, EXIT_FILE, EXIT_OK, EXIT_USAGE, CliError, Decoder, bus_alive, mode_name, open_bus
 
 LOG_SUFFIXES = (".blf", ".asc", ".log", ".csv", ".db", ".trc", ".mf4", ".txt")
 
@@ -106,7 +105,7 @@ def run_log(opts, out: Path, duration: float | None, rotate_size: float | None, 
         raise CliError(EXIT_USAGE, f"unsupported log suffix '{out.suffix}' (use one of {', '.join(LOG_SUFFIXES)})")
     err = Console(stderr=True)
     bus = open_bus(opts)
-    stop = {"why": None}
+    stop: dict[str, str | None] = {"why": None}
 
     def on_signal(signum, _frame):
         stop["why"] = signal.Signals(signum).name

@@ -70,7 +70,7 @@ def _order(keys):
 
 def _idle_spans(t, idle):
     spans, start = [], None
-    for ti, on in zip(t, idle):
+    for ti, on in zip(t, idle, strict=True):
         if on > 0.5 and start is None:
             start = ti
         elif on <= 0.5 and start is not None:
@@ -104,7 +104,8 @@ def _per_region(ax, d, column, ylabel):
     cmap = plt.get_cmap("tab20")
     for i, r in enumerate(regions):
         sel = d["region"] == r
-        ax.plot(d["t"][sel], d[column][sel], ".", ms=2 if sel.sum() > 200 else 4, color=cmap((2 * i) % 20 + (i // 10) % 2), label=f"region {r}")
+        ax.plot(d["t"][sel], d[column][sel], ".", ms=2 if sel.sum() > 200 else 4,
+                color=cmap((2 * i) % 20 + (i // 10) % 2), label=f"region {r}")
     ax.set_ylabel(ylabel)
     if 0 < len(regions) <= 12:
         ax.legend(fontsize=6, markerscale=3, loc="upper right", ncol=2)
@@ -133,7 +134,7 @@ def plot_run(run_dir, out=None, board=None, entries=None) -> list[Path]:
 
     # Action against time.
     fig, axes = plt.subplots(len(keys), 1, figsize=(10, 1.8 * len(keys) + 0.6), sharex=True, squeeze=False)
-    for ax, key in zip(axes[:, 0], keys):
+    for ax, key in zip(axes[:, 0], keys, strict=True):
         d = data[key]
         ax.plot(d["t_select"], d["m0"], ".", ms=1.5 if len(d["t"]) > 500 else 4, color="tab:blue")
         for a, b in _idle_spans(d["t_select"], d["idle"]):
@@ -151,7 +152,7 @@ def plot_run(run_dir, out=None, board=None, entries=None) -> list[Path]:
     for column, name, label in (("mean_error", "mean_error.png", "mean error <e>"),
                                 ("action_value", "action_value.png", "action value")):
         fig, axes = plt.subplots(len(keys), 1, figsize=(10, 1.9 * len(keys) + 0.6), sharex=True, squeeze=False)
-        for ax, key in zip(axes[:, 0], keys):
+        for ax, key in zip(axes[:, 0], keys, strict=True):
             _per_region(ax, data[key], column, label)
             _mark_entries(ax, entries)
             ax.set_title(f"board {key[0]} {key[1]}: {label} per region", fontsize=9)

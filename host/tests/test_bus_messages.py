@@ -4,13 +4,22 @@ from __future__ import annotations
 import re
 
 import pytest
+from google.protobuf.descriptor import FieldDescriptor
 
-from cbla.bus import (MESSAGE_CLASSES, MAX_TRANSFER_PAYLOAD, DecodeError, Kind, RangeError, decode, encode,
-                      options_bounds, pb)
+from cbla.bus import (
+    MAX_TRANSFER_PAYLOAD,
+    MESSAGE_CLASSES,
+    DecodeError,
+    Kind,
+    RangeError,
+    decode,
+    encode,
+    options_bounds,
+    pb,
+)
 from cbla.bus.messages import _is_repeated
 from cbla.bus.proto import GEN_DIR, PROTO_DIR, generate
 from cbla.bus.vectors import VECTOR_DIR
-from google.protobuf.descriptor import FieldDescriptor
 
 REPO = PROTO_DIR.parent
 

@@ -6,9 +6,26 @@ import random
 
 import pytest
 
-from cbla.bus import (CRC_INITIAL, DEFAULT_PRIORITY, MAX_TRANSFER_FRAMES, MAX_TRANSFER_PAYLOAD, Frame, IdError, Kind,
-                      Reassembler, Sender, TxQueue, crc16, make_id, make_tail, message_frames, parse_id, pb,
-                      send_message, split_transfer, transfer_key)
+from cbla.bus import (
+    DEFAULT_PRIORITY,
+    MAX_TRANSFER_FRAMES,
+    MAX_TRANSFER_PAYLOAD,
+    Frame,
+    IdError,
+    Kind,
+    Reassembler,
+    Sender,
+    TxQueue,
+    crc16,
+    make_id,
+    make_tail,
+    message_frames,
+    parse_id,
+    pb,
+    send_message,
+    split_transfer,
+    transfer_key,
+)
 from cbla.bus.transfer import TAIL_END, TAIL_START, TAIL_TOGGLE
 
 LOCAL = 3
@@ -309,7 +326,7 @@ def test_missing_start_interrupted_no_slot():
     r = Rx(max_slots=2)
     a = pattern(40, 4)
     f1, f2, f3 = (frames(Kind.STEP_TELEMETRY, s, a) for s in (1, 2, 3))
-    for x, y, z in zip(f1, f2, f3):
+    for x, y, z in zip(f1, f2, f3, strict=True):
         r.push(x, 1)
         r.push(y, 1)
         r.push(z, 1)

@@ -4,13 +4,12 @@ import json
 
 import can
 import pytest
+from test_cli_support import cli, free_port
 
 import cbla.bus as cb
 from cbla.bus import pb
-from cbla.busio import (EXIT_FILE, EXIT_INTERFACE, EXIT_NO_BUS, EXIT_OK, EXIT_UNKNOWN, EXIT_USAGE)
-from cbla.busio import mode_name
+from cbla.busio import EXIT_FILE, EXIT_INTERFACE, EXIT_NO_BUS, EXIT_OK, EXIT_UNKNOWN, EXIT_USAGE, mode_name
 from cbla.cli import main
-from test_cli_support import cli, free_port
 
 COMMANDS = [[], ["log"], ["decode"], ["boards"], ["config"], ["config", "get"], ["config", "set"], ["tree"],
             ["plot"], ["sim"]]
@@ -92,7 +91,9 @@ def test_malformed_files(tmp_path):
     assert p.returncode == EXIT_FILE and "malformed" in p.stderr
     cfg = tmp_path / "cbla.toml"
     cfg.write_text("interface = [\n")
-    import os, subprocess, sys
+    import os
+    import subprocess
+    import sys
     r = subprocess.run([sys.executable, "-m", "cbla.cli", "boards"], capture_output=True, text=True,
                        env=dict(os.environ, CBLA_CONFIG=str(cfg)))
     assert r.returncode == EXIT_FILE

@@ -1,9 +1,10 @@
 """cbla.params mirrors the engine's parameter table and ids: parse the C++."""
 import re
 
+from test_cli_support import REPO
+
 from cbla import params
 from cbla.bus.proto import pb
-from test_cli_support import REPO
 
 
 def cpp_table() -> list[tuple[str, str]]:

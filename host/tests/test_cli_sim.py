@@ -13,9 +13,9 @@ import sys
 import time
 
 import pytest
-
-from cbla.busio import NODE_NAMES, mode_name, EXIT_OK, EXIT_REJECTED, EXIT_UNKNOWN
 from test_cli_support import REPO, bus_args, cli, cli_bg, sim_binary, simulator, stop
+
+from cbla.busio import EXIT_OK, EXIT_REJECTED, EXIT_UNKNOWN, NODE_NAMES, mode_name
 
 pytestmark = pytest.mark.skipif(not sim_binary().exists(),
                                 reason=f"cbla-sim not built at {sim_binary()} (set CBLA_BUILD_DIR)")

@@ -3,17 +3,17 @@ socketcand test server). Protocol traffic is put on its bus by a python-can
 client encoding with cbla.bus; the server relays it to every other client."""
 import json
 import signal
-import sys
 import subprocess
+import sys
 import time
 
 import can
 import pytest
+from test_cli_support import bus_args, cli, cli_bg, find_testserver, run_testserver, stop
 
 import cbla.bus as cb
 from cbla.bus import pb
 from cbla.busio import EXIT_BUS_LOST, EXIT_OK, EXIT_TIMEOUT
-from test_cli_support import bus_args, cli, cli_bg, find_testserver, run_testserver, stop
 
 pytestmark = pytest.mark.skipif(find_testserver() is None, reason="socketcand_testserver not built "
                                 "(cmake --build <build dir> --target socketcand_testserver)")
@@ -54,7 +54,8 @@ def test_cbla_log_and_python_can_logger_record_the_same_session(tmp_path):
     with run_testserver(rate=50) as (port, _srv):
         ours = cli_bg(*bus_args(port), "log", "-o", tmp_path / "ours.blf", "--no-status")
         theirs = subprocess.Popen([sys.executable, "-m", "can.logger", "-i", "socketcand", "-c", "can0",
-                                   "--bus-kwargs", "host=127.0.0.1", f"port={port}", "-f", str(tmp_path / "theirs.asc")],
+                                   "--bus-kwargs", "host=127.0.0.1", f"port={port}",
+                                   "-f", str(tmp_path / "theirs.asc")],
                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         time.sleep(2.5)  # both attached (python-can start-up + the server's raw-mode quiet period)
         sent = inject(port, 2.0)

@@ -10,15 +10,15 @@ import subprocess
 import time
 from pathlib import Path
 
+import can  # python-can: a dependency of the host tool, never skipped
 import pytest
+from test_cli_support import REPO, bus_args, cli, sim_binary, simulator
 
 import cbla.bus as cbus
 from cbla.bus import ids
 from cbla.busio import EXIT_OK
 from cbla.params import BY_NAME
-from test_cli_support import REPO, bus_args, cli, sim_binary, simulator
 
-can = pytest.importorskip("can")
 SIM = sim_binary()
 pytestmark = pytest.mark.skipif(not SIM.exists(), reason=f"cbla-sim not built at {SIM} (set CBLA_BUILD_DIR)")
 
@@ -72,7 +72,7 @@ def test_command_line_numbers_are_strict(tmp_path, option, value):
 
 
 # ------------------------------------------------------------------ live endpoint
-def socketcand_bus(port: int) -> "can.BusABC":
+def socketcand_bus(port: int) -> can.BusABC:
     return can.Bus(interface="socketcand", host="127.0.0.1", port=port, channel="can0")
 
 
@@ -223,8 +223,9 @@ def test_decode_fails_on_an_empty_jsonl_and_a_cut_blf(tmp_path):
 @pytest.mark.parametrize("extra", [["--retries", "1000000"], ["--retries", "11"], ["--retries", "-1"],
                                    ["--timeout", "0.001"], ["--timeout", "1e9"]])
 def test_request_retries_and_timeouts_are_bounded(extra):
-    from cbla.busio import EXIT_USAGE
     from test_cli_support import free_port
+
+    from cbla.busio import EXIT_USAGE
     port = free_port()  # nothing listens: the arguments are refused before the bus
     for cmd in (["config", "get", "1", "0"], ["tree", "1", "0"]):
         p = cli("--bus-kwargs", f"port={port}", *cmd, *extra, timeout=10)
@@ -232,8 +233,9 @@ def test_request_retries_and_timeouts_are_bounded(extra):
 
 
 def test_host_id_must_not_be_a_board_id(tmp_path):
-    from cbla.busio import EXIT_USAGE
     from test_cli_support import free_port
+
+    from cbla.busio import EXIT_USAGE
     p = cli("--host-id", "5", "--bus-kwargs", f"port={free_port()}", "config", "get", "5", "0", timeout=10)
     assert p.returncode == EXIT_USAGE and "--host-id 5" in p.stderr, p.stderr
     # A board elsewhere on the bus already uses the host id: say so, do not blame the board asked.

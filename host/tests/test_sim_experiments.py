@@ -118,8 +118,8 @@ def test_exp2_steps_csv_matches_summary(exp2_runs):
 def test_exp1_band_cbla_avoids_the_unlearnable_band(tmp_path):
     cbla = ex.measure(SIM, "exp1_band", SEEDS, ex.exp1_band_metrics, tmp_path, 2)
     rnd = ex.measure(SIM, "exp1_band", SEEDS, ex.exp1_band_metrics, tmp_path, 2, ("--policy", "random"))
-    ok = [c["band_share"] < r["band_share"] for c, r in zip(cbla, rnd)]
-    assert passes(ok) >= len(ok) - ALLOWED_MISSES, list(zip(cbla, rnd))
+    ok = [c["band_share"] < r["band_share"] for c, r in zip(cbla, rnd, strict=True)]
+    assert passes(ok) >= len(ok) - ALLOWED_MISSES, list(zip(cbla, rnd, strict=True))
 
 
 def test_same_seed_same_run(tmp_path):

@@ -20,11 +20,11 @@ import socket
 import subprocess
 import sys
 import time
+from itertools import pairwise
 from pathlib import Path
 
+import can  # python-can: a dependency of the host tool, never skipped
 import pytest
-
-can = pytest.importorskip("can")
 
 REPO = Path(__file__).resolve().parents[2]
 RATE_HZ = 100
@@ -60,6 +60,7 @@ class ServerProcess:
             stderr=subprocess.PIPE,
             text=True,
         )
+        assert self.proc.stdout is not None and self.proc.stderr is not None  # both PIPE
         line = self.proc.stdout.readline()
         m = re.fullmatch(r"listening on (127\.0\.0\.1):(\d+)\n", line)
         if not m:
@@ -68,7 +69,7 @@ class ServerProcess:
         self.host, self.port = m.group(1), int(m.group(2))
         self.stats: str | None = None
 
-    def bus(self, **kw) -> "can.BusABC":
+    def bus(self, **kw) -> can.BusABC:
         return can.Bus(interface="socketcand", host=self.host, port=self.port, channel="can0", **kw)
 
     def stop(self) -> str:
@@ -98,7 +99,7 @@ def server():
     assert s.proc.returncode == 0, err
 
 
-def talker_counter(msg: "can.Message") -> int | None:
+def talker_counter(msg: can.Message) -> int | None:
     """Counter k of a talker frame, or None if the frame is not one."""
     if not (0x100 <= msg.arbitration_id <= 0x107) or msg.dlc != 8:
         return None
@@ -109,8 +110,8 @@ def talker_counter(msg: "can.Message") -> int | None:
     return k
 
 
-def recv_talker(bus, n: int, timeout: float = 5.0) -> list:
-    out = []
+def recv_talker(bus, n: int, timeout: float = 5.0) -> list[can.Message]:
+    out: list[can.Message] = []
     end = time.monotonic() + timeout
     while len(out) < n and time.monotonic() < end:
         m = bus.recv(0.5)
@@ -130,9 +131,9 @@ def test_receives_talker_pattern_with_increasing_timestamps(server):
     # Loopback, a reading client: nothing lost, nothing reordered.
     assert ks == list(range(ks[0], ks[0] + len(ks)))
     ts = [m.timestamp for m in msgs]
-    assert all(b > a for a, b in zip(ts, ts[1:]))
+    assert all(b > a for a, b in pairwise(ts))
     # Virtual delivery time: frame k is queued at k/RATE s and takes ~0.15 ms.
-    for k, t in zip(ks, ts):
+    for k, t in zip(ks, ts, strict=True):
         assert k / RATE_HZ < t < k / RATE_HZ + 0.002
 
 
@@ -243,4 +244,4 @@ def test_can_logger_cli_records_a_readable_log(server, tmp_path):
     assert None not in ks
     assert ks == list(range(ks[0], ks[0] + len(ks)))
     ts = [m.timestamp for m in msgs]
-    assert all(b > a for a, b in zip(ts, ts[1:]))
+    assert all(b > a for a, b in pairwise(ts))

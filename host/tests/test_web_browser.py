@@ -17,13 +17,12 @@ import subprocess
 import time
 import urllib.error
 import urllib.request
-from pathlib import Path
 
 import pytest
-
-from cbla.busio import EXIT_OK, EXIT_REJECTED, NODE_NAMES
 from test_cli_support import REPO, bus_args, cli, free_port, sim_binary, stop, wait_port
 from web_support import WebServer, chrome, short_row_scenario, wait_for
+
+from cbla.busio import EXIT_OK, EXIT_REJECTED, NODE_NAMES
 
 pytestmark = pytest.mark.skipif(not sim_binary().exists(),
                                 reason=f"cbla-sim not built at {sim_binary()} (set CBLA_BUILD_DIR)")
@@ -166,14 +165,18 @@ def assert_tree_shown_equals(shown: dict, dump: dict) -> None:
         s = by_id[r["region_id"]]
         assert s["text"][0] == f"region {r['region_id']}"
         assert s["exemplars"] == r["exemplar_count"] and s["text"][1] == f"exemplars {r['exemplar_count']}"
-        err, val = map(float, re.fullmatch(r"error (\S+)\s+value (\S+)", s["text"][2]).groups())
+        m = re.fullmatch(r"error (\S+)\s+value (\S+)", s["text"][2])
+        assert m, s["text"][2]
+        err, val = map(float, m.groups())
         assert math.isclose(err, r["mean_error"], rel_tol=5e-4, abs_tol=1e-9), (err, r)
         assert math.isclose(val, r["action_value"], rel_tol=5e-4, abs_tol=1e-9), (val, r)
         assert s["leaf"] == bool(r["is_leaf"])
         if r["is_leaf"]:
             assert s["text"][3] == f"leaf, {len(r['coefficients'])} coefficients"
         else:
-            dim, cut = re.fullmatch(r"SM\[(\d+)\] ≤ (\S+)", s["text"][3]).groups()
+            m = re.fullmatch(r"SM\[(\d+)\] ≤ (\S+)", s["text"][3])
+            assert m, s["text"][3]
+            dim, cut = m.groups()
             assert int(dim) == r["split_dim"]
             assert math.isclose(float(cut), r["split_value"], rel_tol=5e-4, abs_tol=1e-9)
 

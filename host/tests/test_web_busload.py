@@ -6,9 +6,9 @@ import subprocess
 
 import can
 import pytest
+from test_cli_support import REPO, sim_binary
 
 from cbla.web.busload import crc15, frame_bits, stuff_bits
-from test_cli_support import REPO, sim_binary
 
 
 def test_hand_computed_frames():

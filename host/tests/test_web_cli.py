@@ -4,12 +4,11 @@ import json
 import socket
 
 import pytest
+from test_cli_support import REPO, bus_args, cli, free_port
 
-from cbla.busio import EXIT_FILE, EXIT_NO_BUS, EXIT_USAGE
+from cbla.busio import EXIT_FILE, EXIT_NO_BUS, EXIT_USAGE, CliError
 from cbla.cli import build_parser, main
 from cbla.web.state import load_layout
-from cbla.busio import CliError
-from test_cli_support import REPO, bus_args, cli, free_port
 
 
 def web_parser():

@@ -41,6 +41,7 @@ class WebServer:
         self.token = None
         self.url = None
         end = time.monotonic() + 30
+        assert self.proc.stdout is not None and self.proc.stderr is not None  # both PIPE
         while time.monotonic() < end and self.url is None:
             line = self.proc.stdout.readline()
             if not line:

@@ -129,7 +129,7 @@ std::string resolve_scenario_path(const std::string& arg, const std::string& sce
   struct stat st;
   if (stat(arg.c_str(), &st) == 0 && S_ISREG(st.st_mode)) return arg;
   if (arg.find('/') == std::string::npos) {
-    const std::string p = scenarios_dir + "/" + arg + (arg.size() > 5 && arg.substr(arg.size() - 5) == ".json" ? "" : ".json");
+    std::string p = scenarios_dir + "/" + arg + (arg.size() > 5 && arg.substr(arg.size() - 5) == ".json" ? "" : ".json");
     if (stat(p.c_str(), &st) == 0 && S_ISREG(st.st_mode)) return p;
   }
   throw ScenarioError("scenario '" + arg + "' is neither a file nor a name in " + scenarios_dir);
@@ -166,7 +166,7 @@ Scenario parse_scenario(const std::string& text, const std::string& origin) {
     throw ScenarioError(origin + ": not valid JSON: " + e.what());
   }
   Scenario s;
-  const std::string w = origin;
+  const std::string& w = origin;
   check_keys(j, w, {"name", "description", "duration_s", "seed", "tick_s", "tree_snapshot_every_s", "idle", "boards",
                     "params", "physics", "safety", "occupants", "bus", "sma_activation_s", "neighbour_timeout_s",
                     "telemetry_every", "protocell_candidate_span", "protocell_inputs", "power_cycles"});

@@ -421,7 +421,7 @@ void Runner::write_summary(const RunResult& res) {
       json regions = json::array();
       for (auto& [id, rs] : ns.regions) {
         const uint64_t k = rs.value.size(), fifth = std::min<uint64_t>(k, std::max<uint64_t>(1, k / 5));
-        regions.push_back({{"id", id}, {"steps", rs.n}, {"mean_m", rs.n ? rs.sum_m / rs.n : 0.0},
+        regions.push_back({{"id", id}, {"steps", rs.n}, {"mean_m", rs.n ? rs.sum_m / static_cast<double>(rs.n) : 0.0},
                            {"first_t", rs.first_t}, {"last_t", rs.last_t},
                            {"final_mean_error", rs.error.last()},
                            {"mean_error_first_fifth", rs.error.mean(0, fifth)},
@@ -438,13 +438,13 @@ void Runner::write_summary(const RunResult& res) {
       }
       json jn = {{"board", boards_[bi].spec.id}, {"node", kNodeNames[n]}, {"steps", N},
                  {"regions", e->tree().leaf_count()}, {"region_count", ns.last_region_count},
-                 {"idle_intervals", intervals}, {"idle_fraction", N ? double(ns.idle_steps) / N : 0.0},
+                 {"idle_intervals", intervals}, {"idle_fraction", N ? double(ns.idle_steps) / double(N) : 0.0},
                  {"stale_steps", ns.stale_steps},
                  {"mean_action", ns.m.mean(0, N)},
                  {"mean_action_first_quarter", ns.m.mean(0, N / 4)},
                  {"mean_action_second_half", ns.m.mean(N / 2, N)},
                  {"region_stats", regions}, {"leaves", leaves}};
-      if (ns.protocell && sc_.protocell_physics.band_enabled) jn["band_fraction"] = N ? double(ns.band_steps) / N : 0.0;
+      if (ns.protocell && sc_.protocell_physics.band_enabled) jn["band_fraction"] = N ? double(ns.band_steps) / double(N) : 0.0;
       nodes[std::to_string(boards_[bi].spec.id) + "/" + kNodeNames[n]] = jn;
     }
   }
@@ -550,6 +550,7 @@ void Runner::write_summary(const RunResult& res) {
       }
     }
     std::vector<std::pair<double, int>> order;
+    order.reserve(board_wake.size());
     for (const auto& bw : board_wake) order.emplace_back(bw.second, bw.first);
     std::sort(order.begin(), order.end());
     json board_order = json::array();

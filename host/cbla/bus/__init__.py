@@ -13,14 +13,50 @@ specification and proto/vectors/ the shared test vectors.
 from __future__ import annotations
 
 from .crc import CRC_INITIAL, CRC_SIZE, crc16
-from .ids import (ADDRESSING, BROADCAST, DEFAULT_PRIORITY, MAX_NODE_ID, MIN_NODE_ID, Addressing, CanId, IdError, Kind,
-                  make_id, parse_id, transfer_key)
-from .messages import (MESSAGE_CLASSES, DecodeError, RangeError, decode, decode_transfer, encode, is_valid, kind_of,
-                       options_bounds, validate)
+from .ids import (
+    ADDRESSING,
+    BROADCAST,
+    DEFAULT_PRIORITY,
+    MAX_NODE_ID,
+    MIN_NODE_ID,
+    Addressing,
+    CanId,
+    IdError,
+    Kind,
+    make_id,
+    parse_id,
+    transfer_key,
+)
+from .messages import (
+    MESSAGE_CLASSES,
+    DecodeError,
+    RangeError,
+    decode,
+    decode_transfer,
+    encode,
+    is_valid,
+    kind_of,
+    options_bounds,
+    validate,
+)
 from .proto import pb
-from .transfer import (DEFAULT_TIMEOUT_MS, FRAME_PAYLOAD, MAX_FRAME_DATA, MAX_TRANSFER_FRAMES, MAX_TRANSFER_PAYLOAD,
-                       Frame, Reassembler, RxCounters, RxTransfer, Sender, TxCounters, TxQueue, frames_for_payload,
-                       make_tail, split_transfer)
+from .transfer import (
+    DEFAULT_TIMEOUT_MS,
+    FRAME_PAYLOAD,
+    MAX_FRAME_DATA,
+    MAX_TRANSFER_FRAMES,
+    MAX_TRANSFER_PAYLOAD,
+    Frame,
+    Reassembler,
+    RxCounters,
+    RxTransfer,
+    Sender,
+    TxCounters,
+    TxQueue,
+    frames_for_payload,
+    make_tail,
+    split_transfer,
+)
 
 
 def message_frames(msg, source: int, destination: int = BROADCAST, transfer_id: int = 0,
@@ -39,4 +75,21 @@ def send_message(sender: Sender, msg, destination: int = BROADCAST) -> bool:
     return sender.send(kind_of(msg), destination, payload)
 
 
-__all__ = [name for name in dir() if not name.startswith("_")]
+__all__ = [
+    # crc
+    "CRC_INITIAL", "CRC_SIZE", "crc16",
+    # ids
+    "ADDRESSING", "BROADCAST", "DEFAULT_PRIORITY", "MAX_NODE_ID", "MIN_NODE_ID", "Addressing", "CanId", "IdError",
+    "Kind", "make_id", "parse_id", "transfer_key",
+    # messages
+    "MESSAGE_CLASSES", "DecodeError", "RangeError", "decode", "decode_transfer", "encode", "is_valid", "kind_of",
+    "options_bounds", "validate",
+    # proto
+    "pb",
+    # transfer
+    "DEFAULT_TIMEOUT_MS", "FRAME_PAYLOAD", "MAX_FRAME_DATA", "MAX_TRANSFER_FRAMES", "MAX_TRANSFER_PAYLOAD", "Frame",
+    "Reassembler", "RxCounters", "RxTransfer", "Sender", "TxCounters", "TxQueue", "frames_for_payload", "make_tail",
+    "split_transfer",
+    # this module
+    "message_frames", "send_message",
+]

@@ -14,8 +14,9 @@ a board answers unknown nodes/params with a ConfigReply reason.
 from __future__ import annotations
 
 import re
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
+from typing import Any
 
 from google.protobuf.descriptor import FieldDescriptor
 from google.protobuf.message import DecodeError as _PbDecodeError
@@ -65,10 +66,10 @@ def kind_of(msg: Message) -> Kind:
 _INT_MAX = {"IS_8": 0xFF, "IS_16": 0xFFFF, "IS_32": 0xFFFFFFFF, "IS_64": 0xFFFFFFFFFFFFFFFF}
 
 
-@lru_cache(maxsize=None)
-def options_bounds(path: Path = OPTIONS_FILE) -> dict[str, dict[str, object]]:
+@cache
+def options_bounds(path: Path = OPTIONS_FILE) -> dict[str, dict[str, int | str]]:
     """{'cbla.Msg.field': {'max_count': 4, 'max_length': 48, 'int_size': 'IS_8'}} from cbla.options."""
-    out: dict[str, dict[str, object]] = {}
+    out: dict[str, dict[str, int | str]] = {}
     for line in Path(path).read_text().splitlines():
         line = line.split("#", 1)[0].strip()
         if not line:
@@ -86,10 +87,10 @@ def options_bounds(path: Path = OPTIONS_FILE) -> dict[str, dict[str, object]]:
     return out
 
 
-def _is_repeated(fd: FieldDescriptor) -> bool:
+def _is_repeated(fd: Any) -> bool:
     # protobuf >= 6 has is_repeated and drops label; older versions only label.
     flag = getattr(fd, "is_repeated", None)
-    return bool(flag) if flag is not None else fd.label == FieldDescriptor.LABEL_REPEATED
+    return bool(flag) if flag is not None else getattr(fd, "label", None) == FieldDescriptor.LABEL_REPEATED
 
 
 def _check_bounds(msg: Message) -> None:
@@ -102,13 +103,13 @@ def _check_bounds(msg: Message) -> None:
         if repeated:
             if "max_count" not in b:
                 raise DecodeError(f"{fd.full_name} has no max_count in cbla.options")
-            if len(items) > b["max_count"]:
+            if len(items) > int(b["max_count"]):
                 raise DecodeError(f"{fd.full_name}: {len(items)} entries > max_count {b['max_count']}")
         if fd.type == FieldDescriptor.TYPE_STRING:
             if "max_length" not in b:
                 raise DecodeError(f"{fd.full_name} has no max_length in cbla.options")
             for s in items:
-                if len(s.encode("utf-8")) > b["max_length"]:
+                if len(s.encode("utf-8")) > int(b["max_length"]):
                     raise DecodeError(f"{fd.full_name}: longer than {b['max_length']} bytes")
         if "int_size" in b:
             limit = _INT_MAX[str(b["int_size"])]
@@ -134,7 +135,9 @@ def _enum_known(enum_type, v: int) -> bool:
     return v in enum_type.values_by_number
 
 
-def _contract_errors(msg: Message) -> str | None:
+def _contract_errors(msg: Any) -> str | None:
+    # Any: the message classes are built at run time from proto/cbla.proto, so
+    # their fields are unknown to a type checker.
     kind = kind_of(msg)
     if kind is Kind.IR_SHARE:
         if msg.value > IR_MAX_VALUE:

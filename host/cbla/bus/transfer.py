@@ -16,7 +16,18 @@ from dataclasses import dataclass, field, fields
 from enum import Enum
 
 from .crc import CRC_INITIAL, CRC_SIZE, crc16
-from .ids import BROADCAST, DEFAULT_PRIORITY, MAX_NODE_ID, MIN_NODE_ID, CanId, IdError, Kind, make_id, parse_id, transfer_key
+from .ids import (
+    BROADCAST,
+    DEFAULT_PRIORITY,
+    MAX_NODE_ID,
+    MIN_NODE_ID,
+    CanId,
+    IdError,
+    Kind,
+    make_id,
+    parse_id,
+    transfer_key,
+)
 
 MAX_FRAME_DATA = 8
 FRAME_PAYLOAD = MAX_FRAME_DATA - 1
@@ -41,7 +52,7 @@ class Frame:
         return 0 <= self.id <= 0x1FFFFFFF and len(self.data) <= MAX_FRAME_DATA
 
     @classmethod
-    def from_can(cls, msg) -> "Frame":
+    def from_can(cls, msg) -> Frame:
         """From a python-can Message (extended id expected)."""
         return cls(int(msg.arbitration_id), bytes(msg.data[: msg.dlc]))
 

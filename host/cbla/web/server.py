@@ -31,16 +31,31 @@ import can
 from starlette.applications import Starlette
 from starlette.concurrency import run_in_threadpool
 from starlette.requests import Request
-from starlette.responses import FileResponse, JSONResponse, PlainTextResponse, RedirectResponse, Response, \
-    StreamingResponse
+from starlette.responses import (
+    FileResponse,
+    JSONResponse,
+    RedirectResponse,
+    Response,
+    StreamingResponse,
+)
 from starlette.routing import Mount, Route
 from starlette.staticfiles import StaticFiles
 
 from cbla import config as C
 from cbla.bus import ids
 from cbla.bus.proto import pb
-from cbla.busio import (EXIT_BUS_LOST, EXIT_OK, EXIT_REJECTED, EXIT_TIMEOUT, EXIT_UNKNOWN, EXIT_USAGE, CliError,
-                        Requester, bus_alive, open_bus)
+from cbla.busio import (
+    EXIT_BUS_LOST,
+    EXIT_OK,
+    EXIT_REJECTED,
+    EXIT_TIMEOUT,
+    EXIT_UNKNOWN,
+    EXIT_USAGE,
+    CliError,
+    Requester,
+    bus_alive,
+    open_bus,
+)
 from cbla.params import PARAMS
 from cbla.tree import request_tree
 from cbla.web.state import LiveView, json_safe
@@ -158,7 +173,7 @@ class BusRequester(Requester):
                 m, rec = self.queue.get(timeout=min(left, 0.2))
             except queue.Empty:
                 if self.view.bus_lost:
-                    raise CliError(EXIT_BUS_LOST, f"bus lost: {self.view.bus_lost}")
+                    raise CliError(EXIT_BUS_LOST, f"bus lost: {self.view.bus_lost}") from None
                 continue
             self.heard_boards.add(rec["source"])
             yield m, rec
@@ -368,6 +383,7 @@ def listen_socket(bind: str, port: int) -> socket.socket:
 def run_web(opts, bind: str, port: int, allow_config: bool, layout: Path | None, keep_frames: int,
             push_interval: float, stale_after: float, open_browser: bool) -> int:
     import uvicorn
+
     from cbla.web.state import load_layout
 
     positions = load_layout(layout) if layout else {}

@@ -14,12 +14,14 @@ import queue
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import can
 
-from cbla.busio import EXIT_FILE, NODE_NAMES, CliError, Decoder, mode_name
 from cbla.bus import ids
+from cbla.busio import EXIT_FILE, NODE_NAMES, CliError, Decoder, mode_name
 from cbla.tree import Dumps
 from cbla.web.busload import frame_bits
 
@@ -105,7 +107,7 @@ class LiveView:
         self.last_frame_t: float | None = None
         self.last_frame_wall: float | None = None
         self.bus_lost: str | None = None
-        self._waiters: list[tuple[object, queue.Queue]] = []
+        self._waiters: list[tuple[Callable[[dict], bool], queue.Queue]] = []
 
     def now(self) -> float:
         return self.clock() - self.t0
@@ -260,6 +262,7 @@ def load_layout(path: Path) -> dict[int, tuple[float, float]]:
         raise CliError(EXIT_FILE, f"{path}: no such layout file") from None
     except (OSError, ValueError) as e:
         raise CliError(EXIT_FILE, f"{path}: malformed layout file: {e}") from None
+    items: list[tuple[Any, Any]]  # checked one by one below
     if isinstance(data, dict) and isinstance(data.get("boards"), list):
         items = [(b.get("id"), b.get("position", [0, 0])) for b in data["boards"] if isinstance(b, dict)]
     elif isinstance(data, dict):
