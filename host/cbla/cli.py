@@ -200,9 +200,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--open", dest="open_browser", action="store_true", help="also open the page in a browser")
 
     s = sub.add_parser("sim", help="run the simulator (wraps the cbla-sim binary)",
-                       description="Runs $CBLA_BUILD_DIR/cbla-sim (default build dir "
-                                   "build/native of this checkout) with the given arguments, e.g. "
-                                   "`cbla sim exp2 --out run --realtime --socketcand 127.0.0.1:29536`.")
+                       formatter_class=argparse.RawDescriptionHelpFormatter,  # keeps the example on one line
+                       description="Runs $CBLA_BUILD_DIR/cbla-sim (default build dir: this checkout's build/native)\n"
+                                   "with the given arguments, e.g.\n"
+                                   "  cbla sim exp2 --out run --realtime --socketcand 127.0.0.1:29536")
     s.add_argument("sim_args", nargs=argparse.REMAINDER, metavar="ARGS", help="arguments for cbla-sim")
     return p
 
