@@ -8,10 +8,14 @@
 #                 digests must equal the image's (same actions, bit for bit)
 set(env_srcs cluster_env.cpp board_env.cpp)
 set(firmware_libs cbla_engine cbla_board cbla_bus cbla_link)
+# The emulated board keeps its configuration in the suites' RAM store
+# (test/native/support/memory_config_store.h).
+set(test_support_dir ${CMAKE_SOURCE_DIR}/test/native/support)
 
 if(NOT CBLA_TARGET_BUILD)
   add_executable(cbla_native_cluster native_main.cpp ${env_srcs})
   target_link_libraries(cbla_native_cluster PRIVATE cbla_firmware_strict ${firmware_libs})
+  target_include_directories(cbla_native_cluster PRIVATE ${test_support_dir})
   return()
 endif()
 
@@ -23,6 +27,7 @@ foreach(src startup semihost qemu_main mk20_main cluster_env board_env)
   add_library(target_${src} OBJECT ${src}.cpp)
   target_compile_definitions(target_${src} PRIVATE ICOUNT_SHIFT=${ICOUNT_SHIFT})
   target_link_libraries(target_${src} PRIVATE cbla_firmware_strict ${firmware_libs})
+  target_include_directories(target_${src} PRIVATE ${test_support_dir})
 endforeach()
 
 # cbla_image(<name> <main> <linker script> <environment>...): the image of

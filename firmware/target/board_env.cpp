@@ -7,6 +7,7 @@
 #include "bus/transfer.h"
 #include "cbla/prng.h"
 #include "link/board_link.h"
+#include "memory_config_store.h"
 
 namespace target {
 namespace {
@@ -110,7 +111,7 @@ bool ir_share_frame(uint8_t source, uint16_t value, uint8_t seq, bus::CanFrame* 
 
 board::Board the_board;
 boardlink::BoardLink the_link;
-boardlink::MemoryConfigStore store;
+cbla_test::MemoryConfigStore store;
 EmulatedHal hal;
 DigestSink sink;
 

@@ -71,6 +71,18 @@ def test_command_line_numbers_are_strict(tmp_path, option, value):
     assert option in r.stderr, r.stderr
 
 
+@pytest.mark.parametrize("name", ["steps.csv", "bus.log"])
+def test_a_full_disk_is_an_error_not_a_short_file(tmp_path, name):
+    """The rows still buffered at the end go out when the file is closed;
+    a failure there (here: /dev/full, ENOSPC) must not end the run with 0."""
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / name).symlink_to("/dev/full")
+    r = run_sim("exp2", "--out", out, "--quiet", "--duration", "5", timeout=30)
+    assert r.returncode == 1, (r.returncode, r.stderr)
+    assert f"cannot write {out}/{name}" in r.stderr, r.stderr
+
+
 # ------------------------------------------------------------------ live endpoint
 def socketcand_bus(port: int) -> can.BusABC:
     return can.Bus(interface="socketcand", host="127.0.0.1", port=port, channel="can0")

@@ -1,6 +1,8 @@
 # The simulator: scenario loader + runner (library, also used by the
 # benchmark) and the cbla-sim executable.
-add_library(cbla_simapp STATIC scenario.cpp sim.cpp)
+# sim.cpp is the run loop; each output of the run folder has its own writer.
+add_library(cbla_simapp STATIC scenario.cpp sim.cpp run_folder.cpp endpoint.cpp node_stats.cpp steps_writer.cpp
+  bus_log.cpp tree_json.cpp summary.cpp)
 target_include_directories(cbla_simapp PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_options(cbla_simapp PRIVATE ${CBLA_HOSTCODE_FLAGS})
 target_link_libraries(cbla_simapp PUBLIC cbla_link cbla_board cbla_physics cbla_engine cbla_bus cbla_simbus)

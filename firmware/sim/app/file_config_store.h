@@ -13,6 +13,7 @@
 
 #include "link/board_link.h"
 #include "link/slot_store.h"
+#include "run_folder.h"
 
 namespace cbla::sim {
 
@@ -26,14 +27,13 @@ class FileMedium final : public boardlink::ByteMedium {
 
   bool read(size_t offset, uint8_t* buf, size_t len) override {
     if (buf == nullptr || offset + len > size_) return false;
-    std::FILE* f = std::fopen(path_.c_str(), "rb");
-    if (f == nullptr) {
+    File f = File::open(path_, "rb");
+    if (!f) {
       for (size_t i = 0; i < len; ++i) buf[i] = 0xFFU;
       return true;
     }
     size_t got = 0;
-    if (std::fseek(f, static_cast<long>(offset), SEEK_SET) == 0) got = std::fread(buf, 1, len, f);
-    std::fclose(f);
+    if (std::fseek(f.get(), static_cast<long>(offset), SEEK_SET) == 0) got = std::fread(buf, 1, len, f.get());
     for (size_t i = got; i < len; ++i) buf[i] = 0x00U;
     return true;
   }
@@ -46,10 +46,10 @@ class FileMedium final : public boardlink::ByteMedium {
       n = cut_after_ < len ? cut_after_ : len;
       cut_after_ -= n;
     }
-    std::FILE* f = std::fopen(path_.c_str(), "r+b");
-    if (f == nullptr) return false;
-    bool ok = std::fseek(f, static_cast<long>(offset), SEEK_SET) == 0 && std::fwrite(buf, 1, n, f) == n;
-    ok = std::fclose(f) == 0 && ok;
+    File f = File::open(path_, "r+b");
+    if (!f) return false;
+    bool ok = std::fseek(f.get(), static_cast<long>(offset), SEEK_SET) == 0 && std::fwrite(buf, 1, n, f.get()) == n;
+    ok = f.close() && ok;
     if (n < len) {
       power_lost_ = true;
       cut_armed_ = false;
@@ -72,21 +72,16 @@ class FileMedium final : public boardlink::ByteMedium {
   const std::string& path() const { return path_; }
 
  private:
-  bool exists() const {
-    std::FILE* f = std::fopen(path_.c_str(), "rb");
-    if (f == nullptr) return false;
-    std::fclose(f);
-    return true;
-  }
+  bool exists() const { return static_cast<bool>(File::open(path_, "rb")); }
   // Written to a temporary file renamed into place, so the file is never
   // half-created.
   bool create_erased() {
     const std::string tmp = path_ + ".tmp";
-    std::FILE* f = std::fopen(tmp.c_str(), "wb");
-    if (f == nullptr) return false;
+    File f = File::open(tmp, "wb");
+    if (!f) return false;
     const std::vector<uint8_t> erased(size_, 0xFFU);
-    const bool ok = std::fwrite(erased.data(), 1, erased.size(), f) == erased.size();
-    if (std::fclose(f) != 0 || !ok) {
+    const bool ok = std::fwrite(erased.data(), 1, erased.size(), f.get()) == erased.size();
+    if (!f.close() || !ok) {
       std::remove(tmp.c_str());
       return false;
     }

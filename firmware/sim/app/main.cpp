@@ -8,6 +8,7 @@
 #include <cstring>
 #include <string>
 
+#include "endpoint.h"
 #include "sim.h"
 
 #ifndef CBLA_SOURCE_DIR

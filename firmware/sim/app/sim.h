@@ -31,10 +31,6 @@ struct RunResult {
   bool interrupted = false;
 };
 
-// "IPV4:PORT" (numeric address, decimal port 0..65535, nothing else) for
-// --socketcand; false for anything else.
-bool parse_host_port(const std::string& text, std::string* host, uint16_t* port);
-
 // Runs the scenario; throws ScenarioError for configuration problems and
 // std::runtime_error for I/O problems.
 RunResult run(const Scenario& scenario, const std::string& scenario_path, const RunOptions& options);

@@ -15,6 +15,7 @@
 #include "cbla/prng.h"
 #include "link/board_link.h"
 #include "link/slot_store.h"
+#include "../support/memory_config_store.h"
 #include "../support/ram_medium.h"
 #include "simbus/sim_bus.h"
 
@@ -22,7 +23,7 @@ namespace {
 
 using boardlink::BoardLink;
 using boardlink::LoadResult;
-using boardlink::MemoryConfigStore;
+using cbla_test::MemoryConfigStore;
 
 constexpr uint8_t kBoardId = 5U;
 constexpr uint8_t kHostId = 127U;

@@ -15,7 +15,6 @@
 #pragma once
 #include <cstddef>
 #include <cstdint>
-#include <cstring>
 
 #include "board/board.h"
 #include "bus/can_frame.h"
@@ -77,39 +76,6 @@ bool encode_blob(const StoredLinkConfig& c, uint8_t* buf, size_t cap, size_t* le
 // Parses and checks a blob (size, magic, version, layout, CRC, every present
 // node's params validate). *out is only written on kOk.
 BlobError decode_blob(const uint8_t* buf, size_t len, StoredLinkConfig* out);
-
-// A ConfigStore in a fixed RAM array (tests, and a store whose backing
-// memory outlives the board object, as a simulated restart needs).
-class MemoryConfigStore final : public ConfigStore {
- public:
-  // Inline for the same reason as BoardLink::Sink.
-  bool load(uint8_t* buf, size_t cap, size_t* len) override {
-    if (buf == nullptr || len == nullptr) return false;
-    *len = 0U;
-    if (len_ == 0U) return false;
-    if (len_ <= cap) std::memcpy(buf, data_, len_);
-    *len = len_;
-    return true;
-  }
-  bool save(const uint8_t* buf, size_t len) override {
-    if (fail_writes || buf == nullptr || len > sizeof(data_)) return false;
-    std::memcpy(data_, buf, len);
-    len_ = len;
-    ++saves;
-    return true;
-  }
-  uint32_t writes() const override { return saves; }
-  void erase() { len_ = 0U; }
-  // For fault-injection tests: the raw backing bytes.
-  uint8_t* bytes() { return data_; }
-  size_t size() const { return len_; }
-  bool fail_writes = false;
-  uint32_t saves = 0U;
-
- private:
-  uint8_t data_[kBlobSize] = {};
-  size_t len_ = 0U;
-};
 
 // ------------------------------------------------------------ the service
 
