@@ -216,7 +216,11 @@ class BoardLink final {
   void pump_dump();
   void send_heartbeat(uint64_t now_us);
   bool persist();
-  bool node_exists(uint32_t node) const;
+  // Inline: the request handlers in other files (and the analyzer) see that
+  // it implies board_ != nullptr.
+  bool node_exists(uint32_t node) const {
+    return board_ != nullptr && node < kNodes && board_->has_node(static_cast<uint8_t>(node));
+  }
 
   Sink sink_{this};
   LinkConfig cfg_{};
