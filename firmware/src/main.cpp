@@ -42,6 +42,10 @@ uint32_t can_tx_errors = 0U, can_rx_errors = 0U;  // FlexCAN TEC/REC, last read
 uint32_t bus_off_since_ms = 0U;
 bool bus_off = false;
 bool watchdog_reset = false;
+// setup() could not start the bus service or the board application: the
+// board shows it on its LED and reports FAULT_INIT_FAILED instead of
+// staying silent (docs/firmware.md, "Status LED").
+bool init_failed = false;
 
 // ------------------------------------------------------------ watchdog
 
@@ -73,9 +77,10 @@ uint32_t cycles_to_us(uint32_t cycles) { return cycles / (F_CPU / 1000000U); }
 
 // ------------------------------------------------------------ status LED
 
-enum class LedPattern : uint8_t { kBoot, kRunning, kIdle, kFault };
+enum class LedPattern : uint8_t { kBoot, kRunning, kIdle, kFault, kInitFailed };
 
 LedPattern led_pattern() {
+  if (init_failed) return LedPattern::kInitFailed;
   if (millis() < kBootPatternMs) return LedPattern::kBoot;
   if (bus_link.fault_flags() != 0U || bus_off) return LedPattern::kFault;
   bool all_idle = true;
@@ -94,6 +99,7 @@ void status_led() {
     case LedPattern::kRunning: on = t % 1000U < 100U; break;                    // 1 Hz short flash
     case LedPattern::kIdle: on = t % 3000U < 1500U; break;                      // slow 3 s blink
     case LedPattern::kFault: on = t % 1000U < 100U || (t % 1000U >= 200U && t % 1000U < 300U); break;  // double flash
+    case LedPattern::kInitFailed: on = t % 200U < 150U; break;                  // 5 Hz, mostly on
   }
   digitalWriteFast(pins::kStatusLed, on ? HIGH : LOW);
 }
@@ -230,7 +236,15 @@ void setup() {
 
   boardlink::LinkConfig lc;
   lc.node_id = stored.board_id;
-  (void)bus_link.init(lc, &link_store);
+  bool link_fallback = false;
+  if (!bus_link.init(lc, &link_store)) {
+    // The stored id is not a CAN node id: come up as the commissioning
+    // default, so that the failure can at least be reported.
+    lc.node_id = StoredConfig{}.board_id;
+    link_fallback = true;
+    init_failed = true;
+    if (!bus_link.init(lc, &link_store)) link_fallback = false;  // no bus service at all: the LED only
+  }
   can_begin();
 
   const char* why = nullptr;
@@ -240,8 +254,8 @@ void setup() {
     stored = StoredConfig{};
     cfg = board::BoardConfig{};
     config_apply(stored, &cfg);
-    (void)the_board.init(&hal, bus_link.sink(), cfg, &why);
     identity_refused = true;
+    if (!the_board.init(&hal, bus_link.sink(), cfg, &why)) init_failed = true;  // not even with the defaults
   }
   // Engine parameters and telemetry decimation from the link's blob; a
   // corrupt blob gives the defaults and FAULT_CONFIG_CORRUPT.
@@ -250,6 +264,8 @@ void setup() {
   if (load == ConfigLoad::kCorrupt) (void)bus_link.raise_fault(bus::kWholeBoard, cbla_FaultCode_FAULT_CONFIG_CORRUPT, 0U);
   if (load == ConfigLoad::kBlank) (void)config_save(stored);  // first boot: write the defaults
   if (watchdog_reset) (void)bus_link.raise_fault(bus::kWholeBoard, cbla_FaultCode_FAULT_WATCHDOG_RESET, 0U);
+  if (link_fallback) (void)bus_link.raise_fault(bus::kWholeBoard, cbla_FaultCode_FAULT_INIT_FAILED, 1U);
+  if (!the_board.ready()) (void)bus_link.raise_fault(bus::kWholeBoard, cbla_FaultCode_FAULT_INIT_FAILED, 2U);
   report_sensor_faults();
   watchdog_refresh();
 }

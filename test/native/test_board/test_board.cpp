@@ -255,18 +255,23 @@ TEST(Board, ConfigSetRejectsOutOfRangeAndKeepsOldConfig) {
   float before = 0.0f;
   ASSERT_TRUE(b->get_param(0, cbla::ParamId::kKgaWindow, &before));
   const uint32_t v0 = b->config_version();
-  bool known = false;
-  EXPECT_NE(b->set_param(0, cbla::ParamId::kKgaWindow, 200.0f, &known), cbla::ParamError::kOk);
-  EXPECT_TRUE(known);
+  const board::ConfigResult out_of_range = b->set_param(0, cbla::ParamId::kKgaWindow, 200.0f);
+  EXPECT_EQ(out_of_range.status, board::ConfigStatus::kRejected);
+  EXPECT_NE(out_of_range.param_error, cbla::ParamError::kOk);
   float after = 0.0f;
   ASSERT_TRUE(b->get_param(0, cbla::ParamId::kKgaWindow, &after));
   EXPECT_FLOAT_EQ(after, before);
   EXPECT_EQ(b->config_version(), v0);
   EXPECT_EQ(b->counters().config_rejected, 1u);
-  // Unknown node.
-  EXPECT_NE(b->set_param(7, cbla::ParamId::kKgaWindow, 5.0f, &known), cbla::ParamError::kOk);
+  // Unknown node, unknown parameter: the board's own errors, not an engine
+  // verdict on the values (it used to say kNotFinite for both).
+  const board::ConfigResult no_node = b->set_param(7, cbla::ParamId::kKgaWindow, 5.0f);
+  EXPECT_EQ(no_node.status, board::ConfigStatus::kNoSuchNode);
+  EXPECT_EQ(b->set_params(7, b->engine(0)->params()).status, board::ConfigStatus::kNoSuchNode);
+  EXPECT_EQ(b->set_param(0, static_cast<cbla::ParamId>(200), 1.0f).status, board::ConfigStatus::kUnknownParam);
+  EXPECT_EQ(b->counters().config_rejected, 4u);
   // A valid set applies and bumps the version.
-  EXPECT_EQ(b->set_param(1, cbla::ParamId::kKgaWindow, 2.0f, &known), cbla::ParamError::kOk);
+  EXPECT_TRUE(b->set_param(1, cbla::ParamId::kKgaWindow, 2.0f).ok());
   ASSERT_TRUE(b->get_param(1, cbla::ParamId::kKgaWindow, &after));
   EXPECT_FLOAT_EQ(after, 2.0f);
   EXPECT_EQ(b->config_version(), v0 + 1);

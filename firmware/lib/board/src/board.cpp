@@ -297,37 +297,39 @@ void Board::tick() {
   }
 }
 
-cbla::ParamError Board::set_param(uint8_t node, cbla::ParamId id, float value, bool* known) {
-  bool k = false;
+ConfigResult Board::set_param(uint8_t node, cbla::ParamId id, float value) {
   if (!ready_ || !has_node(node)) {
-    if (known != nullptr) *known = false;
     ++counters_.config_rejected;
-    return cbla::ParamError::kNotFinite;
+    return {ConfigStatus::kNoSuchNode, cbla::ParamError::kOk};
   }
   cbla::EngineParams p = engines_[node].params();
-  const cbla::ParamError err = cbla::param_set(p, id, value, &k);
-  if (known != nullptr) *known = k;
-  if (!k || err != cbla::ParamError::kOk) {
+  bool known = false;
+  const cbla::ParamError err = cbla::param_set(p, id, value, &known);
+  if (!known) {
     ++counters_.config_rejected;
-    return k ? err : cbla::ParamError::kNotFinite;
+    return {ConfigStatus::kUnknownParam, cbla::ParamError::kOk};
+  }
+  if (err != cbla::ParamError::kOk) {
+    ++counters_.config_rejected;
+    return {ConfigStatus::kRejected, err};
   }
   return set_params(node, p);
 }
 
-cbla::ParamError Board::set_params(uint8_t node, const cbla::EngineParams& params) {
+ConfigResult Board::set_params(uint8_t node, const cbla::EngineParams& params) {
   if (!ready_ || !has_node(node)) {
     ++counters_.config_rejected;
-    return cbla::ParamError::kNotFinite;
+    return {ConfigStatus::kNoSuchNode, cbla::ParamError::kOk};
   }
   const cbla::ParamError applied = engines_[node].set_params(params);  // validates + ring capacity
   if (applied != cbla::ParamError::kOk) {
     ++counters_.config_rejected;
-    return applied;
+    return {ConfigStatus::kRejected, applied};
   }
   if (node == 0U) cfg_.protocell_params = params;
   else cfg_.tentacle_params = params;  // the board config keeps the last tentacle setting
   ++config_version_;
-  return applied;
+  return {ConfigStatus::kOk, cbla::ParamError::kOk};
 }
 
 bool Board::get_param(uint8_t node, cbla::ParamId id, float* value) const {

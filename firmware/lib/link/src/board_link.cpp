@@ -59,7 +59,7 @@ LoadResult BoardLink::attach(board::Board* b, uint64_t now_us) {
     decimation_[n] = stored.decimation[n];
     if (!stored.present[n] || board_ == nullptr || !board_->has_node(n)) continue;
     // Validated when decoded, but this engine may have smaller KGA rings.
-    if (board_->set_params(n, stored.params[n]) != cbla::ParamError::kOk) {
+    if (!board_->set_params(n, stored.params[n]).ok()) {
       ++counters_.store_faults;
       (void)raise_fault(n, kFaultConfigCorrupt, 1U);
       res = LoadResult::kRefused;

@@ -143,10 +143,16 @@ void BoardLink::config_set(uint8_t from, const cbla_ConfigSet& m) {
     reply(from, m.node, kOk, 0U, "");
     return;
   }
-  const cbla::ParamError applied = board_->set_params(m.node, trial);
-  if (applied != cbla::ParamError::kOk) {
+  const board::ConfigResult applied = board_->set_params(m.node, trial);
+  if (applied.status == board::ConfigStatus::kNoSuchNode) {  // checked above; the board may have gone since
     ++counters_.config_rejected;
-    reply(from, m.node, kOutOfRange, static_cast<uint8_t>(param_of(applied)), cbla::describe(applied));
+    reply(from, m.node, kUnknownNode, 0U, "no such node");
+    return;
+  }
+  if (!applied.ok()) {
+    ++counters_.config_rejected;
+    reply(from, m.node, kOutOfRange, static_cast<uint8_t>(param_of(applied.param_error)),
+          cbla::describe(applied.param_error));
     return;
   }
   if (!persist()) {

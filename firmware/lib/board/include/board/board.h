@@ -65,6 +65,22 @@ struct StepEvent {
   float applied_m = 0.0f;                 // M(t) as the safety layer let it through (LED duty)
 };
 
+// What a configuration change came to. The engine's own verdict on the
+// values (cbla::ParamError) is only part of it: a board can also refuse a
+// request for a node it does not run, or a parameter it does not know.
+enum class ConfigStatus : uint8_t {
+  kOk = 0,
+  kNoSuchNode,    // the board has no such node (or is not initialised)
+  kUnknownParam,  // not a parameter of the table
+  kRejected,      // the engine refused the values: see param_error
+};
+
+struct [[nodiscard]] ConfigResult {
+  ConfigStatus status = ConfigStatus::kOk;
+  cbla::ParamError param_error = cbla::ParamError::kOk;  // kRejected: the engine's reason
+  bool ok() const { return status == ConfigStatus::kOk; }
+};
+
 class BoardSink {
  public:
   virtual void on_step(const StepEvent& ev) = 0;
@@ -104,14 +120,16 @@ class Board {
   float neighbours_ir(uint64_t now_us, float own_ir, bool* stale) const;
 
   // Runtime configuration, validated atomically: on any error nothing changes.
-  cbla::ParamError set_param(uint8_t node, cbla::ParamId id, float value, bool* known);
+  ConfigResult set_param(uint8_t node, cbla::ParamId id, float value);
   bool get_param(uint8_t node, cbla::ParamId id, float* value) const;
   // Replaces every parameter of one node at once (the bus's all-or-none
   // ConfigSet); on any error nothing changes. Bumps config_version.
-  cbla::ParamError set_params(uint8_t node, const cbla::EngineParams& params);
+  ConfigResult set_params(uint8_t node, const cbla::EngineParams& params);
   bool set_safety(const SafetyLimits& limits);
 
   bool has_node(uint8_t node) const;
+  // init() succeeded: the board runs its engines.
+  bool ready() const { return ready_; }
   const cbla::Engine* engine(uint8_t node) const;
   const BoardConfig& config() const { return cfg_; }
   const SafetyCounters& safety_counters() const { return safety_counters_; }
