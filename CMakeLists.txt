@@ -62,7 +62,7 @@ set(NANOPB_DIR ${CMAKE_SOURCE_DIR}/build/deps/nanopb-${CBLA_NANOPB_VERSION} CACH
 # Every library adds itself to this interface target; tests and tools link it.
 add_library(cbla_all INTERFACE)
 
-foreach(dir firmware/lib/cbla firmware/lib/bus firmware/lib/board firmware/lib/link)
+foreach(dir firmware/lib/support firmware/lib/cbla firmware/lib/bus firmware/lib/board firmware/lib/link)
   add_subdirectory(${dir})
 endforeach()
 

@@ -104,7 +104,7 @@ Result run(int n_boards, double warmup_s, double window_s, double spread_s) {
     if (id > 1) cfg.neighbours[cfg.neighbour_count++] = static_cast<uint8_t>(id - 1);
     if (i + 1 < n_boards) cfg.neighbours[cfg.neighbour_count++] = static_cast<uint8_t>(id + 1);
     if (!nd.board->init(nd.hal.get(), nd.link->sink(), cfg)) std::abort();
-    nd.link->attach(nd.board.get(), nd.clock);
+    if (nd.link->attach(nd.board.get(), nd.clock) != boardlink::LoadResult::kNoStore) std::abort();  // no store given
     nd.started = true;
   };
   const uint64_t warm_us = static_cast<uint64_t>(warmup_s * 1e6);

@@ -42,5 +42,5 @@ target_include_directories(cbla_bus PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include $
 # Engine headers only (ParamId, capacities) for the static_asserts that tie
 # the schema to the engine; no link dependency on the engine.
 target_include_directories(cbla_bus PRIVATE ${CMAKE_SOURCE_DIR}/firmware/lib/cbla/include)
-target_link_libraries(cbla_bus PUBLIC cbla_bus_frame cbla_nanopb PRIVATE cbla_firmware_strict)
+target_link_libraries(cbla_bus PUBLIC cbla_bus_frame cbla_nanopb PRIVATE cbla_support cbla_firmware_strict)
 target_link_libraries(cbla_all INTERFACE cbla_bus)

@@ -1,5 +1,7 @@
 // Helpers shared by the bus unit tests: build frames and transfers by hand.
 #pragma once
+#include <gtest/gtest.h>
+
 #include <cstdint>
 #include <cstring>
 #include <vector>
@@ -16,7 +18,7 @@ inline uint32_t id_of(bus::Kind kind, uint8_t source, uint8_t destination = 0) {
   id.source = source;
   id.destination = destination;
   uint32_t raw = 0;
-  bus::make_id(id, &raw);
+  if (!bus::make_id(id, &raw)) ADD_FAILURE() << "test identifier out of range";
   return raw;
 }
 
@@ -32,8 +34,9 @@ inline std::vector<uint8_t> pattern(size_t n, uint8_t seed) {
 inline std::vector<bus::CanFrame> frames_of(uint32_t can_id, uint8_t tid, const std::vector<uint8_t>& payload) {
   static bus::CanFrame storage[bus::kMaxTransferFrames];
   bus::TxQueue q;
-  q.init(storage, bus::kMaxTransferFrames);
-  q.push_transfer(can_id, tid, payload.data(), static_cast<uint16_t>(payload.size()));
+  if (!q.init(storage, bus::kMaxTransferFrames) ||
+      !q.push_transfer(can_id, tid, payload.data(), static_cast<uint16_t>(payload.size())))
+    ADD_FAILURE() << "the TX queue refused a test transfer";
   std::vector<bus::CanFrame> out;
   while (const bus::CanFrame* f = q.peek()) {
     out.push_back(*f);

@@ -1,6 +1,7 @@
 #include <cstring>
 
 #include "bus/transfer.h"
+#include "support/invariant.h"
 
 namespace bus {
 
@@ -233,7 +234,7 @@ bool Reassembler::resume(const CanFrame& f, uint32_t key, const CanId& id, uint8
       }
       return false;
     case RxSlot::State::kFree:
-      ++counters_.missing_start;  // not reachable: find() skips free slots
+      CBLA_UNREACHABLE("find() returns only slots in use");
       return false;
     case RxSlot::State::kActive:
       break;

@@ -109,7 +109,7 @@ class Board {
 
   // Validates the config and initialises the engines. On failure returns
   // false with a static reason in *why.
-  bool init(Hal* hal, BoardSink* sink, const BoardConfig& config, const char** why = nullptr);
+  [[nodiscard]] bool init(Hal* hal, BoardSink* sink, const BoardConfig& config, const char** why = nullptr);
   // Runs whatever is due at hal->now_us().
   void tick();
 
@@ -125,7 +125,7 @@ class Board {
   // Replaces every parameter of one node at once (the bus's all-or-none
   // ConfigSet); on any error nothing changes. Bumps config_version.
   ConfigResult set_params(uint8_t node, const cbla::EngineParams& params);
-  bool set_safety(const SafetyLimits& limits);
+  [[nodiscard]] bool set_safety(const SafetyLimits& limits);
 
   bool has_node(uint8_t node) const;
   // init() succeeded: the board runs its engines.

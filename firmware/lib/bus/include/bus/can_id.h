@@ -67,14 +67,14 @@ enum class IdError : uint8_t {
 // Nominal priority of each kind; senders use it, receivers accept any.
 uint8_t default_priority(Kind kind);
 Addressing addressing(Kind kind);
-bool kind_from_number(uint32_t number, Kind* out);
+[[nodiscard]] bool kind_from_number(uint32_t number, Kind* out);
 
 // Checks every field against the rules above.
-IdError check_id(const CanId& id);
+[[nodiscard]] IdError check_id(const CanId& id);
 // Builds the identifier; false (and *out untouched) when check_id fails.
-bool make_id(const CanId& id, uint32_t* out);
+[[nodiscard]] bool make_id(const CanId& id, uint32_t* out);
 // Splits and checks a received identifier. On kOk *out is filled.
-IdError parse_id(uint32_t raw, CanId* out);
+[[nodiscard]] IdError parse_id(uint32_t raw, CanId* out);
 
 // Identifier without the priority bits: what a reassembly slot is keyed by
 // (kind, destination, source), so a transfer keeps its slot whatever its

@@ -38,29 +38,29 @@ enum class DecodeStatus : uint8_t {
 
 // Wire-contract checks; also guard every loop against counts above the
 // array sizes, so they are safe on any struct contents.
-bool valid(const cbla_IrShare& m);
-bool valid(const cbla_Heartbeat& m);
-bool valid(const cbla_StepTelemetry& m);
-bool valid(const cbla_ConfigGet& m);
-bool valid(const cbla_ConfigSet& m);
-bool valid(const cbla_TelemetryRate& m);
-bool valid(const cbla_ConfigReply& m);
-bool valid(const cbla_TreeRequest& m);
-bool valid(const cbla_TreeRegion& m);
-bool valid(const cbla_FaultReport& m);
+[[nodiscard]] bool valid(const cbla_IrShare& m);
+[[nodiscard]] bool valid(const cbla_Heartbeat& m);
+[[nodiscard]] bool valid(const cbla_StepTelemetry& m);
+[[nodiscard]] bool valid(const cbla_ConfigGet& m);
+[[nodiscard]] bool valid(const cbla_ConfigSet& m);
+[[nodiscard]] bool valid(const cbla_TelemetryRate& m);
+[[nodiscard]] bool valid(const cbla_ConfigReply& m);
+[[nodiscard]] bool valid(const cbla_TreeRequest& m);
+[[nodiscard]] bool valid(const cbla_TreeRegion& m);
+[[nodiscard]] bool valid(const cbla_FaultReport& m);
 
 // Encodes `m` into buf[0..cap); *len = bytes written. False when `m` is not
 // valid() or does not fit (then *len is 0).
-bool encode(const cbla_IrShare& m, uint8_t* buf, size_t cap, size_t* len);
-bool encode(const cbla_Heartbeat& m, uint8_t* buf, size_t cap, size_t* len);
-bool encode(const cbla_StepTelemetry& m, uint8_t* buf, size_t cap, size_t* len);
-bool encode(const cbla_ConfigGet& m, uint8_t* buf, size_t cap, size_t* len);
-bool encode(const cbla_ConfigSet& m, uint8_t* buf, size_t cap, size_t* len);
-bool encode(const cbla_TelemetryRate& m, uint8_t* buf, size_t cap, size_t* len);
-bool encode(const cbla_ConfigReply& m, uint8_t* buf, size_t cap, size_t* len);
-bool encode(const cbla_TreeRequest& m, uint8_t* buf, size_t cap, size_t* len);
-bool encode(const cbla_TreeRegion& m, uint8_t* buf, size_t cap, size_t* len);
-bool encode(const cbla_FaultReport& m, uint8_t* buf, size_t cap, size_t* len);
+[[nodiscard]] bool encode(const cbla_IrShare& m, uint8_t* buf, size_t cap, size_t* len);
+[[nodiscard]] bool encode(const cbla_Heartbeat& m, uint8_t* buf, size_t cap, size_t* len);
+[[nodiscard]] bool encode(const cbla_StepTelemetry& m, uint8_t* buf, size_t cap, size_t* len);
+[[nodiscard]] bool encode(const cbla_ConfigGet& m, uint8_t* buf, size_t cap, size_t* len);
+[[nodiscard]] bool encode(const cbla_ConfigSet& m, uint8_t* buf, size_t cap, size_t* len);
+[[nodiscard]] bool encode(const cbla_TelemetryRate& m, uint8_t* buf, size_t cap, size_t* len);
+[[nodiscard]] bool encode(const cbla_ConfigReply& m, uint8_t* buf, size_t cap, size_t* len);
+[[nodiscard]] bool encode(const cbla_TreeRequest& m, uint8_t* buf, size_t cap, size_t* len);
+[[nodiscard]] bool encode(const cbla_TreeRegion& m, uint8_t* buf, size_t cap, size_t* len);
+[[nodiscard]] bool encode(const cbla_FaultReport& m, uint8_t* buf, size_t cap, size_t* len);
 
 // Decodes buf[0..len) into *m (fully overwritten) and validates it.
 DecodeStatus decode(const uint8_t* buf, size_t len, cbla_IrShare* m);
@@ -106,19 +106,19 @@ struct Message {
 // Decodes a payload of the given kind into the matching member of *out.
 DecodeStatus decode_message(Kind kind, const uint8_t* payload, size_t len, Message* out);
 // Encodes the member of `m` that m.kind names (as encode() for that type).
-bool encode_message(const Message& m, uint8_t* buf, size_t cap, size_t* len);
+[[nodiscard]] bool encode_message(const Message& m, uint8_t* buf, size_t cap, size_t* len);
 
 // Decodes a received transfer; on failure counts decode_errors or
 // range_errors in *counters (when not null). The caller still knows
 // t.id.kind and t.id.source, e.g. to answer a broken ConfigSet with
 // REASON_MALFORMED.
-bool decode_transfer(const RxTransfer& t, Message* out, RxCounters* counters);
+[[nodiscard]] bool decode_transfer(const RxTransfer& t, Message* out, RxCounters* counters);
 
 // Encodes `m` and queues it as one transfer of its kind to `destination`
 // (0 for broadcast kinds). False when it is invalid (counted as the queue's
 // `invalid`) or the queue is full (`overflow`).
 template <typename T>
-bool send(Sender& sender, uint8_t destination, const T& m) {
+[[nodiscard]] bool send(Sender& sender, uint8_t destination, const T& m) {
   uint8_t buf[kMaxTransferPayload];
   size_t len = 0U;
   if (!encode(m, buf, sizeof(buf), &len)) {

@@ -59,11 +59,11 @@ struct TxCounters {
 class TxQueue {
  public:
   // `storage` holds `capacity` frames and must outlive the queue.
-  bool init(CanFrame* storage, uint16_t capacity);
+  [[nodiscard]] bool init(CanFrame* storage, uint16_t capacity);
 
   // Splits `payload` (size 0..kMaxTransferPayload; null only when size is 0)
   // into frames with identifier `can_id` and the given transfer id.
-  bool push_transfer(uint32_t can_id, uint8_t transfer_id, const uint8_t* payload, uint16_t size);
+  [[nodiscard]] bool push_transfer(uint32_t can_id, uint8_t transfer_id, const uint8_t* payload, uint16_t size);
 
   // Next frame to send, or null when empty. Pop it once the controller took it.
   const CanFrame* peek() const;
@@ -90,11 +90,11 @@ class TxQueue {
 // transfer id of each kind.
 class Sender {
  public:
-  bool init(TxQueue* queue, uint8_t local_node_id);
+  [[nodiscard]] bool init(TxQueue* queue, uint8_t local_node_id);
   // Queues one transfer of `kind` to `destination` at the kind's default
   // priority. False when the identifier is invalid for this kind or the
   // queue is full (counted in the queue's counters).
-  bool send(Kind kind, uint8_t destination, const uint8_t* payload, uint16_t size);
+  [[nodiscard]] bool send(Kind kind, uint8_t destination, const uint8_t* payload, uint16_t size);
   uint8_t next_transfer_id(Kind kind) const;
   uint8_t local_node_id() const { return local_; }
   TxQueue* queue() const { return queue_; }
@@ -168,11 +168,11 @@ struct RxTransfer {
 class Reassembler {
  public:
   // `slots` holds `slot_count` (>= 1) entries and must outlive the reassembler.
-  bool init(RxSlot* slots, uint8_t slot_count, const RxConfig& config);
+  [[nodiscard]] bool init(RxSlot* slots, uint8_t slot_count, const RxConfig& config);
 
   // Feeds one received frame with the caller's clock (ms, may wrap). Returns
   // true and fills *out when the frame completes a transfer.
-  bool push(const CanFrame& frame, uint32_t now_ms, RxTransfer* out);
+  [[nodiscard]] bool push(const CanFrame& frame, uint32_t now_ms, RxTransfer* out);
 
   // Frees slots idle longer than the timeout (in-progress ones are counted
   // as timeouts). push() does this lazily; call it when the bus is quiet.

@@ -72,10 +72,10 @@ static_assert(kBlobSize <= 512U, "the blob must fit a small EEPROM area");
 enum class BlobError : uint8_t { kOk = 0, kMissing, kCorrupt };
 
 // Serialises `c`; false when cap < kBlobSize.
-bool encode_blob(const StoredLinkConfig& c, uint8_t* buf, size_t cap, size_t* len);
+[[nodiscard]] bool encode_blob(const StoredLinkConfig& c, uint8_t* buf, size_t cap, size_t* len);
 // Parses and checks a blob (size, magic, version, layout, CRC, every present
 // node's params validate). *out is only written on kOk.
-BlobError decode_blob(const uint8_t* buf, size_t len, StoredLinkConfig* out);
+[[nodiscard]] BlobError decode_blob(const uint8_t* buf, size_t len, StoredLinkConfig* out);
 
 // ------------------------------------------------------------ the service
 
@@ -134,14 +134,14 @@ class BoardLink final {
 
   // `forward` (optional) also receives every BoardSink call (the
   // simulator's CSV writer). `store` may be null: nothing persists.
-  bool init(const LinkConfig& config, ConfigStore* store, board::BoardSink* forward = nullptr);
+  [[nodiscard]] bool init(const LinkConfig& config, ConfigStore* store, board::BoardSink* forward = nullptr);
   // The sink to give Board::init(): steps and IR samples come back here.
   board::BoardSink* sink() { return &sink_; }
   // Call after board->init(hal, sink(), ...): loads the stored configuration
   // and applies it (params per node, decimation), reporting a corrupt or
   // refused blob as FAULT_CONFIG_CORRUPT. `now_us` starts the uptime and
   // the heartbeat clock.
-  LoadResult attach(board::Board* board, uint64_t now_us);
+  [[nodiscard]] LoadResult attach(board::Board* board, uint64_t now_us);
 
   // One received frame from the driver (any destination, any kind).
   void on_frame(const bus::CanFrame& frame, uint64_t now_us);
@@ -154,7 +154,7 @@ class BoardLink final {
 
   // Faults the driver detects (sensor timeout, bus off, watchdog): sets the
   // Heartbeat flag and broadcasts a FaultReport. Unknown codes are refused.
-  bool raise_fault(uint8_t node, uint32_t code, uint32_t detail);
+  [[nodiscard]] bool raise_fault(uint8_t node, uint32_t code, uint32_t detail);
   void clear_fault(uint32_t code);
   uint32_t fault_flags() const { return fault_flags_; }
   // Driver-side figures for the heartbeat.
@@ -215,7 +215,7 @@ class BoardLink final {
   void reply(uint8_t to, uint32_t node, uint8_t reason, uint8_t param, const char* text);
   void pump_dump();
   void send_heartbeat(uint64_t now_us);
-  bool persist();
+  [[nodiscard]] bool persist();
   // Inline: the request handlers in other files (and the analyzer) see that
   // it implies board_ != nullptr.
   bool node_exists(uint32_t node) const {
