@@ -18,12 +18,4 @@ void make_dir(const std::string& path) {
   if (stat(path.c_str(), &st) != 0 || !S_ISDIR(st.st_mode)) throw std::runtime_error("cannot create directory " + path);
 }
 
-File File::open(const std::string& path, const char* mode) { return File(std::fopen(path.c_str(), mode)); }
-
-File File::create(const std::string& path) {
-  File f = open(path, "w");
-  if (!f) throw std::runtime_error("cannot write " + path);
-  return f;
-}
-
 }  // namespace cbla::sim

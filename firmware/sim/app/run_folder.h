@@ -3,6 +3,7 @@
 #pragma once
 #include <cstdio>
 #include <memory>
+#include <stdexcept>
 #include <string>
 
 namespace cbla::sim {
@@ -12,14 +13,18 @@ namespace cbla::sim {
 void make_dir(const std::string& path);
 
 // An open C stream, closed by the destructor. Empty (false) if it could not
-// be opened.
+// be opened. Header-only: the suites use it through file_config_store.h.
 class File {
  public:
   File() = default;
   // fopen(path, mode); check with `if (file)`.
-  static File open(const std::string& path, const char* mode);
+  static File open(const std::string& path, const char* mode) { return File(std::fopen(path.c_str(), mode)); }
   // A new file for writing; throws std::runtime_error("cannot write PATH").
-  static File create(const std::string& path);
+  static File create(const std::string& path) {
+    File f = open(path, "w");
+    if (!f) throw std::runtime_error("cannot write " + path);
+    return f;
+  }
 
   explicit operator bool() const { return handle_ != nullptr; }
   std::FILE* get() const { return handle_.get(); }
