@@ -30,5 +30,6 @@ namespace cbla_support {
 #endif
 
 #define CBLA_INVARIANT(cond) ((cond) ? static_cast<void>(0) : CBLA_INVARIANT_FAILED(#cond, __FILE__, __LINE__))
-// A branch the code never takes (a state no caller can create).
-#define CBLA_UNREACHABLE(why) CBLA_INVARIANT(!(why))
+// A branch the code never takes (a state no caller can create); `why` is a
+// string literal.
+#define CBLA_UNREACHABLE(why) CBLA_INVARIANT_FAILED("unreachable: " why, __FILE__, __LINE__)
