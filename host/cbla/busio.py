@@ -108,6 +108,8 @@ class Decoder:
 # ------------------------------------------------------------------ bus opening
 @dataclass
 class BusOptions:
+    """How to reach the bus. The defaults are the CLI's (cli.bus_options
+    falls back to them after the option, environment and config file)."""
     interface: str = "socketcand"
     channel: str = "can0"
     bitrate: int = 1000000

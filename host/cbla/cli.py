@@ -17,7 +17,7 @@ from cbla import busio
 from cbla.busio import EXIT_CODES, BusOptions, CliError
 from cbla.params import PARAMS
 
-DEFAULT_HOST_ID = 126
+DEFAULT_HOST_ID = BusOptions.host_id  # the defaults are written once, in BusOptions
 CONFIG_PATH = Path(os.environ.get("CBLA_CONFIG", Path.home() / ".config" / "cbla.toml"))
 
 
@@ -78,8 +78,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("-i", "--interface", default=None,
                    help="python-can interface: socketcand (simulator, default), slcan, gs_usb, pcan, kvaser, "
                         "socketcan, virtual ...")
-    g.add_argument("-c", "--channel", default=None, help="channel for the interface (default can0)")
-    g.add_argument("-b", "--bitrate", type=int, default=None, help="bus bitrate in bit/s (default 1000000)")
+    g.add_argument("-c", "--channel", default=None, help=f"channel for the interface (default {BusOptions.channel})")
+    g.add_argument("-b", "--bitrate", type=int, default=None,
+                   help=f"bus bitrate in bit/s (default {BusOptions.bitrate})")
     g.add_argument("--bus-kwargs", action="append", metavar="KEY=VALUE [KEY=VALUE ...]", default=None,
                    help="extra keyword arguments for can.Bus, e.g. host=127.0.0.1 port=29536 (socketcand); "
                         "numbers and true/false are converted")
@@ -211,10 +212,10 @@ def build_parser() -> argparse.ArgumentParser:
 def bus_options(args) -> BusOptions:
     cfg = load_user_config()
     env = os.environ
-    interface = args.interface or env.get("CBLA_INTERFACE") or cfg.get("interface") or "socketcand"
-    channel = args.channel or env.get("CBLA_CHANNEL") or cfg.get("channel") or "can0"
+    interface = args.interface or env.get("CBLA_INTERFACE") or cfg.get("interface") or BusOptions.interface
+    channel = args.channel or env.get("CBLA_CHANNEL") or cfg.get("channel") or BusOptions.channel
     try:
-        bitrate = int(args.bitrate or env.get("CBLA_BITRATE") or cfg.get("bitrate") or 1000000)
+        bitrate = int(args.bitrate or env.get("CBLA_BITRATE") or cfg.get("bitrate") or BusOptions.bitrate)
         host_id = int(args.host_id if args.host_id is not None else env.get("CBLA_HOST_ID") or cfg.get("host_id")
                       or DEFAULT_HOST_ID)
     except ValueError as e:
