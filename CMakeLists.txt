@@ -19,6 +19,8 @@ else()
 endif()
 
 set(CMAKE_CXX_STANDARD 17)
+# compile_commands.json for clang-tidy (tools/lint.sh).
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 # The Teensy build is gnu++17 (PlatformIO's teensy31 env); the host builds ISO C++17.
 set(CMAKE_CXX_EXTENSIONS ${CBLA_TARGET_BUILD})
@@ -60,7 +62,7 @@ set(NANOPB_DIR ${CMAKE_SOURCE_DIR}/build/deps/nanopb-${CBLA_NANOPB_VERSION} CACH
 # Every library adds itself to this interface target; tests and tools link it.
 add_library(cbla_all INTERFACE)
 
-foreach(dir firmware/lib/cbla firmware/lib/bus firmware/lib/board firmware/lib/link)
+foreach(dir firmware/lib/support firmware/lib/cbla firmware/lib/bus firmware/lib/board firmware/lib/link)
   add_subdirectory(${dir})
 endforeach()
 

@@ -5,7 +5,8 @@
 #      packages tools/pio.sh supplies), and the checks that CMake and
 #      PlatformIO describe the same builds (suites and cases, firmware flags,
 #      nanopb version; tools/check_builds.py and its tests)
-#   3. cppcheck over the firmware code
+#   3. static analysis: cppcheck and clang-tidy over the firmware code,
+#      ruff and mypy over host/
 #   4. host pytest suites (drive the real simulator and python-can), then
 #      the web view's suites verbosely (browser tests in headless Chromium)
 #   5. the emulated board: Cortex-M4 build with the Teensy flags, no heap,
@@ -39,18 +40,14 @@ ctest --test-dir "$BUILD" --show-only=json-v1 >build/pio/ctest-tests.json
 .venv/bin/python tools/check_builds.py flags
 .venv/bin/python -m pytest -q tools/tests
 
-stage "static analysis (cppcheck)"
+stage "static analysis (cppcheck, clang-tidy, ruff, mypy)"
 bash tools/lint.sh
 
-if compgen -G "host/tests/test_*.py" >/dev/null; then
-  stage "host tests (pytest)"
-  .venv/bin/python -m pytest -q host/tests --ignore-glob='host/tests/test_web_*.py'
-fi
+stage "host tests (pytest)"
+.venv/bin/python -m pytest -q host/tests --ignore-glob='host/tests/test_web_*.py'
 
-if compgen -G "host/tests/test_web_*.py" >/dev/null; then
-  stage "web view: cbla web on the simulator, in headless Chromium (pytest, one line per test)"
-  .venv/bin/python -m pytest -v -p no:cacheprovider host/tests/test_web_*.py
-fi
+stage "web view: cbla web on the simulator, in headless Chromium (pytest, one line per test)"
+.venv/bin/python -m pytest -v -p no:cacheprovider host/tests/test_web_*.py
 
 stage "emulated board (Cortex-M4 under QEMU)"
 bash tools/target.sh build/arm

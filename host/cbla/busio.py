@@ -11,8 +11,8 @@ from dataclasses import dataclass, field
 import can
 from google.protobuf import json_format
 
-from cbla.bus import ids
 import cbla.bus as cbus
+from cbla.bus import ids
 
 # ------------------------------------------------------------------ exit codes
 EXIT_OK = 0
@@ -108,6 +108,8 @@ class Decoder:
 # ------------------------------------------------------------------ bus opening
 @dataclass
 class BusOptions:
+    """How to reach the bus. The defaults are the CLI's (cli.bus_options
+    falls back to them after the option, environment and config file)."""
     interface: str = "socketcand"
     channel: str = "can0"
     bitrate: int = 1000000
@@ -148,7 +150,7 @@ def _probe_tcp(host: str, port: int) -> None:
     try:
         with socket.create_connection((str(host), port), timeout=3.0):
             pass
-    except (ConnectionRefusedError, socket.timeout, OSError) as e:
+    except (TimeoutError, ConnectionRefusedError, OSError) as e:
         raise CliError(EXIT_NO_BUS, f"cannot connect to socketcand at {host}:{port}: {e}") from None
 
 

@@ -19,7 +19,7 @@ from cbla.busio import EXIT_CODES, BusOptions, CliError
 from cbla.numbers import decimal_float, decimal_int
 from cbla.params import PARAMS
 
-DEFAULT_HOST_ID = 126
+DEFAULT_HOST_ID = BusOptions.host_id  # the defaults are written once, in BusOptions
 CONFIG_PATH = Path(os.environ.get("CBLA_CONFIG", Path.home() / ".config" / "cbla.toml"))
 
 
@@ -81,8 +81,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("-i", "--interface", default=None,
                    help="python-can interface: socketcand (simulator, default), slcan, gs_usb, pcan, kvaser, "
                         "socketcan, virtual ...")
-    g.add_argument("-c", "--channel", default=None, help="channel for the interface (default can0)")
-    g.add_argument("-b", "--bitrate", type=positive_int, default=None, help="bus bitrate in bit/s (default 1000000)")
+    g.add_argument("-c", "--channel", default=None, help=f"channel for the interface (default {BusOptions.channel})")
+    g.add_argument("-b", "--bitrate", type=positive_int, default=None,
+                   help=f"bus bitrate in bit/s (default {BusOptions.bitrate})")
     g.add_argument("--bus-kwargs", action="append", metavar="KEY=VALUE [KEY=VALUE ...]", default=None,
                    help="extra keyword arguments for can.Bus, e.g. host=127.0.0.1 port=29536 (socketcand); "
                         "numbers and true/false are converted")
@@ -95,7 +96,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "(.blf .asc .log .csv .db; can.Logger / can.SizedRotatingLogger) and every "
                                    "decoded message as JSON Lines in FILE.jsonl. Ctrl-C, SIGTERM, --duration or "
                                    "a lost bus end the session; files are always flushed and closed.")
-    s.add_argument("-o", "--output", required=True, type=Path, metavar="FILE", help="recording file; suffix picks the format")
+    s.add_argument("-o", "--output", required=True, type=Path, metavar="FILE",
+                   help="recording file; suffix picks the format")
     s.add_argument("--duration", type=positive_float, metavar="S", help="stop after S seconds (default: until Ctrl-C)")
     r = s.add_mutually_exclusive_group()
     r.add_argument("--rotate-size", type=positive_float, metavar="MB", help="start a new file every MB megabytes")
@@ -219,10 +221,10 @@ def _whole(v) -> int:
 def bus_options(args) -> BusOptions:
     cfg = load_user_config()
     env = os.environ
-    interface = args.interface or env.get("CBLA_INTERFACE") or cfg.get("interface") or "socketcand"
-    channel = args.channel or env.get("CBLA_CHANNEL") or cfg.get("channel") or "can0"
+    interface = args.interface or env.get("CBLA_INTERFACE") or cfg.get("interface") or BusOptions.interface
+    channel = args.channel or env.get("CBLA_CHANNEL") or cfg.get("channel") or BusOptions.channel
     try:
-        bitrate = _whole(args.bitrate or env.get("CBLA_BITRATE") or cfg.get("bitrate") or 1000000)
+        bitrate = _whole(args.bitrate or env.get("CBLA_BITRATE") or cfg.get("bitrate") or BusOptions.bitrate)
         host_id = _whole(args.host_id if args.host_id is not None else env.get("CBLA_HOST_ID") or cfg.get("host_id")
                          or DEFAULT_HOST_ID)
     except ValueError as e:
