@@ -9,7 +9,6 @@ from rich.console import Console
 from rich.table import Table
 
 from cbla import params as P
-from cbla.numbers import decimal_int
 from cbla.bus import ids
 from cbla.bus.proto import pb
 from cbla.busio import (
@@ -24,6 +23,7 @@ from cbla.busio import (
     mode_name,
     open_bus,
 )
+from cbla.numbers import decimal_int
 
 MAX_NODES = 4
 TELEMETRY_KEY = "telemetry_decimation"

@@ -277,8 +277,9 @@ def test_cli_numbers_are_strict(args, code):
 
 
 def test_a_fractional_port_is_not_rounded():
-    from cbla.busio import EXIT_INTERFACE
     from test_cli_support import free_port
+
+    from cbla.busio import EXIT_INTERFACE
     p = cli("--bus-kwargs", f"port={free_port()}.5", "boards", "--wait", "0.2", timeout=10)
     assert p.returncode == EXIT_INTERFACE and "port" in p.stderr, (p.returncode, p.stderr)
 
