@@ -23,11 +23,9 @@ echo "lint: cppcheck clean over ${SRCS[*]}"
 # clang-tidy needs the native build's compile commands (and its generated
 # nanopb header). firmware/src is Teensy-only (no Arduino headers here) and
 # the image's startup/semihosting files are ARM-only: cppcheck covers those.
-# firmware/lib/cbla is left out while the engine's numerics are reworked on
-# another branch; its findings are listed in docs/firmware.md ("Static analysis").
 cmake -S . -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo >/dev/null
 cmake --build "$BUILD" --target cbla_bus_pb >/dev/null
-TIDY_SRCS=(firmware/lib/board/src/*.cpp firmware/lib/bus/src/*.cpp firmware/lib/link/src/*.cpp
+TIDY_SRCS=(firmware/lib/cbla/src/*.cpp firmware/lib/board/src/*.cpp firmware/lib/bus/src/*.cpp firmware/lib/link/src/*.cpp
   firmware/target/cluster_env.cpp firmware/target/board_env.cpp firmware/target/native_main.cpp
   firmware/sim/*/*.cpp)
 if ! run-clang-tidy -quiet -p "$BUILD" -j "$(nproc)" "${TIDY_SRCS[@]}" >"$BUILD/clang-tidy.log" 2>&1; then

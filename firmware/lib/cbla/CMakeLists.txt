@@ -8,4 +8,6 @@ target_include_directories(cbla_engine PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/includ
 target_compile_options(cbla_engine PRIVATE ${CBLA_FIRMWARE_FLAGS})
 # PRIVATE: only src/linear_model.cpp includes Eigen; no public header does.
 target_link_libraries(cbla_engine PRIVATE Eigen3::Eigen)
+# support/invariant.h is included by a public header (region_tree.h).
+target_link_libraries(cbla_engine PUBLIC cbla_support)
 target_link_libraries(cbla_all INTERFACE cbla_engine)

@@ -629,3 +629,10 @@ TEST(Splitter, OutputUnitsDoNotDecideTheCut) {
   EXPECT_EQ(c.dim, 2) << "cut on M";
   EXPECT_NEAR(c.value, 50.0f, 3.0f);
 }
+
+TEST(RegionTreeDeathTest, ABadRegionIdIsABrokenInvariantNotTheRoot) {
+  // Before, region(200) quietly returned the root; now the program stops
+  // with the condition, as on the board (a trap, then the watchdog).
+  auto f = std::make_unique<TreeFixture>();
+  EXPECT_DEATH((void)f->tree.region(200), "invariant failed: id < mem_.region_capacity");
+}

@@ -54,10 +54,7 @@ void Engine::sanitize(const float* in, float* out) {
   for (uint8_t i = 0; i < spec_.n_s; ++i) {
     float v = in[i];
     const VarSpec& var = spec_.s[i];
-    if (!std::isfinite(v)) {
-      v = var.lo;
-      ++counters_.inputs_clamped;
-    } else if (v < var.lo) {
+    if (!std::isfinite(v) || v < var.lo) {  // a NaN sensor reads as the bottom of its range
       v = var.lo;
       ++counters_.inputs_clamped;
     } else if (v > var.hi) {

@@ -63,10 +63,10 @@ uint8_t RegionTree::take_stats_slot() {
 }
 
 float* RegionTree::stats(uint8_t id) const {
-  // Every leaf holds a slot (allocation is checked in split()); slot 0 keeps
-  // a corrupt id inside the array.
-  uint8_t slot = id < mem_.region_capacity ? mem_.regions[id].stats_slot : 0U;
-  if (slot >= mem_.stats_capacity) slot = 0U;
+  // Every leaf holds a statistics slot (split() takes one for each child).
+  CBLA_INVARIANT(id < mem_.region_capacity);
+  const uint8_t slot = mem_.regions[id].stats_slot;
+  CBLA_INVARIANT(slot < mem_.stats_capacity);
   return mem_.model_stats + static_cast<uint32_t>(slot) * mem_.model_stride;
 }
 
@@ -223,7 +223,7 @@ SplitOutcome RegionTree::split(uint8_t leaf, const EngineParams& params, SplitSe
   }
   const uint8_t l = allocate(step);
   const uint8_t r = allocate(step);
-  if (l == kNoRegion || r == kNoRegion) return SplitOutcome::kNone;  // unreachable: slots checked above
+  CBLA_INVARIANT(l != kNoRegion && r != kNoRegion);  // two free slots were checked above
   Region& parent = mem_.regions[leaf];
   Region& left = mem_.regions[l];
   Region& right = mem_.regions[r];
@@ -254,6 +254,7 @@ SplitOutcome RegionTree::split(uint8_t leaf, const EngineParams& params, SplitSe
   bigger.downdates = parent.downdates;
   parent.stats_slot = kNoRegion;
   smaller.stats_slot = take_stats_slot();
+  CBLA_INVARIANT(smaller.stats_slot != kNoRegion);  // a tree of R regions has at most (R + 1) / 2 leaves
   refit(small_id);
   float* big_stats = stats(big_id);
   const float* small_stats = stats(small_id);

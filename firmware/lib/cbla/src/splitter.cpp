@@ -1,5 +1,7 @@
 #include "cbla/splitter.h"
 
+#include "support/invariant.h"
+
 namespace cbla {
 
 namespace {
@@ -64,6 +66,7 @@ SplitCandidate Splitter::find(const ExemplarPool& pool, const ExemplarList& regi
   for (uint16_t idx = region.head; idx != kNoExemplar && n < scratch_capacity; idx = pool.next(idx)) scratch[n++] = idx;
   if (min_side < 1U) min_side = 1U;
   if (n < 2U * min_side) return best;
+  CBLA_INVARIANT(n >= 2U);  // min_side >= 1: every division by n below is safe
 
   // Centre the outputs on their integer mean so every running sum fits int32
   // (|deviation| < 2^16, n < 2^12) and float round-off stays relative to the

@@ -19,6 +19,7 @@
 #include "cbla/limits.h"
 #include "cbla/params.h"
 #include "cbla/splitter.h"
+#include "support/invariant.h"
 
 namespace cbla {
 
@@ -108,7 +109,11 @@ class RegionTree {
   uint8_t capacity() const { return mem_.region_capacity; }
   uint8_t count() const { return count_; }
   uint8_t leaf_count() const;
-  const Region& region(uint8_t id) const { return mem_.regions[id < mem_.region_capacity ? id : 0]; }
+  // `id` must be a slot of this tree (find_leaf, valid() or a Region link).
+  const Region& region(uint8_t id) const {
+    CBLA_INVARIANT(id < mem_.region_capacity);
+    return mem_.regions[id];
+  }
   bool valid(uint8_t id) const { return id < mem_.region_capacity && mem_.regions[id].in_use; }
   const ExemplarPool& pool() const { return pool_; }
   const TreeCounters& counters() const { return counters_; }
