@@ -215,7 +215,7 @@ def paired(cbla: Sequence[float], random: Sequence[float]) -> Paired:
     if len(cbla) != len(random) or not cbla:
         raise ValueError("paired samples must be equally long and non-empty")
     n = len(cbla)
-    d = [a - b for a, b in zip(cbla, random)]
+    d = [a - b for a, b in zip(cbla, random, strict=True)]
     mean_d = sum(d) / n
     sd = math.sqrt(sum((x - mean_d) ** 2 for x in d) / (n - 1)) if n > 1 else math.inf
     half = t_quantile_975(n - 1) * sd / math.sqrt(n) if n > 1 else math.inf
@@ -286,7 +286,8 @@ def exp1_report(rep: Report, cbla: list[dict[str, float]], rnd: list[dict[str, f
     rep.check(f"{prefix}_rise", rise.lo > 0.0, "rise above random, CI excludes 0")
     ac = paired(col(cbla, "autocorrelation"), col(rnd, "autocorrelation"))
     rep.paired(f"{prefix}_autocorrelation", ac, "")
-    rep.check(f"{prefix}_autocorrelation", ac.lo > 0.1, "lag-1 autocorrelation of M above random's by > 0.1, CI included")
+    rep.check(f"{prefix}_autocorrelation", ac.lo > 0.1,
+              "lag-1 autocorrelation of M above random's by > 0.1, CI included")
     err = paired(col(cbla, "late_error"), col(rnd, "late_error"))
     rep.paired(f"{prefix}_late_error", err, "counts")
     leaves = paired(col(cbla, "leaves"), col(rnd, "leaves"))
@@ -303,7 +304,7 @@ def band_report(rep: Report, cbla: list[dict[str, float]], rnd: list[dict[str, f
     n = len(cbla)
     p = paired([r["band_share"] for r in cbla], [r["band_share"] for r in rnd])
     rep.paired("exp1_band_share", p, "share")
-    below = sum(1 for a, b in zip(cbla, rnd) if a["band_share"] < b["band_share"])
+    below = sum(1 for a, b in zip(cbla, rnd, strict=True) if a["band_share"] < b["band_share"])
     rep.share("exp1_band_cbla_below_random", below, n)
     rep.check("exp1_band", below >= SHARE_TARGET * n, "band share below random on >= 95 % of seeds")
 
@@ -311,7 +312,8 @@ def band_report(rep: Report, cbla: list[dict[str, float]], rnd: list[dict[str, f
 EXP2_NODES = ("protocell", "tentacle1", "tentacle2", "tentacle3")
 
 
-def exp2_report(rep: Report, variant: str, runs: list[dict[str, float]], rnd: list[dict[str, float]] | None = None) -> None:
+def exp2_report(rep: Report, variant: str, runs: list[dict[str, float]],
+                rnd: list[dict[str, float]] | None = None) -> None:
     n = len(runs)
     for node in EXP2_NODES:
         if f"{node}_wake" not in runs[0]:
@@ -382,10 +384,10 @@ def main(argv: list[str] | None = None) -> int:
             for v in exp2_variants():
                 path = write_exp2_variant(v, tmp)
                 c = measure(a.sim, path, seeds, exp2_metrics, tmp, a.jobs, fast)
-                r = None
+                baseline = None
                 if v.name == "exp2":  # the random policy never idles: one baseline is enough
-                    r = measure(a.sim, path, seeds, exp2_metrics, tmp, a.jobs, (*fast, "--policy", "random"))
-                exp2_report(rep, v.name, c, r)
+                    baseline = measure(a.sim, path, seeds, exp2_metrics, tmp, a.jobs, (*fast, "--policy", "random"))
+                exp2_report(rep, v.name, c, baseline)
     missed = [ch for ch in rep.checks if not ch.passed]
     print(f"targets_met={len(rep.checks) - len(missed)}/{len(rep.checks)} checks")
     return 1 if (a.strict and missed) else 0
