@@ -123,15 +123,21 @@ def test_out_of_range_set_is_rejected_and_nothing_changes(sim):
     assert after["config_version"] == before["config_version"]
 
 
-def test_unknown_node_on_a_real_board(sim):
-    board = scenario_boards()[0]
-    boards = json.loads(cli(*sim.args(), "boards", "--wait", "1.5", "--json", check_rc=EXIT_OK).stdout)
-    modes = boards[str(board)]["heartbeat"]["engine_mode"]
-    absent = [i for i in range(4) if i >= len(modes) or mode_name(modes[i]) == "absent"]
-    if not absent:
-        pytest.skip("every node slot of this board is populated")
-    p = cli(*sim.args(), "config", "get", board, absent[0], "--retries", "1")
-    assert p.returncode == EXIT_UNKNOWN, p.stderr
+def test_unknown_node_on_a_real_board(tmp_path):
+    # A board with a Protocell only: its Tentacle slots are absent, and a
+    # request for one of them gets the board's "no such node" answer. (exp2's
+    # board has every slot populated, so this test runs its own simulator.)
+    lone = tmp_path / "lone.json"
+    lone.write_text(json.dumps({"name": "lone", "duration_s": 60, "seed": 1, "idle": True,
+                                "boards": [{"id": 1, "nodes": ["protocell"]}], "bus": {"enabled": True}}))
+    with simulator(tmp_path / "run", str(lone), duration=60) as (port, _proc):
+        time.sleep(1.0)
+        boards = json.loads(cli(*bus_args(port), "boards", "--wait", "1.5", "--json", check_rc=EXIT_OK).stdout)
+        modes = boards["1"]["heartbeat"]["engine_mode"]
+        assert mode_name(modes[0]) in ("idle", "active")
+        assert all(mode_name(m) == "absent" for m in modes[1:4]), modes
+        p = cli(*bus_args(port), "config", "get", 1, 1, "--retries", "1")
+        assert p.returncode == EXIT_UNKNOWN, p.stderr
 
 
 def test_tree_fetch(sim):
