@@ -1,5 +1,7 @@
 #include "cbla/region_tree.h"
 
+#include <algorithm>
+
 #include "cbla/linear_model.h"
 
 namespace cbla {
@@ -123,9 +125,9 @@ void RegionTree::predict(uint8_t leaf, const float* sm, float ridge, float* s_pr
     x[v + 1U] = (q - pool_.lo(v)) / (pool_.hi(v) - pool_.lo(v));
   }
   if (!weights(leaf, ridge, w)) {
-    // No model yet (a region without exemplars): predict that nothing
-    // changes, S'(t+1) = S(t), as the 2015 code did, rather than 0, which
-    // would make the first error the whole reading.
+    // No usable model (a region without exemplars, or a solution that is not
+    // finite): predict that nothing changes, S'(t+1) = S(t), as the 2015 code
+    // did, rather than 0, which would make the first error the whole reading.
     for (uint8_t i = 0; i < pool_.n_s(); ++i) s_pred[i] = sm[i];
     return;
   }
@@ -207,24 +209,21 @@ SplitOutcome RegionTree::split(uint8_t leaf, const EngineParams& params, SplitSe
   }
   // Each side needs as many exemplars as the model has inputs, or its least
   // squares problem would be under-determined.
-  const SplitCandidate cut = Splitter::find(pool_, mem_.regions[leaf].exemplars, mem_.scratch,
-                                            mem_.scratch_capacity, features_, search, prng);
-  Region& target = mem_.regions[leaf];
-  const float bar = target.split_quality_bar > params.split_quality_threshold ? target.split_quality_bar
-                                                                              : params.split_quality_threshold;
-  if (!cut.found || cut.quality() < bar) {
+  Region& parent = mem_.regions[leaf];
+  const SplitCandidate cut = Splitter::find(pool_, parent.exemplars, mem_.scratch, mem_.scratch_capacity, features_,
+                                            search, prng);
+  if (!cut.found || cut.quality() < std::max(parent.split_quality_bar, params.split_quality_threshold)) {
     // The cut does not explain enough of the variance: the split is retracted
     // before it takes effect, the region keeps its exemplars and model, and
     // only this region waits split_lock_steps before it tries again.
-    target.split_locked = true;
-    target.split_locked_at = step;
+    parent.split_locked = true;
+    parent.split_locked_at = step;
     ++counters_.retractions;
     return SplitOutcome::kRetracted;
   }
   const uint8_t l = allocate(step);
   const uint8_t r = allocate(step);
   CBLA_INVARIANT(l != kNoRegion && r != kNoRegion);  // two free slots were checked above
-  Region& parent = mem_.regions[leaf];
   Region& left = mem_.regions[l];
   Region& right = mem_.regions[r];
   Region* const children[2] = {&left, &right};
