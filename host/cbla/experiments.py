@@ -85,13 +85,13 @@ def lag1_autocorrelation(xs: Sequence[float]) -> float:
     return sum((xs[i] - mean) * (xs[i + 1] - mean) for i in range(n - 1)) / var
 
 
-def lowest_led_leaf(node: dict) -> tuple[dict, dict]:
-    """(statistics of the final leaf whose steps had the lowest mean LED duty, leaves by id)."""
-    leaves = {leaf["id"]: leaf for leaf in node["leaves"]}
+def lowest_led_leaf(node: dict) -> dict:
+    """Statistics of the final leaf whose steps had the lowest mean LED duty."""
+    leaves = {leaf["id"] for leaf in node["leaves"]}
     stats = [r for r in node["region_stats"] if r["id"] in leaves and r["steps"] >= 20]
     if not stats:
         raise ValueError("no final leaf with at least 20 steps")
-    return min(stats, key=lambda r: r["mean_m"]), leaves
+    return min(stats, key=lambda r: r["mean_m"])
 
 
 def exp1_metrics(summary: dict, run_dir: Path) -> dict[str, float]:
@@ -103,7 +103,7 @@ def exp1_metrics(summary: dict, run_dir: Path) -> dict[str, float]:
     q = max(1, n // 4)
     first, second_half, last = m[:q], m[n // 2:], err[n - q:]
     node = protocell(summary)
-    low, _ = lowest_led_leaf(node)
+    low = lowest_led_leaf(node)
     return {
         "early_low_share": sum(1 for x in first if x < 50.0) / len(first),
         "rise_pct": sum(second_half) / len(second_half) - sum(first) / len(first),
