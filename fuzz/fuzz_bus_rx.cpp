@@ -50,7 +50,7 @@ void check_reencode(const bus::Message& m) {
   FUZZ_CHECK(n1 == n2 && std::memcmp(once, twice, n1) == 0);
 }
 
-void check_transfer(const bus::RxTransfer& t, uint32_t raw_id, bus::RxCounters* counters) {
+void check_transfer(const bus::RxTransfer& t, uint32_t raw_id, bus::Reassembler* delivered_by) {
   FUZZ_CHECK(t.size <= bus::kMaxTransferPayload);
   FUZZ_CHECK(t.size == 0U || t.payload != nullptr);
   // Copy out: the payload lives only until the next push.
@@ -60,7 +60,7 @@ void check_transfer(const bus::RxTransfer& t, uint32_t raw_id, bus::RxCounters* 
   }
 
   bus::Message m;
-  if (bus::decode_transfer(t, &m, counters)) {
+  if (bus::decode_transfer(t, &m, delivered_by)) {
     check_reencode(m);
   }
 
@@ -152,10 +152,10 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     }
     bus::RxTransfer t;
     if (board.push(f, now, &t)) {
-      check_transfer(t, f.id, &board.counters());
+      check_transfer(t, f.id, &board);
     }
     if (host.push(f, now, &t)) {
-      check_transfer(t, f.id, &host.counters());
+      check_transfer(t, f.id, &host);
     }
   }
   check_counters(board.counters());

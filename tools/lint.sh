@@ -34,5 +34,8 @@ if ! run-clang-tidy -quiet -p "$BUILD" -j "$(nproc)" "${TIDY_SRCS[@]}" >"$BUILD/
 fi
 echo "lint: clang-tidy clean over ${#TIDY_SRCS[@]} firmware files"
 
+.venv/bin/python tools/gen_wire_tables.py --check
+echo "lint: generated wire tables match proto/cbla.proto"
+
 (cd host && ../.venv/bin/ruff check --quiet . && ../.venv/bin/mypy --no-error-summary)
 echo "lint: ruff and mypy clean over host/"

@@ -1,45 +1,27 @@
-"""Engine parameter names and ids, mirrored from the firmware.
+"""Engine parameters: names, ids, types and ranges, as the boards have them.
 
-Names follow ``kTable`` in firmware/lib/cbla/src/params.cpp and ids follow
-``cbla::ParamId`` in firmware/lib/cbla/include/cbla/params.h (equal to the
-``ParamId`` enum of proto/cbla.proto). host/tests/test_cli_params.py parses
-both C++ files so this table cannot drift from the engine's.
+The table is generated from proto/cbla.proto (tools/gen_wire_tables.py) into
+cbla.bus.wire_tables, the same schema the engine's cbla/param_ids.h comes
+from. The board range-checks every value itself and answers with a reason;
+the host checks types only (a whole number where one is needed), so what a
+board says about a value is what the user sees.
 """
 from __future__ import annotations
 
 import math
 
+from cbla.bus.wire_tables import PARAM_ROWS, ParamRow, ParamType
 from cbla.numbers import decimal_float
 
-# id -> name, in the engine's table order.
-PARAMS: dict[int, str] = {
-    1: "split_threshold",
-    2: "split_threshold_growth",
-    3: "split_error_threshold",
-    4: "split_quality_threshold",
-    5: "split_lock_steps",
-    6: "kga_window",
-    7: "kga_delay",
-    8: "value_smoothing",
-    9: "epsilon_max",
-    10: "epsilon_min",
-    11: "epsilon_value_low",
-    12: "epsilon_value_high",
-    13: "idle_enabled",
-    14: "idle_window",
-    15: "idle_enter_threshold",
-    16: "idle_exit_threshold",
-    17: "idle_exit_change_threshold",
-    18: "idle_min_active_steps",
-    19: "idle_action_probability",
-    20: "ridge",
-}
+# id -> name, in id order.
+PARAMS: dict[int, str] = {row.id: row.name for row in PARAM_ROWS}
 BY_NAME: dict[str, int] = {v: k for k, v in PARAMS.items()}
+ROWS: dict[str, ParamRow] = {row.name: row for row in PARAM_ROWS}
 
 # Integer/bool parameters: printed without a fraction. The wire carries every
-# value as float (cbla::param_get), the board checks wholeness itself.
-INTEGER_PARAMS = {"split_lock_steps", "kga_window", "kga_delay", "idle_window", "idle_min_active_steps"}
-BOOL_PARAMS = {"idle_enabled"}
+# value as float (cbla::param_get).
+INTEGER_PARAMS = {row.name for row in PARAM_ROWS if row.type is ParamType.INTEGER}
+BOOL_PARAMS = {row.name for row in PARAM_ROWS if row.type is ParamType.BOOL}
 
 
 class ParamError(ValueError):

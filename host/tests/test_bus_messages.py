@@ -1,8 +1,6 @@
 """Messages: round trips, the bounds of cbla.options and the wire contract."""
 from __future__ import annotations
 
-import re
-
 import pytest
 from google.protobuf.descriptor import FieldDescriptor
 
@@ -73,17 +71,6 @@ def test_kinds_match_the_schema():
     assert set(MESSAGE_CLASSES) == set(Kind)
 
 
-def test_param_ids_match_the_engine_header():
-    header = (REPO / "firmware/lib/cbla/include/cbla/params.h").read_text()
-    body = re.search(r"enum class ParamId : uint8_t \{(.*?)\};", header, re.S).group(1)
-    engine = {re.sub(r"(?<!^)(?=[A-Z])", "_", name[1:]).upper(): int(num)
-              for name, num in re.findall(r"(k\w+)\s*=\s*(\d+)", body)}
-    proto = {n.removeprefix("PARAM_"): v.number for n, v in pb.ParamId.DESCRIPTOR.values_by_name.items()
-             if v.number != 0}
-    assert len(engine) == 20
-    assert proto == engine
-
-
 def test_every_repeated_and_string_field_is_bounded_in_the_options():
     bounds = options_bounds()
     for cls in list(MESSAGE_CLASSES.values()) + [pb.ParamValue]:
@@ -142,15 +129,14 @@ def test_decode_tolerates_unknown_fields():
     assert decode(Kind.IR_SHARE, bytes.fromhex("0805f80107")) == pb.IrShare(value=5)
 
 
-def test_generated_module_is_rebuilt_when_the_proto_is_newer(tmp_path, monkeypatch):
-    target = generate()
-    assert target.parent == GEN_DIR and target.exists()
+def test_generated_modules_are_rebuilt_when_a_proto_is_newer():
+    targets = generate()
+    assert [t.name for t in targets] == ["cbla_tables_pb2.py", "cbla_pb2.py"]
+    assert all(t.parent == GEN_DIR and t.exists() for t in targets)
     import os
-    proto = PROTO_DIR / "cbla.proto"
-    old = proto.stat().st_mtime - 10
-    os.utime(target, (old, old))
-    before = target.stat().st_mtime
+    old = (PROTO_DIR / "cbla_tables.proto").stat().st_mtime - 10
+    os.utime(targets[0], (old, old))  # older than the schema it came from
+    before = targets[0].stat().st_mtime
     generate()
-    assert target.stat().st_mtime > before
-    assert (GEN_DIR / "__init__.py").exists()
+    assert targets[0].stat().st_mtime > before
     assert VECTOR_DIR.is_dir()

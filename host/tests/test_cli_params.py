@@ -1,38 +1,58 @@
-"""cbla.params mirrors the engine's parameter table and ids: parse the C++."""
-import re
+"""cbla.params and the identifier tables come from proto/cbla.proto."""
+import subprocess
+import sys
 
+import pytest
 from test_cli_support import REPO
 
 from cbla import params
+from cbla.bus import ids
 from cbla.bus.proto import pb
 
-
-def cpp_table() -> list[tuple[str, str]]:
-    src = (REPO / "firmware/lib/cbla/src/params.cpp").read_text()
-    body = src[src.index("kTable[kParamCount] = {"):]
-    body = body[:body.index("};")]
-    return re.findall(r"\{ParamId::(k\w+),\s*\"(\w+)\"\}", body)
+GENERATOR = REPO / "tools" / "gen_wire_tables.py"
 
 
-def cpp_ids() -> dict[str, int]:
-    src = (REPO / "firmware/lib/cbla/include/cbla/params.h").read_text()
-    body = src[src.index("enum class ParamId"):]
-    body = body[:body.index("};")]
-    return {k: int(v) for k, v in re.findall(r"(k\w+)\s*=\s*(\d+)", body)}
+def test_generated_tables_are_what_the_schema_gives():
+    r = subprocess.run([sys.executable, str(GENERATOR), "--check"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
 
 
-def test_names_and_ids_match_the_engine_table():
-    table = cpp_table()
-    ids = cpp_ids()
-    assert len(table) == len(ids) >= 20
-    from_cpp = {ids[enum]: name for enum, name in table}
-    assert from_cpp == params.PARAMS
-    assert list(params.PARAMS.values()) == [name for _, name in table]  # same order as kTable
+def test_a_changed_option_makes_the_check_fail(tmp_path):
+    """The check reads the schema: a priority changed in cbla.proto alone fails it."""
+    proto = tmp_path / "proto"
+    proto.mkdir()
+    for f in (REPO / "proto").glob("*.proto"):
+        (proto / f.name).write_text(f.read_text())
+    text = (proto / "cbla.proto").read_text()
+    heartbeat = "KIND_HEARTBEAT = 6 [(wire_kind) = {priority: "
+    changed = text.replace(heartbeat + "3", heartbeat + "4")
+    assert changed != text
+    (proto / "cbla.proto").write_text(changed)
+    r = subprocess.run([sys.executable, str(GENERATOR), "--check", "--proto-dir", str(proto)],
+                       capture_output=True, text=True)
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "wire_kinds.h" in r.stderr and "wire_tables.py" in r.stderr
 
 
-def test_ids_match_the_proto_enum():
-    for pid, name in params.PARAMS.items():
-        assert pb.ParamId.Value("PARAM_" + name.upper()) == pid
+def test_param_ids_and_names_follow_the_proto_enum():
+    values = [v for v in pb.ParamId.DESCRIPTOR.values if v.number != 0]
+    assert len(values) >= 20
+    assert params.PARAMS == {v.number: v.name.removeprefix("PARAM_").lower() for v in values}
+
+
+def test_kind_priorities():
+    # IrShare alone has the highest priority; tree dumps the lowest.
+    assert [k for k, p in ids.DEFAULT_PRIORITY.items() if p == 0] == [ids.Kind.IR_SHARE]
+    assert max(ids.DEFAULT_PRIORITY.values()) == ids.DEFAULT_PRIORITY[ids.Kind.TREE_REGION]
+
+
+def test_types_and_ranges():
+    assert params.INTEGER_PARAMS == {"split_lock_steps", "kga_window", "kga_delay", "idle_window",
+                                     "idle_min_active_steps"}
+    assert params.BOOL_PARAMS == {"idle_enabled"}
+    row = params.ROWS["kga_window"]
+    assert (row.min, row.max, row.range_text) == (1.0, 16.0, "must be an integer in [1, 16]")
+    assert params.ROWS["value_smoothing"].range_text == "must be in (0, 1]"
 
 
 def test_lookup_and_values():
@@ -40,8 +60,7 @@ def test_lookup_and_values():
     assert params.parse_value("idle_enabled", "true") == 1.0
     assert params.format_value("kga_window", 10.0) == "10"
     for bad in ("nope", ""):
-        try:
+        with pytest.raises(params.ParamError):
             params.param_id(bad)
-        except params.ParamError:
-            continue
-        raise AssertionError(f"{bad!r} accepted")
+    with pytest.raises(params.ParamError, match="whole number"):
+        params.parse_value("kga_window", "2.5")

@@ -8,8 +8,11 @@
 """
 from __future__ import annotations
 
-import enum
 from dataclasses import dataclass
+
+# Kind, Addressing and each kind's default priority and addressing are
+# generated from proto/cbla.proto (tools/gen_wire_tables.py).
+from .wire_tables import ADDRESSING, DEFAULT_PRIORITY, Addressing, Kind
 
 PRIORITY_SHIFT = 26
 KIND_SHIFT = 20
@@ -25,52 +28,6 @@ BROADCAST = 0
 MIN_NODE_ID = 1
 MAX_NODE_ID = 127
 MAX_PRIORITY = 7
-
-
-class Kind(enum.IntEnum):
-    IR_SHARE = 0
-    FAULT_REPORT = 1
-    CONFIG_SET = 2
-    CONFIG_GET = 3
-    TELEMETRY_RATE = 4
-    CONFIG_REPLY = 5
-    HEARTBEAT = 6
-    TREE_REQUEST = 7
-    STEP_TELEMETRY = 8
-    TREE_REGION = 9
-
-
-class Addressing(enum.Enum):
-    BROADCAST = "broadcast"  # destination must be 0
-    REQUEST = "request"      # destination = board id, 0 = every board
-    REPLY = "reply"          # destination = the requester, never 0
-
-
-DEFAULT_PRIORITY = {
-    Kind.IR_SHARE: 0,
-    Kind.FAULT_REPORT: 1,
-    Kind.CONFIG_SET: 2,
-    Kind.CONFIG_GET: 2,
-    Kind.TELEMETRY_RATE: 2,
-    Kind.CONFIG_REPLY: 2,
-    Kind.HEARTBEAT: 3,
-    Kind.TREE_REQUEST: 4,
-    Kind.STEP_TELEMETRY: 5,
-    Kind.TREE_REGION: 6,
-}
-
-ADDRESSING = {
-    Kind.IR_SHARE: Addressing.BROADCAST,
-    Kind.FAULT_REPORT: Addressing.BROADCAST,
-    Kind.CONFIG_SET: Addressing.REQUEST,
-    Kind.CONFIG_GET: Addressing.REQUEST,
-    Kind.TELEMETRY_RATE: Addressing.REQUEST,
-    Kind.CONFIG_REPLY: Addressing.REPLY,
-    Kind.HEARTBEAT: Addressing.BROADCAST,
-    Kind.TREE_REQUEST: Addressing.REQUEST,
-    Kind.STEP_TELEMETRY: Addressing.BROADCAST,
-    Kind.TREE_REGION: Addressing.REPLY,
-}
 
 
 class IdError(ValueError):

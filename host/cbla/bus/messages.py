@@ -25,6 +25,7 @@ from google.protobuf.message import Message
 from .ids import Kind
 from .proto import OPTIONS_FILE, pb
 from .transfer import MAX_TRANSFER_PAYLOAD, RxCounters, RxTransfer
+from .wire_tables import MESSAGE_NAME, PARAM_ROWS
 
 IR_MAX_VALUE = 4095
 MAX_NODES_PER_BOARD = 4
@@ -32,20 +33,10 @@ WHOLE_BOARD = 255
 REGION_LIMIT = 31
 NO_REGION = 255
 INPUT_LIMIT = 8
-PARAM_ID_MAX = 20
+PARAM_ID_MAX = len(PARAM_ROWS)  # ids are 1..PARAM_ID_MAX
 
-MESSAGE_CLASSES: dict[Kind, type[Message]] = {
-    Kind.IR_SHARE: pb.IrShare,
-    Kind.FAULT_REPORT: pb.FaultReport,
-    Kind.CONFIG_SET: pb.ConfigSet,
-    Kind.CONFIG_GET: pb.ConfigGet,
-    Kind.TELEMETRY_RATE: pb.TelemetryRate,
-    Kind.CONFIG_REPLY: pb.ConfigReply,
-    Kind.HEARTBEAT: pb.Heartbeat,
-    Kind.TREE_REQUEST: pb.TreeRequest,
-    Kind.STEP_TELEMETRY: pb.StepTelemetry,
-    Kind.TREE_REGION: pb.TreeRegion,
-}
+# The message each kind carries, as the schema names it (wire_tables.MESSAGE_NAME).
+MESSAGE_CLASSES: dict[Kind, type[Message]] = {kind: getattr(pb, name) for kind, name in MESSAGE_NAME.items()}
 _KIND_OF = {cls.DESCRIPTOR.full_name: kind for kind, cls in MESSAGE_CLASSES.items()}
 
 
@@ -75,8 +66,8 @@ def options_bounds(path: Path = OPTIONS_FILE) -> dict[str, dict[str, int | str]]
         if not line:
             continue
         name, *opts = line.split()
-        if name == "*":
-            continue
+        if "*" in name:
+            continue  # a pattern (the file-wide `cbla.* type:FT_STATIC`), not a field's bound
         entry = out.setdefault(name, {})
         for opt in opts:
             m = re.fullmatch(r"(\w+):(\S+)", opt)

@@ -294,24 +294,27 @@ TEST(BusMessages, DecodeSeparatesUndecodableFromOutOfRange) {
 }
 
 TEST(BusMessages, DecodeMessageAndTransferCountFailures) {
-  bus::RxCounters counters;
+  bus::RxSlot slots[1];
+  bus::Reassembler rx;
+  ASSERT_TRUE(rx.init(slots, 1, bus::RxConfig{}));
+  const bus::RxCounters& counters = rx.counters();
   bus::Message m;
   const uint8_t ir_bytes[] = {0x08, 0x05, 0x10, 0x01};
   bus::RxTransfer t;
   t.id.kind = Kind::kIrShare;
   t.payload = ir_bytes;
   t.size = sizeof(ir_bytes);
-  ASSERT_TRUE(bus::decode_transfer(t, &m, &counters));
+  ASSERT_TRUE(bus::decode_transfer(t, &m, &rx));
   EXPECT_EQ(m.kind, Kind::kIrShare);
   EXPECT_EQ(m.ir_share.seq, 1);
   // The same bytes as a FaultReport: code 1... node 5 is out of range.
   t.id.kind = Kind::kFaultReport;
-  EXPECT_FALSE(bus::decode_transfer(t, &m, &counters));
+  EXPECT_FALSE(bus::decode_transfer(t, &m, &rx));
   EXPECT_EQ(counters.range_errors, 1u);
   const uint8_t junk[] = {0xFF, 0xFF, 0xFF};
   t.payload = junk;
   t.size = sizeof(junk);
-  EXPECT_FALSE(bus::decode_transfer(t, &m, &counters));
+  EXPECT_FALSE(bus::decode_transfer(t, &m, &rx));
   EXPECT_EQ(counters.decode_errors, 1u);
   EXPECT_EQ(counters.dropped(), 2u);
   EXPECT_EQ(bus::decode_message(Kind::kIrShare, ir_bytes, sizeof(ir_bytes), nullptr), DecodeStatus::kUndecodable);
@@ -348,7 +351,7 @@ TEST(BusMessages, SendEncodesAndQueuesOneTransfer) {
   }
   ASSERT_TRUE(got);
   bus::Message m;
-  ASSERT_TRUE(bus::decode_transfer(t, &m, &rx.counters()));
+  ASSERT_TRUE(bus::decode_transfer(t, &m, &rx));
   EXPECT_EQ(m.kind, Kind::kStepTelemetry);
   EXPECT_EQ(t.id.source, 12);
   EXPECT_EQ(m.step_telemetry.s[1], 2.0f);

@@ -402,7 +402,7 @@ TEST(BusVectors, ListedFramesReassembleAndDecode) {
     EXPECT_EQ(hex(t.payload, t.size), hex(v.payload.data(), v.payload.size()));
 
     bus::Message decoded;
-    ASSERT_TRUE(bus::decode_transfer(t, &decoded, &rx.counters()));
+    ASSERT_TRUE(bus::decode_transfer(t, &decoded, &rx));
     bus::Message filled;
     ASSERT_TRUE(fill(v, &filled));
     EXPECT_EQ(decoded.kind, filled.kind);

@@ -426,11 +426,10 @@ TEST(Params, DefaultsValidateAndBadValuesAreRejectedWithReason) {
 
 TEST(Params, TableNamesRoundTrip) {
   const EngineParams p = EngineParams::tentacle_defaults();
-  for (uint8_t i = 0; i < kParamCount; ++i) {
-    const ParamInfo& info = param_table()[i];
+  for (const ParamRow& row : kParamRows) {
     ParamId id;
-    ASSERT_TRUE(param_id_from_name(info.name, &id)) << info.name;
-    EXPECT_EQ(id, info.id);
+    ASSERT_TRUE(param_id_from_name(row.name, &id)) << row.name;
+    EXPECT_EQ(id, row.id);
     float v;
     EXPECT_TRUE(param_get(p, id, &v));
   }
@@ -635,4 +634,49 @@ TEST(RegionTreeDeathTest, ABadRegionIdIsABrokenInvariantNotTheRoot) {
   // with the condition, as on the board (a trap, then the watchdog).
   auto f = std::make_unique<TreeFixture>();
   EXPECT_DEATH((void)f->tree.region(200), "invariant failed: id < mem_.region_capacity");
+}
+
+// The ranges in proto/cbla.proto (kParamRows) are the ones the engine
+// enforces: just outside a bound is refused and changes nothing, the bound
+// itself (when inclusive) is accepted unless a rule between two parameters
+// refuses it.
+TEST(Params, SchemaRangesAreTheEnginesRanges) {
+  const auto between_params = [](ParamError e) {
+    return e == ParamError::kEpsilonRange || e == ParamError::kEpsilonValueRange || e == ParamError::kIdleThresholds;
+  };
+  int bounds_checked = 0;
+  for (const ParamRow& row : kParamRows) {
+    const float step = row.type == ParamType::kReal ? 1e-3f * (1.0f + std::fabs(row.max)) : 1.0f;
+    struct Probe {
+      bool has;
+      float bound;
+      bool exclusive;
+      float outside;
+    };
+    const Probe probes[] = {{row.has_min, row.min, row.min_exclusive, row.min - step},
+                            {row.has_max, row.max, row.max_exclusive, row.max + step}};
+    for (const Probe& probe : probes) {
+      if (!probe.has) continue;
+      ++bounds_checked;
+      EngineParams p = EngineParams::tentacle_defaults();
+      const EngineParams before = p;
+      bool known = false;
+      const ParamError outside = param_set(p, row.id, probe.outside, &known);
+      EXPECT_TRUE(known);
+      EXPECT_NE(outside, ParamError::kOk) << row.name << " = " << probe.outside;
+      EXPECT_EQ(std::memcmp(&p, &before, sizeof(p)), 0) << row.name;
+      const ParamError at = param_set(p, row.id, probe.bound, &known);
+      if (probe.exclusive) {
+        EXPECT_NE(at, ParamError::kOk) << row.name << " = " << probe.bound << " (open bound)";
+      } else {
+        EXPECT_TRUE(at == ParamError::kOk || between_params(at)) << row.name << " = " << probe.bound;
+      }
+    }
+  }
+  EXPECT_GE(bounds_checked, 28);
+  EXPECT_STREQ(describe(ParamError::kKgaWindow), "kga_window must be an integer in [1, 16]");
+  EXPECT_EQ(param_of(ParamError::kKgaWindow), ParamId::kKgaWindow);
+  EXPECT_EQ(param_of(ParamError::kEpsilonRange), ParamId::kEpsilonMax);
+  EXPECT_EQ(param_row(static_cast<ParamId>(0)), nullptr);
+  EXPECT_EQ(param_row(static_cast<ParamId>(kParamCount + 1U)), nullptr);
 }

@@ -106,7 +106,7 @@ class Rig {
         Received r;
         r.source = t.id.source;
         r.destination = t.id.destination;
-        if (bus::decode_transfer(t, &r.msg, &host_rx.counters())) rx.push_back(r);
+        if (bus::decode_transfer(t, &r.msg, &host_rx)) rx.push_back(r);
         else ++host_decode_failures;
       }
       while (bus_->receive(other_port, &d)) {

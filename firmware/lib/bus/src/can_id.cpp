@@ -6,25 +6,6 @@ namespace bus {
 
 namespace {
 
-struct KindInfo {
-  uint8_t priority;
-  Addressing addressing;
-};
-
-// Indexed by Kind. IrShare alone has priority 0; bulk data (tree dumps) last.
-constexpr KindInfo kKinds[kKindCount] = {
-    {0U, Addressing::kBroadcast},  // kIrShare
-    {1U, Addressing::kBroadcast},  // kFaultReport
-    {2U, Addressing::kRequest},    // kConfigSet
-    {2U, Addressing::kRequest},    // kConfigGet
-    {2U, Addressing::kRequest},    // kTelemetryRate
-    {2U, Addressing::kReply},      // kConfigReply
-    {3U, Addressing::kBroadcast},  // kHeartbeat
-    {4U, Addressing::kRequest},    // kTreeRequest
-    {5U, Addressing::kBroadcast},  // kStepTelemetry
-    {6U, Addressing::kReply},      // kTreeRegion
-};
-static_assert(sizeof(kKinds) / sizeof(kKinds[0]) == kKindCount, "one entry per kind");
 static_assert((kPriorityMask << kPriorityShift | kKindMask << kKindShift | kNodeMask << kDestinationShift |
                kNodeMask << kSourceShift | kReservedMask) == kExtendedIdMask,
               "the fields tile the 29-bit identifier");
@@ -47,12 +28,12 @@ bool kind_from_number(uint32_t number, Kind* out) {
 
 uint8_t default_priority(Kind kind) {
   const uint8_t i = kind_index(kind);
-  return i < kKindCount ? kKinds[i].priority : kMaxPriority;
+  return i < kKindCount ? kKindRows[i].priority : kMaxPriority;
 }
 
 Addressing addressing(Kind kind) {
   const uint8_t i = kind_index(kind);
-  return i < kKindCount ? kKinds[i].addressing : Addressing::kBroadcast;
+  return i < kKindCount ? kKindRows[i].addressing : Addressing::kBroadcast;
 }
 
 IdError check_id(const CanId& id) {

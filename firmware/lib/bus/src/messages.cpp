@@ -3,50 +3,16 @@
 #include <cstring>
 
 #include "cbla/limits.h"
-#include "cbla/params.h"
+#include "cbla/param_ids.h"
 #include "pb_decode.h"
 #include "pb_encode.h"
 
 namespace bus {
 
-// --- The schema and the engine must agree; a renumbering fails the build.
-static_assert(static_cast<int>(cbla_MessageKind_KIND_IR_SHARE) == static_cast<int>(Kind::kIrShare), "kind");
-static_assert(static_cast<int>(cbla_MessageKind_KIND_FAULT_REPORT) == static_cast<int>(Kind::kFaultReport), "kind");
-static_assert(static_cast<int>(cbla_MessageKind_KIND_CONFIG_SET) == static_cast<int>(Kind::kConfigSet), "kind");
-static_assert(static_cast<int>(cbla_MessageKind_KIND_CONFIG_GET) == static_cast<int>(Kind::kConfigGet), "kind");
-static_assert(static_cast<int>(cbla_MessageKind_KIND_TELEMETRY_RATE) == static_cast<int>(Kind::kTelemetryRate), "kind");
-static_assert(static_cast<int>(cbla_MessageKind_KIND_CONFIG_REPLY) == static_cast<int>(Kind::kConfigReply), "kind");
-static_assert(static_cast<int>(cbla_MessageKind_KIND_HEARTBEAT) == static_cast<int>(Kind::kHeartbeat), "kind");
-static_assert(static_cast<int>(cbla_MessageKind_KIND_TREE_REQUEST) == static_cast<int>(Kind::kTreeRequest), "kind");
-static_assert(static_cast<int>(cbla_MessageKind_KIND_STEP_TELEMETRY) == static_cast<int>(Kind::kStepTelemetry), "kind");
-static_assert(static_cast<int>(cbla_MessageKind_KIND_TREE_REGION) == static_cast<int>(Kind::kTreeRegion), "kind");
+// --- nanopb's code and the generated tables come from the same schema; the
+// engine's capacities must match the schema's bounds.
 static_assert(static_cast<int>(_cbla_MessageKind_MAX) + 1 == kKindCount, "one kind per message");
-
-#define CBLA_SAME_PARAM(proto, engine) \
-  static_assert(static_cast<int>(cbla_ParamId_PARAM_##proto) == static_cast<int>(cbla::ParamId::engine), #proto)
-CBLA_SAME_PARAM(SPLIT_THRESHOLD, kSplitThreshold);
-CBLA_SAME_PARAM(SPLIT_THRESHOLD_GROWTH, kSplitThresholdGrowth);
-CBLA_SAME_PARAM(SPLIT_ERROR_THRESHOLD, kSplitErrorThreshold);
-CBLA_SAME_PARAM(SPLIT_QUALITY_THRESHOLD, kSplitQualityThreshold);
-CBLA_SAME_PARAM(SPLIT_LOCK_STEPS, kSplitLockSteps);
-CBLA_SAME_PARAM(KGA_WINDOW, kKgaWindow);
-CBLA_SAME_PARAM(KGA_DELAY, kKgaDelay);
-CBLA_SAME_PARAM(VALUE_SMOOTHING, kValueSmoothing);
-CBLA_SAME_PARAM(EPSILON_MAX, kEpsilonMax);
-CBLA_SAME_PARAM(EPSILON_MIN, kEpsilonMin);
-CBLA_SAME_PARAM(EPSILON_VALUE_LOW, kEpsilonValueLow);
-CBLA_SAME_PARAM(EPSILON_VALUE_HIGH, kEpsilonValueHigh);
-CBLA_SAME_PARAM(IDLE_ENABLED, kIdleEnabled);
-CBLA_SAME_PARAM(IDLE_WINDOW, kIdleWindow);
-CBLA_SAME_PARAM(IDLE_ENTER_THRESHOLD, kIdleEnterThreshold);
-CBLA_SAME_PARAM(IDLE_EXIT_THRESHOLD, kIdleExitThreshold);
-CBLA_SAME_PARAM(IDLE_EXIT_CHANGE_THRESHOLD, kIdleExitChangeThreshold);
-CBLA_SAME_PARAM(IDLE_MIN_ACTIVE_STEPS, kIdleMinActiveSteps);
-CBLA_SAME_PARAM(IDLE_ACTION_PROBABILITY, kIdleActionProbability);
-CBLA_SAME_PARAM(RIDGE, kRidge);
-#undef CBLA_SAME_PARAM
 static_assert(static_cast<int>(_cbla_ParamId_MAX) == cbla::kParamCount, "every engine parameter is addressable");
-static_assert(kParamIdMax == cbla::kParamCount, "param id bound");
 static_assert(sizeof(cbla_ConfigSet{}.values) / sizeof(cbla_ParamValue) == cbla::kParamCount, "a set can carry all");
 static_assert(sizeof(cbla_ConfigReply{}.values) / sizeof(cbla_ParamValue) == cbla::kParamCount, "a reply carries all");
 
@@ -244,13 +210,13 @@ bool encode_message(const Message& m, uint8_t* buf, size_t cap, size_t* len) {
   return with_member(m.kind, m, [&](const auto& member) { return encode(member, buf, cap, len); }, false);
 }
 
-bool decode_transfer(const RxTransfer& t, Message* out, RxCounters* counters) {
+bool decode_transfer(const RxTransfer& t, Message* out, Reassembler* rx) {
   const DecodeStatus st = decode_message(t.id.kind, t.payload, t.size, out);
-  if (counters != nullptr) {
+  if (rx != nullptr) {
     if (st == DecodeStatus::kUndecodable) {
-      ++counters->decode_errors;
+      rx->count_undecodable();
     } else if (st == DecodeStatus::kOutOfRange) {
-      ++counters->range_errors;
+      rx->count_out_of_range();
     }
   }
   return st == DecodeStatus::kOk;

@@ -86,91 +86,91 @@ bool all_finite(const EngineParams& p) {
   return true;
 }
 
-constexpr ParamInfo kTable[kParamCount] = {
-    {ParamId::kSplitThreshold, "split_threshold"},
-    {ParamId::kSplitThresholdGrowth, "split_threshold_growth"},
-    {ParamId::kSplitErrorThreshold, "split_error_threshold"},
-    {ParamId::kSplitQualityThreshold, "split_quality_threshold"},
-    {ParamId::kSplitLockSteps, "split_lock_steps"},
-    {ParamId::kKgaWindow, "kga_window"},
-    {ParamId::kKgaDelay, "kga_delay"},
-    {ParamId::kValueSmoothing, "value_smoothing"},
-    {ParamId::kEpsilonMax, "epsilon_max"},
-    {ParamId::kEpsilonMin, "epsilon_min"},
-    {ParamId::kEpsilonValueLow, "epsilon_value_low"},
-    {ParamId::kEpsilonValueHigh, "epsilon_value_high"},
-    {ParamId::kIdleEnabled, "idle_enabled"},
-    {ParamId::kIdleWindow, "idle_window"},
-    {ParamId::kIdleEnterThreshold, "idle_enter_threshold"},
-    {ParamId::kIdleExitThreshold, "idle_exit_threshold"},
-    {ParamId::kIdleExitChangeThreshold, "idle_exit_change_threshold"},
-    {ParamId::kIdleMinActiveSteps, "idle_min_active_steps"},
-    {ParamId::kIdleActionProbability, "idle_action_probability"},
-    {ParamId::kRidge, "ridge"},
-};
-static_assert(sizeof(kTable) / sizeof(kTable[0]) == kParamCount, "one table row per ParamId");
+static_assert(kParamRows[0].id == ParamId::kSplitThreshold &&
+                  kParamRows[0].max == static_cast<float>(kMaxExemplarsPerEngine),
+              "the schema's split_threshold range is the engine's exemplar ceiling");
+static_assert(kParamRows[static_cast<uint8_t>(ParamId::kKgaWindow) - 1U].max == static_cast<float>(kMaxKgaWindow),
+              "the schema's kga_window range is the KGA's capacity");
+static_assert(kParamRows[static_cast<uint8_t>(ParamId::kKgaDelay) - 1U].max == static_cast<float>(kMaxKgaDelay),
+              "the schema's kga_delay range is the KGA's capacity");
+static_assert(kParamRows[static_cast<uint8_t>(ParamId::kIdleWindow) - 1U].max == static_cast<float>(kMaxIdleWindow),
+              "the schema's idle_window range is idle mode's capacity");
+static_assert(kParamRows[static_cast<uint8_t>(ParamId::kSplitLockSteps) - 1U].max <= 65535.0f &&
+                  kParamRows[static_cast<uint8_t>(ParamId::kIdleMinActiveSteps) - 1U].max <= 65535.0f,
+              "integer ranges fit their uint16_t fields");
 
-// Integer-valued fields accept only whole numbers inside their type's range.
-bool to_uint(float v, float max, uint32_t* out) {
-  if (!finite(v) || v < 0.0f || v > max || std::floor(v) != v) return false;
-  *out = static_cast<uint32_t>(v);
+constexpr bool rows_in_id_order() {
+  for (uint8_t i = 0U; i < kParamCount; ++i) {
+    if (static_cast<uint8_t>(kParamRows[i].id) != i + 1U) return false;
+  }
   return true;
+}
+static_assert(rows_in_id_order(), "kParamRows[i] is the row of id i + 1");
+
+// The error each parameter's own range reports, indexed by id - 1.
+constexpr ParamError kRangeError[kParamCount] = {
+    ParamError::kSplitThreshold,        ParamError::kSplitThresholdGrowth,  ParamError::kSplitErrorThreshold,
+    ParamError::kSplitQualityThreshold, ParamError::kSplitLockSteps,        ParamError::kKgaWindow,
+    ParamError::kKgaDelay,              ParamError::kValueSmoothing,        ParamError::kEpsilonRange,
+    ParamError::kEpsilonRange,          ParamError::kEpsilonValueRange,     ParamError::kEpsilonValueRange,
+    ParamError::kIdleEnabled,           ParamError::kIdleWindow,            ParamError::kIdleThresholds,
+    ParamError::kIdleThresholds,        ParamError::kIdleExitChangeThreshold, ParamError::kIdleMinActive,
+    ParamError::kIdleActionProbability, ParamError::kRidge,
+};
+
+ParamError range_error(ParamId id) { return kRangeError[static_cast<uint8_t>(id) - 1U]; }
+
+bool in_range(const ParamRow& row, float v) {
+  if (row.has_min && (row.min_exclusive ? !(v > row.min) : !(v >= row.min))) return false;
+  if (row.has_max && (row.max_exclusive ? !(v < row.max) : !(v <= row.max))) return false;
+  return row.type == ParamType::kReal || std::floor(v) == v;
 }
 
 }  // namespace
 
+const ParamRow* param_row(ParamId id) {
+  const uint8_t n = static_cast<uint8_t>(id);
+  return (n >= 1U && n <= kParamCount) ? &kParamRows[n - 1U] : nullptr;
+}
+
+ParamId param_of(ParamError e) {
+  for (uint8_t i = 0U; i < kParamCount; ++i) {
+    if (kRangeError[i] == e) return kParamRows[i].id;
+  }
+  return static_cast<ParamId>(0U);
+}
+
 ParamError validate(const EngineParams& p) {
   if (!all_finite(p)) return ParamError::kNotFinite;
-  if (p.split_threshold < 2.0f || p.split_threshold > static_cast<float>(kMaxExemplarsPerEngine))
-    return ParamError::kSplitThreshold;
-  if (p.split_threshold_growth < 1.0f || p.split_threshold_growth > 10.0f) return ParamError::kSplitThresholdGrowth;
-  if (p.split_error_threshold < 0.0f || p.split_error_threshold > 1.0e6f) return ParamError::kSplitErrorThreshold;
-  if (p.split_quality_threshold < 0.0f || p.split_quality_threshold >= 1.0f) return ParamError::kSplitQualityThreshold;
-  if (p.split_lock_steps > 60000U) return ParamError::kSplitLockSteps;
-  if (p.kga_window < 1U || p.kga_window > kMaxKgaWindow) return ParamError::kKgaWindow;
-  if (p.kga_delay < 1U || p.kga_delay > kMaxKgaDelay) return ParamError::kKgaDelay;
-  if (!(p.value_smoothing > 0.0f) || p.value_smoothing > 1.0f) return ParamError::kValueSmoothing;
-  if (p.epsilon_min < 0.0f || p.epsilon_max > 1.0f || p.epsilon_min > p.epsilon_max) return ParamError::kEpsilonRange;
+  for (const ParamRow& row : kParamRows) {
+    float v = 0.0f;
+    if (!param_get(p, row.id, &v) || !in_range(row, v)) return range_error(row.id);
+  }
+  // Rules between parameters (the schema has each value's own range only).
+  if (p.epsilon_min > p.epsilon_max) return ParamError::kEpsilonRange;
   if (!(p.epsilon_value_low < p.epsilon_value_high)) return ParamError::kEpsilonValueRange;
-  if (p.idle_window < 1U || p.idle_window > kMaxIdleWindow) return ParamError::kIdleWindow;
-  if (!(p.idle_enter_threshold <= p.idle_exit_threshold) || p.idle_exit_change_threshold <= 0.0f)
-    return ParamError::kIdleThresholds;
-  if (p.idle_min_active_steps > 60000U) return ParamError::kIdleMinActive;
-  if (p.idle_action_probability < 0.0f || p.idle_action_probability > 1.0f) return ParamError::kIdleActionProbability;
-  if (p.ridge < 0.0f || p.ridge > 1.0e3f) return ParamError::kRidge;
+  if (!(p.idle_enter_threshold <= p.idle_exit_threshold)) return ParamError::kIdleThresholds;
   return ParamError::kOk;
 }
 
 const char* describe(ParamError e) {
   switch (e) {
     case ParamError::kOk: return "ok";
-    case ParamError::kSplitThreshold: return "split_threshold must be in [2, 4096]";
-    case ParamError::kSplitThresholdGrowth: return "split_threshold_growth must be in [1, 10]";
-    case ParamError::kSplitErrorThreshold: return "split_error_threshold must be in [0, 1e6]";
-    case ParamError::kSplitQualityThreshold: return "split_quality_threshold must be in [0, 1)";
-    case ParamError::kSplitLockSteps: return "split_lock_steps must be an integer in [0, 60000]";
-    case ParamError::kKgaWindow: return "kga_window must be an integer in [1, 16]";
-    case ParamError::kKgaDelay: return "kga_delay must be an integer in [1, 48]";
-    case ParamError::kValueSmoothing: return "value_smoothing must be in (0, 1]";
+    case ParamError::kNotFinite: return "value is not a finite number";
     case ParamError::kEpsilonRange: return "need 0 <= epsilon_min <= epsilon_max <= 1";
     case ParamError::kEpsilonValueRange: return "need epsilon_value_low < epsilon_value_high";
-    case ParamError::kIdleWindow: return "idle_window must be an integer in [1, 32]";
-    case ParamError::kIdleThresholds: return "need idle_enter <= idle_exit and idle_exit_change > 0";
-    case ParamError::kIdleMinActive: return "idle_min_active_steps must be an integer in [0, 60000]";
-    case ParamError::kIdleActionProbability: return "idle_action_probability must be in [0, 1]";
-    case ParamError::kRidge: return "ridge must be in [0, 1000]";
-    case ParamError::kNotFinite: return "value is not a finite number";
+    case ParamError::kIdleThresholds: return "need idle_enter_threshold <= idle_exit_threshold";
+    default: break;
   }
-  return "unknown error";
+  const ParamRow* row = param_row(param_of(e));
+  return row != nullptr ? row->range_text : "unknown error";
 }
-
-const ParamInfo* param_table() { return kTable; }
 
 bool param_id_from_name(const char* name, ParamId* out) {
   if (name == nullptr) return false;
-  for (const ParamInfo& info : kTable) {
-    if (std::strcmp(info.name, name) == 0) {
-      *out = info.id;
+  for (const ParamRow& row : kParamRows) {
+    if (std::strcmp(row.name, name) == 0) {
+      *out = row.id;
       return true;
     }
   }
@@ -204,51 +204,34 @@ bool param_get(const EngineParams& p, ParamId id, float* value) {
 }
 
 ParamError param_write(EngineParams& p, ParamId id, float value, bool* known) {
-  *known = true;
+  const ParamRow* row = param_row(id);
+  *known = row != nullptr;
+  if (row == nullptr) return ParamError::kOk;
   if (!finite(value)) return ParamError::kNotFinite;
-  uint32_t u = 0;
+  // A whole number inside its range fits the field it is cast to (the
+  // static_asserts above); reals are range-checked by validate().
+  if (row->type != ParamType::kReal && !in_range(*row, value)) return range_error(id);
   switch (id) {
     case ParamId::kSplitThreshold: p.split_threshold = value; break;
     case ParamId::kSplitThresholdGrowth: p.split_threshold_growth = value; break;
     case ParamId::kSplitErrorThreshold: p.split_error_threshold = value; break;
     case ParamId::kSplitQualityThreshold: p.split_quality_threshold = value; break;
-    case ParamId::kSplitLockSteps:
-      if (!to_uint(value, 60000.0f, &u)) return ParamError::kSplitLockSteps;
-      p.split_lock_steps = static_cast<uint16_t>(u);
-      break;
-    case ParamId::kKgaWindow:
-      if (!to_uint(value, 255.0f, &u)) return ParamError::kKgaWindow;
-      p.kga_window = static_cast<uint8_t>(u);
-      break;
-    case ParamId::kKgaDelay:
-      if (!to_uint(value, 255.0f, &u)) return ParamError::kKgaDelay;
-      p.kga_delay = static_cast<uint8_t>(u);
-      break;
+    case ParamId::kSplitLockSteps: p.split_lock_steps = static_cast<uint16_t>(value); break;
+    case ParamId::kKgaWindow: p.kga_window = static_cast<uint8_t>(value); break;
+    case ParamId::kKgaDelay: p.kga_delay = static_cast<uint8_t>(value); break;
     case ParamId::kValueSmoothing: p.value_smoothing = value; break;
     case ParamId::kEpsilonMax: p.epsilon_max = value; break;
     case ParamId::kEpsilonMin: p.epsilon_min = value; break;
     case ParamId::kEpsilonValueLow: p.epsilon_value_low = value; break;
     case ParamId::kEpsilonValueHigh: p.epsilon_value_high = value; break;
-    case ParamId::kIdleEnabled:
-      if (!to_uint(value, 1.0f, &u)) return ParamError::kIdleThresholds;
-      p.idle_enabled = (u != 0U);
-      break;
-    case ParamId::kIdleWindow:
-      if (!to_uint(value, 60000.0f, &u)) return ParamError::kIdleWindow;
-      p.idle_window = static_cast<uint16_t>(u);
-      break;
+    case ParamId::kIdleEnabled: p.idle_enabled = value != 0.0f; break;
+    case ParamId::kIdleWindow: p.idle_window = static_cast<uint16_t>(value); break;
     case ParamId::kIdleEnterThreshold: p.idle_enter_threshold = value; break;
     case ParamId::kIdleExitThreshold: p.idle_exit_threshold = value; break;
     case ParamId::kIdleExitChangeThreshold: p.idle_exit_change_threshold = value; break;
-    case ParamId::kIdleMinActiveSteps:
-      if (!to_uint(value, 60000.0f, &u)) return ParamError::kIdleMinActive;
-      p.idle_min_active_steps = static_cast<uint16_t>(u);
-      break;
+    case ParamId::kIdleMinActiveSteps: p.idle_min_active_steps = static_cast<uint16_t>(value); break;
     case ParamId::kIdleActionProbability: p.idle_action_probability = value; break;
     case ParamId::kRidge: p.ridge = value; break;
-    default:
-      *known = false;
-      return ParamError::kOk;
   }
   return ParamError::kOk;
 }

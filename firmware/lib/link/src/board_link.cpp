@@ -100,7 +100,7 @@ void BoardLink::on_frame(const bus::CanFrame& frame, uint64_t now_us) {
 void BoardLink::handle(const bus::RxTransfer& t, uint64_t now_us) {
   bus::Message msg;
   const uint8_t from = t.id.source;
-  if (!bus::decode_transfer(t, &msg, &rx_.counters())) {
+  if (!bus::decode_transfer(t, &msg, &rx_)) {
     if (t.id.kind != bus::Kind::kIrShare) reply(from, 0U, kMalformed, 0U, "undecodable request");
     return;
   }

@@ -16,37 +16,12 @@ bool param_id_ok(uint32_t id) { return id >= 1U && id <= cbla::kParamCount; }
 
 // Equal as far as the bus can see: every parameter in the table reads the same.
 bool same_params(const cbla::EngineParams& a, const cbla::EngineParams& b) {
-  const cbla::ParamInfo* table = cbla::param_table();
-  for (uint8_t i = 0U; i < cbla::kParamCount; ++i) {
+  for (const cbla::ParamRow& row : cbla::kParamRows) {
     float va = 0.0f, vb = 0.0f;
-    const bool ha = cbla::param_get(a, table[i].id, &va), hb = cbla::param_get(b, table[i].id, &vb);
+    const bool ha = cbla::param_get(a, row.id, &va), hb = cbla::param_get(b, row.id, &vb);
     if (ha != hb || (ha && va != vb)) return false;
   }
   return true;
-}
-
-// Which parameter a whole-struct error points at (for ConfigReply.param).
-cbla::ParamId param_of(cbla::ParamError e) {
-  switch (e) {
-    case cbla::ParamError::kSplitThreshold: return cbla::ParamId::kSplitThreshold;
-    case cbla::ParamError::kSplitThresholdGrowth: return cbla::ParamId::kSplitThresholdGrowth;
-    case cbla::ParamError::kSplitErrorThreshold: return cbla::ParamId::kSplitErrorThreshold;
-    case cbla::ParamError::kSplitQualityThreshold: return cbla::ParamId::kSplitQualityThreshold;
-    case cbla::ParamError::kSplitLockSteps: return cbla::ParamId::kSplitLockSteps;
-    case cbla::ParamError::kKgaWindow: return cbla::ParamId::kKgaWindow;
-    case cbla::ParamError::kKgaDelay: return cbla::ParamId::kKgaDelay;
-    case cbla::ParamError::kValueSmoothing: return cbla::ParamId::kValueSmoothing;
-    case cbla::ParamError::kEpsilonRange: return cbla::ParamId::kEpsilonMax;
-    case cbla::ParamError::kEpsilonValueRange: return cbla::ParamId::kEpsilonValueLow;
-    case cbla::ParamError::kIdleWindow: return cbla::ParamId::kIdleWindow;
-    case cbla::ParamError::kIdleThresholds: return cbla::ParamId::kIdleEnterThreshold;
-    case cbla::ParamError::kIdleMinActive: return cbla::ParamId::kIdleMinActiveSteps;
-    case cbla::ParamError::kIdleActionProbability: return cbla::ParamId::kIdleActionProbability;
-    case cbla::ParamError::kRidge: return cbla::ParamId::kRidge;
-    case cbla::ParamError::kOk:
-    case cbla::ParamError::kNotFinite: break;
-  }
-  return static_cast<cbla::ParamId>(0U);
 }
 
 void copy_text(char* dst, size_t cap, const char* src) {
@@ -72,11 +47,10 @@ void BoardLink::reply(uint8_t to, uint32_t node, uint8_t reason, uint8_t param, 
   copy_text(r.reason_text, sizeof(r.reason_text), text);
   r.config_version = board_ != nullptr ? board_->config_version() : 0U;
   if (node_exists(node)) {
-    const cbla::ParamInfo* table = cbla::param_table();
-    for (uint8_t i = 0U; i < cbla::kParamCount && r.values_count < kMaxValues; ++i) {
+    for (const cbla::ParamRow& row : cbla::kParamRows) {
       float v = 0.0f;
-      if (board_->get_param(static_cast<uint8_t>(node), table[i].id, &v)) {
-        r.values[r.values_count].id = static_cast<uint8_t>(table[i].id);
+      if (r.values_count < kMaxValues && board_->get_param(static_cast<uint8_t>(node), row.id, &v)) {
+        r.values[r.values_count].id = static_cast<uint8_t>(row.id);
         r.values[r.values_count].value = v;
         ++r.values_count;
       }
@@ -132,7 +106,7 @@ void BoardLink::config_set(uint8_t from, const cbla_ConfigSet& m) {
   const cbla::ParamError fit = e->check(trial);  // every range, and the KGA ring capacity
   if (fit != cbla::ParamError::kOk) {
     ++counters_.config_rejected;
-    reply(from, m.node, kOutOfRange, static_cast<uint8_t>(param_of(fit)), cbla::describe(fit));
+    reply(from, m.node, kOutOfRange, static_cast<uint8_t>(cbla::param_of(fit)), cbla::describe(fit));
     return;
   }
   if (same_params(trial, before)) {
@@ -151,7 +125,7 @@ void BoardLink::config_set(uint8_t from, const cbla_ConfigSet& m) {
   }
   if (!applied.ok()) {
     ++counters_.config_rejected;
-    reply(from, m.node, kOutOfRange, static_cast<uint8_t>(param_of(applied.param_error)),
+    reply(from, m.node, kOutOfRange, static_cast<uint8_t>(cbla::param_of(applied.param_error)),
           cbla::describe(applied.param_error));
     return;
   }

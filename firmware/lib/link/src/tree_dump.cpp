@@ -63,7 +63,7 @@ bool BoardLink::plan_dump(const cbla::Engine& e, Dump* d) const {
       if (top < cbla::kMaxRegions && s.left < cbla::kMaxRegions) stack[top++] = s.left;
     }
   }
-  d->splits = e.tree().counters().splits;
+  d->splits = e.split_count();
   return true;
 }
 
@@ -82,7 +82,7 @@ void BoardLink::pump_dump() {
     // regions, but if the tree split meanwhile its shape no longer matches
     // the planned order: start over under a new dump id (the host keeps
     // only complete dumps, keyed by id).
-    if (e != nullptr && e->tree().counters().splits != dump_.splits) {
+    if (e != nullptr && e->split_count() != dump_.splits) {
       Dump again;
       again.active = plan_dump(*e, &again);
       again.to = dump_.to;

@@ -1,7 +1,7 @@
 // 29-bit CAN identifier layout of the sculpture bus (proto/README.md):
 //
 //   bit 28..26  priority     0 = highest; IrShare alone uses 0
-//   bit 25..20  kind         bus::Kind (= cbla.MessageKind in cbla.proto)
+//   bit 25..20  kind         bus::Kind (cbla.MessageKind, bus/wire_kinds.h)
 //   bit 19..13  destination  board id of a request/reply, 0 = broadcast
 //   bit 12..6   source       board id 1..127 of the sender
 //   bit  5..0   reserved     0; frames with other values are dropped
@@ -11,28 +11,12 @@
 #pragma once
 #include <cstdint>
 
+#include "bus/wire_kinds.h"
+
 namespace bus {
 
-enum class Kind : uint8_t {
-  kIrShare = 0,
-  kFaultReport = 1,
-  kConfigSet = 2,
-  kConfigGet = 3,
-  kTelemetryRate = 4,
-  kConfigReply = 5,
-  kHeartbeat = 6,
-  kTreeRequest = 7,
-  kStepTelemetry = 8,
-  kTreeRegion = 9,
-};
-constexpr uint8_t kKindCount = 10U;
-
-// How a kind uses the destination field.
-enum class Addressing : uint8_t {
-  kBroadcast,  // destination must be 0
-  kRequest,    // destination = board id, or 0 = every board
-  kReply,      // destination = the requester's id, never 0
-};
+// Kind, kKindCount, Addressing and each kind's default priority and
+// addressing (kKindRows) are generated from proto/cbla.proto.
 
 constexpr uint8_t kBroadcastId = 0U;
 constexpr uint8_t kMinNodeId = 1U;

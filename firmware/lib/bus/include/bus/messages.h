@@ -28,7 +28,7 @@ constexpr uint8_t kWholeBoard = 255U;    // TelemetryRate.node / FaultReport.nod
 constexpr uint8_t kRegionLimit = 31U;    // = cbla::kMaxRegions, region ids are < this
 constexpr uint8_t kNoRegionId = 255U;    // = cbla::kNoRegion
 constexpr uint8_t kInputLimit = 8U;      // = cbla::kMaxInputs, split dims are < this
-constexpr uint8_t kParamIdMax = 20U;     // = cbla::kParamCount; ids are 1..20
+constexpr uint8_t kParamIdMax = _cbla_ParamId_MAX;  // ids are 1..kParamIdMax
 
 enum class DecodeStatus : uint8_t {
   kOk = 0,
@@ -74,17 +74,7 @@ DecodeStatus decode(const uint8_t* buf, size_t len, cbla_TreeRequest* m);
 DecodeStatus decode(const uint8_t* buf, size_t len, cbla_TreeRegion* m);
 DecodeStatus decode(const uint8_t* buf, size_t len, cbla_FaultReport* m);
 
-// The kind a message travels as.
-constexpr Kind kind_of(const cbla_IrShare&) { return Kind::kIrShare; }
-constexpr Kind kind_of(const cbla_Heartbeat&) { return Kind::kHeartbeat; }
-constexpr Kind kind_of(const cbla_StepTelemetry&) { return Kind::kStepTelemetry; }
-constexpr Kind kind_of(const cbla_ConfigGet&) { return Kind::kConfigGet; }
-constexpr Kind kind_of(const cbla_ConfigSet&) { return Kind::kConfigSet; }
-constexpr Kind kind_of(const cbla_TelemetryRate&) { return Kind::kTelemetryRate; }
-constexpr Kind kind_of(const cbla_ConfigReply&) { return Kind::kConfigReply; }
-constexpr Kind kind_of(const cbla_TreeRequest&) { return Kind::kTreeRequest; }
-constexpr Kind kind_of(const cbla_TreeRegion&) { return Kind::kTreeRegion; }
-constexpr Kind kind_of(const cbla_FaultReport&) { return Kind::kFaultReport; }
+// kind_of(message): bus/wire_kinds.h, generated from the schema.
 
 // Any message, tagged by its kind; the member named after the kind is live.
 struct Message {
@@ -108,11 +98,11 @@ DecodeStatus decode_message(Kind kind, const uint8_t* payload, size_t len, Messa
 // Encodes the member of `m` that m.kind names (as encode() for that type).
 [[nodiscard]] bool encode_message(const Message& m, uint8_t* buf, size_t cap, size_t* len);
 
-// Decodes a received transfer; on failure counts decode_errors or
-// range_errors in *counters (when not null). The caller still knows
+// Decodes a transfer that `rx` delivered; a payload that fails is counted
+// by `rx` (decode_errors or range_errors; not counted when rx is null). The caller still knows
 // t.id.kind and t.id.source, e.g. to answer a broken ConfigSet with
 // REASON_MALFORMED.
-[[nodiscard]] bool decode_transfer(const RxTransfer& t, Message* out, RxCounters* counters);
+[[nodiscard]] bool decode_transfer(const RxTransfer& t, Message* out, Reassembler* rx);
 
 // Encodes `m` and queues it as one transfer of its kind to `destination`
 // (0 for broadcast kinds). False when it is invalid (counted as the queue's

@@ -179,7 +179,10 @@ class Reassembler {
   void expire(uint32_t now_ms);
 
   const RxCounters& counters() const { return counters_; }
-  RxCounters& counters() { return counters_; }  // decode_transfer() adds to it
+  // A delivered transfer whose payload the message layer refused
+  // (decode_transfer() calls these): counted here, with every other drop.
+  void count_undecodable() { ++counters_.decode_errors; }
+  void count_out_of_range() { ++counters_.range_errors; }
   const RxConfig& config() const { return config_; }
 
  private:

@@ -104,6 +104,9 @@ class Engine {
   const EngineParams& params() const { return params_; }
   const NodeSpec& spec() const { return spec_; }
   const RegionTree& tree() const { return tree_; }
+  // Splits so far: the tree's shape changes with this number only (a
+  // retraction leaves it as it was), so a paced dump can tell it is stale.
+  uint32_t split_count() const { return tree_.counters().splits; }
   const IdleMode& idle_mode() const { return idle_; }
   const EngineCounters& counters() const { return counters_; }
   uint32_t steps() const { return step_; }

@@ -8,6 +8,7 @@
 #include <cstdint>
 
 #include "cbla/limits.h"
+#include "cbla/param_ids.h"
 
 namespace cbla {
 
@@ -53,10 +54,12 @@ enum class ParamError : uint8_t {
   kKgaWindow,
   kKgaDelay,
   kValueSmoothing,
-  kEpsilonRange,
-  kEpsilonValueRange,
+  kEpsilonRange,       // out of [0, 1], or epsilon_min > epsilon_max
+  kEpsilonValueRange,  // epsilon_value_low >= epsilon_value_high
+  kIdleEnabled,
   kIdleWindow,
-  kIdleThresholds,
+  kIdleThresholds,     // idle_enter_threshold > idle_exit_threshold
+  kIdleExitChangeThreshold,
   kIdleMinActive,
   kIdleActionProbability,
   kRidge,
@@ -68,38 +71,15 @@ enum class ParamError : uint8_t {
 // Human-readable reason for a validation result (static string, never null).
 const char* describe(ParamError e);
 
-// Parameters addressable by number over the bus and in config files.
-// The numbers are part of the wire protocol: never renumber, only append.
-enum class ParamId : uint8_t {
-  kSplitThreshold = 1,
-  kSplitThresholdGrowth = 2,
-  kSplitErrorThreshold = 3,
-  kSplitQualityThreshold = 4,
-  kSplitLockSteps = 5,
-  kKgaWindow = 6,
-  kKgaDelay = 7,
-  kValueSmoothing = 8,
-  kEpsilonMax = 9,
-  kEpsilonMin = 10,
-  kEpsilonValueLow = 11,
-  kEpsilonValueHigh = 12,
-  kIdleEnabled = 13,
-  kIdleWindow = 14,
-  kIdleEnterThreshold = 15,
-  kIdleExitThreshold = 16,
-  kIdleExitChangeThreshold = 17,
-  kIdleMinActiveSteps = 18,
-  kIdleActionProbability = 19,
-  kRidge = 20,
-};
-constexpr uint8_t kParamCount = 20;
+// The parameters addressable over the bus and in config files (ParamId,
+// kParamCount, kParamRows with each one's name, type and range) are generated
+// from proto/cbla.proto into cbla/param_ids.h.
 
-struct ParamInfo {
-  ParamId id;
-  const char* name;  // snake_case, as in config files and the host CLI
-};
-// Table of every parameter, in id order; kParamCount entries.
-const ParamInfo* param_table();
+// The table row of `id`; nullptr for an id that does not exist.
+const ParamRow* param_row(ParamId id);
+// Which parameter an error is about (the first in id order for a rule between
+// two); 0 for kOk and kNotFinite.
+ParamId param_of(ParamError e);
 // Looks up by name; returns false when unknown.
 [[nodiscard]] bool param_id_from_name(const char* name, ParamId* out);
 // Reads a parameter as float (integers and bools converted). False if unknown id.
