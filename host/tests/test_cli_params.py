@@ -6,7 +6,7 @@ import pytest
 from test_cli_support import REPO
 
 from cbla import params
-from cbla.bus import ids
+from cbla.bus import ids, wire_tables
 from cbla.bus.proto import pb
 
 GENERATOR = REPO / "tools" / "gen_wire_tables.py"
@@ -64,3 +64,13 @@ def test_lookup_and_values():
             params.param_id(bad)
     with pytest.raises(params.ParamError, match="whole number"):
         params.parse_value("kga_window", "2.5")
+
+
+def test_the_protocol_document_shows_the_schemas_kind_table():
+    """proto/README.md's table of kinds is documentation; it must say what the schema says."""
+    import re
+
+    rows = re.findall(r"^\| (\d+) \| (\w+) \| (\d) \| (\w+) \|", (REPO / "proto" / "README.md").read_text(), re.M)
+    assert [(int(k), name, int(prio), mode) for k, name, prio, mode in rows] == [
+        (int(k), wire_tables.MESSAGE_NAME[k], wire_tables.DEFAULT_PRIORITY[k], wire_tables.ADDRESSING[k].value)
+        for k in wire_tables.Kind]
