@@ -36,6 +36,7 @@ if(NOT EXISTS ${CBLA_PYTHON})
   message(FATAL_ERROR "${CBLA_PYTHON} not found; run `bash tools/setup.sh` (or set -DCBLA_PYTHON=...)")
 endif()
 set(CBLA_TABLE_FILES
+    ${CMAKE_SOURCE_DIR}/firmware/lib/bus/include/bus/wire_constants.h
     ${CMAKE_SOURCE_DIR}/firmware/lib/bus/include/bus/wire_kinds.h
     ${CMAKE_SOURCE_DIR}/firmware/lib/cbla/include/cbla/param_ids.h
     ${CMAKE_SOURCE_DIR}/host/cbla/bus/wire_tables.py)

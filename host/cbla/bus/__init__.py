@@ -12,10 +12,10 @@ specification and proto/vectors/ the shared test vectors.
 """
 from __future__ import annotations
 
-from .crc import CRC_INITIAL, CRC_SIZE, crc16
+from .crc import CRC_INITIAL, crc16
 from .ids import (
     ADDRESSING,
-    BROADCAST,
+    BROADCAST_ID,
     DEFAULT_PRIORITY,
     MAX_NODE_ID,
     MIN_NODE_ID,
@@ -41,7 +41,7 @@ from .messages import (
 )
 from .proto import pb
 from .transfer import (
-    DEFAULT_TIMEOUT_MS,
+    DEFAULT_TRANSFER_TIMEOUT_MS,
     FRAME_PAYLOAD,
     MAX_FRAME_DATA,
     MAX_TRANSFER_FRAMES,
@@ -57,15 +57,16 @@ from .transfer import (
     make_tail,
     split_transfer,
 )
+from .wire_tables import CRC_SIZE
 
 
-def message_frames(msg, source: int, destination: int = BROADCAST, transfer_id: int = 0,
+def message_frames(msg, source: int, destination: int = BROADCAST_ID, transfer_id: int = 0,
                    priority: int | None = None) -> list[Frame]:
     """The frames one message becomes when `source` sends it."""
     return split_transfer(make_id(kind_of(msg), source, destination, priority), transfer_id, encode(msg))
 
 
-def send_message(sender: Sender, msg, destination: int = BROADCAST) -> bool:
+def send_message(sender: Sender, msg, destination: int = BROADCAST_ID) -> bool:
     """Encodes and queues `msg`; False when invalid or the queue is full."""
     try:
         payload = encode(msg)
@@ -79,7 +80,7 @@ __all__ = [
     # crc
     "CRC_INITIAL", "CRC_SIZE", "crc16",
     # ids
-    "ADDRESSING", "BROADCAST", "DEFAULT_PRIORITY", "MAX_NODE_ID", "MIN_NODE_ID", "Addressing", "CanId", "IdError",
+    "ADDRESSING", "BROADCAST_ID", "DEFAULT_PRIORITY", "MAX_NODE_ID", "MIN_NODE_ID", "Addressing", "CanId", "IdError",
     "Kind", "make_id", "parse_id", "transfer_key",
     # messages
     "MESSAGE_CLASSES", "DecodeError", "RangeError", "decode", "decode_transfer", "encode", "is_valid", "kind_of",
@@ -87,9 +88,9 @@ __all__ = [
     # proto
     "pb",
     # transfer
-    "DEFAULT_TIMEOUT_MS", "FRAME_PAYLOAD", "MAX_FRAME_DATA", "MAX_TRANSFER_FRAMES", "MAX_TRANSFER_PAYLOAD", "Frame",
-    "Reassembler", "RxCounters", "RxTransfer", "Sender", "TxCounters", "TxQueue", "frames_for_payload", "make_tail",
-    "split_transfer",
+    "DEFAULT_TRANSFER_TIMEOUT_MS", "FRAME_PAYLOAD", "MAX_FRAME_DATA", "MAX_TRANSFER_FRAMES", "MAX_TRANSFER_PAYLOAD",
+    "Frame", "Reassembler", "RxCounters", "RxTransfer", "Sender", "TxCounters", "TxQueue", "frames_for_payload",
+    "make_tail", "split_transfer",
     # this module
     "message_frames", "send_message",
 ]

@@ -5,8 +5,7 @@ payload, and the CRC over payload + CRC is 0 for an intact transfer.
 """
 from __future__ import annotations
 
-CRC_INITIAL = 0xFFFF
-CRC_SIZE = 2
+from .wire_tables import CRC_INITIAL
 
 
 def _table() -> list[int]:

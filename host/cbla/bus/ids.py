@@ -12,22 +12,26 @@ from dataclasses import dataclass
 
 # Kind, Addressing and each kind's default priority and addressing are
 # generated from proto/cbla.proto (tools/gen_wire_tables.py).
-from .wire_tables import ADDRESSING, DEFAULT_PRIORITY, Addressing, Kind
-
-PRIORITY_SHIFT = 26
-KIND_SHIFT = 20
-DESTINATION_SHIFT = 13
-SOURCE_SHIFT = 6
-PRIORITY_MASK = 0x7
-KIND_MASK = 0x3F
-NODE_MASK = 0x7F
-RESERVED_MASK = 0x3F
-EXTENDED_ID_MASK = 0x1FFFFFFF
-
-BROADCAST = 0
-MIN_NODE_ID = 1
-MAX_NODE_ID = 127
-MAX_PRIORITY = 7
+# So are the field layout and the node id range (wire_tables' constants).
+from .wire_tables import (
+    ADDRESSING,
+    BROADCAST_ID,
+    DEFAULT_PRIORITY,
+    DESTINATION_SHIFT,
+    EXTENDED_ID_MASK,
+    KIND_MASK,
+    KIND_SHIFT,
+    MAX_NODE_ID,
+    MAX_PRIORITY,
+    MIN_NODE_ID,
+    NODE_MASK,
+    PRIORITY_MASK,
+    PRIORITY_SHIFT,
+    RESERVED_MASK,
+    SOURCE_SHIFT,
+    Addressing,
+    Kind,
+)
 
 
 class IdError(ValueError):
@@ -53,9 +57,9 @@ class CanId:
         if not 0 <= self.destination <= MAX_NODE_ID:
             raise IdError("bad_destination", f"destination {self.destination}")
         mode = ADDRESSING[self.kind]
-        if mode is Addressing.BROADCAST and self.destination != BROADCAST:
+        if mode is Addressing.BROADCAST and self.destination != BROADCAST_ID:
             raise IdError("bad_destination", f"{self.kind.name} is broadcast, destination {self.destination}")
-        if mode is Addressing.REPLY and self.destination == BROADCAST:
+        if mode is Addressing.REPLY and self.destination == BROADCAST_ID:
             raise IdError("bad_destination", f"{self.kind.name} is a reply and needs a destination")
 
     @property
@@ -65,7 +69,7 @@ class CanId:
                 | self.destination << DESTINATION_SHIFT | self.source << SOURCE_SHIFT)
 
 
-def make_id(kind: Kind, source: int, destination: int = BROADCAST, priority: int | None = None) -> int:
+def make_id(kind: Kind, source: int, destination: int = BROADCAST_ID, priority: int | None = None) -> int:
     """Identifier for `kind` from `source`; the kind's default priority unless given."""
     kind = Kind(kind)
     if priority is None:

@@ -25,14 +25,18 @@ from google.protobuf.message import Message
 from .ids import Kind
 from .proto import OPTIONS_FILE, pb
 from .transfer import MAX_TRANSFER_PAYLOAD, RxCounters, RxTransfer
-from .wire_tables import MESSAGE_NAME, PARAM_ROWS
+from .wire_tables import (
+    INPUT_LIMIT,
+    IR_MAX_VALUE,
+    MAX_NODES_PER_BOARD,
+    MESSAGE_NAME,
+    NO_REGION_ID,
+    PARAM_ROWS,
+    REGION_LIMIT,
+    WHOLE_BOARD,
+)
 
-IR_MAX_VALUE = 4095
-MAX_NODES_PER_BOARD = 4
-WHOLE_BOARD = 255
-REGION_LIMIT = 31
-NO_REGION = 255
-INPUT_LIMIT = 8
+# The wire contract's limits come from the schema, as the boards' do.
 PARAM_ID_MAX = len(PARAM_ROWS)  # ids are 1..PARAM_ID_MAX
 
 # The message each kind carries, as the schema names it (wire_tables.MESSAGE_NAME).
@@ -119,7 +123,7 @@ def _region_id_ok(v: int) -> bool:
 
 
 def _region_link_ok(v: int) -> bool:
-    return v < REGION_LIMIT or v == NO_REGION
+    return v < REGION_LIMIT or v == NO_REGION_ID
 
 
 def _enum_known(enum_type, v: int) -> bool:
@@ -158,7 +162,7 @@ def _contract_errors(msg: Any) -> str | None:
                 or m.region_index >= m.region_count or not _region_id_ok(m.region_id)
                 or not _region_link_ok(m.parent) or m.parent == m.region_id):
             return "tree region header out of range"
-        no_children = m.left == NO_REGION and m.right == NO_REGION
+        no_children = m.left == NO_REGION_ID and m.right == NO_REGION_ID
         if m.is_leaf:
             if not no_children:
                 return "a leaf has no children"

@@ -15,9 +15,9 @@ import itertools
 from dataclasses import dataclass, field, fields
 from enum import Enum
 
-from .crc import CRC_INITIAL, CRC_SIZE, crc16
+from .crc import CRC_INITIAL, crc16
 from .ids import (
-    BROADCAST,
+    BROADCAST_ID,
     DEFAULT_PRIORITY,
     MAX_NODE_ID,
     MIN_NODE_ID,
@@ -28,17 +28,19 @@ from .ids import (
     parse_id,
     transfer_key,
 )
+from .wire_tables import (
+    CRC_SIZE,
+    DEFAULT_TRANSFER_TIMEOUT_MS,
+    MAX_FRAME_DATA,
+    MAX_TRANSFER_PAYLOAD,
+    TAIL_END,
+    TAIL_START,
+    TAIL_TOGGLE,
+    TRANSFER_ID_MASK,
+)
 
-MAX_FRAME_DATA = 8
 FRAME_PAYLOAD = MAX_FRAME_DATA - 1
-MAX_TRANSFER_PAYLOAD = 384
 MAX_TRANSFER_FRAMES = (MAX_TRANSFER_PAYLOAD + CRC_SIZE + FRAME_PAYLOAD - 1) // FRAME_PAYLOAD
-DEFAULT_TIMEOUT_MS = 100
-
-TAIL_START = 0x80
-TAIL_END = 0x40
-TAIL_TOGGLE = 0x20
-TRANSFER_ID_MASK = 0x1F
 _U32 = 0xFFFFFFFF
 
 
@@ -232,7 +234,7 @@ class Reassembler:
     most 10 * 128 * 127). Timestamps are the caller's milliseconds.
     """
 
-    def __init__(self, local_node_id: int = 0, promiscuous: bool = False, timeout_ms: int = DEFAULT_TIMEOUT_MS,
+    def __init__(self, local_node_id: int = 0, promiscuous: bool = False, timeout_ms: int = DEFAULT_TRANSFER_TIMEOUT_MS,
                  max_slots: int | None = None):
         if not 0 <= local_node_id <= MAX_NODE_ID or timeout_ms <= 0 or (max_slots is not None and max_slots < 1):
             raise ValueError("bad reassembler configuration")
@@ -280,7 +282,7 @@ class Reassembler:
         except IdError:
             c.malformed += 1
             return None
-        if not self.promiscuous and cid.destination not in (BROADCAST, self.local_node_id):
+        if not self.promiscuous and cid.destination not in (BROADCAST_ID, self.local_node_id):
             c.ignored += 1
             return None
         tail = data[-1]

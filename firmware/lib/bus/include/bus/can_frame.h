@@ -4,10 +4,9 @@
 #pragma once
 #include <cstdint>
 
-namespace bus {
+#include "bus/wire_constants.h"  // kExtendedIdMask, kMaxFrameData
 
-constexpr uint32_t kExtendedIdMask = 0x1FFFFFFFU;
-constexpr uint8_t kMaxFrameData = 8U;
+namespace bus {
 
 struct CanFrame {
   uint32_t id = 0U;   // 29-bit extended identifier (always extended on this bus)

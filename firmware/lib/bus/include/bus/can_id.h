@@ -11,26 +11,15 @@
 #pragma once
 #include <cstdint>
 
+#include "bus/wire_constants.h"
 #include "bus/wire_kinds.h"
 
 namespace bus {
 
 // Kind, kKindCount, Addressing and each kind's default priority and
-// addressing (kKindRows) are generated from proto/cbla.proto.
-
-constexpr uint8_t kBroadcastId = 0U;
-constexpr uint8_t kMinNodeId = 1U;
-constexpr uint8_t kMaxNodeId = 127U;
-constexpr uint8_t kMaxPriority = 7U;
-
-constexpr uint32_t kPriorityShift = 26U;
-constexpr uint32_t kKindShift = 20U;
-constexpr uint32_t kDestinationShift = 13U;
-constexpr uint32_t kSourceShift = 6U;
-constexpr uint32_t kPriorityMask = 0x7U;
-constexpr uint32_t kKindMask = 0x3FU;
-constexpr uint32_t kNodeMask = 0x7FU;
-constexpr uint32_t kReservedMask = 0x3FU;  // bits 5..0
+// addressing (kKindRows, bus/wire_kinds.h), and the field shifts and masks,
+// kBroadcastId, kMinNodeId, kMaxNodeId and kMaxPriority
+// (bus/wire_constants.h) are generated from proto/cbla.proto.
 
 struct CanId {
   uint8_t priority = 0U;     // 0..7

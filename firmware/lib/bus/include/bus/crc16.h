@@ -6,10 +6,9 @@
 #include <cstddef>
 #include <cstdint>
 
-namespace bus {
+#include "bus/wire_constants.h"  // kCrcInitial, kCrcSize
 
-constexpr uint16_t kCrcInitial = 0xFFFFU;
-constexpr uint8_t kCrcSize = 2U;
+namespace bus {
 
 // Continues `crc` over `len` bytes; start with kCrcInitial. `data` may be
 // null only when len is 0.

@@ -22,12 +22,9 @@
 
 namespace bus {
 
-constexpr uint16_t kIrMaxValue = 4095U;  // 12-bit ADC
-constexpr uint8_t kMaxNodesPerBoard = 4U;
-constexpr uint8_t kWholeBoard = 255U;    // TelemetryRate.node / FaultReport.node: every node / the board
-constexpr uint8_t kRegionLimit = 31U;    // = cbla::kMaxRegions, region ids are < this
-constexpr uint8_t kNoRegionId = 255U;    // = cbla::kNoRegion
-constexpr uint8_t kInputLimit = 8U;      // = cbla::kMaxInputs, split dims are < this
+// The wire contract's limits (kIrMaxValue, kMaxNodesPerBoard, kWholeBoard,
+// kRegionLimit, kNoRegionId, kInputLimit) are generated from proto/cbla.proto
+// into bus/wire_constants.h; messages.cpp ties them to the engine's capacities.
 constexpr uint8_t kParamIdMax = _cbla_ParamId_MAX;  // ids are 1..kParamIdMax
 
 enum class DecodeStatus : uint8_t {

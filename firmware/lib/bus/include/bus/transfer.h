@@ -21,20 +21,15 @@
 namespace bus {
 
 constexpr uint8_t kFramePayload = kMaxFrameData - 1U;  // data bytes per frame besides the tail
-// Largest payload of one transfer. Every message's nanopb maximum size fits
-// (static_assert in messages.cpp); the biggest nanopb bound is TreeRegion's
-// 325 bytes (about 270 when encoded, packed floats).
-constexpr uint16_t kMaxTransferPayload = 384U;
+// kMaxTransferPayload, the largest payload of one transfer (384 bytes), and
+// the tail-byte bits come from proto/cbla.proto (bus/wire_constants.h). Every
+// message's nanopb maximum size fits (static_assert in messages.cpp); the
+// biggest nanopb bound is TreeRegion's 325 bytes.
 constexpr uint16_t kMaxTransferFrames =
     static_cast<uint16_t>((kMaxTransferPayload + kCrcSize + kFramePayload - 1U) / kFramePayload);
 static_assert(kMaxTransferFrames == 56U, "384 + 2 CRC bytes in 7-byte pieces");
-// Longest gap between two frames of one transfer before it is abandoned.
-constexpr uint32_t kDefaultTransferTimeoutMs = 100U;
-
-constexpr uint8_t kTailStart = 0x80U;
-constexpr uint8_t kTailEnd = 0x40U;
-constexpr uint8_t kTailToggle = 0x20U;
-constexpr uint8_t kTransferIdMask = 0x1FU;
+// kDefaultTransferTimeoutMs: the longest gap between two frames of one
+// transfer before it is abandoned (bus/wire_constants.h).
 
 constexpr uint8_t make_tail(bool start, bool end, bool toggle, uint8_t transfer_id) {
   return static_cast<uint8_t>((start ? kTailStart : 0U) | (end ? kTailEnd : 0U) | (toggle ? kTailToggle : 0U) |
