@@ -13,10 +13,10 @@
 //     + transmission.
 #include <algorithm>
 #include <cmath>
-#include <cstdlib>
-#include <string>
 #include <cstdio>
+#include <cstdlib>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "../test/native/support/env_hal.h"
@@ -144,8 +144,7 @@ Result run(int n_boards, double warmup_s, double window_s, double spread_s) {
       if (!nd->started) continue;
       cbla::simbus::Delivery d;
       while (bus.receive(nd->port, &d)) nd->link->on_frame(d.frame, d.timestamp_us);
-      while (bus.receive(nd->ir_port, &d)) {
-      }  // the IR mailbox's port only transmits
+      while (bus.receive(nd->ir_port, &d)) {}  // the IR mailbox's port only transmits
       while (const bus::CanFrame* f = nd->link->peek()) {
         const int port = is_ir(*f) ? nd->ir_port : nd->port;
         if (bus.tx_pending(port) >= (is_ir(*f) ? kIrMailboxes : kMailboxes)) break;
@@ -185,8 +184,10 @@ int main() {
   } else {
     while (hi - lo > 1) {
       const int mid = (lo + hi) / 2;
-      if (load_of(mid) < 50.0) lo = mid;
-      else hi = mid;
+      if (load_of(mid) < 50.0)
+        lo = mid;
+      else
+        hi = mid;
     }
   }
   const Result loaded = run(lo, kWarm, kWindow, kSpread);

@@ -2,10 +2,10 @@
 // written (steps.csv, trees, summary) as a user's run would.
 //   sim_speed_exp2      experiment 2 (one cluster, 900 s)
 //   sim_speed_row8_1h   8 clusters in a row, one simulated hour
+#include <unistd.h>
 #include <cstdio>
 #include <cstdlib>
 #include <string>
-#include <unistd.h>
 
 #include "scenario.h"
 #include "sim.h"

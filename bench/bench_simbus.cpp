@@ -92,8 +92,7 @@ void bench_schedule() {
     for (uint64_t t = base + 1000; t <= base + kPeriodUs; t += 1000) {
       bus.advance_to(t);
       for (int p : ports) {
-        while (bus.receive(p, &d)) {
-        }
+        while (bus.receive(p, &d)) {}
       }
     }
   }

@@ -29,11 +29,11 @@
 
 namespace {
 
-#define FUZZ_CHECK(cond)     \
-  do {                       \
-    if (!(cond)) {           \
-      __builtin_trap();      \
-    }                        \
+#define FUZZ_CHECK(cond) \
+  do {                   \
+    if (!(cond)) {       \
+      __builtin_trap();  \
+    }                    \
   } while (0)
 
 // A message that decodes cleanly must encode again, to bytes that decode

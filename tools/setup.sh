@@ -13,7 +13,7 @@ ROOT=$PWD
 
 APT_PACKAGES=(cmake ninja-build g++ make libgtest-dev googletest
   gcc-arm-none-eabi libnewlib-arm-none-eabi libstdc++-arm-none-eabi-newlib
-  qemu-system-arm nanopb protobuf-compiler clang libclang-rt-14-dev cppcheck clang-tidy
+  qemu-system-arm nanopb protobuf-compiler clang libclang-rt-14-dev cppcheck clang-tidy clang-format
   python3-venv xz-utils nlohmann-json3-dev libeigen3-dev
   chromium chromium-driver fonts-dejavu-core)  # headless browser + WebDriver for the `cbla web` tests
 

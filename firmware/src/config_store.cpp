@@ -9,7 +9,7 @@ namespace {
 
 constexpr uint16_t kMagic = 0xCB1A;
 constexpr uint8_t kLayoutVersion = 2U;  // 2: params and decimation moved to the link blob
-constexpr uint32_t kBase = 0U;  // EEPROM offset
+constexpr uint32_t kBase = 0U;          // EEPROM offset
 
 struct __attribute__((packed)) Header {
   uint16_t magic;

@@ -23,7 +23,7 @@
 
 // Packed: the CRC and the read-back compare cover every byte, so no padding.
 struct __attribute__((packed)) StoredConfig {
-  uint8_t board_id = 1U;                  // CAN node id, 1..127
+  uint8_t board_id = 1U;  // CAN node id, 1..127
   uint8_t neighbour_count = 0U;
   uint8_t neighbours[board::kMaxNeighbours] = {};
   uint8_t tentacles = board::kTentacles;  // nodes fitted on this board
@@ -34,7 +34,7 @@ struct __attribute__((packed)) StoredConfig {
 enum class ConfigLoad : uint8_t { kOk, kBlank, kCorrupt };
 
 ConfigLoad config_load(StoredConfig* out);  // defaults in *out unless kOk
-bool config_save(const StoredConfig& c);   // false if the read-back differs
+bool config_save(const StoredConfig& c);    // false if the read-back differs
 // Applies the stored identity onto the board application's config.
 void config_apply(const StoredConfig& s, board::BoardConfig* cfg);
 

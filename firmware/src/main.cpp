@@ -95,11 +95,11 @@ void status_led() {
   const uint32_t t = millis();
   bool on = false;
   switch (led_pattern()) {
-    case LedPattern::kBoot: on = (t / 50U) % 2U == 0U; break;                   // 10 Hz flicker
-    case LedPattern::kRunning: on = t % 1000U < 100U; break;                    // 1 Hz short flash
-    case LedPattern::kIdle: on = t % 3000U < 1500U; break;                      // slow 3 s blink
+    case LedPattern::kBoot: on = (t / 50U) % 2U == 0U; break;  // 10 Hz flicker
+    case LedPattern::kRunning: on = t % 1000U < 100U; break;   // 1 Hz short flash
+    case LedPattern::kIdle: on = t % 3000U < 1500U; break;     // slow 3 s blink
     case LedPattern::kFault: on = t % 1000U < 100U || (t % 1000U >= 200U && t % 1000U < 300U); break;  // double flash
-    case LedPattern::kInitFailed: on = t % 200U < 150U; break;                  // 5 Hz, mostly on
+    case LedPattern::kInitFailed: on = t % 200U < 150U; break;  // 5 Hz, mostly on
   }
   digitalWriteFast(pins::kStatusLed, on ? HIGH : LOW);
 }
@@ -119,9 +119,7 @@ constexpr uint8_t kLastTxMailbox = 15U;
 uint32_t loaded_id[kLastTxMailbox + 1U] = {};  // id last written to each TX mailbox
 static_assert(kIrMailbox < kLastTxMailbox, "one mailbox for IrShares, at least one for the rest");
 
-bool mailbox_idle(uint8_t mb) {
-  return FLEXCAN_get_code(FLEXCANb_MBn_CS(CAN0, mb)) == FLEXCAN_MB_CODE_TX_INACTIVE;
-}
+bool mailbox_idle(uint8_t mb) { return FLEXCAN_get_code(FLEXCANb_MBn_CS(CAN0, mb)) == FLEXCAN_MB_CODE_TX_INACTIVE; }
 
 // The mailbox for `f`, or -1 if it has to wait.
 int pick_mailbox(const bus::CanFrame& f) {
@@ -261,7 +259,8 @@ void setup() {
   // corrupt blob gives the defaults and FAULT_CONFIG_CORRUPT.
   (void)bus_link.attach(&the_board, hal.now_us());
   if (identity_refused) (void)bus_link.raise_fault(bus::kWholeBoard, cbla_FaultCode_FAULT_CONFIG_CORRUPT, 1U);
-  if (load == ConfigLoad::kCorrupt) (void)bus_link.raise_fault(bus::kWholeBoard, cbla_FaultCode_FAULT_CONFIG_CORRUPT, 0U);
+  if (load == ConfigLoad::kCorrupt)
+    (void)bus_link.raise_fault(bus::kWholeBoard, cbla_FaultCode_FAULT_CONFIG_CORRUPT, 0U);
   if (load == ConfigLoad::kBlank) (void)config_save(stored);  // first boot: write the defaults
   if (watchdog_reset) (void)bus_link.raise_fault(bus::kWholeBoard, cbla_FaultCode_FAULT_WATCHDOG_RESET, 0U);
   if (link_fallback) (void)bus_link.raise_fault(bus::kWholeBoard, cbla_FaultCode_FAULT_INIT_FAILED, 1U);

@@ -16,7 +16,7 @@ constexpr uint8_t kRegDataFormat = 0x31;
 constexpr uint8_t kRegDataX0 = 0x32;
 constexpr uint8_t kBwRate100Hz = 0x0A;  // 100 Hz output rate: the board samples every 0.1 s
 constexpr uint8_t kMeasure = 0x08;
-constexpr uint8_t kFullRes2g = 0x08;    // FULL_RES, ±2 g: 256 LSB/g, so ±512 counts
+constexpr uint8_t kFullRes2g = 0x08;  // FULL_RES, ±2 g: 256 LSB/g, so ±512 counts
 // A faulted accelerometer is retried this often: each failed attempt can
 // cost the Wire library's few-millisecond timeouts, so not on every sample.
 constexpr uint32_t kRetryMs = 2000U;
@@ -135,9 +135,8 @@ void TeensyHal::set_fault(uint8_t tentacle, bool fault) {
 
 bool TeensyHal::adxl_init(uint8_t tentacle) {
   uint8_t id = 0;
-  return mux_select(tentacle) && read_regs(kRegDevId, &id, 1) && id == kDevId &&
-         write_reg(kRegBwRate, kBwRate100Hz) && write_reg(kRegDataFormat, kFullRes2g) &&
-         write_reg(kRegPowerCtl, kMeasure);
+  return mux_select(tentacle) && read_regs(kRegDevId, &id, 1) && id == kDevId && write_reg(kRegBwRate, kBwRate100Hz) &&
+         write_reg(kRegDataFormat, kFullRes2g) && write_reg(kRegPowerCtl, kMeasure);
 }
 
 bool TeensyHal::mux_select(uint8_t channel) {

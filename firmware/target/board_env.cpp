@@ -154,16 +154,15 @@ BoardResult run_board(const StepProbe& probe) {
       r.digest = fnv1a(r.digest, static_cast<float>(out.id & 0xFFFFU));
     }
     if (probe.on_step != nullptr && (sink.tentacle_this_tick || sink.protocell_this_tick)) {
-      probe.on_step(sink.tentacle_this_tick ? StepKind::kTentacle : StepKind::kProtocell, dt,
-                    sink.split_this_tick);
+      probe.on_step(sink.tentacle_this_tick ? StepKind::kTentacle : StepKind::kProtocell, dt, sink.split_this_tick);
     }
     ++r.ticks;
   }
   r.safety_clips = the_board.safety_counters().total();
   r.engine_errors = the_board.counters().engine_errors;
   r.remote_ir = the_link.counters().remote_ir;
-  r.ok = r.engine_errors == 0U && r.protocell_steps > 0U && r.tentacle_steps > 0U && r.remote_ir > 0U &&
-         r.tx_frames > 0U;
+  r.ok =
+      r.engine_errors == 0U && r.protocell_steps > 0U && r.tentacle_steps > 0U && r.remote_ir > 0U && r.tx_frames > 0U;
   return r;
 }
 

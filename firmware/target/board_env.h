@@ -16,12 +16,12 @@ struct BoardResult {
   uint32_t protocell_steps = 0;
   uint32_t tentacle_steps = 0;  // summed over the three tentacles
   uint32_t splits = 0;
-  uint32_t ticks = 0;           // Board::tick() calls
+  uint32_t ticks = 0;  // Board::tick() calls
   uint32_t safety_clips = 0;
   uint32_t engine_errors = 0;
-  uint32_t board_bytes = 0;     // sizeof(board::Board) + sizeof(boardlink::BoardLink)
-  uint32_t tx_frames = 0;       // frames the bus service queued for the bus
-  uint32_t remote_ir = 0;       // neighbour IR shares decoded and handed to the board
+  uint32_t board_bytes = 0;  // sizeof(board::Board) + sizeof(boardlink::BoardLink)
+  uint32_t tx_frames = 0;    // frames the bus service queued for the bus
+  uint32_t remote_ir = 0;    // neighbour IR shares decoded and handed to the board
   bool ok = false;
 };
 

@@ -122,11 +122,9 @@ ClusterResult run_cluster(const StepProbe& probe) {
   }
 
   float candidates[cbla::kMaxCandidates];
-  const uint16_t np = cbla::grid_candidates(0.0f, 100.0f, kProtocellCandidates, candidates,
-                                            cbla::kMaxCandidates);
+  const uint16_t np = cbla::grid_candidates(0.0f, 100.0f, kProtocellCandidates, candidates, cbla::kMaxCandidates);
   float tentacle_candidates[kTentacleCandidates];
-  const uint16_t nt = cbla::grid_candidates(0.0f, 3.0f, kTentacleCandidates, tentacle_candidates,
-                                            kTentacleCandidates);
+  const uint16_t nt = cbla::grid_candidates(0.0f, 3.0f, kTentacleCandidates, tentacle_candidates, kTentacleCandidates);
   if (np != kProtocellCandidates || nt != kTentacleCandidates) return r;
   const float idle_action[1] = {0.0f};
   cbla::StepRecord rec;

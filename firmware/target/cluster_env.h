@@ -17,10 +17,10 @@ struct StepProbe {
 };
 
 struct ClusterResult {
-  uint32_t digest = 0;            // FNV-1a over the bits of every chosen M
+  uint32_t digest = 0;  // FNV-1a over the bits of every chosen M
   uint32_t protocell_steps = 0;
-  uint32_t tentacle_steps = 0;    // summed over the three tentacles
-  uint32_t splits = 0;            // successful splits, all engines
+  uint32_t tentacle_steps = 0;  // summed over the three tentacles
+  uint32_t splits = 0;          // successful splits, all engines
   uint32_t retractions = 0;
   uint32_t idle_steps = 0;        // steps whose M was chosen in idle mode
   uint8_t protocell_regions = 0;  // regions in the Protocell tree at the end

@@ -9,8 +9,8 @@
 // figures use the measured ratio.
 #include <cstdint>
 
-#include "cluster_env.h"
 #include "board_env.h"
+#include "cluster_env.h"
 #include "semihost.h"
 #include "stack_paint.h"
 
@@ -98,8 +98,7 @@ int main() {
     semihost::write("FAIL: FPGAIO counter does not advance (run QEMU with -icount)\n");
     return 1;
   }
-  milli_instr_per_tick =
-      static_cast<uint32_t>(static_cast<uint64_t>(kCalibrationInstructions) * 1000U / cal_ticks);
+  milli_instr_per_tick = static_cast<uint32_t>(static_cast<uint64_t>(kCalibrationInstructions) * 1000U / cal_ticks);
   const uint32_t expected = (40U * 1000U) >> ICOUNT_SHIFT;
   semihost::line("calibration_ticks", cal_ticks);
   semihost::line("instr_per_tick_milli", milli_instr_per_tick);

@@ -44,14 +44,13 @@ uint32_t high_water_bytes() {
   return (n - untouched) * 4U;
 }
 
-uint32_t size_bytes() {
-  return words_between(__stack_bottom__, __stack_top__) * 4U;
-}
+uint32_t size_bytes() { return words_between(__stack_bottom__, __stack_top__) * 4U; }
 
 }  // namespace stack_paint
 
 extern "C" void Reset_Handler() {
-  for (uint32_t i = 0, n = words_between(__data_start__, __data_end__); i < n; ++i) __data_start__[i] = __data_load__[i];
+  for (uint32_t i = 0, n = words_between(__data_start__, __data_end__); i < n; ++i)
+    __data_start__[i] = __data_load__[i];
   for (uint32_t i = 0, n = words_between(__bss_start__, __bss_end__); i < n; ++i) __bss_start__[i] = 0U;
   // Paint from the bottom of the stack up to a little below the live frame
   // (this function's own few words stay untouched).
@@ -86,7 +85,10 @@ __attribute__((section(".vectors"), used)) void (*const vector_table[16])() = {
     Fault_Handler,    // MemManage
     Fault_Handler,    // BusFault
     Fault_Handler,    // UsageFault
-    nullptr, nullptr, nullptr, nullptr,
+    nullptr,
+    nullptr,
+    nullptr,
+    nullptr,
     Default_Handler,  // SVCall
     Default_Handler,  // DebugMon
     nullptr,

@@ -91,13 +91,17 @@ int main(int argc, char** argv) {
       if (!v) return usage("--out needs a directory");
       opt.out_dir = v;
     } else if (a == "--seed") {
-      if (!parse_integer(value("--seed"), 0, 4294967295U, &opt.seed)) return usage("--seed needs an integer 0..4294967295");
+      if (!parse_integer(value("--seed"), 0, 4294967295U, &opt.seed))
+        return usage("--seed needs an integer 0..4294967295");
       opt.seed_given = true;
     } else if (a == "--policy") {
       const char* v = value("--policy");
-      if (v && std::strcmp(v, "cbla") == 0) opt.policy = cbla::Policy::kCbla;
-      else if (v && std::strcmp(v, "random") == 0) opt.policy = cbla::Policy::kRandom;
-      else return usage("--policy must be cbla or random");
+      if (v && std::strcmp(v, "cbla") == 0)
+        opt.policy = cbla::Policy::kCbla;
+      else if (v && std::strcmp(v, "random") == 0)
+        opt.policy = cbla::Policy::kRandom;
+      else
+        return usage("--policy must be cbla or random");
     } else if (a == "--duration") {
       const char* v = value("--duration");
       double d;
@@ -116,7 +120,8 @@ int main(int argc, char** argv) {
       opt.socketcand = v;
     } else if (a == "--steps-every") {
       uint64_t n = 0;
-      if (!parse_integer(value("--steps-every"), 1, 1000000, &n)) return usage("--steps-every needs an integer 1..1000000");
+      if (!parse_integer(value("--steps-every"), 1, 1000000, &n))
+        return usage("--steps-every needs an integer 1..1000000");
       opt.steps_every = static_cast<uint32_t>(n);
     } else if (a == "--no-bus-log") {
       opt.bus_log = false;

@@ -1,11 +1,11 @@
 #include "scenario.h"
 
+#include <sys/stat.h>
 #include <cmath>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <set>
 #include <sstream>
-#include <sys/stat.h>
 
 namespace cbla::sim {
 
@@ -62,8 +62,10 @@ std::vector<std::pair<std::string, float>> param_list(const json& j, const std::
     if (!cbla::param_id_from_name(it.key().c_str(), &id)) fail(where + "." + it.key(), "unknown engine parameter");
     const json& v = it.value();
     float f;
-    if (v.is_boolean()) f = v.get<bool>() ? 1.0f : 0.0f;
-    else f = numf(v, where + "." + it.key(), -1e9, 1e9);
+    if (v.is_boolean())
+      f = v.get<bool>() ? 1.0f : 0.0f;
+    else
+      f = numf(v, where + "." + it.key(), -1e9, 1e9);
     out.emplace_back(it.key(), f);
   }
   return out;
@@ -71,8 +73,7 @@ std::vector<std::pair<std::string, float>> param_list(const json& j, const std::
 
 // Physics overrides: a table of field name -> pointer.
 template <typename T>
-void apply_fields(const json& j, const std::string& where,
-                  const std::vector<std::pair<const char*, T*>>& floats,
+void apply_fields(const json& j, const std::string& where, const std::vector<std::pair<const char*, T*>>& floats,
                   const std::vector<std::pair<const char*, bool*>>& bools = {}) {
   if (!j.is_object()) fail(where, "must be an object");
   for (auto it = j.begin(); it != j.end(); ++it) {
@@ -102,8 +103,8 @@ physics::OccupantPath occupant(const json& j, const std::string& where) {
     for (const char* k : {"start_s", "from", "to", "speed_mps"})
       if (!w.contains(k)) fail(where + ".walk_past." + k, "missing");
     const float r = w.contains("radius_m") ? numf(w["radius_m"], where + ".walk_past.radius_m", 0.01, 2) : 0.2f;
-    p = physics::walk_past(numf(w["start_s"], where + ".walk_past.start_s", 0, 1e7), point(w["from"], where + ".walk_past.from"),
-                           point(w["to"], where + ".walk_past.to"),
+    p = physics::walk_past(numf(w["start_s"], where + ".walk_past.start_s", 0, 1e7),
+                           point(w["from"], where + ".walk_past.from"), point(w["to"], where + ".walk_past.to"),
                            numf(w["speed_mps"], where + ".walk_past.speed_mps", 0.01, 10), r);
   } else {
     check_keys(j, where, {"enter_s", "leave_s", "radius_m", "waypoints"});
@@ -116,7 +117,8 @@ physics::OccupantPath occupant(const json& j, const std::string& where) {
     for (const json& w : j["waypoints"]) {
       const std::string wh = where + ".waypoints[" + std::to_string(i++) + "]";
       if (!w.is_array() || w.size() != 3) fail(wh, "must be [t_s, x_m, y_m]");
-      p.waypoints.push_back(physics::Waypoint{numf(w[0], wh, 0, 1e7), numf(w[1], wh, -1000, 1000), numf(w[2], wh, -1000, 1000)});
+      p.waypoints.push_back(
+          physics::Waypoint{numf(w[0], wh, 0, 1e7), numf(w[1], wh, -1000, 1000), numf(w[2], wh, -1000, 1000)});
     }
   }
   if (const char* e = p.validate()) fail(where, e);
@@ -129,7 +131,8 @@ std::string resolve_scenario_path(const std::string& arg, const std::string& sce
   struct stat st;
   if (stat(arg.c_str(), &st) == 0 && S_ISREG(st.st_mode)) return arg;
   if (arg.find('/') == std::string::npos) {
-    std::string p = scenarios_dir + "/" + arg + (arg.size() > 5 && arg.substr(arg.size() - 5) == ".json" ? "" : ".json");
+    std::string p =
+        scenarios_dir + "/" + arg + (arg.size() > 5 && arg.substr(arg.size() - 5) == ".json" ? "" : ".json");
     if (stat(p.c_str(), &st) == 0 && S_ISREG(st.st_mode)) return p;
   }
   throw ScenarioError("scenario '" + arg + "' is neither a file nor a name in " + scenarios_dir);
@@ -167,9 +170,10 @@ Scenario parse_scenario(const std::string& text, const std::string& origin) {
   }
   Scenario s;
   const std::string& w = origin;
-  check_keys(j, w, {"name", "description", "duration_s", "seed", "tick_s", "tree_snapshot_every_s", "idle", "boards",
-                    "params", "physics", "safety", "occupants", "bus", "sma_activation_s", "neighbour_timeout_s",
-                    "telemetry_every", "protocell_candidate_span", "protocell_inputs", "power_cycles"});
+  check_keys(j, w,
+             {"name", "description", "duration_s", "seed", "tick_s", "tree_snapshot_every_s", "idle", "boards",
+              "params", "physics", "safety", "occupants", "bus", "sma_activation_s", "neighbour_timeout_s",
+              "telemetry_every", "protocell_candidate_span", "protocell_inputs", "power_cycles"});
   if (j.contains("name")) {
     if (!j["name"].is_string()) fail(w + ".name", "must be a string");
     s.name = j["name"].get<std::string>();
@@ -182,11 +186,15 @@ Scenario parse_scenario(const std::string& text, const std::string& origin) {
   s.duration_s = numf(j["duration_s"], w + ".duration_s", 0.1, 7 * 24 * 3600.0);
   if (j.contains("seed")) s.seed = integer(j["seed"], w + ".seed", 0, 4294967295.0);
   if (j.contains("tick_s")) s.tick_s = numf(j["tick_s"], w + ".tick_s", 0.001, 0.05);
-  if (j.contains("tree_snapshot_every_s")) s.tree_every_s = numf(j["tree_snapshot_every_s"], w + ".tree_snapshot_every_s", 0, 1e6);
-  if (j.contains("telemetry_every")) s.telemetry_every = static_cast<int>(integer(j["telemetry_every"], w + ".telemetry_every", 1, 100000));
+  if (j.contains("tree_snapshot_every_s"))
+    s.tree_every_s = numf(j["tree_snapshot_every_s"], w + ".tree_snapshot_every_s", 0, 1e6);
+  if (j.contains("telemetry_every"))
+    s.telemetry_every = static_cast<int>(integer(j["telemetry_every"], w + ".telemetry_every", 1, 100000));
   if (j.contains("idle")) s.idle = boolean(j["idle"], w + ".idle");
-  if (j.contains("sma_activation_s")) s.sma_activation_s = numf(j["sma_activation_s"], w + ".sma_activation_s", 0.1, 10);
-  if (j.contains("neighbour_timeout_s")) s.neighbour_timeout_s = numf(j["neighbour_timeout_s"], w + ".neighbour_timeout_s", 0.01, 60);
+  if (j.contains("sma_activation_s"))
+    s.sma_activation_s = numf(j["sma_activation_s"], w + ".sma_activation_s", 0.1, 10);
+  if (j.contains("neighbour_timeout_s"))
+    s.neighbour_timeout_s = numf(j["neighbour_timeout_s"], w + ".neighbour_timeout_s", 0.01, 60);
   if (j.contains("protocell_inputs")) {
     s.protocell_inputs = static_cast<uint8_t>(integer(j["protocell_inputs"], w + ".protocell_inputs", 1, 3));
   }
@@ -194,10 +202,13 @@ Scenario parse_scenario(const std::string& text, const std::string& origin) {
     s.protocell_candidate_span = numf(j["protocell_candidate_span"], w + ".protocell_candidate_span", 0, 100);
   if (j.contains("params")) {
     check_keys(j["params"], w + ".params", {"protocell", "tentacle"});
-    if (j["params"].contains("protocell")) s.protocell_params = param_list(j["params"]["protocell"], w + ".params.protocell");
-    if (j["params"].contains("tentacle")) s.tentacle_params = param_list(j["params"]["tentacle"], w + ".params.tentacle");
+    if (j["params"].contains("protocell"))
+      s.protocell_params = param_list(j["params"]["protocell"], w + ".params.protocell");
+    if (j["params"].contains("tentacle"))
+      s.tentacle_params = param_list(j["params"]["tentacle"], w + ".params.tentacle");
   }
-  if (!j.contains("boards") || !j["boards"].is_array() || j["boards"].empty()) fail(w + ".boards", "must be a non-empty array");
+  if (!j.contains("boards") || !j["boards"].is_array() || j["boards"].empty())
+    fail(w + ".boards", "must be a non-empty array");
   if (j["boards"].size() > 126) fail(w + ".boards", "at most 126 boards (ids 1..126)");
   std::set<int> ids;
   size_t bi = 0;
@@ -233,18 +244,22 @@ Scenario parse_scenario(const std::string& text, const std::string& origin) {
     if (b.contains("neighbours")) {
       if (!b["neighbours"].is_array() || b["neighbours"].size() > board::kMaxNeighbours)
         fail(bw + ".neighbours", "must be an array of at most 8 board ids");
-      for (const json& n : b["neighbours"]) spec.neighbours.push_back(static_cast<uint8_t>(integer(n, bw + ".neighbours", 1, 126)));
+      for (const json& n : b["neighbours"])
+        spec.neighbours.push_back(static_cast<uint8_t>(integer(n, bw + ".neighbours", 1, 126)));
     }
     if (b.contains("params")) {
       check_keys(b["params"], bw + ".params", {"protocell", "tentacle"});
-      if (b["params"].contains("protocell")) spec.protocell_params = param_list(b["params"]["protocell"], bw + ".params.protocell");
-      if (b["params"].contains("tentacle")) spec.tentacle_params = param_list(b["params"]["tentacle"], bw + ".params.tentacle");
+      if (b["params"].contains("protocell"))
+        spec.protocell_params = param_list(b["params"]["protocell"], bw + ".params.protocell");
+      if (b["params"].contains("tentacle"))
+        spec.tentacle_params = param_list(b["params"]["tentacle"], bw + ".params.tentacle");
     }
     s.boards.push_back(spec);
   }
   for (const BoardSpec& b : s.boards) {
     for (uint8_t n : b.neighbours) {
-      if (!ids.count(n) || n == b.id) fail(w + ".boards", "board " + std::to_string(b.id) + " lists unknown neighbour " + std::to_string(n));
+      if (!ids.count(n) || n == b.id)
+        fail(w + ".boards", "board " + std::to_string(b.id) + " lists unknown neighbour " + std::to_string(n));
     }
   }
   if (j.contains("physics")) {
@@ -253,64 +268,90 @@ Scenario parse_scenario(const std::string& text, const std::string& origin) {
     auto& pp = s.protocell_physics;
     if (p.contains("protocell"))
       apply_fields<float>(p["protocell"], w + ".physics.protocell",
-                          {{"ambient_counts", &pp.ambient_counts}, {"drift_sigma_counts", &pp.drift_sigma_counts},
-                           {"drift_tau_s", &pp.drift_tau_s}, {"drift_sine_amplitude_counts", &pp.drift_sine_amplitude_counts},
-                           {"drift_sine_period_s", &pp.drift_sine_period_s}, {"led_max_counts", &pp.led_max_counts},
-                           {"led_gamma", &pp.led_gamma}, {"noise_floor_counts", &pp.noise_floor_counts},
-                           {"noise_per_count", &pp.noise_per_count}, {"occupant_shift_counts", &pp.occupant_shift_counts},
-                           {"occupant_range_m", &pp.occupant_range_m}, {"band_lo_duty", &pp.band_lo_duty},
-                           {"band_hi_duty", &pp.band_hi_duty}, {"band_min_counts", &pp.band_min_counts},
+                          {{"ambient_counts", &pp.ambient_counts},
+                           {"drift_sigma_counts", &pp.drift_sigma_counts},
+                           {"drift_tau_s", &pp.drift_tau_s},
+                           {"drift_sine_amplitude_counts", &pp.drift_sine_amplitude_counts},
+                           {"drift_sine_period_s", &pp.drift_sine_period_s},
+                           {"led_max_counts", &pp.led_max_counts},
+                           {"led_gamma", &pp.led_gamma},
+                           {"noise_floor_counts", &pp.noise_floor_counts},
+                           {"noise_per_count", &pp.noise_per_count},
+                           {"occupant_shift_counts", &pp.occupant_shift_counts},
+                           {"occupant_range_m", &pp.occupant_range_m},
+                           {"band_lo_duty", &pp.band_lo_duty},
+                           {"band_hi_duty", &pp.band_hi_duty},
+                           {"band_min_counts", &pp.band_min_counts},
                            {"band_max_counts", &pp.band_max_counts}},
                           {{"band_enabled", &pp.band_enabled}});
     if (const char* e = pp.validate()) fail(w + ".physics.protocell", e);
     auto& tp = s.tentacle_physics;
     if (p.contains("tentacle"))
       apply_fields<float>(p["tentacle"], w + ".physics.tentacle",
-                          {{"ambient_c", &tp.ambient_c}, {"thermal_tau_s", &tp.thermal_tau_s},
-                           {"full_drive_rise_c", &tp.full_drive_rise_c}, {"transform_start_c", &tp.transform_start_c},
-                           {"transform_finish_c", &tp.transform_finish_c}, {"rest_lowering_deg", &tp.rest_lowering_deg},
-                           {"lateral_gain_deg", &tp.lateral_gain_deg}, {"lowering_gain_deg", &tp.lowering_gain_deg},
-                           {"natural_freq_hz", &tp.natural_freq_hz}, {"damping_ratio", &tp.damping_ratio},
-                           {"sensor_arm_m", &tp.sensor_arm_m}, {"accel_noise_counts", &tp.accel_noise_counts},
-                           {"ir_counts_per_deg", &tp.ir_counts_per_deg}, {"ir_counts_per_deg_s", &tp.ir_counts_per_deg_s},
+                          {{"ambient_c", &tp.ambient_c},
+                           {"thermal_tau_s", &tp.thermal_tau_s},
+                           {"full_drive_rise_c", &tp.full_drive_rise_c},
+                           {"transform_start_c", &tp.transform_start_c},
+                           {"transform_finish_c", &tp.transform_finish_c},
+                           {"rest_lowering_deg", &tp.rest_lowering_deg},
+                           {"lateral_gain_deg", &tp.lateral_gain_deg},
+                           {"lowering_gain_deg", &tp.lowering_gain_deg},
+                           {"natural_freq_hz", &tp.natural_freq_hz},
+                           {"damping_ratio", &tp.damping_ratio},
+                           {"sensor_arm_m", &tp.sensor_arm_m},
+                           {"accel_noise_counts", &tp.accel_noise_counts},
+                           {"ir_counts_per_deg", &tp.ir_counts_per_deg},
+                           {"ir_counts_per_deg_s", &tp.ir_counts_per_deg_s},
                            {"max_substep_s", &tp.max_substep_s}});
     if (const char* e = tp.validate()) fail(w + ".physics.tentacle", e);
     auto& ip = s.ir_physics;
     if (p.contains("ir"))
       apply_fields<float>(p["ir"], w + ".physics.ir",
-                          {{"half_angle_deg", &ip.half_angle_deg}, {"range_m", &ip.range_m},
-                           {"baseline_counts", &ip.baseline_counts}, {"peak_counts", &ip.peak_counts},
-                           {"near_m", &ip.near_m}, {"noise_counts", &ip.noise_counts},
+                          {{"half_angle_deg", &ip.half_angle_deg},
+                           {"range_m", &ip.range_m},
+                           {"baseline_counts", &ip.baseline_counts},
+                           {"peak_counts", &ip.peak_counts},
+                           {"near_m", &ip.near_m},
+                           {"noise_counts", &ip.noise_counts},
                            {"response_tau_s", &ip.response_tau_s}});
     if (const char* e = ip.validate()) fail(w + ".physics.ir", e);
   }
   if (j.contains("safety")) {
-    check_keys(j["safety"], w + ".safety", {"sma_max_on_s", "sma_min_cooldown_s", "sma_duty_cap", "sma_duty_window_s", "led_duty_cap_pct"});
+    check_keys(j["safety"], w + ".safety",
+               {"sma_max_on_s", "sma_min_cooldown_s", "sma_duty_cap", "sma_duty_window_s", "led_duty_cap_pct"});
     auto& sf = s.safety;
     const json& sj = j["safety"];
     if (sj.contains("sma_max_on_s")) sf.sma_max_on_s = numf(sj["sma_max_on_s"], w + ".safety.sma_max_on_s", -1e9, 1e9);
-    if (sj.contains("sma_min_cooldown_s")) sf.sma_min_cooldown_s = numf(sj["sma_min_cooldown_s"], w + ".safety.sma_min_cooldown_s", -1e9, 1e9);
+    if (sj.contains("sma_min_cooldown_s"))
+      sf.sma_min_cooldown_s = numf(sj["sma_min_cooldown_s"], w + ".safety.sma_min_cooldown_s", -1e9, 1e9);
     if (sj.contains("sma_duty_cap")) sf.sma_duty_cap = numf(sj["sma_duty_cap"], w + ".safety.sma_duty_cap", -1e9, 1e9);
-    if (sj.contains("sma_duty_window_s")) sf.sma_duty_window_s = numf(sj["sma_duty_window_s"], w + ".safety.sma_duty_window_s", -1e9, 1e9);
-    if (sj.contains("led_duty_cap_pct")) sf.led_duty_cap_pct = numf(sj["led_duty_cap_pct"], w + ".safety.led_duty_cap_pct", -1e9, 1e9);
+    if (sj.contains("sma_duty_window_s"))
+      sf.sma_duty_window_s = numf(sj["sma_duty_window_s"], w + ".safety.sma_duty_window_s", -1e9, 1e9);
+    if (sj.contains("led_duty_cap_pct"))
+      sf.led_duty_cap_pct = numf(sj["led_duty_cap_pct"], w + ".safety.led_duty_cap_pct", -1e9, 1e9);
     if (const char* e = sf.validate()) fail(w + ".safety." + e, "out of range");
   }
   if (j.contains("occupants")) {
     if (!j["occupants"].is_array()) fail(w + ".occupants", "must be an array");
     size_t i = 0;
-    for (const json& o : j["occupants"]) s.occupants.push_back(occupant(o, w + ".occupants[" + std::to_string(i++) + "]"));
+    for (const json& o : j["occupants"])
+      s.occupants.push_back(occupant(o, w + ".occupants[" + std::to_string(i++) + "]"));
   }
   if (j.contains("bus")) {
     const json& b = j["bus"];
     check_keys(b, w + ".bus", {"enabled", "bitrate", "faults"});
     if (b.contains("enabled")) s.bus_enabled = boolean(b["enabled"], w + ".bus.enabled");
-    if (b.contains("bitrate")) s.bitrate = static_cast<uint32_t>(integer(b["bitrate"], w + ".bus.bitrate", 10000, 1000000));
+    if (b.contains("bitrate"))
+      s.bitrate = static_cast<uint32_t>(integer(b["bitrate"], w + ".bus.bitrate", 10000, 1000000));
     if (b.contains("faults")) {
       const json& f = b["faults"];
       check_keys(f, w + ".bus.faults", {"drop_probability", "bitflip_probability", "error_frame_probability"});
-      if (f.contains("drop_probability")) s.drop_probability = numf(f["drop_probability"], w + ".bus.faults.drop_probability", 0, 1);
-      if (f.contains("bitflip_probability")) s.bitflip_probability = numf(f["bitflip_probability"], w + ".bus.faults.bitflip_probability", 0, 1);
-      if (f.contains("error_frame_probability")) s.error_frame_probability = numf(f["error_frame_probability"], w + ".bus.faults.error_frame_probability", 0, 1);
+      if (f.contains("drop_probability"))
+        s.drop_probability = numf(f["drop_probability"], w + ".bus.faults.drop_probability", 0, 1);
+      if (f.contains("bitflip_probability"))
+        s.bitflip_probability = numf(f["bitflip_probability"], w + ".bus.faults.bitflip_probability", 0, 1);
+      if (f.contains("error_frame_probability"))
+        s.error_frame_probability = numf(f["error_frame_probability"], w + ".bus.faults.error_frame_probability", 0, 1);
     }
   }
   if (j.contains("power_cycles")) {
@@ -325,7 +366,8 @@ Scenario parse_scenario(const std::string& text, const std::string& origin) {
       if (!ids.count(c.board)) fail(pw + ".board", "no such board");
       c.at_s = numf(pc["at_s"], pw + ".at_s", 0, 7 * 24 * 3600.0);
       if (pc.contains("off_s")) c.off_s = numf(pc["off_s"], pw + ".off_s", 0.01, 3600);
-      if (pc.contains("during_config_write")) c.during_config_write = boolean(pc["during_config_write"], pw + ".during_config_write");
+      if (pc.contains("during_config_write"))
+        c.during_config_write = boolean(pc["during_config_write"], pw + ".during_config_write");
       if (pc.contains("cut_after_bytes")) {
         if (!c.during_config_write) fail(pw + ".cut_after_bytes", "only with during_config_write");
         c.cut_after_bytes = static_cast<uint32_t>(integer(pc["cut_after_bytes"], pw + ".cut_after_bytes", 0, 4096));
@@ -335,8 +377,10 @@ Scenario parse_scenario(const std::string& text, const std::string& origin) {
   }
   // Engine overrides must produce valid params for every board.
   for (const BoardSpec& b : s.boards) {
-    build_params(cbla::EngineParams::protocell_defaults(), s.idle, s.protocell_params, b.protocell_params, w + ".params.protocell");
-    build_params(cbla::EngineParams::tentacle_defaults(), s.idle, s.tentacle_params, b.tentacle_params, w + ".params.tentacle");
+    build_params(cbla::EngineParams::protocell_defaults(), s.idle, s.protocell_params, b.protocell_params,
+                 w + ".params.protocell");
+    build_params(cbla::EngineParams::tentacle_defaults(), s.idle, s.tentacle_params, b.tentacle_params,
+                 w + ".params.tentacle");
   }
   return s;
 }

@@ -73,8 +73,7 @@ std::string resolve_scenario_path(const std::string& arg, const std::string& sce
 Scenario load_scenario(const std::string& path);
 Scenario parse_scenario(const std::string& json_text, const std::string& origin);
 // Engine params of a node type with the overrides applied (throws on bad names/values).
-cbla::EngineParams build_params(cbla::EngineParams base, bool idle,
-                                const std::vector<std::pair<std::string, float>>& a,
+cbla::EngineParams build_params(cbla::EngineParams base, bool idle, const std::vector<std::pair<std::string, float>>& a,
                                 const std::vector<std::pair<std::string, float>>& b, const std::string& what);
 
 }  // namespace cbla::sim

@@ -87,7 +87,8 @@ void Runner::setup_bus() {
   bus_->set_faults(f);
   for (SimBoard& b : boards_) {
     b.port = bus_->attach("board" + std::to_string(b.spec.id));
-    if (b.port == simbus::kInvalidPort) throw std::runtime_error("bus: cannot attach board " + std::to_string(b.spec.id));
+    if (b.port == simbus::kInvalidPort)
+      throw std::runtime_error("bus: cannot attach board " + std::to_string(b.spec.id));
   }
   if (opt_.bus_log) {
     bus_log_ = std::make_unique<BusLog>(opt_.out_dir + "/bus.log");
@@ -162,7 +163,8 @@ void Runner::power_off(size_t i, float off_s) {
 void Runner::apply_power_cycles() {
   for (size_t c = 0; c < sc_.power_cycles.size(); ++c) {
     const PowerCycle& pc = sc_.power_cycles[c];
-    if (cycle_done_[c] || cycle_armed_[c] || static_cast<double>(clock_us_) < static_cast<double>(pc.at_s) * 1e6) continue;
+    if (cycle_done_[c] || cycle_armed_[c] || static_cast<double>(clock_us_) < static_cast<double>(pc.at_s) * 1e6)
+      continue;
     for (size_t i = 0; i < boards_.size(); ++i) {
       SimBoard& b = boards_[i];
       if (b.spec.id != pc.board) continue;
@@ -210,8 +212,8 @@ void Runner::on_step(size_t bi, const board::StepEvent& ev) {
 }
 
 void Runner::write_summary(const RunResult& res) const {
-  const SummaryInput in{sc_,    path_,  seed_,       opt_.policy,   res,       static_cast<double>(clock_us_) * 1e-6,
-                        boards_, stats_, room_,      bus_.get(),    server_.get(), host_port_};
+  const SummaryInput in{sc_,     path_,  seed_, opt_.policy, res,           static_cast<double>(clock_us_) * 1e-6,
+                        boards_, stats_, room_, bus_.get(),  server_.get(), host_port_};
   const nlohmann::json summary = summary_json(in);
   if (opt_.progress) print_wake_order(summary);
   write_json(opt_.out_dir + "/summary.json", summary);
@@ -240,7 +242,8 @@ void Runner::boot_board(size_t i, bool with_bus) {
   cfg.protocell_candidate_span = sc_.protocell_candidate_span;
   cfg.protocell_inputs = sc_.protocell_inputs;
   cfg.neighbour_count = static_cast<uint8_t>(b.spec.neighbours.size());
-  for (size_t k = 0; k < b.spec.neighbours.size() && k < board::kMaxNeighbours; ++k) cfg.neighbours[k] = b.spec.neighbours[k];
+  for (size_t k = 0; k < b.spec.neighbours.size() && k < board::kMaxNeighbours; ++k)
+    cfg.neighbours[k] = b.spec.neighbours[k];
   board::BoardSink* sink = b.sink.get();
   if (with_bus) {
     // The board's bus service; what it hears from the board it passes on
@@ -351,13 +354,14 @@ RunResult Runner::run() {
   if (server_) {
     server_->stop();
     const simbus::SocketcandStats st = server_->stats();
-    std::fprintf(stderr,
-                 "cbla-sim: socketcand: %llu clients (%llu turned away: table full, %llu closed: no handshake, %llu "
-                 "closed: not reading), %llu frames from clients, %llu refused (inbox full)\n",
-                 static_cast<unsigned long long>(st.clients_accepted), static_cast<unsigned long long>(st.clients_rejected),
-                 static_cast<unsigned long long>(st.clients_reaped_handshake),
-                 static_cast<unsigned long long>(st.clients_reaped_stalled),
-                 static_cast<unsigned long long>(st.frames_from_clients), static_cast<unsigned long long>(st.inbox_overflow));
+    std::fprintf(
+        stderr,
+        "cbla-sim: socketcand: %llu clients (%llu turned away: table full, %llu closed: no handshake, %llu "
+        "closed: not reading), %llu frames from clients, %llu refused (inbox full)\n",
+        static_cast<unsigned long long>(st.clients_accepted), static_cast<unsigned long long>(st.clients_rejected),
+        static_cast<unsigned long long>(st.clients_reaped_handshake),
+        static_cast<unsigned long long>(st.clients_reaped_stalled),
+        static_cast<unsigned long long>(st.frames_from_clients), static_cast<unsigned long long>(st.inbox_overflow));
   }
   write_trees("");
   write_summary(res);

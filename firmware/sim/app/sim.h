@@ -16,11 +16,11 @@ struct RunOptions {
   cbla::Policy policy = cbla::Policy::kCbla;
   float duration_s = -1.0f;  // < 0: the scenario's
   bool realtime = false;
-  std::string socketcand;    // "HOST:PORT" or empty
+  std::string socketcand;  // "HOST:PORT" or empty
   bool progress = true;
   bool write_steps = true;
-  uint32_t steps_every = 1;  // steps.csv keeps every Nth step of each engine (summary uses all)
-  bool bus_log = true;       // bus.log of every frame
+  uint32_t steps_every = 1;                 // steps.csv keeps every Nth step of each engine (summary uses all)
+  bool bus_log = true;                      // bus.log of every frame
   const std::atomic<bool>* stop = nullptr;  // set by SIGINT
 };
 

@@ -16,13 +16,13 @@ struct Column {
 
 // A column printing one value of the step: `fmt` and `value` may use `row`,
 // `ev` (the board's StepEvent) and `r` (the engine's StepRecord).
-#define CBLA_STEP_COLUMN(name, fmt, value)                    \
-  Column {                                                    \
-    name, [](std::FILE* f, const StepRow& row) {              \
-      [[maybe_unused]] const board::StepEvent& ev = row.ev;   \
+#define CBLA_STEP_COLUMN(name, fmt, value)                     \
+  Column {                                                     \
+    name, [](std::FILE* f, const StepRow& row) {               \
+      [[maybe_unused]] const board::StepEvent& ev = row.ev;    \
       [[maybe_unused]] const cbla::StepRecord& r = *ev.record; \
-      std::fprintf(f, fmt, value);                            \
-    }                                                         \
+      std::fprintf(f, fmt, value);                             \
+    }                                                          \
   }
 
 // The sensor inputs after the step, s0..s4; empty past the node's |S|.

@@ -213,15 +213,17 @@ json summary_json(const SummaryInput& in) {
 void print_wake_order(const json& summary) {
   for (const json& w : summary["wake_order"]) {
     const json& per = w["left_idle_at_s"];
-    std::printf("occupant %zu enters at %.1f s; boards leave idle in this order:\n",
-                w["occupant"].get<size_t>() + 1, w["enter_s"].get<double>());
+    std::printf("occupant %zu enters at %.1f s; boards leave idle in this order:\n", w["occupant"].get<size_t>() + 1,
+                w["enter_s"].get<double>());
     for (const json& id : w["board_order"]) {
       const int board_id = id.get<int>();
       std::printf("  board %d at %.1f s:", board_id, per[std::to_string(board_id) + "/protocell"].get<double>());
       for (auto it = per.begin(); it != per.end(); ++it) {
         if (board_of(it.key()) != board_id) continue;
-        if (it.value().is_null()) std::printf("  %s -", it.key().c_str() + it.key().find('/') + 1);
-        else std::printf("  %s %.1f s", it.key().c_str() + it.key().find('/') + 1, it.value().get<double>());
+        if (it.value().is_null())
+          std::printf("  %s -", it.key().c_str() + it.key().find('/') + 1);
+        else
+          std::printf("  %s %.1f s", it.key().c_str() + it.key().find('/') + 1, it.value().get<double>());
       }
       std::printf("\n");
     }

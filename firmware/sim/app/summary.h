@@ -26,7 +26,7 @@ struct SummaryInput {
   const std::vector<SimBoard>& boards;
   const std::vector<NodeStats>& stats;  // board-major, board::kNodesPerBoard per board
   const physics::Occupants& room;
-  const simbus::SimBus* bus;                // null: no bus
+  const simbus::SimBus* bus;               // null: no bus
   const simbus::SocketcandServer* server;  // null: no socketcand endpoint
   int host_port;                           // the server's port on the bus
 };

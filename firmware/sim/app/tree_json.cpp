@@ -14,8 +14,12 @@ json tree_json(const cbla::Engine& e) {
   for (uint8_t id = 0; id < cbla::kMaxRegions; ++id) {
     cbla::RegionSnapshot s;
     if (!e.snapshot(id, &s)) continue;
-    json r = {{"id", s.id}, {"leaf", s.leaf}, {"exemplars", s.exemplars}, {"mean_error", s.mean_error},
-              {"action_value", s.action_value}, {"tau1", s.tau1}};
+    json r = {{"id", s.id},
+              {"leaf", s.leaf},
+              {"exemplars", s.exemplars},
+              {"mean_error", s.mean_error},
+              {"action_value", s.action_value},
+              {"tau1", s.tau1}};
     r["parent"] = s.parent == cbla::kNoRegion ? json(nullptr) : json(s.parent);
     if (!s.leaf) {
       r["left"] = s.left;

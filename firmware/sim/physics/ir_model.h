@@ -16,11 +16,11 @@
 namespace cbla::physics {
 
 struct IrParams {
-  float x_m = 0.0f;             // sensor position in the room
+  float x_m = 0.0f;  // sensor position in the room
   float y_m = 0.0f;
-  float facing_deg = 0.0f;      // 0 = +x, 90 = +y
-  float half_angle_deg = 15.0f; // deg, half-width of the sector in which a body counts
-  float range_m = 1.5f;         // m, nothing beyond this is seen
+  float facing_deg = 0.0f;       // 0 = +x, 90 = +y
+  float half_angle_deg = 15.0f;  // deg, half-width of the sector in which a body counts
+  float range_m = 1.5f;          // m, nothing beyond this is seen
 
   float baseline_counts = 300.0f;  // counts, empty room (background reflection)
   float peak_counts = 3500.0f;     // counts, body at or closer than near_m
@@ -44,9 +44,9 @@ class IrModel {
 
   uint16_t read_counts();  // one conversion, fresh noise each call
 
-  float occupant_counts(float distance_m) const;  // noise-free curve; 0 for kNoOccupant
+  float occupant_counts(float distance_m) const;             // noise-free curve; 0 for kNoOccupant
   float occupant_distance_m() const { return distance_m_; }  // last update; kNoOccupant if none
-  float expected_counts() const { return level_; }             // lagged noise-free level
+  float expected_counts() const { return level_; }           // lagged noise-free level
   const IrParams& params() const { return params_; }
 
  private:

@@ -25,9 +25,9 @@ struct Waypoint {
 };
 
 struct OccupantPath {
-  float enter_s = 0.0f;        // s, occupant appears
-  float leave_s = kNoOccupant; // s, occupant disappears (infinity: stays)
-  float radius_m = 0.2f;       // m, body half-width: an adult's shoulders
+  float enter_s = 0.0f;         // s, occupant appears
+  float leave_s = kNoOccupant;  // s, occupant disappears (infinity: stays)
+  float radius_m = 0.2f;        // m, body half-width: an adult's shoulders
   // Strictly increasing t_s. Before the first waypoint the occupant stands at
   // it, after the last one at the last.
   std::vector<Waypoint> waypoints;
@@ -41,7 +41,7 @@ struct OccupantPath {
 struct ViewCone {
   float x_m = 0.0f;
   float y_m = 0.0f;
-  float facing_deg = 0.0f;      // 0 = +x, 90 = +y
+  float facing_deg = 0.0f;  // 0 = +x, 90 = +y
   float half_angle_deg = 15.0f;
   float range_m = 1.5f;
 

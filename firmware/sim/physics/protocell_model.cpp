@@ -22,8 +22,8 @@ const char* ProtocellParams::validate() const {
     if (!finite(band_lo_duty) || !finite(band_hi_duty) || band_lo_duty < 0.0f || band_hi_duty > 100.0f ||
         band_lo_duty > band_hi_duty)
       return "protocell band duties must satisfy 0 <= lo <= hi <= 100";
-    if (!finite(band_min_counts) || !finite(band_max_counts) || band_min_counts < 0.0f ||
-        band_max_counts > 4095.0f || band_min_counts > band_max_counts)
+    if (!finite(band_min_counts) || !finite(band_max_counts) || band_min_counts < 0.0f || band_max_counts > 4095.0f ||
+        band_min_counts > band_max_counts)
       return "protocell band counts must satisfy 0 <= min <= max <= 4095";
   }
   return nullptr;
@@ -36,9 +36,7 @@ ProtocellModel::ProtocellModel(const ProtocellParams& params, uint64_t seed)
   walk_counts_ = params_.drift_sigma_counts * process_.gaussian();
 }
 
-void ProtocellModel::set_duty(float duty_pct) {
-  duty_ = std::isnan(duty_pct) ? 0.0f : clampf(duty_pct, 0.0f, 100.0f);
-}
+void ProtocellModel::set_duty(float duty_pct) { duty_ = std::isnan(duty_pct) ? 0.0f : clampf(duty_pct, 0.0f, 100.0f); }
 
 void ProtocellModel::update(float t_s, float dt_s, const Occupants* room) {
   if (finite(t_s)) t_s_ = t_s;
@@ -51,7 +49,8 @@ void ProtocellModel::update(float t_s, float dt_s, const Occupants* room) {
   occupant_counts_ = 0.0f;
   if (room != nullptr) {
     const float d = room->nearest_distance(params_.x_m, params_.y_m, t_s_);
-    if (d < params_.occupant_range_m) occupant_counts_ = params_.occupant_shift_counts * (1.0f - d / params_.occupant_range_m);
+    if (d < params_.occupant_range_m)
+      occupant_counts_ = params_.occupant_shift_counts * (1.0f - d / params_.occupant_range_m);
   }
 }
 

@@ -20,25 +20,25 @@ struct ProtocellParams {
   float x_m = 0.0f;  // position in the room, for occupant shading
   float y_m = 0.0f;
 
-  float ambient_counts = 400.0f;           // counts, LED off, dim gallery
-  float drift_sigma_counts = 5.0f;         // counts, stationary std of the random walk
-  float drift_tau_s = 120.0f;              // s, mean-reversion time of the walk
+  float ambient_counts = 400.0f;             // counts, LED off, dim gallery
+  float drift_sigma_counts = 5.0f;           // counts, stationary std of the random walk
+  float drift_tau_s = 120.0f;                // s, mean-reversion time of the walk
   float drift_sine_amplitude_counts = 0.0f;  // counts, optional slow swing (off)
-  float drift_sine_period_s = 600.0f;      // s
+  float drift_sine_period_s = 600.0f;        // s
 
   float led_max_counts = 3200.0f;  // counts added at duty 100
   float led_gamma = 1.0f;          // curvature of the duty->light curve; 1 = linear, as PWM dimming is
 
-  float noise_floor_counts = 2.0f;     // counts, sigma at duty 0
-  float noise_per_count = 0.018125f;   // sigma growth per count of LED light (60 at duty 100)
+  float noise_floor_counts = 2.0f;    // counts, sigma at duty 0
+  float noise_per_count = 0.018125f;  // sigma growth per count of LED light (60 at duty 100)
 
   float occupant_shift_counts = -40.0f;  // counts, ambient change with a body at 0 m
   float occupant_range_m = 1.0f;         // m, shading fades linearly to 0 here
 
-  bool band_enabled = false;      // unlearnable band off by default
-  float band_lo_duty = 40.0f;     // duty %, inclusive
-  float band_hi_duty = 60.0f;     // duty %, inclusive
-  float band_min_counts = 0.0f;   // uniform noise range inside the band
+  bool band_enabled = false;     // unlearnable band off by default
+  float band_lo_duty = 40.0f;    // duty %, inclusive
+  float band_hi_duty = 60.0f;    // duty %, inclusive
+  float band_min_counts = 0.0f;  // uniform noise range inside the band
   float band_max_counts = 4095.0f;
 
   const char* validate() const;

@@ -6,24 +6,28 @@
 namespace cbla::physics {
 
 const char* TentacleParams::validate() const {
-  if (!finite(ambient_c) || ambient_c < -40.0f || ambient_c > 60.0f) return "tentacle ambient_c must be in [-40, 60] degC";
+  if (!finite(ambient_c) || ambient_c < -40.0f || ambient_c > 60.0f)
+    return "tentacle ambient_c must be in [-40, 60] degC";
   if (!finite(thermal_tau_s) || thermal_tau_s <= 0.0f) return "tentacle thermal_tau_s must be > 0";
   if (!finite(full_drive_rise_c) || full_drive_rise_c <= 0.0f) return "tentacle full_drive_rise_c must be > 0";
   if (!finite(transform_start_c) || !finite(transform_finish_c) || transform_finish_c <= transform_start_c)
     return "tentacle transform_finish_c must be above transform_start_c";
   if (transform_start_c <= ambient_c) return "tentacle transform_start_c must be above ambient_c";
-  if (!finite(rest_lowering_deg) || std::fabs(rest_lowering_deg) > 90.0f) return "tentacle rest_lowering_deg must be in [-90, 90]";
-  if (!finite(lateral_gain_deg) || std::fabs(lateral_gain_deg) > 90.0f) return "tentacle lateral_gain_deg must be in [-90, 90]";
-  if (!finite(lowering_gain_deg) || std::fabs(lowering_gain_deg) > 90.0f) return "tentacle lowering_gain_deg must be in [-90, 90]";
+  if (!finite(rest_lowering_deg) || std::fabs(rest_lowering_deg) > 90.0f)
+    return "tentacle rest_lowering_deg must be in [-90, 90]";
+  if (!finite(lateral_gain_deg) || std::fabs(lateral_gain_deg) > 90.0f)
+    return "tentacle lateral_gain_deg must be in [-90, 90]";
+  if (!finite(lowering_gain_deg) || std::fabs(lowering_gain_deg) > 90.0f)
+    return "tentacle lowering_gain_deg must be in [-90, 90]";
   if (!finite(natural_freq_hz) || natural_freq_hz <= 0.0f || natural_freq_hz > 20.0f)
     return "tentacle natural_freq_hz must be in (0, 20]";
-  if (!finite(damping_ratio) || damping_ratio < 0.0f || damping_ratio > 10.0f) return "tentacle damping_ratio must be in [0, 10]";
+  if (!finite(damping_ratio) || damping_ratio < 0.0f || damping_ratio > 10.0f)
+    return "tentacle damping_ratio must be in [0, 10]";
   if (!finite(sensor_arm_m) || sensor_arm_m < 0.0f) return "tentacle sensor_arm_m must be >= 0";
   if (!finite(accel_noise_counts) || accel_noise_counts < 0.0f) return "tentacle accel_noise_counts must be >= 0";
   if (!finite(ir_counts_per_deg) || !finite(ir_counts_per_deg_s)) return "tentacle IR disturbance gains must be finite";
   // Semi-implicit Euler on the frond needs w*h well below 2; keep it below 0.2.
-  if (!finite(max_substep_s) || max_substep_s <= 0.0f ||
-      2.0f * kPi * natural_freq_hz * max_substep_s > 0.2f)
+  if (!finite(max_substep_s) || max_substep_s <= 0.0f || 2.0f * kPi * natural_freq_hz * max_substep_s > 0.2f)
     return "tentacle max_substep_s must be > 0 and below 0.2 / (2 pi natural_freq_hz)";
   return nullptr;
 }

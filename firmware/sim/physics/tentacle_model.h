@@ -30,26 +30,26 @@ enum class SmaWire : uint8_t { kLeft = 0, kRight = 1 };
 
 struct TentacleParams {
   // SMA wire thermal model (both wires alike).
-  float ambient_c = 22.0f;            // degC, room temperature
-  float thermal_tau_s = 8.0f;         // s, heating and cooling time constant
-  float full_drive_rise_c = 150.0f;   // degC above ambient if driven at duty 1 forever
-  float transform_start_c = 45.0f;    // degC, contraction begins
-  float transform_finish_c = 75.0f;   // degC, contraction complete
+  float ambient_c = 22.0f;           // degC, room temperature
+  float thermal_tau_s = 8.0f;        // s, heating and cooling time constant
+  float full_drive_rise_c = 150.0f;  // degC above ambient if driven at duty 1 forever
+  float transform_start_c = 45.0f;   // degC, contraction begins
+  float transform_finish_c = 75.0f;  // degC, contraction complete
 
   // Frond mechanics.
-  float rest_lowering_deg = 0.0f;    // deg, frond tilt with both wires relaxed
-  float lateral_gain_deg = 25.0f;    // deg sideways for one wire fully contracted
-  float lowering_gain_deg = 30.0f;   // deg lowered with both wires contracted
-  float natural_freq_hz = 1.0f;      // Hz, frond + lever oscillation
-  float damping_ratio = 0.35f;       // -, slight overshoot (~30 % for a step)
-  float sensor_arm_m = 0.2f;         // m, pivot to accelerometer (motion term)
+  float rest_lowering_deg = 0.0f;   // deg, frond tilt with both wires relaxed
+  float lateral_gain_deg = 25.0f;   // deg sideways for one wire fully contracted
+  float lowering_gain_deg = 30.0f;  // deg lowered with both wires contracted
+  float natural_freq_hz = 1.0f;     // Hz, frond + lever oscillation
+  float damping_ratio = 0.35f;      // -, slight overshoot (~30 % for a step)
+  float sensor_arm_m = 0.2f;        // m, pivot to accelerometer (motion term)
 
   // Accelerometer.
   float accel_noise_counts = 2.0f;  // counts (LSB) rms per axis: sensor + frond vibration
 
   // Disturbance of the cluster's IR sensor by the frond.
-  float ir_counts_per_deg = 1.0f;      // counts per degree of deflection from rest
-  float ir_counts_per_deg_s = 0.2f;    // counts per deg/s of frond speed
+  float ir_counts_per_deg = 1.0f;    // counts per degree of deflection from rest
+  float ir_counts_per_deg_s = 0.2f;  // counts per deg/s of frond speed
 
   float max_substep_s = 0.005f;  // s, integration step bound (stable for w*h << 1)
 
@@ -108,7 +108,10 @@ class TentacleModel {
 // mean x/y/z over its 12.5 s loop).
 class AccelAverager {
  public:
-  void reset() { n_ = 0U; sx_ = sy_ = sz_ = 0.0f; }
+  void reset() {
+    n_ = 0U;
+    sx_ = sy_ = sz_ = 0.0f;
+  }
   void add(const AccelCounts& s);
   std::size_t count() const { return n_; }
   AccelMean mean() const;  // zeros if empty

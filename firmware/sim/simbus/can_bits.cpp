@@ -35,8 +35,8 @@ uint32_t frame_bitstream(const bus::CanFrame& frame, uint8_t* bits, size_t capac
   ok = ok && put_bits(bits, capacity, &n, 1U, 1U);                // SRR (recessive)
   ok = ok && put_bits(bits, capacity, &n, 1U, 1U);                // IDE (recessive: extended)
   ok = ok && put_bits(bits, capacity, &n, frame.id & 0x3FFFFU, 18U);
-  ok = ok && put_bits(bits, capacity, &n, 0U, 1U);    // RTR (dominant: data frame)
-  ok = ok && put_bits(bits, capacity, &n, 0U, 2U);    // r1, r0
+  ok = ok && put_bits(bits, capacity, &n, 0U, 1U);  // RTR (dominant: data frame)
+  ok = ok && put_bits(bits, capacity, &n, 0U, 2U);  // r1, r0
   ok = ok && put_bits(bits, capacity, &n, frame.len, 4U);
   for (uint8_t i = 0; ok && i < frame.len; ++i) ok = put_bits(bits, capacity, &n, frame.data[i], 8U);
   if (!ok) return 0U;

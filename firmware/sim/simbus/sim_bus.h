@@ -46,9 +46,9 @@ constexpr int kInvalidPort = -1;
 constexpr size_t kMaxPorts = 1024U;
 
 struct SimBusConfig {
-  uint32_t bitrate = 1000000U;        // bit/s; clamped to [1000, 1000000] (classic CAN)
-  uint32_t tx_mailbox_depth = 32U;    // default per port, frame in flight included
-  uint32_t rx_queue_depth = 256U;     // default per port (ignored when a callback is set)
+  uint32_t bitrate = 1000000U;      // bit/s; clamped to [1000, 1000000] (classic CAN)
+  uint32_t tx_mailbox_depth = 32U;  // default per port, frame in flight included
+  uint32_t rx_queue_depth = 256U;   // default per port (ignored when a callback is set)
 };
 
 // Faults for one run. All probabilities are per transmitted frame in [0, 1]
@@ -82,7 +82,9 @@ struct LatencyStats {
   uint64_t count = 0U;
   uint64_t sum_ns = 0U;
   uint64_t max_ns = 0U;
-  double mean_us() const { return count == 0U ? 0.0 : static_cast<double>(sum_ns) / static_cast<double>(count) / 1000.0; }
+  double mean_us() const {
+    return count == 0U ? 0.0 : static_cast<double>(sum_ns) / static_cast<double>(count) / 1000.0;
+  }
   double max_us() const { return static_cast<double>(max_ns) / 1000.0; }
   void add(uint64_t ns) {
     ++count;
@@ -120,7 +122,9 @@ struct BusStats {
   uint64_t corrupted = 0U;
   uint64_t busy_ns = 0U;     // bus occupied within the window
   uint64_t elapsed_ns = 0U;  // window length (since construction or reset_stats)
-  double load_pct() const { return elapsed_ns == 0U ? 0.0 : 100.0 * static_cast<double>(busy_ns) / static_cast<double>(elapsed_ns); }
+  double load_pct() const {
+    return elapsed_ns == 0U ? 0.0 : 100.0 * static_cast<double>(busy_ns) / static_cast<double>(elapsed_ns);
+  }
 };
 
 class SimBus {

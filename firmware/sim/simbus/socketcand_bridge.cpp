@@ -4,9 +4,8 @@ namespace cbla::simbus {
 
 int bridge_bus_to_server(SimBus& bus, SocketcandServer& server, int host_port) {
   SocketcandServer* s = &server;
-  return bus.add_listener([s, host_port](const Delivery& d) {
-    s->publish(d.frame, d.timestamp_us, d.src_port == host_port ? d.tag : 0U);
-  });
+  return bus.add_listener(
+      [s, host_port](const Delivery& d) { s->publish(d.frame, d.timestamp_us, d.src_port == host_port ? d.tag : 0U); });
 }
 
 size_t inject_client_frames(SocketcandServer& server, SimBus& bus, int host_port, size_t max_frames) {

@@ -65,8 +65,8 @@ bool valid_channel_name(const char* name, size_t len) {
   if (name == nullptr || len == 0U || len > kMaxChannelName) return false;
   for (size_t i = 0; i < len; ++i) {
     const char c = name[i];
-    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_' ||
-                    c == '.' || c == '-';
+    const bool ok =
+        (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_' || c == '.' || c == '-';
     if (!ok) return false;
   }
   return true;
@@ -109,7 +109,7 @@ Command parse_command(const char* body, size_t len) {
   }
   if (token_is(verb, "rawmode") || token_is(verb, "bcmmode") || token_is(verb, "echo")) {
     if (ntok != 1U) return cmd;
-    cmd.kind = token_is(verb, "rawmode") ? CommandKind::kRawMode
+    cmd.kind = token_is(verb, "rawmode")   ? CommandKind::kRawMode
                : token_is(verb, "bcmmode") ? CommandKind::kBcmMode
                                            : CommandKind::kEcho;
     return cmd;

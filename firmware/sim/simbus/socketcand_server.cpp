@@ -65,13 +65,13 @@ struct SocketcandServer::Client {
   uint32_t id = 0U;
   State state = State::kGreeted;
   socketcand::MessageSplitter splitter;
-  std::string out;      // bytes to send; out_off of them already sent
+  std::string out;  // bytes to send; out_off of them already sent
   size_t out_off = 0U;
-  std::string held;     // frames published during the rawmode quiet period
+  std::string held;  // frames published during the rawmode quiet period
   Clock::time_point quiet_until{};
   uint64_t garbage_seen = 0U;
   bool closing = false;
-  bool reached_raw = false;           // the handshake was completed once
+  bool reached_raw = false;  // the handshake was completed once
   Clock::time_point connected_at{};
   Clock::time_point last_progress{};  // output last drained or moved
 
@@ -438,8 +438,10 @@ bool SocketcandServer::read_client(Client& c) {
 void SocketcandServer::count_socket_error(int err) {
   // ETIMEDOUT: the kernel gave up on a peer that took no data for the
   // TCP_USER_TIMEOUT (the stall timeout): reaped as stalled.
-  if (err == ETIMEDOUT) ++n_.clients_reaped_stalled;
-  else ++n_.clients_closed;
+  if (err == ETIMEDOUT)
+    ++n_.clients_reaped_stalled;
+  else
+    ++n_.clients_closed;
 }
 
 void SocketcandServer::reap_idle_locked() {
@@ -520,8 +522,7 @@ void SocketcandServer::run() {
       // publish would then not wake us (a lost wake-up until poll times out).
       // Anything published before the re-arm is flushed below anyway.
       char drain[64];
-      while (read(wake_pipe_[0], drain, sizeof drain) > 0) {
-      }
+      while (read(wake_pipe_[0], drain, sizeof drain) > 0) {}
       wake_pending_ = false;
     }
     // Only this thread adds or removes clients, so index i + 2 of fds is

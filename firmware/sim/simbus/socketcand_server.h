@@ -61,16 +61,16 @@ struct SocketcandServerConfig {
   uint16_t port = 29536U;          // 0 = any free port (see port() after start)
   std::string channel = "can0";    // required channel name; empty = any valid name
   size_t max_clients = 8U;
-  size_t max_message_len = 256U;         // body of one '<...>' message, bytes
-  uint64_t max_garbage_bytes = 65536U;   // junk a client may send before it is dropped
-  size_t client_output_limit = 262144U;  // pending bytes per client before frames drop
-  int socket_send_buffer = 65536;        // SO_SNDBUF per client (0 = kernel default): bounds
-                                         // what hides in the kernel beyond the limit above
-  size_t inbox_capacity = 4096U;         // frames from clients awaiting pop_client_frame()
-  size_t inbox_per_client = 1024U;       // of those, at most this many from one client
-  uint32_t handshake_timeout_ms = 3000U; // connected but not in raw mode by then: closed
-  uint32_t stall_timeout_ms = 10000U;    // output pending and not one byte taken for this long: closed
-  uint32_t rawmode_quiet_ms = 200U;      // see the quirk above
+  size_t max_message_len = 256U;          // body of one '<...>' message, bytes
+  uint64_t max_garbage_bytes = 65536U;    // junk a client may send before it is dropped
+  size_t client_output_limit = 262144U;   // pending bytes per client before frames drop
+  int socket_send_buffer = 65536;         // SO_SNDBUF per client (0 = kernel default): bounds
+                                          // what hides in the kernel beyond the limit above
+  size_t inbox_capacity = 4096U;          // frames from clients awaiting pop_client_frame()
+  size_t inbox_per_client = 1024U;        // of those, at most this many from one client
+  uint32_t handshake_timeout_ms = 3000U;  // connected but not in raw mode by then: closed
+  uint32_t stall_timeout_ms = 10000U;     // output pending and not one byte taken for this long: closed
+  uint32_t rawmode_quiet_ms = 200U;       // see the quirk above
 };
 
 struct SocketcandStats {
@@ -128,13 +128,14 @@ class SocketcandServer {
   struct Client;
   void run();
   void accept_clients();
-  bool read_client(Client& c);    // false: close it
+  bool read_client(Client& c);  // false: close it
   bool handle_message(Client& c, const char* body, size_t len);
-  bool flush_client(Client& c);   // false: close it; needs mu_
+  bool flush_client(Client& c);                              // false: close it; needs mu_
   void queue_text(Client& c, const char* text, size_t len);  // needs mu_
   void close_client_locked(size_t index);
   void reap_idle_locked();
-  void count_socket_error(int err);  // closed by a socket error: which counter  // marks clients past their handshake or stall timeout as closing
+  void count_socket_error(int err);  // closed by a socket error: which counter  // marks clients past their handshake
+                                     // or stall timeout as closing
   void wake();
 
   SocketcandServerConfig config_;
@@ -163,11 +164,10 @@ class SocketcandServer {
   std::atomic<uint64_t> clients_now_{0U};
   std::atomic<uint64_t> raw_clients_{0U};
   struct Counters {
-    std::atomic<uint64_t> clients_accepted{0U}, clients_rejected{0U}, clients_closed{0U},
-        clients_dropped_overlong{0U}, clients_dropped_garbage{0U}, messages{0U}, bad_messages{0U},
-        garbage_bytes{0U}, frames_from_clients{0U}, inbox_overflow{0U}, frames_published{0U},
-        frames_queued_to_clients{0U}, frames_dropped_slow{0U}, clients_reaped_handshake{0U},
-        clients_reaped_stalled{0U};
+    std::atomic<uint64_t> clients_accepted{0U}, clients_rejected{0U}, clients_closed{0U}, clients_dropped_overlong{0U},
+        clients_dropped_garbage{0U}, messages{0U}, bad_messages{0U}, garbage_bytes{0U}, frames_from_clients{0U},
+        inbox_overflow{0U}, frames_published{0U}, frames_queued_to_clients{0U}, frames_dropped_slow{0U},
+        clients_reaped_handshake{0U}, clients_reaped_stalled{0U};
   };
   Counters n_;
 };

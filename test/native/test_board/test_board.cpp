@@ -21,12 +21,17 @@ class TestHal final : public board::Hal {
   uint32_t ir_reads = 0, accel_reads = 0;
   uint64_t now_us() override { return t_us; }
   uint16_t read_ambient_light() override { return light; }
-  uint16_t read_ir() override { ++ir_reads; return ir; }
+  uint16_t read_ir() override {
+    ++ir_reads;
+    return ir;
+  }
   void set_led_duty(float d) override { led = d; }
   void set_sma(uint8_t t, uint8_t w, bool on) override { wire[t][w] = on; }
   bool read_accel(uint8_t, board::AccelCounts* a) override {
     ++accel_reads;
-    a->x = 0; a->y = 0; a->z = 256;
+    a->x = 0;
+    a->y = 0;
+    a->z = 256;
     return accel_ok;
   }
 };
@@ -138,8 +143,8 @@ TEST(Board, RandomPolicyNeverDrivesWiresBeyondLimitsOrLedAboveCap) {
   RecordingSink sink;
   board::BoardConfig cfg = config();
   cfg.policy = cbla::Policy::kRandom;
-  cfg.sma_activation_s = 6.0f;       // asks for more than the 4 s limit
-  cfg.tentacle_period_s = 10.0f;     // and for reactivation after 4 s of cool-down
+  cfg.sma_activation_s = 6.0f;    // asks for more than the 4 s limit
+  cfg.tentacle_period_s = 10.0f;  // and for reactivation after 4 s of cool-down
   ASSERT_TRUE(b->init(&hal, &sink, cfg));
   uint64_t on_since[3][2] = {}, off_since[3][2] = {};
   bool prev[3][2] = {};
@@ -192,7 +197,7 @@ TEST(Board, SyncGroupsRunAtTheirPeriods) {
       EXPECT_EQ(s.t_us % 12500000u, 0u);
     }
   }
-  EXPECT_NEAR(protocell, 2000, 1);  // 100 s / 0.05 s (first boundary only sets S(0))
+  EXPECT_NEAR(protocell, 2000, 1);                        // 100 s / 0.05 s (first boundary only sets S(0))
   for (int k = 0; k < 3; ++k) EXPECT_EQ(tentacle[k], 8);  // 100 s / 12.5 s
   // The accelerometers were sampled every 0.1 s during the tentacle periods.
   EXPECT_NEAR(static_cast<double>(hal.accel_reads) / 3.0, 1000.0, 15.0);

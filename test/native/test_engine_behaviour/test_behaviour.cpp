@@ -8,8 +8,8 @@
 #include <string>
 #include <vector>
 
-#include "cbla/engine.h"
 #include "../support/engine_test_support.h"
+#include "cbla/engine.h"
 
 using namespace cbla;
 
@@ -95,7 +95,8 @@ TEST(EngineBehaviour, ExploresLowNoiseFirstAndSplitsByNoise) {
     // Find the leaf the engine uses for LED = 0 in the final records.
     for (auto it = run.records.rbegin(); it != run.records.rend(); ++it) {
       if (it->m[0] <= 10.0f) {
-        for (const RegionSnapshot& leaf : run.leaves) if (leaf.id == it->region) low = &leaf;
+        for (const RegionSnapshot& leaf : run.leaves)
+          if (leaf.id == it->region) low = &leaf;
         break;
       }
     }
@@ -103,8 +104,8 @@ TEST(EngineBehaviour, ExploresLowNoiseFirstAndSplitsByNoise) {
                     low->mean_error <= low_error + 1e-3f;
     if (!ok) {
       ADD_FAILURE() << "seed " << seed << ": early " << early << " start " << uniform_start << " regions "
-                    << int(final_regions) << " low-region error " << (low ? low->mean_error : -1.0f)
-                    << " lowest " << low_error;
+                    << int(final_regions) << " low-region error " << (low ? low->mean_error : -1.0f) << " lowest "
+                    << low_error;
     }
     passed += ok;
   }

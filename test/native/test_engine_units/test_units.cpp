@@ -1,11 +1,12 @@
 // Unit tests of each engine mechanism against hand-computed values.
 #include <gtest/gtest.h>
 
-#include <cmath>
 #include <algorithm>
+#include <cmath>
 #include <cstring>
 #include <memory>
 
+#include "../support/engine_test_support.h"
 #include "cbla/action_selector.h"
 #include "cbla/idle_mode.h"
 #include "cbla/kga.h"
@@ -14,7 +15,6 @@
 #include "cbla/prng.h"
 #include "cbla/region_tree.h"
 #include "cbla/splitter.h"
-#include "../support/engine_test_support.h"
 
 using namespace cbla;
 using cbla_test::led_spec;
@@ -58,8 +58,7 @@ TEST(LinearModel, RecoversKnownLinearMap) {
   Prng prng(7);
   for (int i = 0; i < 400; ++i) {
     const float x[F] = {1.0f, prng.uniform(), prng.uniform()};
-    const float y[O] = {3.0f + 2.0f * x[1] - 1.0f * x[2] + 0.01f * prng.gaussian(),
-                        -7.0f + 0.5f * x[1] + 4.0f * x[2]};
+    const float y[O] = {3.0f + 2.0f * x[1] - 1.0f * x[2] + 0.01f * prng.gaussian(), -7.0f + 0.5f * x[1] + 4.0f * x[2]};
     linear_model::accumulate(stats, F, O, x, y, 1.0f);
   }
   float w[F * O];
@@ -207,8 +206,10 @@ TEST(RegionTree, SplitPartitionsExemplarsExactlyAndGrowsTau1) {
   EXPECT_FLOAT_EQ(l.tau1, 10.0f * f->p.split_threshold_growth);
   EXPECT_FLOAT_EQ(r.tau1, 10.0f * f->p.split_threshold_growth);
   const ExemplarPool& pool = f->tree.pool();
-  for (uint16_t e = l.exemplars.head; e != kNoExemplar; e = pool.next(e)) EXPECT_LT(pool.value(e, root.split_dim), root.split_value);
-  for (uint16_t e = r.exemplars.head; e != kNoExemplar; e = pool.next(e)) EXPECT_GE(pool.value(e, root.split_dim), root.split_value);
+  for (uint16_t e = l.exemplars.head; e != kNoExemplar; e = pool.next(e))
+    EXPECT_LT(pool.value(e, root.split_dim), root.split_value);
+  for (uint16_t e = r.exemplars.head; e != kNoExemplar; e = pool.next(e))
+    EXPECT_GE(pool.value(e, root.split_dim), root.split_value);
   EXPECT_EQ(f->tree.exemplars_in_leaves(), pool.used());
   // Grandchildren grow again (enough new data that the cut explains more
   // than half of what the first one did: the child's quality bar).
@@ -246,7 +247,8 @@ TEST(RegionTree, ChildrenInheritTheParentsErrorHistory) {
 TEST(RegionTree, UselessSplitIsRetracted) {
   auto f = std::make_unique<TreeFixture>(10.0f, 1.0f);
   // S(t+1) is the same everywhere: no cut reduces its variance.
-  for (int i = 0; i < 50; ++i) f->append(static_cast<float>(i), static_cast<float>(i * 2), 777.0f + static_cast<float>(i % 2), 50.0f);
+  for (int i = 0; i < 50; ++i)
+    f->append(static_cast<float>(i), static_cast<float>(i * 2), 777.0f + static_cast<float>(i % 2), 50.0f);
   EXPECT_EQ(f->tree.split(0, f->p, SplitSearch::kExactSweep, f->prng, 50), SplitOutcome::kRetracted);
   EXPECT_EQ(f->tree.count(), 1);
   EXPECT_TRUE(f->tree.region(0).is_leaf());
@@ -290,7 +292,8 @@ TEST(RegionTree, SplittingStopsCleanlyAtRegionCap) {
     const uint8_t leaf = tree.find_leaf(sm);
     const float sv[] = {0.0f}, mv[] = {m}, nv[] = {m * 40.0f};
     tree.append(leaf, sv, mv, nv, 10.0f, p);
-    if (tree.wants_split(leaf, p, static_cast<uint32_t>(i))) tree.split(leaf, p, SplitSearch::kExactSweep, prng, static_cast<uint32_t>(i));
+    if (tree.wants_split(leaf, p, static_cast<uint32_t>(i)))
+      tree.split(leaf, p, SplitSearch::kExactSweep, prng, static_cast<uint32_t>(i));
   }
   EXPECT_EQ(tree.count(), 3);
   EXPECT_GT(tree.counters().splits_refused_full, 0U);
@@ -351,9 +354,9 @@ struct IdleFixture {
 
 TEST(IdleMode, EntersAfterMinimumActiveTimeWhenValueLow) {
   IdleFixture f;
-  EXPECT_EQ(f.feed(0), IdleEvent::kNone);  // t0: window not full
-  EXPECT_EQ(f.feed(0), IdleEvent::kNone);  // t1: low but active only 1 step
-  EXPECT_EQ(f.feed(0), IdleEvent::kNone);  // t2
+  EXPECT_EQ(f.feed(0), IdleEvent::kNone);     // t0: window not full
+  EXPECT_EQ(f.feed(0), IdleEvent::kNone);     // t1: low but active only 1 step
+  EXPECT_EQ(f.feed(0), IdleEvent::kNone);     // t2
   EXPECT_EQ(f.feed(0), IdleEvent::kEntered);  // t3: 3 steps active
   EXPECT_TRUE(f.idle.idle());
 }
@@ -566,7 +569,8 @@ TEST(RegionTree, ChildMustExplainHalfOfWhatItsParentsSplitDid) {
   // The noisy half's best cut explains something, but far less than its bar.
   uint32_t scratch[600];
   Prng probe(1);
-  const SplitCandidate cut = Splitter::find(f->tree.pool(), left.exemplars, scratch, 600, 3, SplitSearch::kExactSweep, probe);
+  const SplitCandidate cut =
+      Splitter::find(f->tree.pool(), left.exemplars, scratch, 600, 3, SplitSearch::kExactSweep, probe);
   ASSERT_TRUE(cut.found);
   EXPECT_GT(cut.quality(), 0.0f);
   EXPECT_LT(cut.quality(), left.split_quality_bar);

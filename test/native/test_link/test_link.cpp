@@ -9,14 +9,14 @@
 #include <vector>
 
 #include "../support/env_hal.h"
+#include "../support/memory_config_store.h"
+#include "../support/ram_medium.h"
 #include "board/board.h"
 #include "bus/messages.h"
 #include "bus/transfer.h"
 #include "cbla/prng.h"
 #include "link/board_link.h"
 #include "link/slot_store.h"
-#include "../support/memory_config_store.h"
-#include "../support/ram_medium.h"
 #include "simbus/sim_bus.h"
 
 namespace {
@@ -106,11 +106,12 @@ class Rig {
         Received r;
         r.source = t.id.source;
         r.destination = t.id.destination;
-        if (bus::decode_transfer(t, &r.msg, &host_rx)) rx.push_back(r);
-        else ++host_decode_failures;
+        if (bus::decode_transfer(t, &r.msg, &host_rx))
+          rx.push_back(r);
+        else
+          ++host_decode_failures;
       }
-      while (bus_->receive(other_port, &d)) {
-      }
+      while (bus_->receive(other_port, &d)) {}
     }
   }
 
@@ -123,8 +124,7 @@ class Rig {
   bool await_reply(cbla_ConfigReply* out, bool tick_board = true, uint64_t limit_us = 2000000U) {
     for (uint64_t waited = 0; waited < limit_us; waited += kTickUs) {
       for (size_t i = seen_; i < rx.size(); ++i) {
-        if (rx[i].msg.kind == bus::Kind::kConfigReply && rx[i].source == kBoardId &&
-            rx[i].destination == kHostId) {
+        if (rx[i].msg.kind == bus::Kind::kConfigReply && rx[i].source == kBoardId && rx[i].destination == kHostId) {
           *out = rx[i].msg.config_reply;
           seen_ = i + 1;
           return true;
@@ -503,8 +503,9 @@ TEST(BoardLink, TreeRequestReturnsEveryRegionAsTheEngineHasIt) {
   MemoryConfigStore store;
   Rig rig(&store);
   // Low thresholds: this environment's noise alone gives a mean error of ~9.
-  ASSERT_TRUE(rig.set(0, {{pid(cbla::ParamId::kSplitThreshold), 20.0f}, {pid(cbla::ParamId::kSplitErrorThreshold), 2.0f}})
-                  .accepted);
+  ASSERT_TRUE(
+      rig.set(0, {{pid(cbla::ParamId::kSplitThreshold), 20.0f}, {pid(cbla::ParamId::kSplitErrorThreshold), 2.0f}})
+          .accepted);
   rig.run(60000000);  // a minute of board time: the Protocell tree splits
   const cbla::Engine* e = rig.board->engine(0);
   ASSERT_GT(e->tree().count(), 1U) << "environment should make the tree split";
@@ -550,8 +551,10 @@ TEST(BoardLink, TreeRequestReturnsEveryRegionAsTheEngineHasIt) {
       EXPECT_EQ(m.coefficients_count, 0U);
     }
     // Pre-order: a region's parent came earlier in the dump.
-    if (i == 0) EXPECT_EQ(m.parent, cbla::kNoRegion);
-    else EXPECT_TRUE(seen[m.parent]);
+    if (i == 0)
+      EXPECT_EQ(m.parent, cbla::kNoRegion);
+    else
+      EXPECT_TRUE(seen[m.parent]);
   }
   EXPECT_FALSE(rig.link->dump_in_progress());
   EXPECT_EQ(rig.host_decode_failures, 0U);

@@ -12,9 +12,9 @@ using physics_test::stats_of;
 
 namespace {
 
-constexpr float kStep = 0.1f;          // accelerometer sampling period of the node
-constexpr float kLoop = 12.5f;         // Tentacle loop period
-constexpr float kDriveTime = 3.5f;     // wires on, then released for the rest of the loop
+constexpr float kStep = 0.1f;       // accelerometer sampling period of the node
+constexpr float kLoop = 12.5f;      // Tentacle loop period
+constexpr float kDriveTime = 3.5f;  // wires on, then released for the rest of the loop
 
 void advance(TentacleModel& m, float& t, float duration) {
   const int n = static_cast<int>(std::lround(duration / kStep));
@@ -140,10 +140,10 @@ TEST(Tentacle, LeftAndRightDeflectOppositeWaysCentreLowersStraight) {
   EXPECT_GT(right.x, 20.0f);
   EXPECT_NEAR(left.x + right.x, 0.0f, 1.5f);  // mirror images
   EXPECT_NEAR(left.y, right.y, 1.5f);
-  EXPECT_NEAR(centre.x, 0.0f, 1.0f);          // no sideways deflection
-  EXPECT_GT(centre.y, left.y + 10.0f);        // lowered further than one wire
+  EXPECT_NEAR(centre.x, 0.0f, 1.0f);    // no sideways deflection
+  EXPECT_GT(centre.y, left.y + 10.0f);  // lowered further than one wire
   EXPECT_GT(left.y, rest.y + 10.0f);
-  EXPECT_LT(centre.z, rest.z - 4.0f);          // gravity moves off the z axis
+  EXPECT_LT(centre.z, rest.z - 4.0f);  // gravity moves off the z axis
 }
 
 TEST(Tentacle, HeldPoseReadsPureGravity) {

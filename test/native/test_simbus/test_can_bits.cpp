@@ -31,13 +31,13 @@ void push(std::vector<int>* v, uint32_t value, int width) {
 
 std::vector<int> ref_unstuffed_without_crc(const bus::CanFrame& f) {
   std::vector<int> b;
-  push(&b, 0, 1);                  // SOF
-  push(&b, f.id >> 18, 11);        // base id
-  push(&b, 1, 1);                  // SRR
-  push(&b, 1, 1);                  // IDE
-  push(&b, f.id & 0x3FFFF, 18);    // extension
-  push(&b, 0, 3);                  // RTR r1 r0
-  push(&b, f.len, 4);              // DLC
+  push(&b, 0, 1);                // SOF
+  push(&b, f.id >> 18, 11);      // base id
+  push(&b, 1, 1);                // SRR
+  push(&b, 1, 1);                // IDE
+  push(&b, f.id & 0x3FFFF, 18);  // extension
+  push(&b, 0, 3);                // RTR r1 r0
+  push(&b, f.len, 4);            // DLC
   for (int i = 0; i < f.len; ++i) push(&b, f.data[i], 8);
   return b;
 }

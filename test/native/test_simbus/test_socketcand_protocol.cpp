@@ -97,20 +97,20 @@ TEST(SocketcandProtocol, HandshakeCommands) {
 
 TEST(SocketcandProtocol, RejectsBadSends) {
   const char* bad[] = {
-      " send 123 1 ff ",                   // standard id: this bus is extended-only
-      " send 20000000 1 ff ",              // over 29 bits
-      " send 0000010 1 ff ",               // 7 digits
-      " send 000000100 1 ff ",             // 9 digits
-      " send 0000010G 1 ff ",              // not hex
+      " send 123 1 ff ",                      // standard id: this bus is extended-only
+      " send 20000000 1 ff ",                 // over 29 bits
+      " send 0000010 1 ff ",                  // 7 digits
+      " send 000000100 1 ff ",                // 9 digits
+      " send 0000010G 1 ff ",                 // not hex
       " send 00000100 9 1 2 3 4 5 6 7 8 9 ",  // too long
-      " send 00000100 2 ff ",              // fewer bytes than LEN
-      " send 00000100 1 ff 00 ",           // more bytes than LEN
-      " send 00000100 1 100 ",             // byte over 2 digits
+      " send 00000100 2 ff ",                 // fewer bytes than LEN
+      " send 00000100 1 ff 00 ",              // more bytes than LEN
+      " send 00000100 1 100 ",                // byte over 2 digits
       " send 00000100 1 -1 ",
       " send 00000100 ",
       " send ",
-      " send 00000100 1 f\x01 ",            // control byte
-      " send 00000100 1 \xff ",             // non-ASCII
+      " send 00000100 1 f\x01 ",                    // control byte
+      " send 00000100 1 \xff ",                     // non-ASCII
       " send 00000100 8 0 0 0 0 0 0 0 0 0 0 0 0 ",  // too many tokens
   };
   for (const char* b : bad) EXPECT_EQ(parse(b).kind, sc::CommandKind::kMalformed) << b;

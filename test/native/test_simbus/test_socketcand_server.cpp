@@ -10,9 +10,9 @@
 
 #include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <cstdio>
 #include <functional>
-#include <chrono>
 #include <string>
 #include <thread>
 #include <vector>
@@ -42,7 +42,9 @@ class Conn {
   }
   ~Conn() { close(fd_); }
   bool ok() const { return ok_; }
-  void send_text(const std::string& s) { ASSERT_EQ(::send(fd_, s.data(), s.size(), MSG_NOSIGNAL), static_cast<ssize_t>(s.size())); }
+  void send_text(const std::string& s) {
+    ASSERT_EQ(::send(fd_, s.data(), s.size(), MSG_NOSIGNAL), static_cast<ssize_t>(s.size()));
+  }
   // One recv, like python-can's _expect_msg. "" on timeout, "<closed>" on EOF.
   std::string recv_once(int timeout_ms = 2000, size_t max = 256) {
     pollfd p{fd_, POLLIN, 0};
@@ -334,7 +336,7 @@ TEST(SocketcandServer, TooManyClientsAndAbruptDisconnects) {
     EXPECT_TRUE(wait_for([&] { return s.stats().clients_rejected == 1u; }));
     for (int i = 0; i < 1000; ++i) s.publish(frame(0x300, static_cast<uint8_t>(i)), 1);
     b.send_text("< open can");  // half a message, then gone
-  }  // a and b vanish without closing their sessions
+  }                             // a and b vanish without closing their sessions
   ASSERT_TRUE(wait_for([&] { return s.client_count() == 0; }));
   EXPECT_EQ(s.raw_client_count(), 0u);
   for (int i = 0; i < 1000; ++i) s.publish(frame(0x300, static_cast<uint8_t>(i)), 1);

@@ -29,7 +29,8 @@ const char* BoardConfig::validate() const {
   if (!in_range(sma_activation_s, 0.1f, 10.0f) || sma_activation_s >= tentacle_period_s)
     return "sma_activation_s must be in [0.1, 10] and shorter than tentacle_period_s";
   if (!in_range(protocell_candidate_span, 0.0f, 100.0f)) return "protocell_candidate_span must be in [0, 100]";
-  if (protocell_inputs < 1U || protocell_inputs > ProtocellNode::kMaxInputs) return "protocell_inputs must be 1, 2 or 3";
+  if (protocell_inputs < 1U || protocell_inputs > ProtocellNode::kMaxInputs)
+    return "protocell_inputs must be 1, 2 or 3";
   if (!in_range(neighbour_timeout_s, 0.01f, 60.0f)) return "neighbour_timeout_s must be in [0.01, 60]";
   if (neighbour_count > kMaxNeighbours) return "too many neighbours";
   for (uint8_t i = 0U; i < neighbour_count && i < kMaxNeighbours; ++i) {
@@ -98,9 +99,7 @@ bool Board::has_node(uint8_t node) const {
   return node < kNodesPerBoard && node <= cfg_.tentacles;
 }
 
-const cbla::Engine* Board::engine(uint8_t node) const {
-  return (ready_ && has_node(node)) ? &engines_[node] : nullptr;
-}
+const cbla::Engine* Board::engine(uint8_t node) const { return (ready_ && has_node(node)) ? &engines_[node] : nullptr; }
 
 bool Board::sma_on(uint8_t tentacle, uint8_t wire) const {
   if (tentacle >= kTentacles || wire >= kWiresPerTentacle) return false;
@@ -140,7 +139,8 @@ float Board::neighbours_ir(uint64_t now_us, float own_ir, bool* stale) const {
   return sum / static_cast<float>(n);
 }
 
-void Board::emit(uint8_t node, NodeKind kind, uint64_t t, uint64_t t_select, const cbla::StepRecord& rec, bool stale, float applied) {
+void Board::emit(uint8_t node, NodeKind kind, uint64_t t, uint64_t t_select, const cbla::StepRecord& rec, bool stale,
+                 float applied) {
   if (sink_ == nullptr) return;
   StepEvent ev;
   ev.node = node;
@@ -281,17 +281,23 @@ void Board::tick() {
     if (now - next_protocell_us_ >= protocell_period_us_) ++counters_.step_overruns;
     protocell_boundary(now);
     // Keep the grid (no drift); skip missed periods rather than bunching them.
-    do { next_protocell_us_ += protocell_period_us_; } while (next_protocell_us_ <= now);
+    do {
+      next_protocell_us_ += protocell_period_us_;
+    } while (next_protocell_us_ <= now);
   }
   if (cfg_.tentacles > 0U) {
     if (now >= next_tentacle_us_) {
       if (now - next_tentacle_us_ >= tentacle_period_us_) ++counters_.step_overruns;
       tentacle_boundary(now);
-      do { next_tentacle_us_ += tentacle_period_us_; } while (next_tentacle_us_ <= now);
+      do {
+        next_tentacle_us_ += tentacle_period_us_;
+      } while (next_tentacle_us_ <= now);
       next_sample_us_ = now + sample_period_us_;
     } else if (now >= next_sample_us_) {
       tentacle_sample(now);
-      do { next_sample_us_ += sample_period_us_; } while (next_sample_us_ <= now);
+      do {
+        next_sample_us_ += sample_period_us_;
+      } while (next_sample_us_ <= now);
     }
     drive_smas(now);
   }
@@ -326,8 +332,10 @@ ConfigResult Board::set_params(uint8_t node, const cbla::EngineParams& params) {
     ++counters_.config_rejected;
     return {ConfigStatus::kRejected, applied};
   }
-  if (node == 0U) cfg_.protocell_params = params;
-  else cfg_.tentacle_params = params;  // the board config keeps the last tentacle setting
+  if (node == 0U)
+    cfg_.protocell_params = params;
+  else
+    cfg_.tentacle_params = params;  // the board config keeps the last tentacle setting
   ++config_version_;
   return {ConfigStatus::kOk, cbla::ParamError::kOk};
 }

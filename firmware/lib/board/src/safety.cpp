@@ -74,8 +74,10 @@ bool SmaGuard::update(bool requested, uint64_t now_us, const SafetyLimits& lim, 
     const bool over_duty = window_on_s() >= duty_budget_s;
     if (too_long || over_duty) {
       if (c != nullptr) {
-        if (too_long) ++c->sma_on_time_clips;
-        else ++c->sma_duty_clips;
+        if (too_long)
+          ++c->sma_on_time_clips;
+        else
+          ++c->sma_duty_clips;
       }
       on_ = false;
       ever_off_ = true;

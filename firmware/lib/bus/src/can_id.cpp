@@ -60,8 +60,7 @@ IdError check_id(const CanId& id) {
         return IdError::kBadDestination;
       }
       break;
-    case Addressing::kRequest:
-      break;
+    case Addressing::kRequest: break;
   }
   return IdError::kOk;
 }

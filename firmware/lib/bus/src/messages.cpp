@@ -157,12 +157,12 @@ bool valid(const cbla_FaultReport& m) {
 
 // ------------------------------------------------------- encode / decode
 
-#define CBLA_BUS_CODEC(T)                                                            \
-  bool encode(const cbla_##T& m, uint8_t* buf, size_t cap, size_t* len) {           \
-    return encode_with(cbla_##T##_fields, m, buf, cap, len);                        \
-  }                                                                                  \
-  DecodeStatus decode(const uint8_t* buf, size_t len, cbla_##T* m) {                \
-    return decode_with(cbla_##T##_fields, buf, len, m);                             \
+#define CBLA_BUS_CODEC(T)                                                 \
+  bool encode(const cbla_##T& m, uint8_t* buf, size_t cap, size_t* len) { \
+    return encode_with(cbla_##T##_fields, m, buf, cap, len);              \
+  }                                                                       \
+  DecodeStatus decode(const uint8_t* buf, size_t len, cbla_##T* m) {      \
+    return decode_with(cbla_##T##_fields, buf, len, m);                   \
   }
 CBLA_BUS_CODEC(IrShare)
 CBLA_BUS_CODEC(Heartbeat)
@@ -202,12 +202,13 @@ DecodeStatus decode_message(Kind kind, const uint8_t* payload, size_t len, Messa
     return DecodeStatus::kUndecodable;
   }
   out->kind = kind;
-  return with_member(kind, *out, [&](auto& member) { return decode(payload, len, &member); },
-                     DecodeStatus::kUndecodable);
+  return with_member(
+      kind, *out, [&](auto& member) { return decode(payload, len, &member); }, DecodeStatus::kUndecodable);
 }
 
 bool encode_message(const Message& m, uint8_t* buf, size_t cap, size_t* len) {
-  return with_member(m.kind, m, [&](const auto& member) { return encode(member, buf, cap, len); }, false);
+  return with_member(
+      m.kind, m, [&](const auto& member) { return encode(member, buf, cap, len); }, false);
 }
 
 bool decode_transfer(const RxTransfer& t, Message* out, Reassembler* rx) {

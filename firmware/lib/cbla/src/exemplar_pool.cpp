@@ -31,7 +31,8 @@ bool ExemplarPool::init(const NodeSpec& spec, int16_t* values, uint16_t* links, 
     inv_scale_[v] = 1.0f / scale;
   }
   // Free list through all slots.
-  for (uint16_t i = 0; i < capacity_; ++i) links_[i] = (i + 1U < capacity_) ? static_cast<uint16_t>(i + 1U) : kNoExemplar;
+  for (uint16_t i = 0; i < capacity_; ++i)
+    links_[i] = (i + 1U < capacity_) ? static_cast<uint16_t>(i + 1U) : kNoExemplar;
   free_head_ = 0;
   used_ = 0;
   return true;

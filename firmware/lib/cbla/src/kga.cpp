@@ -29,8 +29,8 @@ float Kga::update(KgaState& st, uint16_t* ring, float error, uint8_t window, uin
   if (window > window_cap_) window = window_cap_;
   if (delay < 1U) delay = 1U;
   if (delay > delay_cap_) delay = delay_cap_;
-  uint16_t* errors = ring;                // window_cap_ entries
-  uint16_t* means = ring + window_cap_;   // delay_cap_ + 1 entries
+  uint16_t* errors = ring;               // window_cap_ entries
+  uint16_t* means = ring + window_cap_;  // delay_cap_ + 1 entries
   const uint8_t mean_cap = static_cast<uint8_t>(delay_cap_ + 1U);
 
   if (st.error_head >= window_cap_) st.error_head = 0;  // defensive: corrupt state

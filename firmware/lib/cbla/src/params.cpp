@@ -43,10 +43,10 @@ EngineParams EngineParams::protocell_defaults() {
   // times at the paper's 0.05 s loop.
   p.kga_window = 6;
   p.kga_delay = 18;
-  p.idle_window = 20;                     // [20]
-  p.idle_enter_threshold = 5.0f;          // [5]
-  p.idle_exit_change_threshold = 60.0f;   // [60]
-  p.idle_min_active_steps = 200;          // 10 s [300 steps of 0.03 s = 9 s]
+  p.idle_window = 20;                    // [20]
+  p.idle_enter_threshold = 5.0f;         // [5]
+  p.idle_exit_change_threshold = 60.0f;  // [60]
+  p.idle_min_active_steps = 200;         // 10 s [300 steps of 0.03 s = 9 s]
   return p;
 }
 
@@ -75,11 +75,20 @@ namespace {
 bool finite(float v) { return std::isfinite(v); }
 
 bool all_finite(const EngineParams& p) {
-  const float values[] = {p.split_threshold, p.split_threshold_growth, p.split_error_threshold,
-                          p.split_quality_threshold, p.value_smoothing, p.epsilon_max, p.epsilon_min,
-                          p.epsilon_value_low, p.epsilon_value_high, p.idle_enter_threshold,
-                          p.idle_exit_threshold, p.idle_exit_change_threshold,
-                          p.idle_action_probability, p.ridge};
+  const float values[] = {p.split_threshold,
+                          p.split_threshold_growth,
+                          p.split_error_threshold,
+                          p.split_quality_threshold,
+                          p.value_smoothing,
+                          p.epsilon_max,
+                          p.epsilon_min,
+                          p.epsilon_value_low,
+                          p.epsilon_value_high,
+                          p.idle_enter_threshold,
+                          p.idle_exit_threshold,
+                          p.idle_exit_change_threshold,
+                          p.idle_action_probability,
+                          p.ridge};
   for (float v : values) {
     if (!finite(v)) return false;
   }
@@ -109,13 +118,26 @@ static_assert(rows_in_id_order(), "kParamRows[i] is the row of id i + 1");
 
 // The error each parameter's own range reports, indexed by id - 1.
 constexpr ParamError kRangeError[kParamCount] = {
-    ParamError::kSplitThreshold,        ParamError::kSplitThresholdGrowth,  ParamError::kSplitErrorThreshold,
-    ParamError::kSplitQualityThreshold, ParamError::kSplitLockSteps,        ParamError::kKgaWindow,
-    ParamError::kKgaDelay,              ParamError::kValueSmoothing,        ParamError::kEpsilonRange,
-    ParamError::kEpsilonRange,          ParamError::kEpsilonValueRange,     ParamError::kEpsilonValueRange,
-    ParamError::kIdleEnabled,           ParamError::kIdleWindow,            ParamError::kIdleThresholds,
-    ParamError::kIdleThresholds,        ParamError::kIdleExitChangeThreshold, ParamError::kIdleMinActive,
-    ParamError::kIdleActionProbability, ParamError::kRidge,
+    ParamError::kSplitThreshold,
+    ParamError::kSplitThresholdGrowth,
+    ParamError::kSplitErrorThreshold,
+    ParamError::kSplitQualityThreshold,
+    ParamError::kSplitLockSteps,
+    ParamError::kKgaWindow,
+    ParamError::kKgaDelay,
+    ParamError::kValueSmoothing,
+    ParamError::kEpsilonRange,
+    ParamError::kEpsilonRange,
+    ParamError::kEpsilonValueRange,
+    ParamError::kEpsilonValueRange,
+    ParamError::kIdleEnabled,
+    ParamError::kIdleWindow,
+    ParamError::kIdleThresholds,
+    ParamError::kIdleThresholds,
+    ParamError::kIdleExitChangeThreshold,
+    ParamError::kIdleMinActive,
+    ParamError::kIdleActionProbability,
+    ParamError::kRidge,
 };
 
 ParamError range_error(ParamId id) { return kRangeError[static_cast<uint8_t>(id) - 1U]; }

@@ -210,8 +210,8 @@ SplitOutcome RegionTree::split(uint8_t leaf, const EngineParams& params, SplitSe
   // Each side needs as many exemplars as the model has inputs, or its least
   // squares problem would be under-determined.
   Region& parent = mem_.regions[leaf];
-  const SplitCandidate cut = Splitter::find(pool_, parent.exemplars, mem_.scratch, mem_.scratch_capacity, features_,
-                                            search, prng);
+  const SplitCandidate cut =
+      Splitter::find(pool_, parent.exemplars, mem_.scratch, mem_.scratch_capacity, features_, search, prng);
   if (!cut.found || cut.quality() < std::max(parent.split_quality_bar, params.split_quality_threshold)) {
     // The cut does not explain enough of the variance: the split is retracted
     // before it takes effect, the region keeps its exemplars and model, and

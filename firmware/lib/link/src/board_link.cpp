@@ -45,7 +45,7 @@ LoadResult BoardLink::attach(board::Board* b, uint64_t now_us) {
   StoredLinkConfig stored;
   // Something stored but unreadable (len 0) is corrupt, never "nothing stored".
   const BlobError e = !got ? BlobError::kMissing : (len == 0U ? BlobError::kCorrupt : decode_blob(buf, len, &stored));
-  if (e == BlobError::kMissing) {  // first boot (or an erased chip): not a fault
+  if (e == BlobError::kMissing) {                         // first boot (or an erased chip): not a fault
     if (cfg_.write_defaults_on_missing) (void)persist();  // first boot: the next load is kOk
     return LoadResult::kMissing;
   }
@@ -86,11 +86,8 @@ void BoardLink::on_frame(const bus::CanFrame& frame, uint64_t now_us) {
       case bus::Kind::kConfigSet:
       case bus::Kind::kConfigGet:
       case bus::Kind::kTelemetryRate:
-      case bus::Kind::kTreeRequest:
-        break;
-      default:
-        ++counters_.rx_filtered;
-        return;
+      case bus::Kind::kTreeRequest: break;
+      default: ++counters_.rx_filtered; return;
     }
   }  // a bad identifier goes on to the reassembler, which counts it as malformed
   bus::RxTransfer t;

@@ -108,8 +108,8 @@ bool TwoSlotStore::load_newest(uint8_t* buf, size_t cap, size_t* len) {
   if (buf == nullptr || len == nullptr) return false;
   *len = 0U;
   if (!scan()) return false;
-  if (newest_ < 0) return !erased_;  // erased: missing; anything else: corrupt
-  if (newest_length_ > cap) return true;                  // cannot hold it: reads as corrupt
+  if (newest_ < 0) return !erased_;       // erased: missing; anything else: corrupt
+  if (newest_length_ > cap) return true;  // cannot hold it: reads as corrupt
   if (!medium_->read(slot_offset(newest_) + kSlotHeader, buf, newest_length_)) return false;
   *len = newest_length_;
   return true;
@@ -132,9 +132,10 @@ bool TwoSlotStore::save_to_older(const uint8_t* buf, size_t len) {
   crc = bus::crc16_add(crc, buf, len);
   const uint8_t crc_bytes[2] = {static_cast<uint8_t>(crc >> 8), static_cast<uint8_t>(crc & 0xFFU)};
   const uint8_t magic[2] = {kSlotMagic0, kSlotMagic1};
-  scanned_ = false;  // whatever happens below, look again before trusting the state
+  scanned_ = false;                               // whatever happens below, look again before trusting the state
   const bool written = medium_->write(at, h, 2U)  // (1) invalidate the target slot
-                       && medium_->write(at + 2U, &h[2], kSlotHeader - 2U) && medium_->write(at + kSlotHeader, buf, len) &&
+                       && medium_->write(at + 2U, &h[2], kSlotHeader - 2U) &&
+                       medium_->write(at + kSlotHeader, buf, len) &&
                        medium_->write(at + kSlotHeader + len, crc_bytes, 2U)  // (2) the new contents
                        && medium_->write(at, magic, 2U);                      // (3) commit
   if (!written || !scan()) return false;

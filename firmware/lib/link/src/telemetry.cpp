@@ -40,8 +40,10 @@ void BoardLink::on_step(const board::StepEvent& ev) {
   m.region_count = r.region_count;
   m.idle = r.idle;
   m.split = r.split == cbla::SplitOutcome::kSplit;
-  if (bus::send(sender_, bus::kBroadcastId, m)) ++counters_.telemetry_sent;
-  else ++counters_.telemetry_lost;
+  if (bus::send(sender_, bus::kBroadcastId, m))
+    ++counters_.telemetry_sent;
+  else
+    ++counters_.telemetry_lost;
 }
 
 void BoardLink::on_ir_sample(uint16_t ir, uint64_t t_us) {
@@ -60,9 +62,9 @@ void BoardLink::send_heartbeat(uint64_t now_us) {
   m.engine_mode_count = kNodes;
   for (uint8_t n = 0U; n < kNodes; ++n) {
     const cbla::Engine* e = board_ != nullptr ? board_->engine(n) : nullptr;
-    m.engine_mode[n] = static_cast<uint8_t>(e == nullptr ? cbla_EngineMode_ENGINE_ABSENT
-                                                         : (e->idle() ? cbla_EngineMode_ENGINE_IDLE
-                                                                      : cbla_EngineMode_ENGINE_ACTIVE));
+    m.engine_mode[n] =
+        static_cast<uint8_t>(e == nullptr ? cbla_EngineMode_ENGINE_ABSENT
+                                          : (e->idle() ? cbla_EngineMode_ENGINE_IDLE : cbla_EngineMode_ENGINE_ACTIVE));
   }
   m.step_overruns = board_ != nullptr ? board_->counters().step_overruns : 0U;
   m.rx_dropped = rx.dropped() + counters_.rx_rejected;

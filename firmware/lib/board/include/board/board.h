@@ -40,9 +40,9 @@ struct BoardConfig {
   SafetyLimits safety{};
   float protocell_period_s = 0.05f;
   float tentacle_period_s = 12.5f;
-  float sample_period_s = 0.1f;     // Tentacle group sampling during its period
-  float sma_activation_s = 3.5f;    // requested on-time of a motion
-  float neighbour_timeout_s = 0.5f; // older remote IR readings are stale
+  float sample_period_s = 0.1f;           // Tentacle group sampling during its period
+  float sma_activation_s = 3.5f;          // requested on-time of a motion
+  float neighbour_timeout_s = 0.5f;       // older remote IR readings are stale
   float protocell_candidate_span = 0.0f;  // 0 = whole range, else last M ± span (duty %)
   // Protocell inputs: 1 = ambient light only (paper experiment 1), 2 = + own
   // IR, 3 = + neighbours' IR (default).
@@ -58,11 +58,11 @@ struct BoardConfig {
 struct StepEvent {
   uint8_t node = 0U;  // 0 = Protocell, 1..3 = Tentacles
   NodeKind kind = NodeKind::kProtocell;
-  uint64_t t_us = 0U;                     // end of the period (when S(t+1) was taken)
-  uint64_t t_select_us = 0U;              // start of the period (when M(t) was chosen)
+  uint64_t t_us = 0U;         // end of the period (when S(t+1) was taken)
+  uint64_t t_select_us = 0U;  // start of the period (when M(t) was chosen)
   const cbla::StepRecord* record = nullptr;
-  bool neighbours_stale = false;          // ir_neighbours fell back to own IR
-  float applied_m = 0.0f;                 // M(t) as the safety layer let it through (LED duty)
+  bool neighbours_stale = false;  // ir_neighbours fell back to own IR
+  float applied_m = 0.0f;         // M(t) as the safety layer let it through (LED duty)
 };
 
 // What a configuration change came to. The engine's own verdict on the
@@ -153,7 +153,8 @@ class Board {
   // action if it refuses, counted as an engine error); the node takes it.
   // `cand` holds `cap` candidates of one motor dimension each.
   void select_and_actuate(cbla::Engine& e, cbla::Node& node, const float* s, float* cand, uint16_t cap);
-  void emit(uint8_t node, NodeKind kind, uint64_t t, uint64_t t_select, const cbla::StepRecord& rec, bool stale, float applied);
+  void emit(uint8_t node, NodeKind kind, uint64_t t, uint64_t t_select, const cbla::StepRecord& rec, bool stale,
+            float applied);
 
   Hal* hal_ = nullptr;
   BoardSink* sink_ = nullptr;

@@ -17,9 +17,9 @@ struct AccelCounts {
 
 class Hal {
  public:
-  virtual uint64_t now_us() = 0;              // monotonic board time
-  virtual uint16_t read_ambient_light() = 0;  // 12-bit ADC, Protocell light sensor
-  virtual uint16_t read_ir() = 0;             // 12-bit ADC, the cluster's IR proximity sensor
+  virtual uint64_t now_us() = 0;                  // monotonic board time
+  virtual uint16_t read_ambient_light() = 0;      // 12-bit ADC, Protocell light sensor
+  virtual uint16_t read_ir() = 0;                 // 12-bit ADC, the cluster's IR proximity sensor
   virtual void set_led_duty(float duty_pct) = 0;  // 0..100, after safety limits
   // One SMA wire on or off, after safety limits (the drive is a fixed PWM duty).
   virtual void set_sma(uint8_t tentacle, uint8_t wire, bool on) = 0;

@@ -41,8 +41,8 @@ class SmaGuard {
   void account(uint64_t now_us, const SafetyLimits& lim);
 
   bool on_ = false;
-  bool ever_off_ = false;    // a first activation needs no cool-down
-  bool blocked_ = false;     // the current request was refused or cut: wait for it to drop
+  bool ever_off_ = false;  // a first activation needs no cool-down
+  bool blocked_ = false;   // the current request was refused or cut: wait for it to drop
   uint64_t on_since_us_ = 0U;
   uint64_t off_since_us_ = 0U;
   uint64_t last_us_ = 0U;

@@ -9,8 +9,8 @@
 namespace bus {
 
 struct CanFrame {
-  uint32_t id = 0U;   // 29-bit extended identifier (always extended on this bus)
-  uint8_t len = 0U;   // 0..8
+  uint32_t id = 0U;  // 29-bit extended identifier (always extended on this bus)
+  uint8_t len = 0U;  // 0..8
   uint8_t data[kMaxFrameData] = {};
 };
 

@@ -22,7 +22,7 @@ namespace bus {
 // (bus/wire_constants.h) are generated from proto/cbla.proto.
 
 struct CanId {
-  uint8_t priority = 0U;     // 0..7
+  uint8_t priority = 0U;  // 0..7
   Kind kind = Kind::kIrShare;
   uint8_t destination = 0U;  // 0..127
   uint8_t source = 0U;       // 1..127
@@ -30,7 +30,7 @@ struct CanId {
 
 enum class IdError : uint8_t {
   kOk = 0,
-  kReservedBits,    // reserved bits set, or the value does not fit 29 bits
+  kReservedBits,  // reserved bits set, or the value does not fit 29 bits
   kUnknownKind,
   kBadPriority,
   kBadSource,       // 0 or > 127

@@ -20,7 +20,7 @@ struct Selection {
   uint16_t best_index = 0;  // candidate with the highest value
   float best_value = 0.0f;
   float epsilon = 0.0f;
-  bool explored = false;    // chosen at random
+  bool explored = false;  // chosen at random
 };
 
 class ActionSelector {

@@ -31,7 +31,7 @@ struct EngineOptions {
 
 // What one step did, for logging and telemetry.
 struct StepRecord {
-  uint32_t step = 0;             // t
+  uint32_t step = 0;  // t
   uint8_t n_s = 0;
   uint8_t n_m = 0;
   float s[kMaxSensors] = {};       // S(t)
@@ -44,11 +44,11 @@ struct StepRecord {
   float action_value = 0.0f;       // value of the region after the update
   float best_action_value = 0.0f;  // best candidate value when M(t) was chosen
   float epsilon = 0.0f;
-  uint8_t region = 0;              // leaf that received the exemplar
-  uint8_t region_count = 0;        // regions in the tree after this step
+  uint8_t region = 0;        // leaf that received the exemplar
+  uint8_t region_count = 0;  // regions in the tree after this step
   uint16_t region_exemplars = 0;
-  bool idle = false;               // M(t) was chosen in idle mode
-  bool explored = false;           // M(t) was a random (ε) choice
+  bool idle = false;      // M(t) was chosen in idle mode
+  bool explored = false;  // M(t) was a random (ε) choice
   SplitOutcome split = SplitOutcome::kNone;
 };
 
@@ -71,8 +71,8 @@ struct RegionSnapshot {
 };
 
 struct EngineCounters {
-  uint32_t inputs_clamped = 0;  // sensor values outside the spec or not finite
-  uint32_t bad_calls = 0;       // select/learn called out of order or with bad arguments
+  uint32_t inputs_clamped = 0;    // sensor values outside the spec or not finite
+  uint32_t bad_calls = 0;         // select/learn called out of order or with bad arguments
   uint32_t actions_replaced = 0;  // learn() told that the applied action differed from M(t)
 };
 
@@ -81,7 +81,7 @@ class Engine {
   // Validates spec, params and memory. On failure returns false and, if
   // `why` is given, a static reason string.
   [[nodiscard]] bool init(const NodeSpec& spec, const EngineParams& params, const TreeMemory& memory,
-            const EngineOptions& options, const char** why = nullptr);
+                          const EngineOptions& options, const char** why = nullptr);
   // Sets S(0).
   void start(const float* s0);
 

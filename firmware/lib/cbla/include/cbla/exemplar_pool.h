@@ -45,12 +45,10 @@ class ExemplarPool {
   int16_t raw(uint16_t index, uint8_t v) const;
   // Hot-loop access for an index taken from a region list (always < capacity)
   // and v < stride(); callers guarantee both, so no check here.
-  int16_t raw_unchecked(uint16_t index, uint8_t v) const {
-    return values_[static_cast<uint32_t>(index) * stride_ + v];
-  }
+  int16_t raw_unchecked(uint16_t index, uint8_t v) const { return values_[static_cast<uint32_t>(index) * stride_ + v]; }
   // The SM part as model inputs normalised to [0, 1] by the spec's ranges.
-  void features(uint16_t index, float* x) const;  // writes 1 + n_s + n_m values, x[0] = 1
-  void targets(uint16_t index, float* y) const;   // S(t+1), raw units
+  void features(uint16_t index, float* x) const;       // writes 1 + n_s + n_m values, x[0] = 1
+  void targets(uint16_t index, float* y) const;        // S(t+1), raw units
   float quantize_roundtrip(uint8_t v, float x) const;  // what storing x would give back
   // Size of one fixed-point step of variable v, in real units.
   float resolution(uint8_t v) const { return v < stride_ ? inv_scale_[v] : 0.0f; }

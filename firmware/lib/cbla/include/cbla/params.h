@@ -20,9 +20,9 @@ struct EngineParams {
   float split_quality_threshold;  // minimum relative variance reduction, else retract
   uint16_t split_lock_steps;      // no split attempts this long after a retraction
   // Knowledge gain assessor.
-  uint8_t kga_window;             // δ: mean error over the last δ errors of a region
-  uint8_t kga_delay;              // τ: metaM = the mean error τ appends earlier
-  float value_smoothing;          // action value ← value + α (reward − value); 1 = latest reward
+  uint8_t kga_window;     // δ: mean error over the last δ errors of a region
+  uint8_t kga_delay;      // τ: metaM = the mean error τ appends earlier
+  float value_smoothing;  // action value ← value + α (reward − value); 1 = latest reward
   // Adaptive ε-greedy: best action value mapped linearly from
   // [value_low, value_high] onto ε in [epsilon_max, epsilon_min].
   float epsilon_max;
@@ -38,7 +38,7 @@ struct EngineParams {
   uint16_t idle_min_active_steps;    // stay active at least this long after leaving idle
   float idle_action_probability;     // while idle, choose the idle action this often
   // Prediction model.
-  float ridge;                       // Tikhonov term on the (normalised) non-bias weights
+  float ridge;  // Tikhonov term on the (normalised) non-bias weights
 
   static EngineParams protocell_defaults();
   static EngineParams tentacle_defaults();
@@ -58,7 +58,7 @@ enum class ParamError : uint8_t {
   kEpsilonValueRange,  // epsilon_value_low >= epsilon_value_high
   kIdleEnabled,
   kIdleWindow,
-  kIdleThresholds,     // idle_enter_threshold > idle_exit_threshold
+  kIdleThresholds,  // idle_enter_threshold > idle_exit_threshold
   kIdleExitChangeThreshold,
   kIdleMinActive,
   kIdleActionProbability,

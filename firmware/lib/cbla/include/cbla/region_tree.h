@@ -32,7 +32,7 @@ struct Region {
   uint8_t depth = 0;
   uint8_t stats_slot = kNoRegion;  // model statistics slot; only leaves hold one
   float split_value = 0.0f;
-  float tau1 = 0.0f;          // split threshold of this region
+  float tau1 = 0.0f;               // split threshold of this region
   float split_quality_bar = 0.0f;  // a split of this region must explain at least this much
   float action_value = 0.0f;
   // Experience N of criterion 1: exemplars this region has received (its
@@ -40,9 +40,9 @@ struct Region {
   // counting when the pool makes the region forget its oldest exemplars, so
   // a region can reach a τ1 larger than what it can store.
   uint32_t experience = 0;
-  uint32_t split_locked_at = 0;    // step of the last retraction (valid when split_locked)
+  uint32_t split_locked_at = 0;  // step of the last retraction (valid when split_locked)
   bool split_locked = false;
-  uint16_t downdates = 0;     // evictions since the statistics were rebuilt
+  uint16_t downdates = 0;  // evictions since the statistics were rebuilt
   uint32_t created_step = 0;
   ExemplarList exemplars;
   KgaState kga;
@@ -53,19 +53,19 @@ struct Region {
 // Caller-owned memory of one tree.
 struct TreeMemory {
   Region* regions = nullptr;
-  uint8_t region_capacity = 0;       // ≤ kMaxRegions
+  uint8_t region_capacity = 0;  // ≤ kMaxRegions
   // Only leaves need model statistics and a tree of R regions has at most
   // (R + 1) / 2 leaves, so stats_capacity = (region_capacity + 1) / 2.
-  float* model_stats = nullptr;      // stats_capacity × model_stride floats
+  float* model_stats = nullptr;  // stats_capacity × model_stride floats
   uint16_t model_stride = 0;
   uint8_t stats_capacity = 0;
-  uint16_t* kga_rings = nullptr;     // region_capacity × Kga::ring_size(window_cap, delay_cap)
+  uint16_t* kga_rings = nullptr;  // region_capacity × Kga::ring_size(window_cap, delay_cap)
   uint8_t kga_window_capacity = 0;
   uint8_t kga_delay_capacity = 0;
   int16_t* exemplar_values = nullptr;  // exemplar_capacity × (2·n_s + n_m)
   uint16_t* exemplar_links = nullptr;  // exemplar_capacity
   uint16_t exemplar_capacity = 0;
-  uint32_t* scratch = nullptr;         // ≥ exemplar_capacity; may be shared by engines stepping in turn
+  uint32_t* scratch = nullptr;  // ≥ exemplar_capacity; may be shared by engines stepping in turn
   uint16_t scratch_capacity = 0;
 };
 

@@ -25,12 +25,12 @@ namespace cbla {
 enum class SplitSearch : uint8_t { kExactSweep = 0, kRandomCuts = 1 };
 
 struct SplitCandidate {
-  bool found = false;        // a cut leaving min_side exemplars on each side exists
-  uint8_t dim = 0;           // index into SM (0..n_s+n_m-1)
-  float value = 0.0f;        // exemplars with SM[dim] < value go left
-  float parent_sse = 0.0f;   // Σ squared deviation of S(t+1) in the region, relative per output
-                             // (= the number of outputs that vary in the region)
-  float split_sse = 0.0f;    // same, summed over the two halves
+  bool found = false;       // a cut leaving min_side exemplars on each side exists
+  uint8_t dim = 0;          // index into SM (0..n_s+n_m-1)
+  float value = 0.0f;       // exemplars with SM[dim] < value go left
+  float parent_sse = 0.0f;  // Σ squared deviation of S(t+1) in the region, relative per output
+                            // (= the number of outputs that vary in the region)
+  float split_sse = 0.0f;   // same, summed over the two halves
   uint16_t left_count = 0;
   uint16_t right_count = 0;
   // Relative variance reduction 1 − split_sse / parent_sse (0 when parent_sse = 0).

@@ -93,30 +93,30 @@ struct LinkConfig {
 };
 
 struct LinkCounters {
-  uint32_t rx_frames = 0U;          // frames given to on_frame()
-  uint32_t rx_filtered = 0U;        // kinds a board does not consume (other boards' telemetry...)
-  uint32_t rx_rejected = 0U;        // frames the driver could not even hand over (note_rx_rejected)
-  uint32_t own_echoes = 0U;         // frames carrying our own source id (self-reception, id clash)
-  uint32_t remote_ir = 0U;          // IrShares passed to the board
-  uint32_t requests = 0U;           // requests answered
+  uint32_t rx_frames = 0U;    // frames given to on_frame()
+  uint32_t rx_filtered = 0U;  // kinds a board does not consume (other boards' telemetry...)
+  uint32_t rx_rejected = 0U;  // frames the driver could not even hand over (note_rx_rejected)
+  uint32_t own_echoes = 0U;   // frames carrying our own source id (self-reception, id clash)
+  uint32_t remote_ir = 0U;    // IrShares passed to the board
+  uint32_t requests = 0U;     // requests answered
   uint32_t config_accepted = 0U;
   uint32_t config_rejected = 0U;
-  uint32_t replies_lost = 0U;       // replies / dumps refused by the TX queue
+  uint32_t replies_lost = 0U;  // replies / dumps refused by the TX queue
   uint32_t telemetry_sent = 0U;
-  uint32_t telemetry_lost = 0U;     // refused by a full TX queue
+  uint32_t telemetry_lost = 0U;  // refused by a full TX queue
   uint32_t ir_lost = 0U;
   uint32_t heartbeats = 0U;
-  uint32_t tree_regions = 0U;       // TreeRegion transfers queued
-  uint32_t tree_restarts = 0U;      // dumps restarted (new dump id) because the tree split meanwhile
-  uint32_t store_faults = 0U;       // corrupt / refused blob at load, failed saves (not a blank store)
-  uint32_t config_unchanged = 0U;   // accepted requests that changed nothing (so nothing was written)
+  uint32_t tree_regions = 0U;      // TreeRegion transfers queued
+  uint32_t tree_restarts = 0U;     // dumps restarted (new dump id) because the tree split meanwhile
+  uint32_t store_faults = 0U;      // corrupt / refused blob at load, failed saves (not a blank store)
+  uint32_t config_unchanged = 0U;  // accepted requests that changed nothing (so nothing was written)
 };
 
 enum class LoadResult : uint8_t {
-  kOk = 0,       // stored config applied
-  kMissing,      // nothing stored: defaults (and the defaults are written)
-  kCorrupt,      // bad blob: defaults, FAULT_CONFIG_CORRUPT raised
-  kRefused,      // blob fine but the board refused a node's params: defaults for it, fault raised
+  kOk = 0,   // stored config applied
+  kMissing,  // nothing stored: defaults (and the defaults are written)
+  kCorrupt,  // bad blob: defaults, FAULT_CONFIG_CORRUPT raised
+  kRefused,  // blob fine but the board refused a node's params: defaults for it, fault raised
   kNoStore,
 };
 
@@ -124,9 +124,9 @@ enum class LoadResult : uint8_t {
 // library is built without): the board talks to it through sink().
 class BoardLink final {
  public:
-  static constexpr uint16_t kTxCapacity = 160U;   // frames (16 B each)
-  static constexpr uint16_t kTreeReserve = 96U;    // frames a paced dump leaves free for everything else
-  static constexpr uint8_t kRxSlots = 4U;          // only requests are multi-frame for a board
+  static constexpr uint16_t kTxCapacity = 160U;  // frames (16 B each)
+  static constexpr uint16_t kTreeReserve = 96U;  // frames a paced dump leaves free for everything else
+  static constexpr uint8_t kRxSlots = 4U;        // only requests are multi-frame for a board
   static constexpr size_t kReasonText = sizeof(cbla_ConfigReply{}.reason_text);
   static_assert(kTxCapacity >= bus::kMaxTransferFrames + kTreeReserve, "one tree region beside the reserve");
   static_assert(kTreeReserve >= 4U * 13U + 28U + 4U + 1U, "a tick's telemetry, a reply, a heartbeat and an IrShare");
@@ -202,7 +202,7 @@ class BoardLink final {
     uint8_t count = 0U;
     uint8_t next = 0U;
     uint8_t order[cbla::kMaxRegions] = {};  // region ids in pre-order, fixed at the request
-    uint32_t splits = 0U;  // the engine's split count when the order was planned
+    uint32_t splits = 0U;                   // the engine's split count when the order was planned
   };
   // Pre-order of the node's current tree into d (false: no tree).
   bool plan_dump(const cbla::Engine& e, Dump* d) const;

@@ -46,8 +46,7 @@ constexpr size_t slot_area_size(size_t payload_cap) { return 2U * (payload_cap +
 class TwoSlotStore final : public ConfigStore {
  public:
   // Slots at [base, base + slot_area_size(payload_cap)) of `medium`.
-  TwoSlotStore(ByteMedium* medium, size_t base, size_t payload_cap)
-      : medium_(medium), base_(base), cap_(payload_cap) {}
+  TwoSlotStore(ByteMedium* medium, size_t base, size_t payload_cap) : medium_(medium), base_(base), cap_(payload_cap) {}
 
   // ConfigStore: false when both slots are erased (0xFF) or the medium
   // cannot be read; true with *len = 0 when something is stored but no slot
