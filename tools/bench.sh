@@ -12,7 +12,7 @@ done
 PY=.venv/bin/python
 [[ -x $PY ]] || PY=python3
 echo "# experiments (seeds 101-200)"
-"$PY" -m cbla.experiments --seeds 101-200 --sim "$BUILD/cbla-sim"
+"$PY" -m cbla.experiments --seeds 101-200 --build-dir "$BUILD" --scenarios scenarios
 # The live web view on a big simulated bus, shown in headless Chromium.
 echo "# cbla web (78-board row on the simulator, headless Chromium)"
 "$PY" tools/bench_web.py "$BUILD"

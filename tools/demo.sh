@@ -13,7 +13,7 @@ py="$root/.venv/bin/python"
 [[ -x "$py" ]] || py=python3
 run="$root/runs/exp2-$(date +%Y%m%d-%H%M%S)"
 "$sim" exp2 --out "$run"
-PYTHONPATH="$root/host${PYTHONPATH:+:$PYTHONPATH}" "$py" -m cbla.plot "$run" --out "$run/figures"
+PYTHONPATH="$root/host${PYTHONPATH:+:$PYTHONPATH}" "$py" -m cbla.cli plot "$run" --out "$run/figures"
 echo
 echo "run folder: $run"
 echo "  steps.csv, summary.json, trees/"

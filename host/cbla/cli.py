@@ -12,14 +12,81 @@ import logging
 import os
 import sys
 import textwrap
+from dataclasses import dataclass
 from pathlib import Path
 
-from cbla import busio
-from cbla.busio import EXIT_CODES, BusOptions, CliError
+from cbla import transport
+from cbla.errors import (
+    BoardTimeout,
+    BusLost,
+    BusOpenError,
+    CblaError,
+    ConfigFileError,
+    FileError,
+    InterfaceError,
+    ReplyRejected,
+    UnknownTarget,
+    UsageError,
+    most_specific,
+)
 from cbla.numbers import decimal_float, decimal_int
 from cbla.params import PARAMS
+from cbla.requester import (
+    CONFIG_RETRIES,
+    CONFIG_TIMEOUT_S,
+    MAX_RETRIES,
+    MAX_TIMEOUT_S,
+    MIN_TIMEOUT_S,
+    TREE_RETRIES,
+    TREE_TIMEOUT_S,
+)
+from cbla.simulator import BUILD_DIR_ENV, SIM_NAME
+from cbla.transport import BusOptions
+from cbla.web import options as web_options
 
-DEFAULT_HOST_ID = BusOptions.host_id  # the defaults are written once, in BusOptions
+# ------------------------------------------------------------------ exit codes
+EXIT_OK = 0
+EXIT_ERROR = 1          # unexpected error (a bug: please report)
+EXIT_USAGE = 2          # bad command line (argparse)
+EXIT_INTERFACE = 3      # unknown python-can interface or bad interface options
+EXIT_NO_BUS = 4         # no adapter / connection refused / bus lost while starting
+EXIT_TIMEOUT = 5        # board did not answer (after retries) / nothing heard
+EXIT_UNKNOWN = 6        # unknown board, node or parameter name
+EXIT_FILE = 7           # input file missing, unreadable or malformed
+EXIT_REJECTED = 8       # the board answered and rejected the request
+EXIT_BUS_LOST = 9       # the bus went away while running (files were flushed)
+EXIT_INTERRUPTED = 130  # Ctrl-C outside of `log` (which ends with 0)
+
+
+@dataclass(frozen=True)
+class ExitCode:
+    code: int
+    meaning: str                           # as `cbla --help` and docs/host.md list it
+    errors: tuple[type[CblaError], ...] = ()  # the library's exceptions that end with this code
+
+
+# The one mapping from what went wrong to what the user's shell sees.
+EXIT_CODES = (
+    ExitCode(EXIT_OK, "success"),
+    ExitCode(EXIT_ERROR, "unexpected internal error"),
+    ExitCode(EXIT_USAGE, "bad command line", (UsageError,)),
+    ExitCode(EXIT_INTERFACE, "unknown interface or bad interface options", (InterfaceError,)),
+    ExitCode(EXIT_NO_BUS, "no adapter / connection refused", (BusOpenError,)),
+    ExitCode(EXIT_TIMEOUT, "board not answering (timeout)", (BoardTimeout,)),
+    ExitCode(EXIT_UNKNOWN, "unknown board, node or parameter", (UnknownTarget,)),
+    ExitCode(EXIT_FILE, "missing or malformed file", (FileError,)),
+    ExitCode(EXIT_REJECTED, "request rejected by the board", (ReplyRejected,)),
+    ExitCode(EXIT_BUS_LOST, "bus lost while running (output flushed)", (BusLost,)),
+)
+_CODE_OF = {cls: row.code for row in EXIT_CODES for cls in row.errors}
+
+
+def exit_code_for(error: CblaError) -> int:
+    """The code of the most specific class of `error` that EXIT_CODES names
+    (UnknownOnBoard is an UnknownTarget before it is a ReplyRejected)."""
+    return most_specific(_CODE_OF, error, EXIT_ERROR)  # one nobody mapped is a defect of this table
+
+
 CONFIG_PATH = Path(os.environ.get("CBLA_CONFIG", Path.home() / ".config" / "cbla.toml"))
 
 
@@ -35,13 +102,13 @@ def load_user_config(path: Path = CONFIG_PATH) -> dict:
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except Exception as e:
-        raise CliError(busio.EXIT_FILE, f"{path}: malformed configuration file: {e}") from None
+        raise ConfigFileError(f"{path}: malformed configuration file: {e}") from None
     return data if isinstance(data, dict) else {}
 
 
 def epilog() -> str:
-    codes = "\n".join(f"  {k:3d}  {v}" for k, v in EXIT_CODES.items())
-    return (f"exit codes:\n{codes}\n  130  interrupted (Ctrl-C) outside of `log`\n\n"
+    codes = "\n".join(f"  {row.code:3d}  {row.meaning}" for row in EXIT_CODES)
+    return (f"exit codes:\n{codes}\n  {EXIT_INTERRUPTED}  interrupted (Ctrl-C) outside of `log`\n\n"
             "Defaults for -i/-c/-b/--host-id/--bus-kwargs come from $CBLA_INTERFACE, $CBLA_CHANNEL, "
             "$CBLA_BITRATE, $CBLA_HOST_ID, $CBLA_BUS_KWARGS, then ~/.config/cbla.toml ($CBLA_CONFIG).\n"
             "Simulator example:  cbla -i socketcand --bus-kwargs host=127.0.0.1 port=29536 boards")
@@ -64,14 +131,12 @@ positive_float = _number(decimal_float, "a decimal number", lambda v: v > 0, "> 
 nonneg_float = _number(decimal_float, "a decimal number", lambda v: v >= 0, "a finite number >= 0")
 nonneg_int = _number(decimal_int, "a decimal integer", lambda v: v >= 0, ">= 0")
 positive_int = _number(decimal_int, "a decimal integer", lambda v: v > 0, "> 0")
-# Requests are bounded: every try is a request the board must answer, and
-# tries shorter than a reply takes only flood its TX queue.
-MAX_RETRIES = 10
 retries_int = _number(decimal_int, "a decimal integer", lambda v: 0 <= v <= MAX_RETRIES,
                       f"0..{MAX_RETRIES}")
-MIN_TIMEOUT_S, MAX_TIMEOUT_S = 0.05, 60.0
 request_timeout = _number(decimal_float, "a decimal number", lambda v: MIN_TIMEOUT_S <= v <= MAX_TIMEOUT_S,
                           f"{MIN_TIMEOUT_S:g}..{MAX_TIMEOUT_S:g} s")
+# `cbla boards` listens this long by default: heartbeats come about once a second.
+BOARDS_WAIT_S = 2.5
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -79,8 +144,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="cbla", description=__doc__, epilog=epilog(), formatter_class=fmt)
     g = p.add_argument_group("bus (python-can conventions)")
     g.add_argument("-i", "--interface", default=None,
-                   help="python-can interface: socketcand (simulator, default), slcan, gs_usb, pcan, kvaser, "
-                        "socketcan, virtual ...")
+                   help=f"python-can interface: {BusOptions.interface} (simulator, default), slcan, gs_usb, pcan, "
+                        "kvaser, socketcan, virtual ...")
     g.add_argument("-c", "--channel", default=None, help=f"channel for the interface (default {BusOptions.channel})")
     g.add_argument("-b", "--bitrate", type=positive_int, default=None,
                    help=f"bus bitrate in bit/s (default {BusOptions.bitrate})")
@@ -88,7 +153,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="extra keyword arguments for can.Bus, e.g. host=127.0.0.1 port=29536 (socketcand); "
                         "numbers and true/false are converted")
     g.add_argument("--host-id", type=nonneg_int, default=None,
-                   help=f"this host's node id on the bus for requests, 1..127 (default {DEFAULT_HOST_ID})")
+                   help=f"this host's node id on the bus for requests, 1..127 (default {BusOptions.host_id})")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
     s = sub.add_parser("log", help="record every frame and the decoded messages", formatter_class=fmt,
@@ -119,8 +184,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="only these kinds, e.g. step_telemetry heartbeat config_reply tree_region ir_share")
 
     s = sub.add_parser("boards", help="list the boards heard on the bus (from heartbeats)")
-    s.add_argument("--wait", type=positive_float, default=2.5, metavar="S",
-                   help="listen this long (default 2.5 s; heartbeats come about once a second)")
+    s.add_argument("--wait", type=positive_float, default=BOARDS_WAIT_S, metavar="S",
+                   help=f"listen this long (default {BOARDS_WAIT_S:g} s; heartbeats come about once a second)")
     s.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
     s = sub.add_parser("config", help="read or change a node's engine parameters")
@@ -139,10 +204,10 @@ def build_parser() -> argparse.ArgumentParser:
             c.add_argument("assignments", nargs="*", metavar="KEY=VALUE", help="parameters to set")
             c.add_argument("--file", type=Path, metavar="PARAMS", help="parameters from a .toml or .json table "
                            "(name = value, optionally under [params]); KEY=VALUE arguments override it")
-        c.add_argument("--timeout", type=request_timeout, default=0.5, metavar="S",
-                       help=f"wait per try, {MIN_TIMEOUT_S:g}..{MAX_TIMEOUT_S:g} s (default 0.5 s)")
-        c.add_argument("--retries", type=retries_int, default=3,
-                       help=f"extra tries when unanswered, 0..{MAX_RETRIES} (default 3)")
+        c.add_argument("--timeout", type=request_timeout, default=CONFIG_TIMEOUT_S, metavar="S",
+                       help=f"wait per try, {MIN_TIMEOUT_S:g}..{MAX_TIMEOUT_S:g} s (default {CONFIG_TIMEOUT_S:g} s)")
+        c.add_argument("--retries", type=retries_int, default=CONFIG_RETRIES,
+                       help=f"extra tries when unanswered, 0..{MAX_RETRIES} (default {CONFIG_RETRIES})")
         c.add_argument("--json", action="store_true", help="print the reply as JSON")
 
     s = sub.add_parser("tree", help="dump a node's region tree", formatter_class=fmt,
@@ -153,10 +218,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", type=Path, metavar="FILE", help="also save the dump as JSON")
     s.add_argument("--from", dest="from_log", type=Path, metavar="LOGFILE",
                    help="read the latest dump from a recording (python-can log or .jsonl) instead of the bus")
-    s.add_argument("--timeout", type=request_timeout, default=2.0, metavar="S",
-                   help=f"wait per try, {MIN_TIMEOUT_S:g}..{MAX_TIMEOUT_S:g} s (default 2 s)")
-    s.add_argument("--retries", type=retries_int, default=2,
-                   help=f"extra tries when incomplete, 0..{MAX_RETRIES} (default 2)")
+    s.add_argument("--timeout", type=request_timeout, default=TREE_TIMEOUT_S, metavar="S",
+                   help=f"wait per try, {MIN_TIMEOUT_S:g}..{MAX_TIMEOUT_S:g} s (default {TREE_TIMEOUT_S:g} s)")
+    s.add_argument("--retries", type=retries_int, default=TREE_RETRIES,
+                   help=f"extra tries when incomplete, 0..{MAX_RETRIES} (default {TREE_RETRIES})")
 
     s = sub.add_parser("plot", help="draw the figures of a simulator run or a bus recording")
     s.add_argument("source", type=Path, metavar="RUN_OR_LOG",
@@ -182,31 +247,40 @@ def build_parser() -> argparse.ArgumentParser:
 
                            Simulator: cbla-sim row4 --realtime --socketcand 127.0.0.1:29536 &
                                       cbla --bus-kwargs host=127.0.0.1 port=29536 web --layout scenarios/row4.json"""))
-    s.add_argument("--bind", default="127.0.0.1", metavar="ADDR",
-                   help="address to listen on (default 127.0.0.1; anything but loopback requires the token "
-                        "on every request)")
-    s.add_argument("--port", type=_number(int, "an integer", lambda v: 1 <= v <= 65535, "1..65535"), default=8080,
-                   help="TCP port of the page (default 8080)")
+    s.add_argument("--bind", default=web_options.BIND, metavar="ADDR",
+                   help=f"address to listen on (default {web_options.BIND}; anything but loopback requires the "
+                        "token on every request)")
+    s.add_argument("--port", type=_number(int, "an integer", lambda v: 1 <= v <= 65535, "1..65535"),
+                   default=web_options.PORT, help=f"TCP port of the page (default {web_options.PORT})")
     s.add_argument("--allow-config", action="store_true",
                    help="let the page read and change node parameters (ConfigGet/ConfigSet); prints the "
                         "access token those requests need")
     s.add_argument("--layout", type=Path, metavar="FILE",
                    help="board positions: JSON {\"<board id>\": [x, y], ...} or a cbla-sim scenario file "
                         "(boards[].position); default: boards in id order")
-    s.add_argument("--keep-frames", type=_number(int, "an integer", lambda v: v >= 1000, ">= 1000"),
-                   default=300_000, metavar="N",
-                   help="frames kept for the page's log download, about 200 bytes each (default 300000: "
+    w = web_options
+    s.add_argument("--keep-frames", type=_number(int, "an integer", lambda v: v >= w.MIN_KEEP_FRAMES,
+                                                 f">= {w.MIN_KEEP_FRAMES}"),
+                   default=w.KEEP_FRAMES, metavar="N",
+                   help=f"frames kept for the page's log download, about 200 bytes each (default {w.KEEP_FRAMES}: "
                         "about 2 min of a 64-board bus, 2 h of one board)")
-    s.add_argument("--push-interval", type=_number(float, "a number", lambda v: 0.05 <= v <= 1.0, "0.05..1"),
-                   default=0.25, metavar="S", help="how often the page is updated, 0.05..1 s (default 0.25)")
-    s.add_argument("--stale-after", type=positive_float, default=3.0, metavar="S",
-                   help="a board unheard this long is shown as stale (default 3 s; heartbeats come every 1 s)")
+    push_range = f"{w.MIN_PUSH_INTERVAL_S:g}..{w.MAX_PUSH_INTERVAL_S:g}"
+    s.add_argument("--push-interval", type=_number(float, "a number",
+                                                   lambda v: w.MIN_PUSH_INTERVAL_S <= v <= w.MAX_PUSH_INTERVAL_S,
+                                                   push_range),
+                   default=w.PUSH_INTERVAL_S, metavar="S",
+                   help=f"how often the page is updated, {push_range} s (default {w.PUSH_INTERVAL_S:g})")
+    s.add_argument("--stale-after", type=positive_float, default=w.STALE_AFTER_S, metavar="S",
+                   help=f"a board unheard this long is shown as stale (default {w.STALE_AFTER_S:g} s; heartbeats "
+                        "come every 1 s)")
     s.add_argument("--open", dest="open_browser", action="store_true", help="also open the page in a browser")
 
-    s = sub.add_parser("sim", help="run the simulator (wraps the cbla-sim binary)",
-                       description="Runs $CBLA_BUILD_DIR/cbla-sim (default build dir "
-                                   "build/native) with the given arguments, e.g. "
-                                   "`cbla sim exp2 --out run --realtime --socketcand 127.0.0.1:29536`.")
+    s = sub.add_parser("sim", help=f"run the simulator (wraps the {SIM_NAME} binary)",
+                       description=f"Runs {SIM_NAME} with the given arguments, e.g. `cbla sim exp2 --out run "
+                                   f"--realtime --socketcand 127.0.0.1:29536`. The binary is taken from "
+                                   f"--build-dir, else ${BUILD_DIR_ENV}, else the PATH.")
+    s.add_argument("--build-dir", type=Path, metavar="DIR",
+                   help=f"CMake build folder holding {SIM_NAME} (`make build` makes build/native)")
     s.add_argument("sim_args", nargs=argparse.REMAINDER, metavar="ARGS", help="arguments for cbla-sim")
     return p
 
@@ -226,58 +300,69 @@ def bus_options(args) -> BusOptions:
     try:
         bitrate = _whole(args.bitrate or env.get("CBLA_BITRATE") or cfg.get("bitrate") or BusOptions.bitrate)
         host_id = _whole(args.host_id if args.host_id is not None else env.get("CBLA_HOST_ID") or cfg.get("host_id")
-                         or DEFAULT_HOST_ID)
+                         or BusOptions.host_id)
     except ValueError as e:
-        raise CliError(busio.EXIT_USAGE, f"bad bitrate or host id: {e}") from None
+        raise UsageError(f"bad bitrate or host id: {e}") from None
     kwargs = {}
     if isinstance(cfg.get("bus_kwargs"), dict):
         kwargs.update(cfg["bus_kwargs"])
     if env.get("CBLA_BUS_KWARGS"):
-        kwargs.update(busio.parse_bus_kwargs(env["CBLA_BUS_KWARGS"].split()))
-    kwargs.update(busio.parse_bus_kwargs(args.bus_kwargs))
-    if not 1 <= host_id <= 127:
-        raise CliError(busio.EXIT_USAGE, f"--host-id must be 1..127, got {host_id}")
+        kwargs.update(transport.parse_bus_kwargs(env["CBLA_BUS_KWARGS"].split()))
+    kwargs.update(transport.parse_bus_kwargs(args.bus_kwargs))
     return BusOptions(interface=str(interface), channel=str(channel), bitrate=bitrate, kwargs=kwargs, host_id=host_id)
 
 
-def dispatch(args) -> int:
+def dispatch(args) -> int | None:
+    """Runs the command; None when it succeeded, else the exit status of the
+    program it ran (`sim`). Failures are raised (cbla.errors)."""
     cmd = args.command
+    if cmd == "sim":
+        from cbla.simulator import run_sim
+        return run_sim(args.sim_args, args.build_dir)
     if cmd == "decode":
         from cbla.logging_ import run_decode
-        return run_decode(args.file, args.format, args.output, args.kind)
-    if cmd == "plot":
-        from cbla.plotting import run_plot
-        return run_plot(args.source, args.out, args.entry)
-    if cmd == "sim":
-        from cbla.plotting import run_sim
-        return run_sim(args.sim_args)
-    if cmd == "tree" and args.from_log:
+        run_decode(args.file, args.format, args.output, args.kind)
+    elif cmd == "plot":
+        from cbla.plot import run_plot
+        run_plot(args.source, args.out, args.entry)
+    elif cmd == "tree" and args.from_log:
         from cbla.tree import run_tree
-        return run_tree(None, args.board, args.node, args.json, args.from_log, args.timeout, args.retries)
-    opts = bus_options(args)
+        run_tree(None, args.board, args.node, args.json, args.from_log, args.timeout, args.retries)
+    else:
+        run_on_bus(args, bus_options(args))
+    return None
+
+
+def run_on_bus(args, opts: BusOptions) -> None:
+    """The commands that talk to the bus."""
+    cmd = args.command
     if cmd == "log":
         from cbla.logging_ import run_log
-        return run_log(opts, args.output, args.duration, args.rotate_size, args.rotate_time, args.jsonl, args.status)
+        run_log(opts, args.output, args.duration, args.rotate_size, args.rotate_time, args.jsonl, args.status)
+        return
     if cmd == "boards":
         from cbla.config import run_boards
-        return run_boards(opts, args.wait, args.json)
+        run_boards(opts, args.wait, args.json)
+        return
     if cmd in ("config", "tree") and args.board == opts.host_id:
-        raise CliError(busio.EXIT_USAGE, f"--host-id {opts.host_id} is the id of the board addressed; the host "
-                       f"needs an id no board uses (default {DEFAULT_HOST_ID})")
+        raise UsageError(f"--host-id {opts.host_id} is the id of the board addressed; the host "
+                         f"needs an id no board uses (default {BusOptions.host_id})")
     if cmd == "config":
         from cbla import config
         if args.config_command == "get":
-            return config.run_config_get(opts, args.board, args.node, args.keys, args.timeout, args.retries, args.json)
-        return config.run_config_set(opts, args.board, args.node, args.assignments, args.file, args.timeout,
-                                     args.retries, args.json)
-    if cmd == "web":
+            config.run_config_get(opts, args.board, args.node, args.keys, args.timeout, args.retries, args.json)
+        else:
+            config.run_config_set(opts, args.board, args.node, args.assignments, args.file, args.timeout,
+                                  args.retries, args.json)
+    elif cmd == "web":
         from cbla.web.server import run_web
-        return run_web(opts, args.bind, args.port, args.allow_config, args.layout, args.keep_frames,
-                       args.push_interval, args.stale_after, args.open_browser)
-    if cmd == "tree":
+        run_web(opts, args.bind, args.port, args.allow_config, args.layout, args.keep_frames,
+                args.push_interval, args.stale_after, args.open_browser)
+    elif cmd == "tree":
         from cbla.tree import run_tree
-        return run_tree(opts, args.board, args.node, args.json, None, args.timeout, args.retries)
-    raise CliError(busio.EXIT_USAGE, f"unknown command {cmd}")
+        run_tree(opts, args.board, args.node, args.json, None, args.timeout, args.retries)
+    else:
+        raise UsageError(f"unknown command {cmd}")
 
 
 def expand_bus_kwargs(argv: list[str]) -> list[str]:
@@ -312,15 +397,16 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as e:  # argparse: 0 for --help, 2 for usage errors
         return int(e.code or 0)
     try:
-        return dispatch(args)
-    except CliError as e:
-        print(f"cbla: error: {e.message}", file=sys.stderr)
-        return e.code
+        status = dispatch(args)
+    except CblaError as e:
+        print(f"cbla: error: {e}", file=sys.stderr)
+        return exit_code_for(e)
     except KeyboardInterrupt:
         print("cbla: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     except BrokenPipeError:
-        return busio.EXIT_OK
+        return EXIT_OK
+    return EXIT_OK if status is None else status
 
 
 if __name__ == "__main__":

@@ -11,19 +11,20 @@ from rich.table import Table
 from cbla import params as P
 from cbla.bus import ids
 from cbla.bus.proto import pb
-from cbla.busio import (
-    EXIT_FILE,
-    EXIT_OK,
-    EXIT_REJECTED,
-    EXIT_TIMEOUT,
-    EXIT_UNKNOWN,
-    EXIT_USAGE,
-    CliError,
-    Requester,
-    mode_name,
-    open_bus,
+from cbla.errors import (
+    BoardTimeout,
+    HostIdInUse,
+    NoBoardHeard,
+    ParamFileError,
+    ReplyRejected,
+    UnknownOnBoard,
+    UnknownTarget,
+    UsageError,
 )
 from cbla.numbers import decimal_int
+from cbla.records import mode_name
+from cbla.requester import Requester
+from cbla.transport import open_bus
 
 MAX_NODES = 4
 TELEMETRY_KEY = "telemetry_decimation"
@@ -31,9 +32,9 @@ TELEMETRY_KEY = "telemetry_decimation"
 
 def check_target(board: int, node: int) -> None:
     if not ids.MIN_NODE_ID <= board <= ids.MAX_NODE_ID:
-        raise CliError(EXIT_UNKNOWN, f"board id must be {ids.MIN_NODE_ID}..{ids.MAX_NODE_ID}, got {board}")
+        raise UnknownTarget(f"board id must be {ids.MIN_NODE_ID}..{ids.MAX_NODE_ID}, got {board}")
     if not 0 <= node < MAX_NODES:
-        raise CliError(EXIT_UNKNOWN, f"node index must be 0..{MAX_NODES - 1}, got {node}")
+        raise UnknownTarget(f"node index must be 0..{MAX_NODES - 1}, got {node}")
 
 
 # ------------------------------------------------------------------ boards
@@ -58,7 +59,7 @@ def collect_boards(opts, wait: float) -> dict[int, dict]:
         bus.shutdown()
 
 
-def run_boards(opts, wait: float, as_json: bool) -> int:
+def run_boards(opts, wait: float, as_json: bool) -> None:
     boards = collect_boards(opts, wait)
     out = Console() if Console().is_terminal else Console(width=160)
     if as_json:
@@ -81,9 +82,7 @@ def run_boards(opts, wait: float, as_json: bool) -> int:
                       str(hb.get("max_step_time_us", "?")), age)
         out.print(t)
     if not boards:
-        Console(stderr=True).print(f"[red]no board heard within {wait:g} s[/red]")
-        return EXIT_TIMEOUT
-    return EXIT_OK
+        raise NoBoardHeard(f"no board heard within {wait:g} s")
 
 
 # ------------------------------------------------------------------ config
@@ -97,11 +96,11 @@ def request_reply(req: Requester, kind: ids.Kind, board: int, message, node: int
                 return m, rec
     heard = sorted(req.heard_boards)
     if req.host_id in req.heard_boards:
-        raise CliError(EXIT_USAGE, f"a board on this bus uses the host id {req.host_id} (its frames were heard), so "
-                       f"replies to the host cannot be told apart; pick a --host-id no board uses")
+        raise HostIdInUse(f"a board on this bus uses the host id {req.host_id} (its frames were heard), so "
+                          f"replies to the host cannot be told apart; pick a --host-id no board uses")
     hint = f"boards heard: {heard}" if heard else "no board heard at all"
-    raise CliError(EXIT_TIMEOUT, f"board {board} did not answer {kind.name} for node {node} after "
-                   f"{retries + 1} tries of {timeout:g} s ({hint})")
+    raise BoardTimeout(f"board {board} did not answer {kind.name} for node {node} after "
+                       f"{retries + 1} tries of {timeout:g} s ({hint})")
 
 
 def reply_values(m) -> dict[str, float]:
@@ -117,8 +116,8 @@ def reason_of(m) -> str:
 def check_reply(m) -> None:
     if m.accepted:
         return
-    code = EXIT_UNKNOWN if m.reason in (pb.REASON_UNKNOWN_NODE, pb.REASON_UNKNOWN_PARAM) else EXIT_REJECTED
-    raise CliError(code, f"board rejected the request: {reason_of(m)}")
+    error = UnknownOnBoard if m.reason in (pb.REASON_UNKNOWN_NODE, pb.REASON_UNKNOWN_PARAM) else ReplyRejected
+    raise error(f"board rejected the request: {reason_of(m)}", m.reason)
 
 
 def reply_dict(m, rec, keys: list[str] | None) -> dict:
@@ -151,12 +150,12 @@ def parse_keys(keys: list[str]) -> list[str]:
         try:
             P.param_id(k)
         except P.ParamError as e:
-            raise CliError(EXIT_UNKNOWN, str(e)) from None
+            raise UnknownTarget(str(e)) from None
         out.append(k.strip().lower().replace("-", "_"))
     return out
 
 
-def run_config_get(opts, board: int, node: int, keys: list[str], timeout: float, retries: int, as_json: bool) -> int:
+def run_config_get(opts, board: int, node: int, keys: list[str], timeout: float, retries: int, as_json: bool) -> None:
     check_target(board, node)
     keys = parse_keys(keys)
     bus = open_bus(opts)
@@ -167,12 +166,11 @@ def run_config_get(opts, board: int, node: int, keys: list[str], timeout: float,
         bus.shutdown()
     check_reply(m)
     print_reply(m, rec, keys, as_json, "configuration")
-    return EXIT_OK
 
 
 def load_param_file(path: Path) -> dict:
     if not path.exists():
-        raise CliError(EXIT_FILE, f"{path}: no such file")
+        raise ParamFileError(f"{path}: no such file")
     try:
         if path.suffix.lower() == ".json":
             data = json.loads(path.read_text(encoding="utf-8"))
@@ -183,15 +181,15 @@ def load_param_file(path: Path) -> dict:
                 import tomli as tomllib  # type: ignore
             data = tomllib.loads(path.read_text(encoding="utf-8"))
         else:
-            raise CliError(EXIT_FILE, f"{path}: parameter files must be .toml or .json")
-    except CliError:
+            raise ParamFileError(f"{path}: parameter files must be .toml or .json")
+    except ParamFileError:
         raise
     except Exception as e:
-        raise CliError(EXIT_FILE, f"{path}: malformed parameter file: {e}") from None
+        raise ParamFileError(f"{path}: malformed parameter file: {e}") from None
     if isinstance(data, dict) and isinstance(data.get("params"), dict):
         data = data["params"]
     if not isinstance(data, dict) or not all(isinstance(v, (int, float, bool, str)) for v in data.values()):
-        raise CliError(EXIT_FILE, f"{path}: expected a table of name = value (optionally under [params])")
+        raise ParamFileError(f"{path}: expected a table of name = value (optionally under [params])")
     return data
 
 
@@ -201,11 +199,11 @@ def parse_assignments(items: list[str], file: Path | None) -> tuple[dict[str, fl
         raw.update(load_param_file(file))
     for item in items:
         if "=" not in item:
-            raise CliError(EXIT_USAGE, f"expected key=value, got '{item}'")
+            raise UsageError(f"expected key=value, got '{item}'")
         k, v = item.split("=", 1)
         raw[k.strip()] = v.strip()
     if not raw:
-        raise CliError(EXIT_USAGE, "nothing to set: give key=value pairs or --file")
+        raise UsageError("nothing to set: give key=value pairs or --file")
     values: dict[str, float] = {}
     decimation = None
     for k, v in raw.items():
@@ -214,15 +212,18 @@ def parse_assignments(items: list[str], file: Path | None) -> tuple[dict[str, fl
             try:
                 decimation = v if isinstance(v, int) and not isinstance(v, bool) else decimal_int(str(v))
             except ValueError:
-                raise CliError(EXIT_USAGE, f"{TELEMETRY_KEY} must be an integer, got '{v}'") from None
+                raise UsageError(f"{TELEMETRY_KEY} must be an integer, got '{v}'") from None
             if not 0 <= decimation <= 65535:
-                raise CliError(EXIT_USAGE, f"{TELEMETRY_KEY} must be 0..65535, got {decimation}")
+                raise UsageError(f"{TELEMETRY_KEY} must be 0..65535, got {decimation}")
             continue
         try:
             P.param_id(key)
+        except P.ParamError as e:
+            raise UnknownTarget(str(e)) from None
+        try:
             values[key] = P.parse_value(key, v)
         except P.ParamError as e:
-            raise CliError(EXIT_UNKNOWN if "unknown" in str(e) else EXIT_USAGE, str(e)) from None
+            raise UsageError(str(e)) from None
     return values, decimation
 
 
@@ -243,7 +244,7 @@ def apply_config(req: Requester, board: int, node: int, values: dict[str, float]
 
 
 def run_config_set(opts, board: int, node: int, items: list[str], file: Path | None, timeout: float,
-                   retries: int, as_json: bool) -> int:
+                   retries: int, as_json: bool) -> None:
     check_target(board, node)
     values, decimation = parse_assignments(items, file)
     bus = open_bus(opts)
@@ -253,4 +254,3 @@ def run_config_set(opts, board: int, node: int, items: list[str], file: Path | N
         bus.shutdown()
     check_reply(m)
     print_reply(m, rec, list(values) or None, as_json, "accepted")
-    return EXIT_OK

@@ -5,7 +5,8 @@ policy and with ``--policy random`` on the same seeds, so a pattern that
 chance alone produces cannot pass for curiosity. The test suite (10 fixed
 seeds) and the benchmark (100 fresh seeds) judge runs with the same functions.
 
-    python -m cbla.experiments --seeds 101-200     # name=value unit lines
+    python -m cbla.experiments --build-dir build/native --scenarios scenarios --seeds 101-200
+                                                   # name=value unit lines
 
 Observations (paper Figures 9-13):
 
@@ -35,9 +36,11 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
-DEFAULT_SIM = ROOT / "build" / "native" / "cbla-sim"
-SCENARIOS = ROOT / "scenarios"
+from cbla.errors import CblaError, ScenarioNotFound
+from cbla.simulator import find_simulator
+
+# The folder of scenario files, as cbla-sim itself finds it when given a name.
+SCENARIOS_ENV = "CBLA_SCENARIOS"
 
 PROTOCELL = "1/protocell"
 PROTOCELL_PERIOD_S = 0.05
@@ -127,9 +130,22 @@ class Exp2Variant:
     distance_m: float | None = None  # surface distance on the IR axis; None: the scenario's
 
 
-def exp2_variants() -> list[Exp2Variant]:
-    base = json.loads((SCENARIOS / "exp2.json").read_text())
-    enter = base["occupants"][0]["enter_s"]
+def load_exp2(scenarios_dir: Path | None) -> dict:
+    """exp2.json from `scenarios_dir`, else from $CBLA_SCENARIOS."""
+    folder = scenarios_dir or (Path(os.environ[SCENARIOS_ENV]) if os.environ.get(SCENARIOS_ENV) else None)
+    if folder is None:
+        raise ScenarioNotFound(f"exp2's variants need its scenario file: pass --scenarios DIR (the project's "
+                               f"scenarios/ folder) or set {SCENARIOS_ENV}=DIR")
+    path = folder / "exp2.json"
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as e:
+        raise ScenarioNotFound(f"{path}: cannot read the exp2 scenario: {e}") from None
+
+
+def exp2_variants(exp2: dict) -> list[Exp2Variant]:
+    """Variants of the scenario `exp2` (its JSON, load_exp2)."""
+    enter = exp2["occupants"][0]["enter_s"]
     grid = math.floor(enter / TENTACLE_PERIOD_S) * TENTACLE_PERIOD_S
     out = [Exp2Variant("exp2")]
     out += [Exp2Variant(f"exp2_phase{int(p * 100):02d}", enter_s=grid + p * TENTACLE_PERIOD_S) for p in ENTRY_PHASES]
@@ -137,9 +153,9 @@ def exp2_variants() -> list[Exp2Variant]:
     return out
 
 
-def write_exp2_variant(v: Exp2Variant, folder: Path) -> Path:
-    """exp2.json with the entry moved in time or the person moved along the IR axis."""
-    sc = json.loads((SCENARIOS / "exp2.json").read_text())
+def write_exp2_variant(v: Exp2Variant, exp2: dict, folder: Path) -> Path:
+    """`exp2` with the entry moved in time or the person moved along the IR axis."""
+    sc = json.loads(json.dumps(exp2))  # a deep copy: the caller's scenario stays as it is
     occ = sc["occupants"][0]
     board = sc["boards"][0]
     if v.enter_s is not None:
@@ -354,39 +370,45 @@ def main(argv: list[str] | None = None) -> int:
                     "prints, per observation, both values and the paired difference with its 95 %% interval, "
                     "then whether each target is met. One `name=value unit` per line.")
     ap.add_argument("--seeds", type=seed_range, default=seed_range("101-200"), help="N or N-M (default 101-200)")
-    ap.add_argument("--sim", type=Path, default=DEFAULT_SIM, help="cbla-sim binary (default: build/native/cbla-sim)")
+    ap.add_argument("--build-dir", type=Path, default=None,
+                    help="CMake build folder holding cbla-sim (default: $CBLA_BUILD_DIR, else cbla-sim on PATH)")
+    ap.add_argument("--scenarios", type=Path, default=None,
+                    help=f"folder of the scenario files, for exp2's variants (default: ${SCENARIOS_ENV})")
     ap.add_argument("--only", choices=EXPERIMENTS, action="append",
                     help="limit to these experiments (repeatable; default all)")
     ap.add_argument("-j", "--jobs", type=int, default=os.cpu_count() or 1, help="simulator runs in parallel")
     ap.add_argument("--strict", action="store_true", help="exit 1 when a target is missed")
     a = ap.parse_args(argv)
-    if not a.sim.exists():
-        print(f"{a.sim} not found: build first (make build)", file=sys.stderr)
-        return 2
     if a.jobs < 1:
         print("--jobs must be at least 1", file=sys.stderr)
         return 2
     only = a.only or list(EXPERIMENTS)
+    try:
+        sim = find_simulator(a.build_dir)
+        exp2 = load_exp2(a.scenarios) if "exp2" in only else {}
+    except CblaError as e:
+        print(f"cbla.experiments: {e}", file=sys.stderr)
+        return 2
     seeds = list(a.seeds)
     rep = Report(lambda line: print(line, flush=True))
     with tempfile.TemporaryDirectory() as tmpdir:
         tmp = Path(tmpdir)
         if "exp1" in only:
-            c = measure(a.sim, "exp1", seeds, exp1_metrics, tmp, a.jobs)
-            r = measure(a.sim, "exp1", seeds, exp1_metrics, tmp, a.jobs, ("--policy", "random"))
+            c = measure(sim, "exp1", seeds, exp1_metrics, tmp, a.jobs)
+            r = measure(sim, "exp1", seeds, exp1_metrics, tmp, a.jobs, ("--policy", "random"))
             exp1_report(rep, c, r)
         if "exp1_band" in only:
-            c = measure(a.sim, "exp1_band", seeds, exp1_band_metrics, tmp, a.jobs)
-            r = measure(a.sim, "exp1_band", seeds, exp1_band_metrics, tmp, a.jobs, ("--policy", "random"))
+            c = measure(sim, "exp1_band", seeds, exp1_band_metrics, tmp, a.jobs)
+            r = measure(sim, "exp1_band", seeds, exp1_band_metrics, tmp, a.jobs, ("--policy", "random"))
             band_report(rep, c, r)
         if "exp2" in only:
             fast = ("--no-bus-log", "--steps-every", "100000")
-            for v in exp2_variants():
-                path = write_exp2_variant(v, tmp)
-                c = measure(a.sim, path, seeds, exp2_metrics, tmp, a.jobs, fast)
+            for v in exp2_variants(exp2):
+                path = write_exp2_variant(v, exp2, tmp)
+                c = measure(sim, path, seeds, exp2_metrics, tmp, a.jobs, fast)
                 baseline = None
                 if v.name == "exp2":  # the random policy never idles: one baseline is enough
-                    baseline = measure(a.sim, path, seeds, exp2_metrics, tmp, a.jobs, (*fast, "--policy", "random"))
+                    baseline = measure(sim, path, seeds, exp2_metrics, tmp, a.jobs, (*fast, "--policy", "random"))
                 exp2_report(rep, v.name, c, baseline)
     missed = [ch for ch in rep.checks if not ch.passed]
     print(f"targets_met={len(rep.checks) - len(missed)}/{len(rep.checks)} checks")

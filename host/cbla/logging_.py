@@ -16,7 +16,9 @@ from rich.console import Console
 from rich.live import Live
 from rich.text import Text
 
-from cbla.busio import EXIT_BUS_LOST, EXIT_FILE, EXIT_OK, EXIT_USAGE, CliError, Decoder, bus_alive, mode_name, open_bus
+from cbla.errors import BusLost, CblaError, OutputFileError, RecordingError, TruncatedRecording, UsageError
+from cbla.records import Decoder, mode_name
+from cbla.transport import bus_alive, open_bus
 
 LOG_SUFFIXES = (".blf", ".asc", ".log", ".csv", ".db", ".trc", ".mf4", ".txt")
 
@@ -52,9 +54,13 @@ class TimedRotatingLogger(SizedRotatingLogger):
         self._opened = time.monotonic()
 
 
-def make_writer(path: Path, rotate_size_mb: float | None, rotate_time_s: float | None):
+def check_log_suffix(path: Path) -> None:
     if path.suffix.lower() not in LOG_SUFFIXES:
-        raise CliError(EXIT_USAGE, f"unsupported log suffix '{path.suffix}' (use one of {', '.join(LOG_SUFFIXES)})")
+        raise UsageError(f"unsupported log suffix '{path.suffix}' (use one of {', '.join(LOG_SUFFIXES)})")
+
+
+def make_writer(path: Path, rotate_size_mb: float | None, rotate_time_s: float | None):
+    check_log_suffix(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     try:
         if rotate_size_mb:
@@ -63,7 +69,7 @@ def make_writer(path: Path, rotate_size_mb: float | None, rotate_time_s: float |
             return TimedRotatingLogger(str(path), max_seconds=rotate_time_s)
         return can.Logger(str(path))
     except (OSError, ValueError) as e:
-        raise CliError(EXIT_FILE, f"cannot create {path}: {e}") from None
+        raise OutputFileError(f"cannot create {path}: {e}") from None
 
 
 class Stats:
@@ -96,13 +102,14 @@ class Stats:
 
 
 def run_log(opts, out: Path, duration: float | None, rotate_size: float | None, rotate_time: float | None,
-            jsonl: Path | None, status: bool | None) -> int:
+            jsonl: Path | None, status: bool | None) -> None:
+    """Records until Ctrl-C, SIGTERM or `duration`; BusLost (after the files
+    are closed and the summary printed) when the bus goes away."""
     if rotate_size and rotate_time:
-        raise CliError(EXIT_USAGE, "use --rotate-size or --rotate-time, not both")
+        raise UsageError("use --rotate-size or --rotate-time, not both")
     if duration is not None and duration <= 0:
-        raise CliError(EXIT_USAGE, "--duration must be > 0")
-    if out.suffix.lower() not in LOG_SUFFIXES:
-        raise CliError(EXIT_USAGE, f"unsupported log suffix '{out.suffix}' (use one of {', '.join(LOG_SUFFIXES)})")
+        raise UsageError("--duration must be > 0")
+    check_log_suffix(out)
     err = Console(stderr=True)
     bus = open_bus(opts)
     stop: dict[str, str | None] = {"why": None}
@@ -113,7 +120,7 @@ def run_log(opts, out: Path, duration: float | None, rotate_size: float | None, 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     writer = None
     jf = None
-    code = EXIT_OK
+    bus_lost = False
     decoder = Decoder()
     stats = Stats()
     jpath = jsonl or jsonl_path_for(out)
@@ -136,7 +143,7 @@ def run_log(opts, out: Path, duration: float | None, rotate_size: float | None, 
                     msg = bus.recv(timeout=0.1)
                 except can.CanError as e:
                     stop["why"] = f"bus lost: {e}"
-                    code = EXIT_BUS_LOST
+                    bus_lost = True
                     break
                 now = time.monotonic()
                 if msg is None:
@@ -144,7 +151,7 @@ def run_log(opts, out: Path, duration: float | None, rotate_size: float | None, 
                         last_check = now
                         if not bus_alive(bus):
                             stop["why"] = "bus lost: server closed the connection"
-                            code = EXIT_BUS_LOST
+                            bus_lost = True
                             break
                 else:
                     writer(msg)
@@ -179,30 +186,31 @@ def run_log(opts, out: Path, duration: float | None, rotate_size: float | None, 
     c = decoder.rx.counters
     err.print(f"recorded {stats.frames} frames, {stats.messages} messages from boards {sorted(stats.boards)} "
               f"to {out} and {jpath}; dropped {c.dropped} ({stop['why'] or 'duration reached'})")
-    return code
+    if bus_lost:
+        raise BusLost(f"{stop['why']} (output flushed and closed)")
 
 
 # ------------------------------------------------------------------ reading back
 def iter_frames(path: Path):
-    """Frames of a python-can recording; CliError(EXIT_FILE) when unreadable."""
+    """Frames of a python-can recording; RecordingError when unreadable."""
     if not path.exists():
-        raise CliError(EXIT_FILE, f"{path}: no such file")
+        raise RecordingError(f"{path}: no such file")
     try:
         reader = can.LogReader(str(path))
     except ValueError as e:
-        raise CliError(EXIT_FILE, f"{path}: {e}") from None
+        raise RecordingError(f"{path}: {e}") from None
     except Exception as e:  # the readers raise many types on garbage
-        raise CliError(EXIT_FILE, f"{path}: cannot read recording: {e}") from None
+        raise RecordingError(f"{path}: cannot read recording: {e}") from None
     n = 0
     try:
         with reader:
             for msg in reader:
                 n += 1
                 yield msg
-    except CliError:
+    except CblaError:
         raise
     except Exception as e:
-        raise CliError(EXIT_FILE, f"{path}: malformed recording: {type(e).__name__}: {e}") from None
+        raise RecordingError(f"{path}: malformed recording: {type(e).__name__}: {e}") from None
     check_complete(path, reader, n)
 
 
@@ -213,15 +221,15 @@ def check_complete(path: Path, reader, frames: int) -> None:
     size = int(getattr(reader, "file_size", 0) or 0)
     actual = path.stat().st_size
     if (expected and frames < expected) or (size and actual < size):
-        raise CliError(EXIT_FILE, f"{path}: truncated recording: {frames} of {expected} frames, "
-                       f"{actual} of {size} bytes (the file was cut; what was readable has been written)")
+        raise TruncatedRecording(f"{path}: truncated recording: {frames} of {expected} frames, "
+                                 f"{actual} of {size} bytes (the file was cut; what was readable has been written)")
 
 
 def iter_records(path: Path, counters_out: dict | None = None):
     """Decoded records of a recording: a python-can log or a cbla .jsonl."""
     if path.suffix.lower() == ".jsonl":
         if not path.exists():
-            raise CliError(EXIT_FILE, f"{path}: no such file")
+            raise RecordingError(f"{path}: no such file")
         with open(path, encoding="utf-8") as f:
             for n, line in enumerate(f, 1):
                 if not line.strip():
@@ -231,7 +239,7 @@ def iter_records(path: Path, counters_out: dict | None = None):
                     if not isinstance(rec, dict) or "kind" not in rec or "message" not in rec:
                         raise ValueError("not a cbla record")
                 except ValueError as e:
-                    raise CliError(EXIT_FILE, f"{path}:{n}: malformed JSON line: {e}") from None
+                    raise RecordingError(f"{path}:{n}: malformed JSON line: {e}") from None
                 yield rec
         return
     dec = Decoder()
@@ -256,7 +264,7 @@ def flatten(rec: dict) -> dict:
     return row
 
 
-def run_decode(path: Path, fmt: str | None, out: Path | None, kinds: list[str] | None) -> int:
+def run_decode(path: Path, fmt: str | None, out: Path | None, kinds: list[str] | None) -> None:
     if fmt is None:
         fmt = "csv" if out is not None and out.suffix.lower() == ".csv" else "jsonl"
     counters: dict = {}
@@ -288,10 +296,9 @@ def run_decode(path: Path, fmt: str | None, out: Path | None, kinds: list[str] |
         else:
             sink.flush()
     if path.suffix.lower() != ".jsonl" and not counters.get("frames"):
-        raise CliError(EXIT_FILE, f"{path}: no CAN frames in this file (empty, truncated or not a recording)")
+        raise RecordingError(f"{path}: no CAN frames in this file (empty, truncated or not a recording)")
     if path.suffix.lower() == ".jsonl" and n == 0 and not kinds:
-        raise CliError(EXIT_FILE, f"{path}: no records in this file (empty or not a cbla recording)")
+        raise RecordingError(f"{path}: no records in this file (empty or not a cbla recording)")
     dropped = sum(v for k, v in counters.items() if k not in ("frames", "transfers", "ignored", "discarded"))
     Console(stderr=True).print(f"decoded {n} messages from {counters.get('frames', '?')} frames"
                                f"{'' if not counters else f', dropped {dropped}'}")
-    return EXIT_OK

@@ -11,8 +11,10 @@ from rich.tree import Tree
 
 from cbla.bus import ids
 from cbla.bus.proto import pb
-from cbla.busio import EXIT_FILE, EXIT_OK, EXIT_TIMEOUT, EXIT_USAGE, CliError, Requester, open_bus
 from cbla.config import check_target
+from cbla.errors import BoardTimeout, HostIdInUse, RecordingError
+from cbla.requester import Requester
+from cbla.transport import open_bus
 
 NONE = 255
 
@@ -44,7 +46,7 @@ class Dumps:
 
 def request_tree(req: Requester, board: int, node: int, timeout: float, retries: int) -> dict:
     """Sends a TreeRequest through `req` and returns the first complete dump
-    of that node addressed to the host; CliError(EXIT_TIMEOUT) otherwise."""
+    of that node addressed to the host; BoardTimeout otherwise."""
     for _ in range(retries + 1):
         dumps = Dumps()
         req.send(ids.Kind.TREE_REQUEST, board, pb.TreeRequest(node=node))
@@ -61,10 +63,10 @@ def request_tree(req: Requester, board: int, node: int, timeout: float, retries:
                 return dump
     heard = sorted(req.heard_boards)
     if req.host_id in req.heard_boards:
-        raise CliError(EXIT_USAGE, f"a board on this bus uses the host id {req.host_id} (its frames were heard); "
-                       "pick a --host-id no board uses")
-    raise CliError(EXIT_TIMEOUT, f"board {board} sent no complete tree for node {node} after {retries + 1} "
-                   f"tries of {timeout:g} s (boards heard: {heard or 'none'})")
+        raise HostIdInUse(f"a board on this bus uses the host id {req.host_id} (its frames were heard); "
+                          "pick a --host-id no board uses")
+    raise BoardTimeout(f"board {board} sent no complete tree for node {node} after {retries + 1} "
+                       f"tries of {timeout:g} s (boards heard: {heard or 'none'})")
 
 
 def fetch_tree(opts, board: int, node: int, timeout: float, retries: int) -> dict:
@@ -86,7 +88,7 @@ def tree_from_recording(path: Path, board: int, node: int) -> dict:
             if d is not None:
                 latest = d
     if latest is None:
-        raise CliError(EXIT_FILE, f"{path}: no complete tree dump of board {board} node {node}")
+        raise RecordingError(f"{path}: no complete tree dump of board {board} node {node}")
     return latest
 
 
@@ -128,10 +130,9 @@ def render(dump: dict) -> Tree:
 
 
 def run_tree(opts, board: int, node: int, json_out: Path | None, from_log: Path | None, timeout: float,
-             retries: int) -> int:
+             retries: int) -> None:
     dump = tree_from_recording(from_log, board, node) if from_log else fetch_tree(opts, board, node, timeout, retries)
     Console().print(render(dump))
     if json_out:
         json_out.parent.mkdir(parents=True, exist_ok=True)
         json_out.write_text(json.dumps(dump, indent=1), encoding="utf-8")
-    return EXIT_OK

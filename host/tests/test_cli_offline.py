@@ -8,8 +8,8 @@ from test_cli_support import cli, free_port
 
 import cbla.bus as cb
 from cbla.bus import pb
-from cbla.busio import EXIT_FILE, EXIT_INTERFACE, EXIT_NO_BUS, EXIT_OK, EXIT_UNKNOWN, EXIT_USAGE, mode_name
-from cbla.cli import main
+from cbla.cli import EXIT_FILE, EXIT_INTERFACE, EXIT_NO_BUS, EXIT_OK, EXIT_UNKNOWN, EXIT_USAGE, main
+from cbla.records import mode_name
 
 COMMANDS = [[], ["log"], ["decode"], ["boards"], ["config"], ["config", "get"], ["config", "set"], ["tree"],
             ["plot"], ["sim"]]

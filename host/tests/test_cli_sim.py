@@ -15,7 +15,8 @@ import time
 import pytest
 from test_cli_support import REPO, bus_args, cli, cli_bg, sim_binary, simulator, stop
 
-from cbla.busio import EXIT_OK, EXIT_REJECTED, EXIT_UNKNOWN, NODE_NAMES, mode_name
+from cbla.cli import EXIT_OK, EXIT_REJECTED, EXIT_UNKNOWN
+from cbla.records import NODE_NAMES, mode_name
 
 pytestmark = pytest.mark.skipif(not sim_binary().exists(),
                                 reason=f"cbla-sim not built at {sim_binary()} (set CBLA_BUILD_DIR)")

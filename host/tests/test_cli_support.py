@@ -12,16 +12,21 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
+from cbla.errors import SimulatorNotFound
+from cbla.simulator import BUILD_DIR_ENV, SIM_NAME, find_simulator
+
 REPO = Path(__file__).resolve().parents[2]
-BUILD_DIR = Path(os.environ.get("CBLA_BUILD_DIR", REPO / "build" / "native"))
+# The tests run the simulator of this checkout's build unless told otherwise;
+# set here so the CLI under test (a subprocess) looks in the same place.
+BUILD_DIR = Path(os.environ.setdefault(BUILD_DIR_ENV, str(REPO / "build" / "native")))
 
 
 def sim_binary() -> Path:
-    """cbla-sim is built at the top of the build dir (RUNTIME_OUTPUT_DIRECTORY)."""
-    for p in (BUILD_DIR / "cbla-sim", BUILD_DIR / "firmware" / "sim" / "app" / "cbla-sim"):
-        if p.exists():
-            return p
-    return BUILD_DIR / "cbla-sim"
+    """The cbla-sim the CLI runs; a path that does not exist when it is not built."""
+    try:
+        return find_simulator()
+    except SimulatorNotFound:
+        return BUILD_DIR / SIM_NAME
 
 
 def find_testserver() -> Path | None:

@@ -13,7 +13,7 @@ from test_cli_support import bus_args, cli, cli_bg, find_testserver, run_testser
 
 import cbla.bus as cb
 from cbla.bus import pb
-from cbla.busio import EXIT_BUS_LOST, EXIT_OK, EXIT_TIMEOUT
+from cbla.cli import EXIT_BUS_LOST, EXIT_OK, EXIT_TIMEOUT
 
 pytestmark = pytest.mark.skipif(find_testserver() is None, reason="socketcand_testserver not built "
                                 "(cmake --build <build dir> --target socketcand_testserver)")

@@ -3,16 +3,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import re
-from pathlib import Path
 
 import pytest
+from test_cli_support import BUILD_DIR, REPO, sim_binary
 
 from cbla import experiments
 
-ROOT = Path(__file__).resolve().parents[2]
-SIM = Path(os.environ.get("CBLA_BUILD_DIR", ROOT / "build" / "native")) / "cbla-sim"
+SIM = sim_binary()
+EXP2 = json.loads((REPO / "scenarios" / "exp2.json").read_text())
 
 
 def test_seed_range_parses_single_seeds_and_spans():
@@ -24,13 +23,22 @@ def test_seed_range_parses_single_seeds_and_spans():
 
 
 def test_missing_simulator_is_a_clear_error(tmp_path, capsys):
-    assert experiments.main(["--sim", str(tmp_path / "nope"), "--seeds", "1"]) == 2
-    assert "not found" in capsys.readouterr().err
+    assert experiments.main(["--build-dir", str(tmp_path / "nope"), "--seeds", "1"]) == 2
+    assert "not built" in capsys.readouterr().err
+
+
+def test_exp2_without_its_scenario_folder_is_a_clear_error(tmp_path, capsys, monkeypatch):
+    monkeypatch.delenv(experiments.SCENARIOS_ENV, raising=False)
+    assert experiments.main(["--build-dir", str(BUILD_DIR), "--only", "exp2", "--seeds", "1"]) == 2
+    assert "--scenarios DIR" in capsys.readouterr().err
+    assert experiments.main(["--build-dir", str(BUILD_DIR), "--scenarios", str(tmp_path), "--only", "exp2",
+                             "--seeds", "1"]) == 2
+    assert "exp2.json" in capsys.readouterr().err
 
 
 @pytest.mark.skipif(not SIM.exists(), reason=f"{SIM} not built")
 def test_prints_both_policies_the_paired_difference_and_each_check(capsys):
-    assert experiments.main(["--sim", str(SIM), "--seeds", "1-3", "--only", "exp1", "-j", "2"]) == 0
+    assert experiments.main(["--build-dir", str(BUILD_DIR), "--seeds", "1-3", "--only", "exp1", "-j", "2"]) == 0
     lines = capsys.readouterr().out.splitlines()
     for line in lines:
         assert re.fullmatch(r"[a-z0-9_]+=\S+( .*)?", line), line
@@ -61,10 +69,10 @@ def test_lag1_autocorrelation_tells_runs_from_alternation():
 
 
 def test_exp2_variants_move_the_entry_and_the_person(tmp_path):
-    vs = {v.name: v for v in experiments.exp2_variants()}
-    at1m = json.loads(experiments.write_exp2_variant(vs["exp2_at100cm"], tmp_path).read_text())
+    vs = {v.name: v for v in experiments.exp2_variants(EXP2)}
+    at1m = json.loads(experiments.write_exp2_variant(vs["exp2_at100cm"], EXP2, tmp_path).read_text())
     occ = at1m["occupants"][0]
     x, y = occ["waypoints"][0][1:]
     assert (x ** 2 + y ** 2) ** 0.5 - occ["radius_m"] == pytest.approx(1.0)
-    half = json.loads(experiments.write_exp2_variant(vs["exp2_phase50"], tmp_path).read_text())
+    half = json.loads(experiments.write_exp2_variant(vs["exp2_phase50"], EXP2, tmp_path).read_text())
     assert half["occupants"][0]["enter_s"] % experiments.TENTACLE_PERIOD_S == pytest.approx(6.25)

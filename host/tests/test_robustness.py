@@ -16,7 +16,7 @@ from test_cli_support import REPO, bus_args, cli, sim_binary, simulator
 
 import cbla.bus as cbus
 from cbla.bus import ids
-from cbla.busio import EXIT_OK
+from cbla.cli import EXIT_OK
 from cbla.params import BY_NAME
 
 SIM = sim_binary()
@@ -212,7 +212,7 @@ def test_silent_connections_do_not_lock_clients_out(tmp_path):
 
 # ------------------------------------------------------------------ host tool
 def test_decode_fails_on_an_empty_jsonl_and_a_cut_blf(tmp_path):
-    from cbla.busio import EXIT_FILE
+    from cbla.cli import EXIT_FILE
     empty = tmp_path / "empty.jsonl"
     empty.write_text("")
     p = cli("decode", empty)
@@ -237,7 +237,7 @@ def test_decode_fails_on_an_empty_jsonl_and_a_cut_blf(tmp_path):
 def test_request_retries_and_timeouts_are_bounded(extra):
     from test_cli_support import free_port
 
-    from cbla.busio import EXIT_USAGE
+    from cbla.cli import EXIT_USAGE
     port = free_port()  # nothing listens: the arguments are refused before the bus
     for cmd in (["config", "get", "1", "0"], ["tree", "1", "0"]):
         p = cli("--bus-kwargs", f"port={port}", *cmd, *extra, timeout=10)
@@ -247,7 +247,7 @@ def test_request_retries_and_timeouts_are_bounded(extra):
 def test_host_id_must_not_be_a_board_id(tmp_path):
     from test_cli_support import free_port
 
-    from cbla.busio import EXIT_USAGE
+    from cbla.cli import EXIT_USAGE
     p = cli("--host-id", "5", "--bus-kwargs", f"port={free_port()}", "config", "get", "5", "0", timeout=10)
     assert p.returncode == EXIT_USAGE and "--host-id 5" in p.stderr, p.stderr
     # A board elsewhere on the bus already uses the host id: say so, do not blame the board asked.
@@ -279,7 +279,7 @@ def test_cli_numbers_are_strict(args, code):
 def test_a_fractional_port_is_not_rounded():
     from test_cli_support import free_port
 
-    from cbla.busio import EXIT_INTERFACE
+    from cbla.cli import EXIT_INTERFACE
     p = cli("--bus-kwargs", f"port={free_port()}.5", "boards", "--wait", "0.2", timeout=10)
     assert p.returncode == EXIT_INTERFACE and "port" in p.stderr, (p.returncode, p.stderr)
 

@@ -4,24 +4,22 @@ Every observation is judged against ``--policy random`` on the same seeds,
 with the functions ``python -m cbla.experiments`` uses for its 100-seed
 benchmark. A check the engine does not meet (exp1's rise to the bright range)
 is printed as MISSED by the benchmark and is not asserted here. Build first;
-CBLA_BUILD_DIR points at the build tree (default build/native).
+CBLA_BUILD_DIR points at the build tree (test_cli_support: default build/native).
 """
 from __future__ import annotations
 
 import csv
 import json
-import os
 import subprocess
 from pathlib import Path
 
 import pytest
+from test_cli_support import sim_binary
 
 from cbla import experiments as ex
 from cbla.experiments import protocell, run_sim
 
-ROOT = Path(__file__).resolve().parents[2]
-BUILD = Path(os.environ.get("CBLA_BUILD_DIR", ROOT / "build" / "native"))
-SIM = BUILD / "cbla-sim"
+SIM = sim_binary()
 SEEDS = range(1, 11)
 ALLOWED_MISSES = 1
 

@@ -5,8 +5,8 @@ time with one talker).
 Talker pattern, frame k at k/rate seconds of virtual time:
     id = 0x100 + (k % 8), data = k as 4 bytes big-endian + bitwise NOT of them.
 
-The server binary is looked up under $CBLA_BUILD_DIR (default
-<repo>/build/native), in
+The server binary is looked up under $CBLA_BUILD_DIR (test_cli_support:
+default <repo>/build/native), in
 firmware/sim/tools/; $CBLA_SOCKETCAND_TESTSERVER may name it directly. The
 tests skip only if it is not built.
 """
@@ -25,8 +25,8 @@ from pathlib import Path
 
 import can  # python-can: a dependency of the host tool, never skipped
 import pytest
+from test_cli_support import BUILD_DIR
 
-REPO = Path(__file__).resolve().parents[2]
 RATE_HZ = 100
 EXE_NAME = "socketcand_testserver"
 
@@ -35,9 +35,8 @@ def _find_server() -> Path | None:
     explicit = os.environ.get("CBLA_SOCKETCAND_TESTSERVER")
     if explicit:
         return Path(explicit) if Path(explicit).is_file() else None
-    root = Path(os.environ.get("CBLA_BUILD_DIR") or REPO / "build" / "native")
     for rel in ("firmware/sim/tools", "bin", "."):
-        p = root / rel / EXE_NAME
+        p = BUILD_DIR / rel / EXE_NAME
         if p.is_file() and os.access(p, os.X_OK):
             return p
     return None
@@ -46,8 +45,7 @@ def _find_server() -> Path | None:
 SERVER = _find_server()
 pytestmark = pytest.mark.skipif(
     SERVER is None,
-    reason=f"{EXE_NAME} is not built under "
-    f"{os.environ.get('CBLA_BUILD_DIR') or REPO / 'build' / 'native'}: run "
+    reason=f"{EXE_NAME} is not built under {BUILD_DIR}: run "
     f"`cmake --build build/native --target {EXE_NAME}` (or set CBLA_BUILD_DIR / CBLA_SOCKETCAND_TESTSERVER)",
 )
 

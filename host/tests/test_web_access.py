@@ -9,7 +9,7 @@ import can
 import pytest
 from starlette.testclient import TestClient
 
-from cbla.busio import Decoder
+from cbla.records import Decoder
 from cbla.web.server import TOKEN_COOKIE, Access, WebApp, is_loopback
 from cbla.web.state import LiveView
 

@@ -23,7 +23,8 @@ import pytest
 from test_cli_support import REPO, bus_args, cli, free_port, sim_binary, stop, wait_port
 from web_support import WebServer, chrome, short_row_scenario, wait_for
 
-from cbla.busio import EXIT_OK, EXIT_REJECTED, NODE_NAMES
+from cbla.cli import EXIT_OK, EXIT_REJECTED
+from cbla.records import NODE_NAMES
 
 pytestmark = pytest.mark.skipif(not sim_binary().exists(),
                                 reason=f"cbla-sim not built at {sim_binary()} (set CBLA_BUILD_DIR)")

@@ -6,8 +6,8 @@ import socket
 import pytest
 from test_cli_support import REPO, bus_args, cli, free_port
 
-from cbla.busio import EXIT_FILE, EXIT_NO_BUS, EXIT_USAGE, CliError
-from cbla.cli import build_parser, main
+from cbla.cli import EXIT_FILE, EXIT_NO_BUS, EXIT_USAGE, build_parser, exit_code_for, main
+from cbla.errors import LayoutFileError
 from cbla.web.state import load_layout
 
 
@@ -42,9 +42,9 @@ def test_layout_from_a_scenario_and_from_a_table(tmp_path):
 def test_bad_layout_files_are_refused(tmp_path, content, message):
     f = tmp_path / "layout.json"
     f.write_text(content)
-    with pytest.raises(CliError) as e:
+    with pytest.raises(LayoutFileError) as e:
         load_layout(f)
-    assert e.value.code == EXIT_FILE and message in e.value.message
+    assert exit_code_for(e.value) == EXIT_FILE and message in str(e.value)
     p = cli(*bus_args(free_port()), "web", "--layout", f, timeout=20)
     assert p.returncode == EXIT_FILE and message in p.stderr
 

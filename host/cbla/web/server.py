@@ -45,20 +45,22 @@ from starlette.staticfiles import StaticFiles
 from cbla import config as C
 from cbla.bus import ids
 from cbla.bus.proto import pb
-from cbla.busio import (
-    EXIT_BUS_LOST,
-    EXIT_OK,
-    EXIT_REJECTED,
-    EXIT_TIMEOUT,
-    EXIT_UNKNOWN,
-    EXIT_USAGE,
-    CliError,
-    Requester,
-    bus_alive,
-    open_bus,
+from cbla.errors import (
+    BoardBusy,
+    BoardTimeout,
+    BusLost,
+    CblaError,
+    ListenError,
+    ReplyRejected,
+    UnknownTarget,
+    UsageError,
+    most_specific,
 )
 from cbla.params import PARAMS
+from cbla.requester import CONFIG_RETRIES, CONFIG_TIMEOUT_S, TREE_TIMEOUT_S, Requester
+from cbla.transport import bus_alive, open_bus
 from cbla.tree import request_tree
+from cbla.web import options
 from cbla.web.state import LiveView, json_safe
 
 STATIC = Path(__file__).parent / "static"
@@ -66,6 +68,9 @@ TOKEN_COOKIE = "cbla_token"
 TOKEN_HEADER = "x-cbla-token"
 MAX_BODY = 16 * 1024
 LOOPBACK_NAMES = ("localhost",)
+# What a failed request answers over HTTP (the most specific class first
+# wins, as for exit codes); anything else is a 500.
+HTTP_STATUS = {BoardTimeout: 504, ReplyRejected: 409, UnknownTarget: 404, UsageError: 400, BusLost: 503}
 
 
 def is_loopback(host: str) -> bool:
@@ -170,15 +175,16 @@ class BusRequester(Requester):
             return self.queue.get(timeout=timeout)
         except queue.Empty:
             if self.view.bus_lost:
-                raise CliError(EXIT_BUS_LOST, f"bus lost: {self.view.bus_lost}") from None
+                raise BusLost(f"bus lost: {self.view.bus_lost}") from None
             return None
 
 
 class WebApp:
     def __init__(self, bus: can.BusABC, view: LiveView, access: Access, host_id: int,
-                 layout: dict[int, tuple[float, float]] | None = None, push_interval: float = 0.25,
-                 stale_after: float = 3.0, request_timeout: float = 0.5, request_retries: int = 3,
-                 tree_timeout: float = 2.0, tree_retries: int = 1):
+                 layout: dict[int, tuple[float, float]] | None = None,
+                 push_interval: float = options.PUSH_INTERVAL_S, stale_after: float = options.STALE_AFTER_S,
+                 request_timeout: float = CONFIG_TIMEOUT_S, request_retries: int = CONFIG_RETRIES,
+                 tree_timeout: float = TREE_TIMEOUT_S, tree_retries: int = options.TREE_RETRIES):
         self.bus = bus
         self.view = view
         self.access = access
@@ -246,15 +252,15 @@ class WebApp:
         """Runs `work(requester)` for one board, in a worker thread."""
         C.check_target(board, node)
         if self.view.bus_lost:
-            raise CliError(EXIT_BUS_LOST, f"bus lost: {self.view.bus_lost}")
+            raise BusLost(f"bus lost: {self.view.bus_lost}")
         lock = self.board_locks[board]
         if not lock.acquire(timeout=5.0):
-            raise CliError(EXIT_TIMEOUT, f"board {board} is busy with another request")
+            raise BoardBusy(f"board {board} is busy with another request")
         req = BusRequester(self.bus, self.host_id, self.view, self.send_lock)
         try:
             return work(req)
         except (OSError, can.CanError) as e:
-            raise CliError(EXIT_BUS_LOST, f"bus lost: {e}") from None
+            raise BusLost(f"bus lost: {e}") from None
         finally:
             req.close()
             lock.release()
@@ -302,7 +308,7 @@ class WebApp:
             dump = await run_in_threadpool(self._request, board, node,
                                            lambda req: request_tree(req, board, node, self.tree_timeout,
                                                                            self.tree_retries))
-        except CliError as e:
+        except CblaError as e:
             return self._error(e)
         heard = self.view.latest_tree(board, node)  # the same dump, stamped when the reader completed it
         return self._json(heard if heard is not None and heard["dump_id"] == dump["dump_id"] else dump)
@@ -346,12 +352,12 @@ class WebApp:
                 return self._json({"error": 'expected JSON {"values": {"name": number, ...}}'}, 400)
             try:
                 values, decimation = C.parse_assignments(items, None)
-            except CliError as e:
+            except CblaError as e:
                 return self._error(e)
             work = self._config_set(board, node, values, decimation)
         try:
             m, rec = await run_in_threadpool(self._request, board, node, work)
-        except CliError as e:
+        except CblaError as e:
             return self._error(e)
         out = C.reply_dict(m, rec, None)
         if not m.accepted:
@@ -367,10 +373,9 @@ class WebApp:
         return lambda req: C.apply_config(req, board, node, values, decimation, self.request_timeout,
                                           self.request_retries)
 
-    def _error(self, e: CliError) -> Response:
-        status = {EXIT_TIMEOUT: 504, EXIT_REJECTED: 409, EXIT_UNKNOWN: 404, EXIT_USAGE: 400,
-                  EXIT_BUS_LOST: 503}.get(e.code, 500)
-        return self._json({"error": e.message}, status)
+    def _error(self, e: CblaError) -> Response:
+        status = most_specific(HTTP_STATUS, e, 500)
+        return self._json({"error": str(e)}, status)
 
 
 def listen_socket(bind: str, port: int) -> socket.socket:
@@ -383,12 +388,12 @@ def listen_socket(bind: str, port: int) -> socket.socket:
         sock.bind((bind, port))
     except OSError as e:
         sock.close()
-        raise CliError(EXIT_USAGE, f"cannot listen on {bind}:{port}: {e.strerror or e}") from None
+        raise ListenError(f"cannot listen on {bind}:{port}: {e.strerror or e}") from None
     return sock
 
 
 def run_web(opts, bind: str, port: int, allow_config: bool, layout: Path | None, keep_frames: int,
-            push_interval: float, stale_after: float, open_browser: bool) -> int:
+            push_interval: float, stale_after: float, open_browser: bool) -> None:
     import uvicorn
 
     from cbla.web.state import load_layout
@@ -398,7 +403,7 @@ def run_web(opts, bind: str, port: int, allow_config: bool, layout: Path | None,
     sock = listen_socket(bind, port)
     try:
         bus = open_bus(opts)
-    except CliError:
+    except CblaError:
         sock.close()
         raise
     view = LiveView(bitrate=opts.bitrate, keep_frames=keep_frames, host_id=opts.host_id)
@@ -429,4 +434,3 @@ def run_web(opts, bind: str, port: int, allow_config: bool, layout: Path | None,
         web.reader.join(timeout=2.0)
         bus.shutdown()
         sock.close()
-    return EXIT_OK

@@ -2,7 +2,7 @@
 
 One `LiveView` is fed by the bus reader thread (`on_frame`) and read by the
 web server (`snapshot`, `frames_since`). Frames are decoded with the
-project's own decoder (cbla.busio.Decoder, i.e. cbla.bus); tree dumps are
+project's own decoder (cbla.records.Decoder, i.e. cbla.bus); tree dumps are
 collected with cbla.tree.Dumps, whoever asked for them. Everything kept is
 bounded: a trailing series per node, a ring of raw frames for the download.
 """
@@ -21,8 +21,11 @@ from typing import Any
 import can
 
 from cbla.bus import ids
-from cbla.busio import EXIT_FILE, NODE_NAMES, CliError, Decoder, mode_name
+from cbla.errors import LayoutFileError
+from cbla.records import NODE_NAMES, Decoder, mode_name, node_name
+from cbla.transport import BusOptions
 from cbla.tree import Dumps
+from cbla.web import options
 from cbla.web.busload import frame_bits
 
 RATE_WINDOW_S = 1.0
@@ -52,7 +55,7 @@ def json_safe(obj):
 class NodeView:
     def __init__(self, index: int, series_len: int):
         self.index = index
-        self.name = NODE_NAMES[index] if index < len(NODE_NAMES) else f"node{index}"
+        self.name = node_name(index)
         self.mode = "absent"          # from the heartbeat or, if newer, the telemetry's idle flag
         self.mode_at = -math.inf
         self.telemetry: dict | None = None
@@ -84,8 +87,8 @@ class BoardView:
 class LiveView:
     """Thread-safe: the reader thread writes, request handlers read."""
 
-    def __init__(self, bitrate: int = 1_000_000, keep_frames: int = 300_000, series_len: int = 240,
-                 host_id: int = 126, clock=time.monotonic):
+    def __init__(self, bitrate: int = BusOptions.bitrate, keep_frames: int = options.KEEP_FRAMES,
+                 series_len: int = 240, host_id: int = BusOptions.host_id, clock=time.monotonic):
         self.bitrate = int(bitrate)
         self.host_id = host_id
         self.clock = clock
@@ -261,16 +264,16 @@ def load_layout(path: Path) -> dict[int, tuple[float, float]]:
     try:
         data = json.loads(Path(path).read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise CliError(EXIT_FILE, f"{path}: no such layout file") from None
+        raise LayoutFileError(f"{path}: no such layout file") from None
     except (OSError, ValueError) as e:
-        raise CliError(EXIT_FILE, f"{path}: malformed layout file: {e}") from None
+        raise LayoutFileError(f"{path}: malformed layout file: {e}") from None
     items: list[tuple[Any, Any]]  # checked one by one below
     if isinstance(data, dict) and isinstance(data.get("boards"), list):
         items = [(b.get("id"), b.get("position", [0, 0])) for b in data["boards"] if isinstance(b, dict)]
     elif isinstance(data, dict):
         items = list(data.items())
     else:
-        raise CliError(EXIT_FILE, f"{path}: a layout is a JSON object board id -> [x, y], or a scenario file")
+        raise LayoutFileError(f"{path}: a layout is a JSON object board id -> [x, y], or a scenario file")
     out: dict[int, tuple[float, float]] = {}
     for key, pos in items:
         try:
@@ -281,9 +284,9 @@ def load_layout(path: Path) -> dict[int, tuple[float, float]]:
             if len(pos) != 2 or not (math.isfinite(x) and math.isfinite(y)):
                 raise ValueError
         except (TypeError, ValueError, KeyError, IndexError):
-            raise CliError(EXIT_FILE, f"{path}: board {key!r}: position must be two finite numbers, got {pos!r}") \
+            raise LayoutFileError(f"{path}: board {key!r}: position must be two finite numbers, got {pos!r}") \
                 from None
         if not ids.MIN_NODE_ID <= bid <= ids.MAX_NODE_ID:
-            raise CliError(EXIT_FILE, f"{path}: board id must be {ids.MIN_NODE_ID}..{ids.MAX_NODE_ID}, got {key!r}")
+            raise LayoutFileError(f"{path}: board id must be {ids.MIN_NODE_ID}..{ids.MAX_NODE_ID}, got {key!r}")
         out[bid] = (x, y)
     return out

@@ -1,0 +1,44 @@
+"""Finding the cbla-sim binary, and `cbla sim` (runs it).
+
+The host package does not guess where a build tree is: the binary comes
+from an explicit build folder (an option such as `--build-dir`), else
+$CBLA_BUILD_DIR, else the PATH."""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+from cbla.errors import SimulatorNotFound
+
+SIM_NAME = "cbla-sim"
+BUILD_DIR_ENV = "CBLA_BUILD_DIR"
+HOW_TO_POINT = (f"pass --build-dir DIR or set {BUILD_DIR_ENV}=DIR (the CMake build folder; `make build` makes "
+                f"build/native), or put {SIM_NAME} on PATH")
+
+
+def find_simulator(build_dir: Path | str | None = None) -> Path:
+    """cbla-sim in `build_dir`, else in $CBLA_BUILD_DIR, else on PATH.
+    CMake puts it at the top of the build folder (RUNTIME_OUTPUT_DIRECTORY)."""
+    chosen = build_dir if build_dir is not None else os.environ.get(BUILD_DIR_ENV) or None
+    if chosen is not None:
+        exe = Path(chosen) / SIM_NAME
+        if exe.is_file() and os.access(exe, os.X_OK):
+            return exe
+        where = "--build-dir" if build_dir is not None else f"${BUILD_DIR_ENV}"
+        raise SimulatorNotFound(f"{exe} not built ({where} is {chosen}): build it with `make build`, or "
+                                f"{HOW_TO_POINT}")
+    found = shutil.which(SIM_NAME)
+    if found is None:
+        raise SimulatorNotFound(f"{SIM_NAME} not found: {HOW_TO_POINT}")
+    return Path(found)
+
+
+def run_sim(args: list[str], build_dir: Path | None = None) -> int:
+    """Runs cbla-sim with `args`; its exit status is the command's."""
+    exe = find_simulator(build_dir)
+    try:
+        return subprocess.call([str(exe), *args])
+    except KeyboardInterrupt:
+        return 130
