@@ -141,7 +141,7 @@ def test_decode_recordings_of_every_format(tmp_path, suffix):
 
 
 def test_plot_a_recording(tmp_path):
-    pytest.importorskip("cbla.plot")
+    pytest.importorskip("cbla.figures")
     sent = [(1, 0, pb.StepTelemetry(node=n, step=k, t_ms=50 * k, s=[0.1 * k, 0.2], m=[0.01 * k],
                                     error=0.5 / (k + 1), mean_error=0.4 / (k + 1), action_value=0.01 * k,
                                     region=k % 3, region_count=3, idle=k > 30))

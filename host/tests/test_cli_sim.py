@@ -249,14 +249,14 @@ def test_tree_agrees_with_the_simulator_snapshot(sim):
 
 def test_plot_a_bus_recording_of_the_simulator(sim):
     sim.stop()
-    pytest.importorskip("cbla.plot")
+    pytest.importorskip("cbla.figures")
     p = cli("plot", sim.tmp / "session.blf", "--out", sim.tmp / "fig_log", timeout=120)
     assert p.returncode == EXIT_OK, p.stderr
     assert any((sim.tmp / "fig_log").iterdir())
 
 
 def test_plot_a_simulator_run_folder(tmp_path):
-    pytest.importorskip("cbla.plot")
+    pytest.importorskip("cbla.figures")
     run = tmp_path / "run"
     subprocess.run([str(sim_binary()), "exp1", "--out", str(run), "--duration", "20", "--quiet"], cwd=REPO,
                    check=True, timeout=120, capture_output=True)
