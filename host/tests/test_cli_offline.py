@@ -101,7 +101,7 @@ def test_malformed_files(tmp_path):
 
 def _write_session(path, messages):
     """Frames of (source, destination, msg) written by python-can's writer."""
-    tids = {}
+    tids: dict[tuple, int] = {}
     t = 1000.0
     with can.Logger(str(path)) as w:
         for src, dst, m in messages:

@@ -210,8 +210,9 @@ def test_decoded_telemetry_matches_steps_csv(sim):
     matched = 0
     for r in tele:
         m = r["message"]
-        row = rows.get((r["source"], NODE_NAMES[m["node"]], m["step"]))
-        assert row is not None, f"telemetry step not in steps.csv: {r}"
+        found = rows.get((r["source"], NODE_NAMES[m["node"]], m["step"]))
+        assert found is not None, f"telemetry step not in steps.csv: {r}"
+        row = found
         for k in ("error", "mean_error", "action_value", "best_action_value", "reward", "epsilon"):
             assert math.isclose(float(row[k]), m[k], rel_tol=2e-4, abs_tol=1e-6), (k, row[k], m[k])
         assert int(row["region"]) == m["region"] and int(row["region_count"]) == m["region_count"]

@@ -60,7 +60,7 @@ def test_cbla_log_and_python_can_logger_record_the_same_session(tmp_path):
         time.sleep(2.5)  # both attached (python-can start-up + the server's raw-mode quiet period)
         sent = inject(port, 2.0)
         time.sleep(0.5)
-        assert stop(ours) == EXIT_OK, ours.stderr.read()
+        assert stop(ours) == EXIT_OK, ours.stderr and ours.stderr.read()
         stop(theirs)
     a = decoded(tmp_path / "ours.blf")
     b = decoded(tmp_path / "theirs.asc")

@@ -43,7 +43,7 @@ def test_the_library_carries_no_exit_codes():
         assert not hasattr(cls("x", 0) if issubclass(cls, errors.ReplyRejected) else cls("x"), "code"), cls
 
 
-def reply(reason: int) -> pb.ConfigReply:
+def reply(reason: int):
     return pb.ConfigReply(node=0, accepted=False, reason=reason, param=3, reason_text="no")
 
 

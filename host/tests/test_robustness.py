@@ -108,7 +108,7 @@ def test_a_56_frame_transfer_and_back_to_back_config_sets_get_through(tmp_path):
         assert len(frames) == cbus.MAX_TRANSFER_FRAMES == 56
         for f in frames:
             sender.send(f.to_can())
-        got = []
+        got: list[bytes] = []
         deadline = time.monotonic() + 5
         while len(got) < len(frames) and time.monotonic() < deadline:
             m = listener.recv(timeout=0.2)
@@ -132,7 +132,7 @@ def test_a_56_frame_transfer_and_back_to_back_config_sets_get_through(tmp_path):
             for f in cbus.message_frames(msg, source=126, destination=board, transfer_id=node):
                 bus.send(f.to_can())
         dec = cbus.Reassembler(local_node_id=126)
-        replies = set()
+        replies: set[int] = set()
         deadline = time.monotonic() + 5
         while len(replies) < 2 and time.monotonic() < deadline:
             m = bus.recv(timeout=0.2)
@@ -141,7 +141,7 @@ def test_a_56_frame_transfer_and_back_to_back_config_sets_get_through(tmp_path):
             t = dec.push(cbus.Frame.from_can(m), int(m.timestamp * 1000) & 0xFFFFFFFF)
             if t is not None and t.id.kind == ids.Kind.CONFIG_REPLY:
                 r = cbus.decode_transfer(t, dec.counters)
-                if r is not None and r.accepted:
+                if isinstance(r, cbus.pb.ConfigReply) and r.accepted:
                     replies.add(r.node)
         bus.shutdown()
         assert replies == {0, 1}
@@ -179,7 +179,7 @@ def test_silent_connections_do_not_lock_clients_out(tmp_path):
     out = tmp_path / "run"
     ctx = simulator(out, "exp2", duration=60)
     port, _proc = ctx.__enter__()
-    silent = []
+    silent: list[socket.socket] = []
     try:
         # Silent connections until the server's client table (8) is full: the
         # next connection is turned away.

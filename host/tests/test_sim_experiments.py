@@ -101,7 +101,7 @@ def test_exp2_every_node_rests_before_the_entry_wakes_and_rests_again(exp2_runs)
 
 def test_exp2_steps_csv_matches_summary(exp2_runs):
     s = exp2_runs[0]
-    counts = {}
+    counts: dict[str, int] = {}
     with open(s["_dir"] / "steps.csv", newline="") as f:
         for row in csv.DictReader(f):
             key = f"{row['board']}/{row['node']}"

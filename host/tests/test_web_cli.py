@@ -1,5 +1,6 @@
 """`cbla web` on the command line: help, and the errors it reports before
 serving anything (layout file, busy port, no bus)."""
+import argparse
 import json
 import socket
 
@@ -12,7 +13,7 @@ from cbla.web.state import load_layout
 
 
 def web_parser():
-    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
     return sub.choices["web"]
 
 

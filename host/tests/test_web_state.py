@@ -118,7 +118,7 @@ def test_tree_dumps_are_kept_whoever_asked():
     assert v.latest_tree(4, 2) is None                 # incomplete
     feed(v, regions[2], 4, destination=125, tid=2)
     d = v.latest_tree(4, 2)
-    assert d["dump_id"] == 9 and [r["exemplar_count"] for r in d["regions"]] == [0, 10, 20]
+    assert d is not None and d["dump_id"] == 9 and [r["exemplar_count"] for r in d["regions"]] == [0, 10, 20]
     assert v.snapshot(0)["dumps"] == {"4/2": 9}
 
 
