@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import subprocess
 from pathlib import Path
 
@@ -36,9 +37,27 @@ def find_simulator(build_dir: Path | str | None = None) -> Path:
 
 
 def run_sim(args: list[str], build_dir: Path | None = None) -> int:
-    """Runs cbla-sim with `args`; its exit status is the command's."""
+    """Runs cbla-sim with `args`; its exit status is the command's.
+
+    Ctrl-C and SIGTERM are passed on to cbla-sim, which stops, writes every
+    file and exits with 130; this waits for that instead of killing it (what
+    subprocess does on KeyboardInterrupt)."""
     exe = find_simulator(build_dir)
+    proc: subprocess.Popen | None = None
+    received: list[int] = []
+
+    def pass_on(signum, _frame):
+        received.append(signum)
+        if proc is not None:
+            proc.send_signal(signum)
+
+    previous = {s: signal.signal(s, pass_on) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        return subprocess.call([str(exe), *args])
-    except KeyboardInterrupt:
-        return 130
+        proc = subprocess.Popen([str(exe), *args])
+        if received:  # arrived before cbla-sim was started
+            proc.send_signal(received[0])
+        status = proc.wait()
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    return status

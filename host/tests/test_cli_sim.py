@@ -15,7 +15,7 @@ import time
 import pytest
 from test_cli_support import REPO, bus_args, cli, cli_bg, sim_binary, simulator, stop
 
-from cbla.cli import EXIT_OK, EXIT_REJECTED, EXIT_UNKNOWN
+from cbla.cli import EXIT_INTERRUPTED, EXIT_OK, EXIT_REJECTED, EXIT_UNKNOWN
 from cbla.records import NODE_NAMES, mode_name
 
 pytestmark = pytest.mark.skipif(not sim_binary().exists(),
@@ -264,3 +264,19 @@ def test_plot_a_simulator_run_folder(tmp_path):
     p = cli("plot", run, "--out", tmp_path / "fig", timeout=120)
     assert p.returncode == EXIT_OK, p.stderr
     assert any(f.suffix == ".png" for f in (tmp_path / "fig").iterdir())
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_cbla_sim_stopped_by_a_signal_lets_the_simulator_write_its_files(tmp_path, sig):
+    # The signal goes to `cbla sim` alone (as from `kill`, or a supervisor):
+    # it must pass it on and wait, not kill cbla-sim before summary.json is
+    # out; the status is the simulator's for a stopped run (130).
+    run = tmp_path / "run"
+    p = cli_bg("sim", "exp2", "--out", run, "--realtime", "--quiet")
+    deadline = time.monotonic() + 20
+    while not (run / "steps.csv").exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(1.0)
+    assert stop(p, sig) == EXIT_INTERRUPTED, p.stderr.read() if p.stderr else ""
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["scenario"] == "exp2" and 0 < summary["duration_s"] < 60
