@@ -8,8 +8,8 @@ from test_cli_support import cli, free_port
 
 import cbla.bus as cb
 from cbla.bus import pb
-from cbla.busio import EXIT_FILE, EXIT_INTERFACE, EXIT_NO_BUS, EXIT_OK, EXIT_UNKNOWN, EXIT_USAGE, mode_name
-from cbla.cli import main
+from cbla.cli import EXIT_FILE, EXIT_INTERFACE, EXIT_NO_BUS, EXIT_OK, EXIT_UNKNOWN, EXIT_USAGE, main
+from cbla.records import mode_name
 
 COMMANDS = [[], ["log"], ["decode"], ["boards"], ["config"], ["config", "get"], ["config", "set"], ["tree"],
             ["plot"], ["sim"]]
@@ -101,7 +101,7 @@ def test_malformed_files(tmp_path):
 
 def _write_session(path, messages):
     """Frames of (source, destination, msg) written by python-can's writer."""
-    tids = {}
+    tids: dict[tuple, int] = {}
     t = 1000.0
     with can.Logger(str(path)) as w:
         for src, dst, m in messages:
@@ -141,7 +141,7 @@ def test_decode_recordings_of_every_format(tmp_path, suffix):
 
 
 def test_plot_a_recording(tmp_path):
-    pytest.importorskip("cbla.plot")
+    pytest.importorskip("cbla.figures")
     sent = [(1, 0, pb.StepTelemetry(node=n, step=k, t_ms=50 * k, s=[0.1 * k, 0.2], m=[0.01 * k],
                                     error=0.5 / (k + 1), mean_error=0.4 / (k + 1), action_value=0.01 * k,
                                     region=k % 3, region_count=3, idle=k > 30))

@@ -15,7 +15,8 @@ import time
 import pytest
 from test_cli_support import REPO, bus_args, cli, cli_bg, sim_binary, simulator, stop
 
-from cbla.busio import EXIT_OK, EXIT_REJECTED, EXIT_UNKNOWN, NODE_NAMES, mode_name
+from cbla.cli import EXIT_INTERRUPTED, EXIT_OK, EXIT_REJECTED, EXIT_UNKNOWN
+from cbla.records import NODE_NAMES, mode_name
 
 pytestmark = pytest.mark.skipif(not sim_binary().exists(),
                                 reason=f"cbla-sim not built at {sim_binary()} (set CBLA_BUILD_DIR)")
@@ -209,8 +210,9 @@ def test_decoded_telemetry_matches_steps_csv(sim):
     matched = 0
     for r in tele:
         m = r["message"]
-        row = rows.get((r["source"], NODE_NAMES[m["node"]], m["step"]))
-        assert row is not None, f"telemetry step not in steps.csv: {r}"
+        found = rows.get((r["source"], NODE_NAMES[m["node"]], m["step"]))
+        assert found is not None, f"telemetry step not in steps.csv: {r}"
+        row = found
         for k in ("error", "mean_error", "action_value", "best_action_value", "reward", "epsilon"):
             assert math.isclose(float(row[k]), m[k], rel_tol=2e-4, abs_tol=1e-6), (k, row[k], m[k])
         assert int(row["region"]) == m["region"] and int(row["region_count"]) == m["region_count"]
@@ -248,17 +250,33 @@ def test_tree_agrees_with_the_simulator_snapshot(sim):
 
 def test_plot_a_bus_recording_of_the_simulator(sim):
     sim.stop()
-    pytest.importorskip("cbla.plot")
+    pytest.importorskip("cbla.figures")
     p = cli("plot", sim.tmp / "session.blf", "--out", sim.tmp / "fig_log", timeout=120)
     assert p.returncode == EXIT_OK, p.stderr
     assert any((sim.tmp / "fig_log").iterdir())
 
 
 def test_plot_a_simulator_run_folder(tmp_path):
-    pytest.importorskip("cbla.plot")
+    pytest.importorskip("cbla.figures")
     run = tmp_path / "run"
     subprocess.run([str(sim_binary()), "exp1", "--out", str(run), "--duration", "20", "--quiet"], cwd=REPO,
                    check=True, timeout=120, capture_output=True)
     p = cli("plot", run, "--out", tmp_path / "fig", timeout=120)
     assert p.returncode == EXIT_OK, p.stderr
     assert any(f.suffix == ".png" for f in (tmp_path / "fig").iterdir())
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_cbla_sim_stopped_by_a_signal_lets_the_simulator_write_its_files(tmp_path, sig):
+    # The signal goes to `cbla sim` alone (as from `kill`, or a supervisor):
+    # it must pass it on and wait, not kill cbla-sim before summary.json is
+    # out; the status is the simulator's for a stopped run (130).
+    run = tmp_path / "run"
+    p = cli_bg("sim", "exp2", "--out", run, "--realtime", "--quiet")
+    deadline = time.monotonic() + 20
+    while not (run / "steps.csv").exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(1.0)
+    assert stop(p, sig) == EXIT_INTERRUPTED, p.stderr.read() if p.stderr else ""
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["scenario"] == "exp2" and 0 < summary["duration_s"] < 60

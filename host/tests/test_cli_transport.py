@@ -13,7 +13,7 @@ from test_cli_support import bus_args, cli, cli_bg, find_testserver, run_testser
 
 import cbla.bus as cb
 from cbla.bus import pb
-from cbla.busio import EXIT_BUS_LOST, EXIT_OK, EXIT_TIMEOUT
+from cbla.cli import EXIT_BUS_LOST, EXIT_OK, EXIT_TIMEOUT
 
 pytestmark = pytest.mark.skipif(find_testserver() is None, reason="socketcand_testserver not built "
                                 "(cmake --build <build dir> --target socketcand_testserver)")
@@ -60,7 +60,7 @@ def test_cbla_log_and_python_can_logger_record_the_same_session(tmp_path):
         time.sleep(2.5)  # both attached (python-can start-up + the server's raw-mode quiet period)
         sent = inject(port, 2.0)
         time.sleep(0.5)
-        assert stop(ours) == EXIT_OK, ours.stderr.read()
+        assert stop(ours) == EXIT_OK, ours.stderr and ours.stderr.read()
         stop(theirs)
     a = decoded(tmp_path / "ours.blf")
     b = decoded(tmp_path / "theirs.asc")
