@@ -18,22 +18,28 @@ One vector per file, one statement per line, `#` starts a comment:
 
 `python -m cbla.bus.vectors [--write]` checks (or rewrites) the payload and
 frame lines of every file from its fields.
+
+Receive-side vectors (proto/vectors/rx/*.rxvec, `parse_rx`) state what a
+reassembler must make of a sequence of frames: the transfers it delivers and
+every counter's value. Their format is specified in proto/README.md.
 """
 from __future__ import annotations
 
 import argparse
+import re
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from google.protobuf.descriptor import FieldDescriptor
 
-from .ids import DEFAULT_PRIORITY, make_id
-from .messages import _is_repeated, encode, kind_of
+from .ids import DEFAULT_PRIORITY, Kind, make_id
+from .messages import MESSAGE_CLASSES, _is_repeated, encode, kind_of
 from .proto import PROTO_DIR, pb
-from .transfer import Frame, split_transfer
+from .transfer import DEFAULT_TIMEOUT_MS, Frame, RxCounters, split_transfer
 
 VECTOR_DIR = PROTO_DIR / "vectors"
+RX_VECTOR_DIR = VECTOR_DIR / "rx"
 
 
 @dataclass
@@ -146,6 +152,150 @@ def parse(path: Path) -> Vector:
 
 def load_all(directory: Path = VECTOR_DIR) -> list[Vector]:
     return [parse(p) for p in sorted(Path(directory).glob("*.vec"))]
+
+
+# ------------------------------------------------------- receive-side vectors
+
+# decode_errors and range_errors are counted by decode_transfer(), above the
+# reassembler, so receive-side vectors leave them out.
+RX_COUNTERS = tuple(f.name for f in fields(RxCounters) if f.name not in ("decode_errors", "range_errors"))
+RX_MAX_SLOTS = 16  # the C++ runner's slot array
+U32_MAX = 0xFFFFFFFF  # timestamps are the caller's 32-bit milliseconds
+RX_MAX_FRAME_DATA = 64  # lengths no classic CAN controller produces can still be stated
+KIND_NAMES = {MESSAGE_CLASSES[k].DESCRIPTOR.name: k for k in Kind}
+_NUMBER = re.compile(r"0x[0-9a-fA-F]{1,8}|[0-9]{1,10}")
+_HEX = re.compile(r"(?:[0-9a-fA-F]{2})*")
+
+
+@dataclass(frozen=True)
+class RxExpected:
+    """A transfer the frame just before must complete."""
+    kind: Kind
+    source: int
+    destination: int
+    transfer_id: int
+    timestamp_ms: int
+    payload: bytes
+
+
+@dataclass
+class RxStep:
+    """One `frame`, `expire` or `counters` statement, in file order."""
+    line: int
+    op: str
+    t_ms: int = 0
+    frame: Frame | None = None
+    delivers: RxExpected | None = None
+    counters: dict[str, int] | None = None
+
+
+@dataclass
+class RxVector:
+    path: Path
+    slots: int = 4
+    timeout_ms: int = DEFAULT_TIMEOUT_MS
+    local: int = 0
+    promiscuous: bool = False
+    steps: list[RxStep] = field(default_factory=list)
+
+
+def _number(text: str, lo: int, hi: int, what: str) -> int:
+    """Decimal or 0x-hex, nothing else (no sign, no underscores), in lo..hi."""
+    if not _NUMBER.fullmatch(text):
+        raise ValueError(f"{what}: {text!r} is not a number")
+    value = int(text, 16) if text.startswith("0x") else int(text)
+    if not lo <= value <= hi:
+        raise ValueError(f"{what}: {value} outside {lo}..{hi}")
+    return value
+
+
+def _hex_bytes(text: str, limit: int, what: str) -> bytes:
+    if text == "-":
+        return b""
+    if not _HEX.fullmatch(text) or len(text) // 2 > limit:
+        raise ValueError(f"{what}: {text!r} is not hex of at most {limit} bytes")
+    return bytes.fromhex(text)
+
+
+def _args(rest: list[str], n: int, word: str) -> list[str]:
+    if len(rest) != n:
+        raise ValueError(f"{word} takes {n} values, got {len(rest)}")
+    return rest
+
+
+def _counters(rest: list[str]) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for item in rest:
+        name, sep, value = item.partition("=")
+        if not sep or name not in RX_COUNTERS:
+            raise ValueError(f"counters: {item!r} is not <counter>=<n> (counters: {' '.join(RX_COUNTERS)})")
+        if name in out:
+            raise ValueError(f"counters: {name} twice")
+        out[name] = _number(value, 0, 0xFFFFFFFF, name)
+    missing = [n for n in RX_COUNTERS if n not in out]
+    if missing:
+        raise ValueError(f"counters: every counter must be stated, missing {' '.join(missing)}")
+    return out
+
+
+
+def parse_rx(path: Path) -> RxVector:
+    """Reads one .rxvec file; raises ValueError naming the file and line."""
+    v = RxVector(path=Path(path))
+    seen: set[str] = set()
+    for lineno, raw in enumerate(Path(path).read_text().splitlines(), 1):
+        words = raw.split("#", 1)[0].split()
+        if not words:
+            continue
+        word, rest = words[0], words[1:]
+        try:
+            if word in ("slots", "timeout_ms", "local", "promiscuous"):
+                if v.steps:
+                    raise ValueError(f"{word} must come before the first frame")
+                if word in seen:
+                    raise ValueError(f"{word} twice")
+                seen.add(word)
+                if word == "promiscuous":
+                    _args(rest, 0, word)
+                    v.promiscuous = True
+                else:
+                    (text,) = _args(rest, 1, word)
+                    hi = {"slots": RX_MAX_SLOTS, "timeout_ms": U32_MAX, "local": 127}[word]
+                    setattr(v, word, _number(text, 0 if word == "local" else 1, hi, word))
+            elif word == "frame":
+                t, fid, data = _args(rest, 3, word)
+                if not re.fullmatch(r"[0-9a-fA-F]{1,8}", fid):
+                    raise ValueError(f"frame id {fid!r} is not hex of at most 8 digits")
+                v.steps.append(RxStep(lineno, word, _number(t, 0, U32_MAX, "t_ms"),
+                                      frame=Frame(int(fid, 16), _hex_bytes(data, RX_MAX_FRAME_DATA, "frame data"))))
+            elif word == "transfer":
+                if not v.steps or v.steps[-1].op != "frame" or v.steps[-1].delivers is not None:
+                    raise ValueError("transfer must follow the frame that completes it")
+                kind, src, dst, tid, t, payload = _args(rest, 6, word)
+                if kind not in KIND_NAMES:
+                    raise ValueError(f"unknown kind {kind!r} (one of {' '.join(KIND_NAMES)})")
+                v.steps[-1].delivers = RxExpected(
+                    KIND_NAMES[kind], _number(src, 1, 127, "source"), _number(dst, 0, 127, "destination"),
+                    _number(tid, 0, 31, "transfer id"), _number(t, 0, U32_MAX, "t_ms"),
+                    _hex_bytes(payload, 384, "payload"))
+            elif word == "expire":
+                (t,) = _args(rest, 1, word)
+                v.steps.append(RxStep(lineno, word, _number(t, 0, U32_MAX, "t_ms")))
+            elif word == "counters":
+                v.steps.append(RxStep(lineno, word, counters=_counters(rest)))
+            else:
+                raise ValueError(f"unknown statement {word!r}")
+        except ValueError as e:
+            raise ValueError(f"{path}:{lineno}: {e}") from None
+    if not any(s.op == "frame" for s in v.steps):
+        raise ValueError(f"{path}: no frame")
+    if v.steps[-1].op != "counters":
+        raise ValueError(f"{path}: must end with a counters line (the final value of every counter)")
+    return v
+
+
+def rx_vector_paths(directory: Path = RX_VECTOR_DIR) -> list[Path]:
+    return sorted(Path(directory).glob("*.rxvec"))
 
 
 def rewrite(v: Vector) -> str:

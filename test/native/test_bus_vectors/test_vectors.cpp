@@ -18,6 +18,7 @@
 
 #include "bus/messages.h"
 #include "bus/transfer.h"
+#include "vector_text.h"
 
 namespace {
 
@@ -34,27 +35,9 @@ struct Vector {
   std::vector<bus::CanFrame> frames;
 };
 
-std::string strip_comment(const std::string& line) {
-  bool quoted = false;
-  for (size_t i = 0; i < line.size(); ++i) {
-    if (line[i] == '"') {
-      quoted = !quoted;
-    } else if (line[i] == '#' && !quoted) {
-      return line.substr(0, i);
-    }
-  }
-  return line;
-}
-
 std::vector<uint8_t> from_hex(const std::string& hex) {
   std::vector<uint8_t> out;
-  if (hex == "-") {
-    return out;
-  }
-  EXPECT_EQ(hex.size() % 2, 0u) << hex;
-  for (size_t i = 0; i + 1 < hex.size(); i += 2) {
-    out.push_back(static_cast<uint8_t>(std::stoul(hex.substr(i, 2), nullptr, 16)));
-  }
+  EXPECT_TRUE(vector_text::parse_hex(hex, bus::kMaxTransferPayload, &out)) << "not hex: " << hex;
   return out;
 }
 
@@ -64,7 +47,7 @@ Vector parse(const std::filesystem::path& path) {
   std::ifstream in(path);
   std::string raw;
   while (std::getline(in, raw)) {
-    std::istringstream ls(strip_comment(raw));
+    std::istringstream ls(vector_text::strip_comment(raw));
     std::string word;
     if (!(ls >> word)) {
       continue;
