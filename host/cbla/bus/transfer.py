@@ -6,7 +6,8 @@ payloads get a big-endian CRC-16/CCITT-FALSE appended and are cut into
 7-byte pieces; all frames but the last carry 8 bytes; toggle starts at 1.
 
 The Reassembler follows the same state machine as the C++ one, so the two
-count the same events in the same counters.
+count the same events in the same counters; the receive-side vectors
+(proto/vectors/rx/*.rxvec) are the specification both pass.
 """
 from __future__ import annotations
 
@@ -246,20 +247,20 @@ class Reassembler:
     def _expired(self, s: _Slot, now_ms: int) -> bool:
         return ((now_ms - s.last_ms) & _U32) > self.timeout_ms
 
-    def _allocate(self, key: int, now_ms: int) -> bool:
+    def _allocate(self, now_ms: int) -> bool:
         if self.max_slots is None or len(self._slots) < self.max_slots:
             return True
-        for k, s in list(self._slots.items()):
-            if self._expired(s, now_ms):
-                if s.state is _State.ACTIVE:
-                    self.counters.timeouts += 1
-                del self._slots[k]
-                return True
-        done = [(((now_ms - s.last_ms) & _U32), k) for k, s in self._slots.items() if s.state is _State.DONE]
-        if done:
-            del self._slots[max(done)[1]]
-            return True
-        return False
+        # None free: a live transfer keeps its slot; of the expired slots and
+        # those of finished transfers, take the one idle longest, between
+        # equals the higher key (proto/README.md), whatever the dict's order.
+        candidates = [((now_ms - s.last_ms) & _U32, k) for k, s in self._slots.items()
+                      if s.state is _State.DONE or self._expired(s, now_ms)]
+        if not candidates:
+            return False
+        _, key = max(candidates)
+        if self._slots.pop(key).state is _State.ACTIVE:
+            self.counters.timeouts += 1
+        return True
 
     def expire(self, now_ms: int) -> None:
         for k, s in list(self._slots.items()):
@@ -324,7 +325,7 @@ class Reassembler:
                 return
             elif s.state is _State.ACTIVE:
                 c.interrupted += 1
-        elif not self._allocate(key, now_ms):
+        elif not self._allocate(now_ms):
             c.no_free_slot += 1
             return
         if len(data) != MAX_FRAME_DATA:

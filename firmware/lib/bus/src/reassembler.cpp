@@ -61,25 +61,26 @@ RxSlot* Reassembler::allocate(uint32_t key, uint32_t now_ms) {
       pick = &slots_[i];
     }
   }
-  for (uint8_t i = 0U; i < slot_count_ && pick == nullptr; ++i) {
-    if (expired(slots_[i], now_ms)) {
-      if (slots_[i].state == RxSlot::State::kActive) {
-        ++counters_.timeouts;
+  // None free: a live transfer keeps its slot; of the expired slots and those
+  // of finished transfers (kept only for duplicate detection), take the one
+  // idle longest, between equals the higher key. The choice depends on the
+  // traffic alone, not on where a slot sits in the array (proto/README.md).
+  if (pick == nullptr) {
+    uint32_t pick_idle = 0U;
+    for (uint8_t i = 0U; i < slot_count_; ++i) {
+      RxSlot& s = slots_[i];
+      const uint32_t idle = static_cast<uint32_t>(now_ms - s.last_ms);
+      const bool candidate = s.state == RxSlot::State::kDone || expired(s, now_ms);
+      if (candidate && (pick == nullptr || idle > pick_idle || (idle == pick_idle && s.key > pick->key))) {
+        pick = &s;
+        pick_idle = idle;
       }
-      pick = &slots_[i];
-    }
-  }
-  const bool found = pick != nullptr;
-  // A completed transfer only keeps its slot for duplicate detection; give
-  // the oldest such slot away rather than drop a live transfer.
-  for (uint8_t i = 0U; i < slot_count_ && !found; ++i) {
-    const RxSlot& s = slots_[i];
-    if (s.state == RxSlot::State::kDone &&
-        (pick == nullptr || static_cast<uint32_t>(now_ms - s.last_ms) > static_cast<uint32_t>(now_ms - pick->last_ms))) {
-      pick = &slots_[i];
     }
   }
   if (pick != nullptr) {
+    if (pick->state == RxSlot::State::kActive) {
+      ++counters_.timeouts;  // only an expired transfer in progress can be taken
+    }
     pick->state = RxSlot::State::kFree;
     pick->key = key;
     pick->size = 0U;
