@@ -1,8 +1,6 @@
-"""Transfer layer on the host: framing, TX queue, reassembly and its counters.
-Mirrors test/native/test_bus/test_reassembler.cpp case by case."""
+"""Transfer layer on the host: ids, CRC, framing, TX queue, and what the
+receive-side vectors (test_bus_rx_vectors.py) cannot express."""
 from __future__ import annotations
-
-import random
 
 import pytest
 
@@ -18,7 +16,6 @@ from cbla.bus import (
     TxQueue,
     crc16,
     make_id,
-    make_tail,
     message_frames,
     parse_id,
     pb,
@@ -28,8 +25,6 @@ from cbla.bus import (
 )
 from cbla.bus.transfer import TAIL_END, TAIL_START, TAIL_TOGGLE
 
-LOCAL = 3
-
 
 def pattern(n, seed):
     return bytes((seed + i * 7) & 0xFF for i in range(n))
@@ -37,31 +32,6 @@ def pattern(n, seed):
 
 def frames(kind, source, payload, tid=0, destination=0):
     return split_transfer(make_id(kind, source, destination), tid, payload)
-
-
-class Rx:
-    def __init__(self, **kw):
-        kw.setdefault("local_node_id", LOCAL)
-        self.rx = Reassembler(**kw)
-        self.done = []
-
-    def push(self, f, now):
-        t = self.rx.push(f, now)
-        if t is not None:
-            self.done.append(t)
-        return t
-
-    def push_all(self, fs, now):
-        for f in fs:
-            self.push(f, now)
-
-    @property
-    def c(self):
-        return self.rx.counters
-
-    def only(self, name, n):
-        assert getattr(self.c, name) == n
-        assert self.c.dropped - n == 0, self.c.as_dict()
 
 
 # ------------------------------------------------------------------- ids, CRC
@@ -160,220 +130,40 @@ def test_sender_rolls_ids_and_checks_addressing():
 
 
 # ------------------------------------------------------------------- receive
+# What the reassembler makes of frames is stated once for both implementations
+# in proto/vectors/rx/*.rxvec (test_bus_rx_vectors.py); here only what those
+# cannot express: construction and the host's conveniences.
 
-def test_delivers_single_and_multi_frame():
-    r = Rx()
-    t = r.push(frames(Kind.IR_SHARE, 5, b"\x08\xbc\x15", tid=3)[0], 10)
-    assert (t.id.source, t.transfer_id, t.timestamp_ms) == (5, 3, 10)
-    p = pattern(100, 9)
-    fs = frames(Kind.STEP_TELEMETRY, 6, p, tid=17)
-    results = [r.push(f, 20 + i) for i, f in enumerate(fs)]
-    assert all(x is None for x in results[:-1]) and results[-1].payload == p
-    assert results[-1].timestamp_ms == 20
-    r.push_all(frames(Kind.TREE_REGION, 6, pattern(MAX_TRANSFER_PAYLOAD, 1), destination=LOCAL), 50)
-    assert r.done[-1].payload == pattern(MAX_TRANSFER_PAYLOAD, 1)
-    assert r.c.dropped == 0
+@pytest.mark.parametrize("kw", [dict(local_node_id=128), dict(local_node_id=-1), dict(timeout_ms=0),
+                                dict(max_slots=0)])
+def test_reassembler_refuses_a_bad_configuration(kw):
+    with pytest.raises(ValueError):
+        Reassembler(**kw)
 
 
-def test_interleaved_transfers_from_several_sources():
-    rng = random.Random(42)
-    r = Rx()
-    for rnd in range(50):
-        streams = []
-        for kind, src in [(Kind.STEP_TELEMETRY, 1), (Kind.STEP_TELEMETRY, 2), (Kind.HEARTBEAT, 2),
-                          (Kind.TREE_REGION, 4)]:
-            p = pattern(8 + rng.randrange(200), rng.randrange(256))
-            dst = LOCAL if kind == Kind.TREE_REGION else 0
-            streams.append([p, list(frames(kind, src, p, tid=rnd, destination=dst))])
-        r.done.clear()
-        now = rnd * 1000
-        while any(s[1] for s in streams):
-            s = rng.choice([s for s in streams if s[1]])
-            r.push(s[1].pop(0), now)
-            now += 1
-        assert sorted(t.payload for t in r.done) == sorted(s[0] for s in streams)
-    assert r.c.dropped == 0 and r.c.transfers == 200
-
-
-def test_lost_middle_frame():
-    r = Rx()
-    a, b = pattern(60, 1), pattern(60, 2)
-    fa = frames(Kind.STEP_TELEMETRY, 1, a, 5)
-    fb = frames(Kind.STEP_TELEMETRY, 2, b, 5)
-    del fa[3]
-    for i in range(len(fb)):
-        if i < len(fa):
-            r.push(fa[i], 1)
-        r.push(fb[i], 1)
-    assert [t.payload for t in r.done] == [b]
-    r.only("toggle_errors", 1)
-    assert r.c.discarded == len(fa) - 4
-    r.push_all(frames(Kind.STEP_TELEMETRY, 1, a, 6), 2)
-    assert r.done[-1].payload == a
-
-
-def test_two_lost_frames_hit_the_crc():
-    r = Rx()
-    fa = frames(Kind.STEP_TELEMETRY, 1, pattern(60, 1), 5)
-    del fa[2:4]
-    r.push_all(fa, 1)
-    assert not r.done
-    r.only("crc_errors", 1)
-
-
-def test_duplicates():
-    r = Rx()
-    a = pattern(30, 4)
-    fa = frames(Kind.HEARTBEAT, 8, a, 1)
-    r.push_all([fa[0], fa[0], fa[1], fa[2], fa[2], fa[3], fa[4], fa[4]], 5)
-    assert [t.payload for t in r.done] == [a]
-    r.only("duplicates", 3)
-
-
-def test_wrong_toggle():
-    r = Rx()
-    fa = frames(Kind.HEARTBEAT, 8, pattern(30, 4), 1)
-    good = frames(Kind.HEARTBEAT, 9, pattern(20, 7), 2)
-    fa[2] = Frame(fa[2].id, fa[2].data[:-1] + bytes([fa[2].data[-1] ^ TAIL_TOGGLE]))
-    for i, f in enumerate(fa):
-        r.push(f, 1)
-        if i < len(good):
-            r.push(good[i], 1)
-    assert [t.id.source for t in r.done] == [9]
-    r.only("toggle_errors", 1)
-    single = frames(Kind.IR_SHARE, 10, b"\x05")[0]
-    r.push(Frame(single.id, single.data[:-1] + bytes([single.data[-1] ^ TAIL_TOGGLE])), 2)
-    r.only("toggle_errors", 2)
-
-
-def test_wrong_crc():
-    r = Rx()
-    a = pattern(50, 4)
-    fa = frames(Kind.STEP_TELEMETRY, 8, a, 1)
-    fa[3] = Frame(fa[3].id, fa[3].data[:2] + bytes([fa[3].data[2] ^ 0x10]) + fa[3].data[3:])
-    fb = frames(Kind.STEP_TELEMETRY, 8, a, 2)
-    last = fb[-1].data
-    fb[-1] = Frame(fb[-1].id, last[:-2] + bytes([last[-2] ^ 1]) + last[-1:])
-    r.push_all(fa, 1)
-    r.push_all(fb, 2)
-    r.push_all(frames(Kind.STEP_TELEMETRY, 9, a, 1), 3)
-    assert [t.id.source for t in r.done] == [9]
-    r.only("crc_errors", 2)
-
-
-def test_oversize():
-    r = Rx()
-    cid = make_id(Kind.TREE_REGION, 11, LOCAL)
-    fs = [Frame(cid, b"\xee" * 7 + bytes([make_tail(k == 0, k == 59, k % 2 == 0, 4)])) for k in range(60)]
-    good = frames(Kind.TREE_REGION, 12, pattern(300, 3), 4, LOCAL)
-    for i, f in enumerate(fs):
-        r.push(f, 1)
-        if i < len(good):
-            r.push(good[i], 1)
-    assert [t.payload for t in r.done] == [pattern(300, 3)]
-    r.only("oversize", 1)
-    assert r.c.discarded == 4
-
-
-def test_timeout_and_expire():
-    r = Rx()
-    a = pattern(40, 4)
-    fa, fb = frames(Kind.STEP_TELEMETRY, 8, a, 1), frames(Kind.STEP_TELEMETRY, 9, a, 1)
-    r.push(fa[0], 1000)
-    r.push(fa[1], 1100)
-    r.push(fb[0], 1150)
-    r.push(fa[2], 1201)
-    for f in fb[1:]:
-        r.push(f, 1160)
-    for f in fa[3:]:
-        r.push(f, 1202)
-    assert [t.id.source for t in r.done] == [9]
-    r.only("timeouts", 1)
-    assert r.c.discarded == 3
-
-    r = Rx(max_slots=2)
-    r.push(fa[0], 0)
-    r.push(fb[0], 0)
-    r.rx.expire(100)
-    assert r.c.timeouts == 0
-    r.rx.expire(101)
-    r.rx.expire(500)
-    assert r.c.timeouts == 2
-
-
-def test_clock_wrap():
-    r = Rx()
-    now = 0xFFFFFFF0
-    for f in frames(Kind.STEP_TELEMETRY, 8, pattern(40, 4), 1):
-        r.push(f, now)
-        now = (now + 10) & 0xFFFFFFFF
-    assert len(r.done) == 1 and r.c.dropped == 0
-
-
-def test_missing_start_interrupted_no_slot():
-    r = Rx()
-    fa = frames(Kind.STEP_TELEMETRY, 8, pattern(40, 4), 1)
-    r.push_all(fa[1:], 1)
-    r.only("missing_start", len(fa) - 1)
-
-    r = Rx()
-    fb = frames(Kind.STEP_TELEMETRY, 8, pattern(45, 5), 2)
-    r.push_all(fa[:2], 1)
-    r.push_all(fb, 2)
-    assert [t.payload for t in r.done] == [pattern(45, 5)]
-    r.only("interrupted", 1)
-
-    r = Rx(max_slots=2)
-    a = pattern(40, 4)
-    f1, f2, f3 = (frames(Kind.STEP_TELEMETRY, s, a) for s in (1, 2, 3))
-    for x, y, z in zip(f1, f2, f3, strict=True):
-        r.push(x, 1)
-        r.push(y, 1)
-        r.push(z, 1)
-    assert len(r.done) == 2 and r.c.no_free_slot == 1 and r.c.missing_start == len(f3) - 1
-    r.push_all(f3, 2)
-    assert r.done[-1].id.source == 3
-
-
-def test_destination_filter_and_malformed():
-    r = Rx()
-    a = pattern(20, 1)
-    r.push_all(frames(Kind.CONFIG_SET, 127, a, 0, 4), 1)
-    assert not r.done and r.c.ignored == 4
-    r.push_all(frames(Kind.CONFIG_SET, 127, a, 0, LOCAL), 1)
-    r.push_all(frames(Kind.CONFIG_SET, 127, a, 1, 0), 1)
-    assert len(r.done) == 2
-    p = Rx(promiscuous=True)
-    p.push_all(frames(Kind.CONFIG_SET, 127, a, 0, 4), 1)
-    assert len(p.done) == 1
-
-    r = Rx()
-    hb = make_id(Kind.HEARTBEAT, 3)
-    r.push(Frame(hb, b""), 1)
-    r.push(Frame(hb, bytes(9)), 1)
-    r.push(Frame(hb | 1, b"\x00\xe0"), 1)
-    r.push(Frame((12 << 20) | (3 << 6), b"\xe0"), 1)
-    fa = frames(Kind.HEARTBEAT, 3, pattern(30, 1), 1)
-    r.push(Frame(fa[0].id, fa[0].data[:4] + fa[0].data[-1:]), 1)
-    fb = frames(Kind.HEARTBEAT, 4, pattern(30, 1), 1)
-    fb[1] = Frame(fb[1].id, fb[1].data[:5] + bytes([make_tail(False, False, False, 1)]))
-    r.push_all(fb, 1)
-    assert not r.done
-    r.only("malformed", 6)
+def test_reassembler_slots_are_unbounded_by_default():
+    # The host listens to every board: one slot per (kind, destination, source).
+    rx = Reassembler(promiscuous=True)
+    starts = [frames(Kind.STEP_TELEMETRY, src, pattern(40, src))[0] for src in range(1, 128)]
+    for f in starts:
+        assert rx.push(f, 0) is None
+    assert rx.counters.no_free_slot == 0 and rx.counters.dropped == 0
+    rx.expire(101)
+    assert rx.counters.timeouts == 127
 
 
 def test_message_frames_and_decode_counters():
     fs = message_frames(pb.ConfigGet(node=1), source=127, destination=3, transfer_id=4)
     assert len(fs) == 1 and parse_id(fs[0].id).destination == 3
     from cbla.bus import decode_transfer
-    r = Rx()
-    t = r.push(fs[0], 0)
-    assert decode_transfer(t, r.c) == pb.ConfigGet(node=1)
+    rx = Reassembler(local_node_id=3)
+    t = rx.push(fs[0], 0)
+    assert decode_transfer(t, rx.counters) == pb.ConfigGet(node=1)
     bad = frames(Kind.FAULT_REPORT, 3, bytes.fromhex("08051001"))[0]  # node 5
-    assert decode_transfer(r.push(bad, 0), r.c) is None and r.c.range_errors == 1
+    assert decode_transfer(rx.push(bad, 0), rx.counters) is None and rx.counters.range_errors == 1
     junk = frames(Kind.FAULT_REPORT, 3, b"\xff\xff\xff")[0]
-    assert decode_transfer(r.push(junk, 0), r.c) is None and r.c.decode_errors == 1
-    assert r.c.dropped == 2
+    assert decode_transfer(rx.push(junk, 0), rx.counters) is None and rx.counters.decode_errors == 1
+    assert rx.counters.dropped == 2
 
 
 def test_frame_converts_to_and_from_python_can():

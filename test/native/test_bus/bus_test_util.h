@@ -45,8 +45,4 @@ inline std::vector<bus::CanFrame> frames_of(uint32_t can_id, uint8_t tid, const 
   return out;
 }
 
-inline std::vector<uint8_t> payload_of(const bus::RxTransfer& t) {
-  return std::vector<uint8_t>(t.payload, t.payload + t.size);
-}
-
 }  // namespace bus_test

@@ -79,7 +79,7 @@ struct Expected {
 };
 
 struct Step {
-  enum class Op { kFrame, kExpire, kCounters };
+  enum class Op { kFrame, kExpire, kCheckCounters };
   Op op = Op::kFrame;
   int line = 0;
   uint64_t t_ms = 0;
@@ -185,7 +185,7 @@ bool parse_statement(const std::vector<std::string>& w, int line, RxVector* v, s
     s.op = Step::Op::kExpire;
     if (!want(1) || !number(w[1], 0, kU32Max, "t_ms", &s.t_ms)) return false;
   } else if (word == "counters") {
-    s.op = Step::Op::kCounters;
+    s.op = Step::Op::kCheckCounters;
     bool stated[kCounterCount] = {};
     for (size_t i = 1; i < w.size(); ++i) {
       const size_t eq = w[i].find('=');
@@ -240,7 +240,7 @@ bool parse_rx(const std::string& file, std::istream& in, RxVector* v, std::strin
     *error = file + ": no frame";
     return false;
   }
-  if (v->steps.back().op != Step::Op::kCounters) {
+  if (v->steps.back().op != Step::Op::kCheckCounters) {
     *error = file + ": must end with a counters line (the final value of every counter)";
     return false;
   }
@@ -291,7 +291,7 @@ std::vector<std::string> run(const RxVector& v) {
       case Step::Op::kExpire:
         rx.expire(static_cast<uint32_t>(s.t_ms));
         break;
-      case Step::Op::kCounters:
+      case Step::Op::kCheckCounters:
         for (size_t k = 0; k < kCounterCount; ++k) {
           const uint32_t got = rx.counters().*kCounters[k].member;
           if (got != s.counters[k]) {
