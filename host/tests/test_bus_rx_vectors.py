@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from cbla.bus import MESSAGE_CLASSES, Reassembler
-from cbla.bus.vectors import RX_COUNTERS, RxVector, parse_rx, rx_vector_paths
+from cbla.bus.vectors import RX_COUNTERS, RxVector, main, parse_rx, rx_vector_paths
 
 PATHS = rx_vector_paths()
 
@@ -99,3 +99,12 @@ def test_the_runner_reports_a_wrong_expectation(tmp_path):
     assert "counters" in run(parse_rx(write(tmp_path, good.replace("frames=1", "frames=2"))))[0]
     silent = good.replace("transfer IrShare 5 0 0 7 00\n", "")
     assert "expected None" in run(parse_rx(write(tmp_path, silent)))[0]
+
+
+def test_the_checker_notices_a_bad_rx_vector(tmp_path):
+    (tmp_path / "rx").mkdir()
+    bad = tmp_path / "rx" / "x.rxvec"
+    bad.write_text("frame 1 140 00e0\n")
+    assert main(["--dir", str(tmp_path)]) == 1
+    bad.write_text("frame 1 140 00e0\n" + ALL_ZERO + "\n")
+    assert main(["--dir", str(tmp_path)]) == 0

@@ -17,7 +17,7 @@ One vector per file, one statement per line, `#` starts a comment:
     frame <id hex> <data hex>  each CAN frame in sending order
 
 `python -m cbla.bus.vectors [--write]` checks (or rewrites) the payload and
-frame lines of every file from its fields.
+frame lines of every file from its fields, and that every rx vector parses.
 
 Receive-side vectors (proto/vectors/rx/*.rxvec, `parse_rx`) state what a
 reassembler must make of a sequence of frames: the transfers it delivers and
@@ -323,6 +323,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f"wrote {v.path.name}")
         elif text != v.path.read_text():
             print(f"{v.path.name}: payload/frames differ from the fields", file=sys.stderr)
+            bad += 1
+    for path in rx_vector_paths(args.dir / "rx"):
+        try:
+            parse_rx(path)
+        except ValueError as e:  # the rx vectors' expectations are hand-written: only their form is checked here
+            print(e, file=sys.stderr)
             bad += 1
     return 1 if bad else 0
 

@@ -154,7 +154,7 @@ struct RxSlot {
 };
 
 struct RxTransfer {
-  CanId id;                        // of the first frame
+  CanId id;                        // of the completing frame (its priority; kind and addresses are the key)
   uint8_t transfer_id = 0U;
   uint32_t timestamp_ms = 0U;      // arrival of the first frame
   const uint8_t* payload = nullptr;  // valid until the next push()/expire()
