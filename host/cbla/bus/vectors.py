@@ -244,7 +244,7 @@ def parse_rx(path: Path) -> RxVector:
     v = RxVector(path=Path(path))
     seen: set[str] = set()
     for lineno, raw in enumerate(Path(path).read_text().splitlines(), 1):
-        words = raw.split("#", 1)[0].split()
+        words = _strip_comment(raw).split()
         if not words:
             continue
         word, rest = words[0], words[1:]
