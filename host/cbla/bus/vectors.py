@@ -36,7 +36,7 @@ from google.protobuf.descriptor import FieldDescriptor
 from .ids import DEFAULT_PRIORITY, Kind, make_id
 from .messages import MESSAGE_CLASSES, _is_repeated, encode, kind_of
 from .proto import PROTO_DIR, pb
-from .transfer import DEFAULT_TIMEOUT_MS, Frame, RxCounters, split_transfer
+from .transfer import DEFAULT_TRANSFER_TIMEOUT_MS, Frame, RxCounters, split_transfer
 
 VECTOR_DIR = PROTO_DIR / "vectors"
 RX_VECTOR_DIR = VECTOR_DIR / "rx"
@@ -193,7 +193,7 @@ class RxStep:
 class RxVector:
     path: Path
     slots: int = 4
-    timeout_ms: int = DEFAULT_TIMEOUT_MS
+    timeout_ms: int = DEFAULT_TRANSFER_TIMEOUT_MS
     local: int = 0
     promiscuous: bool = False
     steps: list[RxStep] = field(default_factory=list)
