@@ -4,6 +4,7 @@
 Record format: see fuzz/fuzz_bus_rx.cpp. Run with the project venv:
     .venv/bin/python fuzz/make_corpus.py
 """
+
 from __future__ import annotations
 
 import itertools
@@ -49,8 +50,18 @@ def main() -> None:
     seeds["interleaved_all"] = seq(interleaved)
     # Compact-id records: kind 8 (telemetry) from sources 1 and 2, a broken
     # start, an expire() call and an unknown kind.
-    seeds["compact"] = bytes([0x18, 0x08]) + bytes(7) + bytes([0xA0]) + bytes([0x18, 0x18]) + bytes(7) + \
-        bytes([0x81]) + bytes([0x98, 0x08]) + bytes(7) + bytes([0x61]) + bytes([0x02, 0x0F, 0xE0])
+    seeds["compact"] = (
+        bytes([0x18, 0x08])
+        + bytes(7)
+        + bytes([0xA0])
+        + bytes([0x18, 0x18])
+        + bytes(7)
+        + bytes([0x81])
+        + bytes([0x98, 0x08])
+        + bytes(7)
+        + bytes([0x61])
+        + bytes([0x02, 0x0F, 0xE0])
+    )
     for name, data in sorted(seeds.items()):
         (OUT / f"seed_{name}").write_bytes(data)
     print(f"wrote {len(seeds)} seeds to {OUT}")

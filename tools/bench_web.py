@@ -13,6 +13,7 @@ Prints `name=value unit` lines:
                                   so a frame waits up to that long more)
 usage: python tools/bench_web.py BUILD_DIR [--boards 78] [--seconds 20]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -37,14 +38,25 @@ def row_scenario(n: int, duration_s: float) -> dict:
     boards = []
     for i in range(n):
         bid = i + 1
-        boards.append({"id": bid, "position": [round(1.2 * i, 3), 0], "facing_deg": 90,
-                       "nodes": ["protocell", "tentacle", "tentacle", "tentacle"],
-                       "neighbours": [b for b in (bid - 1, bid + 1) if 1 <= b <= n]})
-    return {"name": f"row{n}", "description": f"{n} clusters in a row (web benchmark)", "duration_s": duration_s,
-            "seed": 1, "idle": True, "boards": boards,
-            "occupants": [{"walk_past": {"start_s": 5, "from": [-1.5, 0.6], "to": [1.2 * n + 1.5, 0.6],
-                                         "speed_mps": 1.0}}],
-            "bus": {"enabled": True, "bitrate": 1000000}}
+        boards.append(
+            {
+                "id": bid,
+                "position": [round(1.2 * i, 3), 0],
+                "facing_deg": 90,
+                "nodes": ["protocell", "tentacle", "tentacle", "tentacle"],
+                "neighbours": [b for b in (bid - 1, bid + 1) if 1 <= b <= n],
+            }
+        )
+    return {
+        "name": f"row{n}",
+        "description": f"{n} clusters in a row (web benchmark)",
+        "duration_s": duration_s,
+        "seed": 1,
+        "idle": True,
+        "boards": boards,
+        "occupants": [{"walk_past": {"start_s": 5, "from": [-1.5, 0.6], "to": [1.2 * n + 1.5, 0.6], "speed_mps": 1.0}}],
+        "bus": {"enabled": True, "bitrate": 1000000},
+    }
 
 
 def cpu_seconds(pid: int) -> float:
@@ -69,17 +81,36 @@ def main() -> int:
         sc = tmp / "row.json"
         sc.write_text(json.dumps(row_scenario(args.boards, args.seconds + 60)))
         port = free_port()
-        sim = subprocess.Popen([str(sim_bin), str(sc), "--out", str(tmp / "run"), "--realtime", "--quiet",
-                                "--no-bus-log", "--socketcand", f"127.0.0.1:{port}"],
-                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        sim = subprocess.Popen(
+            [
+                str(sim_bin),
+                str(sc),
+                "--out",
+                str(tmp / "run"),
+                "--realtime",
+                "--quiet",
+                "--no-bus-log",
+                "--socketcand",
+                f"127.0.0.1:{port}",
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         web = driver = None
         try:
             wait_port(port, sim)
             web = WebServer(port, "--layout", str(sc))
             driver = chrome(tmp, width=1600, height=1000)
             driver.get(web.base + "/")
-            wait_for(lambda: driver.execute_script("return document.querySelectorAll('.board:not(.not-heard)')"
-                                                   ".length") == args.boards, 30, message="every board on the page")
+            wait_for(
+                lambda: (
+                    driver.execute_script("return document.querySelectorAll('.board:not(.not-heard)').length")
+                    == args.boards
+                ),
+                30,
+                message="every board on the page",
+            )
             time.sleep(3.0)  # warm-up: every node row built, charts drawn once
             driver.execute_script("window.cblaStats.latencyMs = []")
             c0, f0, t0 = cpu_seconds(web.proc.pid), frames_heard(web.base), time.monotonic()

@@ -85,13 +85,19 @@ def check_flags(project: Path) -> list:
     msgs += differ("teensy31 build_flags -D", defines, cm["CBLA_NANOPB_DEFINITIONS"])
     if std != [PIO_CXX_STD]:
         msgs.append(f"teensy31 build_flags: C++ standard {std}, CMake builds {PIO_CXX_STD}")
-    msgs += differ("teensy31 custom_cxx_flags", pio_tokens(opt("teensy31", "custom_cxx_flags")),
-                   cm["CBLA_FIRMWARE_CXX_FLAGS"] + cm["CBLA_TARGET_CXX_FLAGS"])
+    msgs += differ(
+        "teensy31 custom_cxx_flags",
+        pio_tokens(opt("teensy31", "custom_cxx_flags")),
+        cm["CBLA_FIRMWARE_CXX_FLAGS"] + cm["CBLA_TARGET_CXX_FLAGS"],
+    )
     if TEENSY_PLATFORM_OPT not in pio_tokens(opt("teensy31", "build_unflags")):
-        msgs.append(f"teensy31 build_unflags: {TEENSY_PLATFORM_OPT} not removed, the platform's "
-                    f"{TEENSY_PLATFORM_OPT} overrides {cm['CBLA_TARGET_CODEGEN_FLAGS'][0]}")
-    msgs += differ("teensy31 build_src_flags", pio_tokens(opt("teensy31", "build_src_flags")),
-                   cm["CBLA_STRICT_WARNINGS"])
+        msgs.append(
+            f"teensy31 build_unflags: {TEENSY_PLATFORM_OPT} not removed, the platform's "
+            f"{TEENSY_PLATFORM_OPT} overrides {cm['CBLA_TARGET_CODEGEN_FLAGS'][0]}"
+        )
+    msgs += differ(
+        "teensy31 build_src_flags", pio_tokens(opt("teensy31", "build_src_flags")), cm["CBLA_STRICT_WARNINGS"]
+    )
     f_cpu = [d for d in cm["CBLA_TEENSY31_DEFINITIONS"] if d.startswith("F_CPU=")]
     if [f"F_CPU={ini.get('env:teensy31', 'board_build.f_cpu')}"] != f_cpu:
         msgs.append(f"teensy31 board_build.f_cpu differs from CMake's {f_cpu}")
@@ -100,8 +106,11 @@ def check_flags(project: Path) -> list:
     # exceptions, and PlatformIO's build_flags reach every file)
     defines, std, _, other = split_flags(pio_tokens(opt("native", "build_flags")))
     msgs += differ("native build_flags", other, cm["CBLA_FIRMWARE_WARNINGS"] + cm["CBLA_FIRMWARE_WERROR"])
-    msgs += differ("native build_flags -D", [d for d in defines if not d.startswith("CBLA_SOURCE_DIR=")],
-                   cm["CBLA_NANOPB_DEFINITIONS"])
+    msgs += differ(
+        "native build_flags -D",
+        [d for d in defines if not d.startswith("CBLA_SOURCE_DIR=")],
+        cm["CBLA_NANOPB_DEFINITIONS"],
+    )
 
     # the firmware libraries' own flags (PlatformIO adds them to the env's):
     # the conversion warnings where CMake links cbla_firmware_strict
@@ -114,9 +123,11 @@ def check_flags(project: Path) -> list:
         strict_cmake = cmake_file.is_file() and "cbla_firmware_strict" in cmake_file.read_text(encoding="utf-8")
         strict_pio = set(cm["CBLA_STRICT_WARNINGS"]) <= set(flags)
         if strict_cmake != strict_pio:
-            msgs.append(f"{where}: conversion warnings {' '.join(cm['CBLA_STRICT_WARNINGS'])} "
-                        f"{'missing' if strict_cmake else 'present'}, CMake "
-                        f"{'has' if strict_cmake else 'does not have'} them")
+            msgs.append(
+                f"{where}: conversion warnings {' '.join(cm['CBLA_STRICT_WARNINGS'])} "
+                f"{'missing' if strict_cmake else 'present'}, CMake "
+                f"{'has' if strict_cmake else 'does not have'} them"
+            )
 
     # one nanopb everywhere
     want = cm["CBLA_NANOPB_VERSION"][0]

@@ -21,6 +21,7 @@ any of them is not what the schema gives.
     tools/gen_wire_tables.py            rewrite the generated files
     tools/gen_wire_tables.py --check    exit 1 and name every stale file
 """
+
 from __future__ import annotations
 
 import argparse
@@ -51,17 +52,17 @@ class SchemaError(Exception):
 @dataclass(frozen=True)
 class KindRow:
     number: int
-    name: str        # IR_SHARE
-    message: str     # IrShare
+    name: str  # IR_SHARE
+    message: str  # IrShare
     priority: int
     addressing: str  # BROADCAST / REQUEST / REPLY
 
 
 @dataclass(frozen=True)
 class ConstantRow:
-    name: str        # PRIORITY_SHIFT
+    name: str  # PRIORITY_SHIFT
     value: int
-    c_type: str      # uint8_t / uint16_t / uint32_t
+    c_type: str  # uint8_t / uint16_t / uint32_t
     hex: bool
 
 
@@ -71,8 +72,8 @@ C_TYPES = {"UINT8": ("uint8_t", 0xFF), "UINT16": ("uint16_t", 0xFFFF), "UINT32":
 @dataclass(frozen=True)
 class ParamRow:
     number: int
-    name: str        # split_threshold
-    type: str        # REAL / INTEGER / BOOL
+    name: str  # split_threshold
+    type: str  # REAL / INTEGER / BOOL
     min: float | None
     max: float | None
     min_exclusive: bool
@@ -84,8 +85,16 @@ def compile_schema(proto_dir: Path, tmp: Path) -> tuple[ModuleType, ModuleType]:
     from grpc_tools import protoc  # the protoc the host package depends on
 
     wkt = Path(protoc.__file__).parent / "_proto"  # descriptor.proto
-    rc = protoc.main(["protoc", f"-I{proto_dir}", f"-I{wkt}", f"--python_out={tmp}",
-                      str(proto_dir / "cbla_tables.proto"), str(proto_dir / "cbla.proto")])
+    rc = protoc.main(
+        [
+            "protoc",
+            f"-I{proto_dir}",
+            f"-I{wkt}",
+            f"--python_out={tmp}",
+            str(proto_dir / "cbla_tables.proto"),
+            str(proto_dir / "cbla.proto"),
+        ]
+    )
     if rc != 0:
         raise SchemaError(f"protoc failed ({rc}) on {proto_dir / 'cbla.proto'}")
     sys.path.insert(0, str(tmp))
@@ -156,8 +165,9 @@ def read_tables(pb: ModuleType, tables: ModuleType, max_priority: int) -> tuple[
             raise SchemaError(f"{v.name}: min {lo} > max {hi}")
         if (p.min_exclusive and lo is None) or (p.max_exclusive and hi is None):
             raise SchemaError(f"{v.name}: an exclusive bound needs the bound")
-        params.append(ParamRow(v.number, v.name.removeprefix("PARAM_").lower(), ptype, lo, hi,
-                               p.min_exclusive, p.max_exclusive))
+        params.append(
+            ParamRow(v.number, v.name.removeprefix("PARAM_").lower(), ptype, lo, hi, p.min_exclusive, p.max_exclusive)
+        )
     if [p.number for p in params] != list(range(1, len(params) + 1)):
         raise SchemaError("ParamId values must be 1, 2, 3, ... in order (the engine indexes a table by id - 1)")
     return kinds, params
@@ -285,7 +295,7 @@ def cpp_params(params: list[ParamRow]) -> str:
         "  bool has_min, has_max;   // false: no bound on that side",
         "  float min, max;",
         "  bool min_exclusive, max_exclusive;",
-        "  const char* range_text;  // \"<name> must be in [min, max]\"",
+        '  const char* range_text;  // "<name> must be in [min, max]"',
         "};",
         "",
         "// In id order: kParamRows[i].id == i + 1.",
@@ -293,10 +303,11 @@ def cpp_params(params: list[ParamRow]) -> str:
     ]
     for p in params:
         lines.append(
-            f"    {{ParamId::k{camel(p.name.upper())}, \"{p.name}\", ParamType::k{p.type.capitalize()}, "
+            f'    {{ParamId::k{camel(p.name.upper())}, "{p.name}", ParamType::k{p.type.capitalize()}, '
             f"{str(p.min is not None).lower()}, {str(p.max is not None).lower()}, "
             f"{cpp_float(p.min)}, {cpp_float(p.max)}, {str(p.min_exclusive).lower()}, "
-            f"{str(p.max_exclusive).lower()}, \"{p.name} {range_text(p)}\"}},")
+            f'{str(p.max_exclusive).lower()}, "{p.name} {range_text(p)}"}},'
+        )
     lines += ["};", "", "}  // namespace cbla", ""]
     return "\n".join(lines)
 
@@ -307,7 +318,7 @@ def py_tables(constants: list[ConstantRow], kinds: list[KindRow], params: list[P
         "",
         "The protocol's numbers, the message kinds (with the message each carries, its",
         "default priority and addressing) and the engine parameters (with type and",
-        'range), as the boards have them (bus/wire_constants.h, bus/wire_kinds.h,',
+        "range), as the boards have them (bus/wire_constants.h, bus/wire_kinds.h,",
         'cbla/param_ids.h)."""',
         "from __future__ import annotations",
         "",
@@ -368,8 +379,10 @@ def py_tables(constants: list[ConstantRow], kinds: list[KindRow], params: list[P
     for p in params:
         lo = "None" if p.min is None else repr(float(p.min))
         hi = "None" if p.max is None else repr(float(p.max))
-        lines.append(f'    ParamRow({p.number}, "{p.name}", ParamType.{p.type}, {lo}, {hi}, '
-                     f'{p.min_exclusive}, {p.max_exclusive}, "{range_text(p)}"),')
+        lines.append(
+            f'    ParamRow({p.number}, "{p.name}", ParamType.{p.type}, {lo}, {hi}, '
+            f'{p.min_exclusive}, {p.max_exclusive}, "{range_text(p)}"),'
+        )
     lines += [")", ""]
     return "\n".join(lines)
 
@@ -379,8 +392,12 @@ def render(proto_dir: Path) -> dict[str, str]:
         pb, tables = compile_schema(proto_dir, Path(tmp))
         constants = read_constants(pb, tables)
         kinds, params = read_tables(pb, tables, next(c.value for c in constants if c.name == "MAX_PRIORITY"))
-    return {"cpp_constants": cpp_constants(constants), "cpp_kinds": cpp_kinds(kinds), "cpp_params": cpp_params(params),
-            "python": py_tables(constants, kinds, params)}
+    return {
+        "cpp_constants": cpp_constants(constants),
+        "cpp_kinds": cpp_kinds(kinds),
+        "cpp_params": cpp_params(params),
+        "python": py_tables(constants, kinds, params),
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -402,14 +419,14 @@ def main(argv: list[str] | None = None) -> int:
         if args.check:
             stale += 1
             print(f"gen_wire_tables: {rel} is not what proto/cbla.proto gives:", file=sys.stderr)
-            sys.stderr.writelines(difflib.unified_diff(old.splitlines(True), texts[key].splitlines(True),
-                                                       str(rel), "generated", n=1))
+            sys.stderr.writelines(
+                difflib.unified_diff(old.splitlines(True), texts[key].splitlines(True), str(rel), "generated", n=1)
+            )
         else:
             path.write_text(texts[key])
             print(f"gen_wire_tables: wrote {rel}")
     if stale:
-        print("gen_wire_tables: run `.venv/bin/python tools/gen_wire_tables.py` and commit the result",
-              file=sys.stderr)
+        print("gen_wire_tables: run `.venv/bin/python tools/gen_wire_tables.py` and commit the result", file=sys.stderr)
         return 1
     return 0
 

@@ -7,6 +7,9 @@
 #              clang-tidy (.clang-tidy) over every firmware file the native
 #              build compiles, with its compile commands
 #   host/      ruff (lint) and mypy (types), configured in host/pyproject.toml
+#   format     clang-format (.clang-format) over the C++, ruff format over all
+#              Python (tools/, fuzz/ and test/ as well: ruff.toml); the
+#              generated wire tables are checked against proto/ instead
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BUILD=${BUILD:-build/native}
@@ -36,6 +39,22 @@ echo "lint: clang-tidy clean over ${#TIDY_SRCS[@]} firmware files"
 
 .venv/bin/python tools/gen_wire_tables.py --check
 echo "lint: generated wire tables match proto/cbla.proto"
+
+# Formatting: clang-format (.clang-format) over the C++ but the generated
+# tables, ruff format over all Python (host/pyproject.toml, ruff.toml).
+mapfile -t CXX < <(git ls-files 'firmware/*.cpp' 'firmware/*.h' 'test/*.cpp' 'test/*.h' 'bench/*.cpp' 'fuzz/*.cpp' |
+  grep -v -e '^firmware/lib/bus/include/bus/wire_' -e '^firmware/lib/cbla/include/cbla/param_ids.h$')
+if ! clang-format --dry-run -Werror "${CXX[@]}" 2>"$BUILD/clang-format.log"; then
+  grep -E "error:" "$BUILD/clang-format.log" | sed -E 's/:[0-9]+:[0-9]+: error:.*//' | sort -u | sed 's/^/  not formatted: /'
+  echo "lint: FAIL: run clang-format -i on the files above"; exit 1
+fi
+echo "lint: clang-format clean over ${#CXX[@]} C++ files"
+mapfile -t PY_OTHER < <(git ls-files '*.py' | grep -v '^host/')
+if ! .venv/bin/ruff format --check --quiet host "${PY_OTHER[@]}"; then
+  echo "lint: FAIL: run .venv/bin/ruff format on the files above"; exit 1
+fi
+.venv/bin/ruff check --quiet "${PY_OTHER[@]}"
+echo "lint: ruff format clean over host/ and ${#PY_OTHER[@]} other Python files; ruff check clean over those"
 
 (cd host && ../.venv/bin/ruff check --quiet . && ../.venv/bin/mypy --no-error-summary)
 echo "lint: ruff and mypy clean over host/"

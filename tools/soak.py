@@ -13,6 +13,7 @@ completely. Prints `soak_<name>=<value> <unit>` figures.
 
     .venv/bin/python tools/soak.py --sim build/asan/cbla-sim [--out DIR]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -32,14 +33,15 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "host" / "tests"))
 from test_cli_support import free_port, wait_port  # noqa: E402  (the CLI tests' helpers)
+
 SCENARIO = "soak4"
 DURATION_S = 60.0
-POWER_CYCLE_S = 20.0   # board 2, back on 1.5 s later (scenarios/soak4.json)
+POWER_CYCLE_S = 20.0  # board 2, back on 1.5 s later (scenarios/soak4.json)
 MID_WRITE_ARMED_S = 25.0  # board 3 loses power inside its next configuration write
 RIDGE_BEFORE = {2: 0.031, 3: 0.032}
-RIDGE_CUT = 0.045      # the write board 3 does not survive
-FLOOD_BURST = 3000     # frames per flood burst (more than one client's inbox share)
-FLOOD_SOURCE = 125     # no board has this id
+RIDGE_CUT = 0.045  # the write board 3 does not survive
+FLOOD_BURST = 3000  # frames per flood burst (more than one client's inbox share)
+FLOOD_SOURCE = 125  # no board has this id
 SANITIZER_MARKS = ("AddressSanitizer", "LeakSanitizer", "runtime error:", "UndefinedBehaviorSanitizer")
 
 
@@ -55,8 +57,19 @@ def check(cond: bool, what: str) -> None:
 def cbla(port: int, *args: str, timeout: float = 30.0) -> subprocess.CompletedProcess:
     env = dict(os.environ, COLUMNS="200")
     env.pop("CBLA_INTERFACE", None)
-    cmd = [sys.executable, "-m", "cbla.cli", "-i", "socketcand", "-c", "can0", "--bus-kwargs", "host=127.0.0.1",
-           f"port={port}", *args]
+    cmd = [
+        sys.executable,
+        "-m",
+        "cbla.cli",
+        "-i",
+        "socketcand",
+        "-c",
+        "can0",
+        "--bus-kwargs",
+        "host=127.0.0.1",
+        f"port={port}",
+        *args,
+    ]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
 
 
@@ -70,9 +83,10 @@ class Hostile:
         self.stop = threading.Event()
         self.lock = threading.Lock()
         self.n = {"connections": 0, "closed_by_server": 0, "flood_frames_sent": 0, "garbage_bytes_sent": 0}
-        self.threads = [threading.Thread(target=f, daemon=True) for f in
-                        (self.silent, self.silent, self.half_handshake, self.garbage, self.non_reader,
-                         self.flooder)]
+        self.threads = [
+            threading.Thread(target=f, daemon=True)
+            for f in (self.silent, self.silent, self.half_handshake, self.garbage, self.non_reader, self.flooder)
+        ]
 
     def count(self, key: str, k: int = 1) -> None:
         with self.lock:
@@ -100,8 +114,7 @@ class Hostile:
         self.count("connections")
         return s
 
-    def until_closed(self, s: socket.socket, every: float = 0.2, send: bytes | None = None,
-                     read: bool = True) -> None:
+    def until_closed(self, s: socket.socket, every: float = 0.2, send: bytes | None = None, read: bool = True) -> None:
         """Waits until the server closes `s` (or the soak ends)."""
         s.settimeout(every)
         while not self.stop.is_set():
@@ -114,7 +127,7 @@ class Hostile:
                         return
                 else:
                     time.sleep(every)
-            except socket.timeout:
+            except TimeoutError:
                 continue
             except OSError:
                 self.count("closed_by_server")
@@ -129,7 +142,7 @@ class Hostile:
                 if s.recv(65536) == b"":
                     self.count("closed_by_server")
                     return False
-            except socket.timeout:
+            except TimeoutError:
                 pass
             except OSError:
                 self.count("closed_by_server")
@@ -155,6 +168,7 @@ class Hostile:
         def session(s):
             s.sendall(b"< open can0 >")
             self.until_closed(s)
+
         self.loop(session)
 
     def garbage(self) -> None:  # junk, broken and unknown messages
@@ -171,12 +185,14 @@ class Hostile:
                 self.count("garbage_bytes_sent", len(junk))
                 if not self.drain(s, 0.1):
                     return
+
         self.loop(session)
 
     def non_reader(self) -> None:  # raw mode, then never reads a byte
         def session(s):
             s.sendall(b"< open can0 >< rawmode >")
             self.until_closed(s, every=0.5, send=b"< echo >", read=False)
+
         self.loop(session, rcvbuf=4096)  # a small window fills within seconds
 
     def flooder(self) -> None:  # raw mode, bursts of sends far beyond what the bus carries
@@ -184,6 +200,7 @@ class Hostile:
         # exist: boards filter the kind, so their error counters keep showing
         # the bus faults alone.
         import cbla.bus as cbus
+
         lines = []
         for tid in range(32):
             (f,) = cbus.message_frames(cbus.pb.StepTelemetry(step=tid + 1), source=FLOOD_SOURCE, transfer_id=tid)
@@ -201,6 +218,7 @@ class Hostile:
                 self.count("flood_frames_sent", FLOOD_BURST)
                 if not self.drain(s, 2.0):  # reads, so it is not reaped
                     return
+
         self.loop(session)
 
 
@@ -237,12 +255,17 @@ def sleep_until(t0: float, t: float) -> None:
 def soak(sim: Path, out: Path) -> dict:
     run = out / "run"
     port = free_port()
-    env = dict(os.environ, ASAN_OPTIONS="detect_leaks=1:abort_on_error=0",
-               UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1")
+    env = dict(
+        os.environ, ASAN_OPTIONS="detect_leaks=1:abort_on_error=0", UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
+    )
     sim_err = open(out / "cbla-sim.stderr", "w")
-    proc = subprocess.Popen([str(sim), SCENARIO, "--out", str(run), "--realtime", "--quiet",
-                             "--socketcand", f"127.0.0.1:{port}"], stdout=subprocess.DEVNULL, stderr=sim_err,
-                            cwd=REPO, env=env)
+    proc = subprocess.Popen(
+        [str(sim), SCENARIO, "--out", str(run), "--realtime", "--quiet", "--socketcand", f"127.0.0.1:{port}"],
+        stdout=subprocess.DEVNULL,
+        stderr=sim_err,
+        cwd=REPO,
+        env=env,
+    )
     t0 = time.monotonic()
     hostile = Hostile(port)
     log = None
@@ -255,28 +278,51 @@ def soak(sim: Path, out: Path) -> dict:
         rec = out / "rec.blf"
         env_log = dict(os.environ)
         env_log.pop("CBLA_INTERFACE", None)
-        log = subprocess.Popen([sys.executable, "-m", "cbla.cli", "-i", "socketcand", "-c", "can0", "--bus-kwargs",
-                                "host=127.0.0.1", f"port={port}", "log", "-o", str(rec), "--no-status",
-                                "--duration", str(DURATION_S - 4.0 - (time.monotonic() - t0))],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env_log)
+        log = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "cbla.cli",
+                "-i",
+                "socketcand",
+                "-c",
+                "can0",
+                "--bus-kwargs",
+                "host=127.0.0.1",
+                f"port={port}",
+                "log",
+                "-o",
+                str(rec),
+                "--no-status",
+                "--duration",
+                str(DURATION_S - 4.0 - (time.monotonic() - t0)),
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=env_log,
+        )
         time.sleep(1.0)
         hostile.start()
         host = Host(port)
         sleep_until(t0, 4.0)
         for board, ridge in RIDGE_BEFORE.items():
             host.request("config", "set", str(board), "0", f"ridge={ridge}")
-        check(time.monotonic() - t0 < POWER_CYCLE_S - 1.0,
-              "the machine is too slow: the configuration was not set before the first power cut")
+        check(
+            time.monotonic() - t0 < POWER_CYCLE_S - 1.0,
+            "the machine is too slow: the configuration was not set before the first power cut",
+        )
         # Board 2 goes off at 20 s and comes back at 21.5 s; board 3 is cut
         # inside the write this request causes, so it never answers.
         sleep_until(t0, MID_WRITE_ARMED_S + 1.0)
-        host.request("config", "set", "3", "0", f"ridge={RIDGE_CUT}", "--retries", "0", "--timeout", "1",
-                     want_rc=(5,))
+        host.request("config", "set", "3", "0", f"ridge={RIDGE_CUT}", "--retries", "0", "--timeout", "1", want_rc=(5,))
         sleep_until(t0, 30.0)
         after = {board: host.ridge(board) for board in RIDGE_BEFORE}
         for board, ridge in RIDGE_BEFORE.items():
-            check(abs(after[board] - ridge) < 1e-6,
-                  f"board {board}: ridge {after[board]} after its power cut, {ridge} was set before it")
+            check(
+                abs(after[board] - ridge) < 1e-6,
+                f"board {board}: ridge {after[board]} after its power cut, {ridge} was set before it",
+            )
         figures["client_wait_max_s"] = max(host.waits)
         rc = proc.wait(timeout=DURATION_S + 60)
         log_out, log_err = log.communicate(timeout=30)
@@ -297,8 +343,12 @@ def soak(sim: Path, out: Path) -> dict:
     summary = json.loads((run / "summary.json").read_text())
     # The recording decodes completely (exit 0: nothing truncated or
     # malformed) and gives what the live session decoded.
-    dec = subprocess.run([sys.executable, "-m", "cbla.cli", "decode", str(out / "rec.blf"), "-o",
-                          str(out / "decoded.jsonl")], capture_output=True, text=True, timeout=120)
+    dec = subprocess.run(
+        [sys.executable, "-m", "cbla.cli", "decode", str(out / "rec.blf"), "-o", str(out / "decoded.jsonl")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     check(dec.returncode == 0, f"cbla decode exit {dec.returncode}: {dec.stderr[-500:]}")
     decoded = [json.loads(x) for x in (out / "decoded.jsonl").read_text().splitlines()]
     live = (out / "rec.blf.jsonl").read_text().splitlines()
@@ -317,62 +367,78 @@ def soak(sim: Path, out: Path) -> dict:
     end_t = DURATION_S - 4.0 - 3.0  # the log stops 4 s before the end; allow a 3 s gap
     for b in boards:
         for kind in ("heartbeat", "ir_share"):
-            check(last.get((b, kind), 0.0) > end_t - 10.0,
-                  f"board {b}: last {kind} at {last.get((b, kind))} s of a {DURATION_S} s run")
+            check(
+                last.get((b, kind), 0.0) > end_t - 10.0,
+                f"board {b}: last {kind} at {last.get((b, kind))} s of a {DURATION_S} s run",
+            )
     hb = {}
     for r in decoded:
         if r["kind"] == "heartbeat":
             hb[r["source"]] = r["message"]
     check(int(hb[2].get("uptime_s", 0)) < int(hb[1].get("uptime_s", 0)), "board 2's uptime shows no restart")
     sb = summary["boards"]
-    check(sb["2"]["power_cuts"] == 1 and sb["3"]["power_cuts_mid_config_write"] == 1,
-          f"power cuts: {[(k, v['power_cuts'], v['power_cuts_mid_config_write']) for k, v in sb.items()]}")
+    check(
+        sb["2"]["power_cuts"] == 1 and sb["3"]["power_cuts_mid_config_write"] == 1,
+        f"power cuts: {[(k, v['power_cuts'], v['power_cuts_mid_config_write']) for k, v in sb.items()]}",
+    )
 
     # Injected faults happened and are counted; their effects show in the boards' heartbeats.
     bus = summary["bus"]
     check(bus["dropped"] > 0 and bus["corrupted"] > 0 and bus["error_frames"] > 0, f"no faults injected: {bus}")
-    board_counted = sum(int(h.get(k, 0)) for h in hb.values()
-                        for k in ("rx_dropped", "crc_errors", "toggle_errors", "timeouts"))
+    board_counted = sum(
+        int(h.get(k, 0)) for h in hb.values() for k in ("rx_dropped", "crc_errors", "toggle_errors", "timeouts")
+    )
     check(board_counted > 0, "no board counted a receive error on a faulty bus")
     sc = summary["socketcand"]
     flood = hostile.n["flood_frames_sent"]
     check(sc["inbox_overflow"] > 0, "the flood never filled a client's inbox share")
-    check(sc["frames_from_clients"] + sc["inbox_overflow"] >= flood,
-          f"client frames unaccounted: {sc} vs {flood} flood frames sent")
-    check(sc["frames_to_bus"] + sc["frames_waiting_at_end"] == sc["frames_from_clients"]
-          and sc["frames_refused_by_bus"] == 0, f"frames taken from clients but not put on the bus: {sc}")
-    check(sc["clients_reaped_handshake"] > 0 and sc["clients_reaped_stalled"] > 0
-          and sc["clients_dropped_garbage"] + sc["clients_dropped_overlong"] > 0 and sc["bad_messages"] > 0,
-          f"hostile clients not handled: {sc}")
+    check(
+        sc["frames_from_clients"] + sc["inbox_overflow"] >= flood,
+        f"client frames unaccounted: {sc} vs {flood} flood frames sent",
+    )
+    check(
+        sc["frames_to_bus"] + sc["frames_waiting_at_end"] == sc["frames_from_clients"]
+        and sc["frames_refused_by_bus"] == 0,
+        f"frames taken from clients but not put on the bus: {sc}",
+    )
+    check(
+        sc["clients_reaped_handshake"] > 0
+        and sc["clients_reaped_stalled"] > 0
+        and sc["clients_dropped_garbage"] + sc["clients_dropped_overlong"] > 0
+        and sc["bad_messages"] > 0,
+        f"hostile clients not handled: {sc}",
+    )
 
-    figures.update({
-        "duration_s": summary["duration_s"],
-        "boards": len(boards),
-        "frames_on_bus": bus["frames"],
-        "frames_dropped_counted": bus["dropped"],
-        "frames_corrupted_counted": bus["corrupted"],
-        "error_frames_counted": bus["error_frames"],
-        "board_rx_errors_counted": board_counted,
-        "host_rx_dropped_counted": host_dropped,
-        "log_frames": log_frames,
-        "log_messages_decoded": len(decoded),
-        "client_frames_flooded": flood,
-        "client_frames_to_bus": sc["frames_to_bus"],
-        "client_frames_waiting_at_end": sc["frames_waiting_at_end"],
-        "client_frames_refused_counted": sc["inbox_overflow"],
-        "clients_accepted": sc["clients_accepted"],
-        "clients_turned_away": sc["clients_rejected"],
-        "clients_reaped_handshake": sc["clients_reaped_handshake"],
-        "clients_reaped_stalled": sc["clients_reaped_stalled"],
-        "clients_dropped_garbage": sc["clients_dropped_garbage"],
-        "clients_dropped_overlong": sc["clients_dropped_overlong"],
-        "bad_messages_counted": sc["bad_messages"],
-        "client_frames_dropped_for_slow_readers": sc["frames_dropped_slow_clients"],
-        "power_cuts": sum(v["power_cuts"] for v in sb.values()),
-        "power_cuts_mid_config_write": sum(v["power_cuts_mid_config_write"] for v in sb.values()),
-        "store_writes_board3": int(hb[3].get("store_writes", 0)),
-        "sanitizer_reports": reports,
-    })
+    figures.update(
+        {
+            "duration_s": summary["duration_s"],
+            "boards": len(boards),
+            "frames_on_bus": bus["frames"],
+            "frames_dropped_counted": bus["dropped"],
+            "frames_corrupted_counted": bus["corrupted"],
+            "error_frames_counted": bus["error_frames"],
+            "board_rx_errors_counted": board_counted,
+            "host_rx_dropped_counted": host_dropped,
+            "log_frames": log_frames,
+            "log_messages_decoded": len(decoded),
+            "client_frames_flooded": flood,
+            "client_frames_to_bus": sc["frames_to_bus"],
+            "client_frames_waiting_at_end": sc["frames_waiting_at_end"],
+            "client_frames_refused_counted": sc["inbox_overflow"],
+            "clients_accepted": sc["clients_accepted"],
+            "clients_turned_away": sc["clients_rejected"],
+            "clients_reaped_handshake": sc["clients_reaped_handshake"],
+            "clients_reaped_stalled": sc["clients_reaped_stalled"],
+            "clients_dropped_garbage": sc["clients_dropped_garbage"],
+            "clients_dropped_overlong": sc["clients_dropped_overlong"],
+            "bad_messages_counted": sc["bad_messages"],
+            "client_frames_dropped_for_slow_readers": sc["frames_dropped_slow_clients"],
+            "power_cuts": sum(v["power_cuts"] for v in sb.values()),
+            "power_cuts_mid_config_write": sum(v["power_cuts_mid_config_write"] for v in sb.values()),
+            "store_writes_board3": int(hb[3].get("store_writes", 0)),
+            "sanitizer_reports": reports,
+        }
+    )
     return figures
 
 

@@ -5,6 +5,7 @@ parameters, dumps region trees, plots runs and serves a live web page. It
 never runs the learning.
 Exit codes are listed in `cbla --help` and docs/host.md.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -46,22 +47,22 @@ from cbla.web import options as web_options
 
 # ------------------------------------------------------------------ exit codes
 EXIT_OK = 0
-EXIT_ERROR = 1          # unexpected error (a bug: please report)
-EXIT_USAGE = 2          # bad command line (argparse)
-EXIT_INTERFACE = 3      # unknown python-can interface or bad interface options
-EXIT_NO_BUS = 4         # no adapter / connection refused / bus lost while starting
-EXIT_TIMEOUT = 5        # board did not answer (after retries) / nothing heard
-EXIT_UNKNOWN = 6        # unknown board, node or parameter name
-EXIT_FILE = 7           # input file missing, unreadable or malformed
-EXIT_REJECTED = 8       # the board answered and rejected the request
-EXIT_BUS_LOST = 9       # the bus went away while running (files were flushed)
+EXIT_ERROR = 1  # unexpected error (a bug: please report)
+EXIT_USAGE = 2  # bad command line (argparse)
+EXIT_INTERFACE = 3  # unknown python-can interface or bad interface options
+EXIT_NO_BUS = 4  # no adapter / connection refused / bus lost while starting
+EXIT_TIMEOUT = 5  # board did not answer (after retries) / nothing heard
+EXIT_UNKNOWN = 6  # unknown board, node or parameter name
+EXIT_FILE = 7  # input file missing, unreadable or malformed
+EXIT_REJECTED = 8  # the board answered and rejected the request
+EXIT_BUS_LOST = 9  # the bus went away while running (files were flushed)
 EXIT_INTERRUPTED = 130  # Ctrl-C outside of `log` (which ends with 0)
 
 
 @dataclass(frozen=True)
 class ExitCode:
     code: int
-    meaning: str                           # as `cbla --help` and docs/host.md list it
+    meaning: str  # as `cbla --help` and docs/host.md list it
     errors: tuple[type[CblaError], ...] = ()  # the library's exceptions that end with this code
 
 
@@ -108,14 +109,17 @@ def load_user_config(path: Path = CONFIG_PATH) -> dict:
 
 def epilog() -> str:
     codes = "\n".join(f"  {row.code:3d}  {row.meaning}" for row in EXIT_CODES)
-    return (f"exit codes:\n{codes}\n  {EXIT_INTERRUPTED}  interrupted (Ctrl-C) outside of `log`\n\n"
-            "Defaults for -i/-c/-b/--host-id/--bus-kwargs come from $CBLA_INTERFACE, $CBLA_CHANNEL, "
-            "$CBLA_BITRATE, $CBLA_HOST_ID, $CBLA_BUS_KWARGS, then ~/.config/cbla.toml ($CBLA_CONFIG).\n"
-            "Simulator example:  cbla -i socketcand --bus-kwargs host=127.0.0.1 port=29536 boards")
+    return (
+        f"exit codes:\n{codes}\n  {EXIT_INTERRUPTED}  interrupted (Ctrl-C) outside of `log`\n\n"
+        "Defaults for -i/-c/-b/--host-id/--bus-kwargs come from $CBLA_INTERFACE, $CBLA_CHANNEL, "
+        "$CBLA_BITRATE, $CBLA_HOST_ID, $CBLA_BUS_KWARGS, then ~/.config/cbla.toml ($CBLA_CONFIG).\n"
+        "Simulator example:  cbla -i socketcand --bus-kwargs host=127.0.0.1 port=29536 boards"
+    )
 
 
 def _number(parse, kind: str, ok, need: str):
     """An argparse type: `parse` the text, then require `ok(value)`."""
+
     def convert(s: str):
         try:
             v = parse(s)
@@ -124,6 +128,7 @@ def _number(parse, kind: str, ok, need: str):
         if not ok(v):
             raise argparse.ArgumentTypeError(f"must be {need}: {s}")
         return v
+
     return convert
 
 
@@ -131,10 +136,13 @@ positive_float = _number(decimal_float, "a decimal number", lambda v: v > 0, "> 
 nonneg_float = _number(decimal_float, "a decimal number", lambda v: v >= 0, "a finite number >= 0")
 nonneg_int = _number(decimal_int, "a decimal integer", lambda v: v >= 0, ">= 0")
 positive_int = _number(decimal_int, "a decimal integer", lambda v: v > 0, "> 0")
-retries_int = _number(decimal_int, "a decimal integer", lambda v: 0 <= v <= MAX_RETRIES,
-                      f"0..{MAX_RETRIES}")
-request_timeout = _number(decimal_float, "a decimal number", lambda v: MIN_TIMEOUT_S <= v <= MAX_TIMEOUT_S,
-                          f"{MIN_TIMEOUT_S:g}..{MAX_TIMEOUT_S:g} s")
+retries_int = _number(decimal_int, "a decimal integer", lambda v: 0 <= v <= MAX_RETRIES, f"0..{MAX_RETRIES}")
+request_timeout = _number(
+    decimal_float,
+    "a decimal number",
+    lambda v: MIN_TIMEOUT_S <= v <= MAX_TIMEOUT_S,
+    f"{MIN_TIMEOUT_S:g}..{MAX_TIMEOUT_S:g} s",
+)
 # `cbla boards` listens this long by default: heartbeats come about once a second.
 BOARDS_WAIT_S = 2.5
 
@@ -143,96 +151,191 @@ def build_parser() -> argparse.ArgumentParser:
     fmt = argparse.RawDescriptionHelpFormatter
     p = argparse.ArgumentParser(prog="cbla", description=__doc__, epilog=epilog(), formatter_class=fmt)
     g = p.add_argument_group("bus (python-can conventions)")
-    g.add_argument("-i", "--interface", default=None,
-                   help=f"python-can interface: {BusOptions.interface} (simulator, default), slcan, gs_usb, pcan, "
-                        "kvaser, socketcan, virtual ...")
+    g.add_argument(
+        "-i",
+        "--interface",
+        default=None,
+        help=f"python-can interface: {BusOptions.interface} (simulator, default), slcan, gs_usb, pcan, "
+        "kvaser, socketcan, virtual ...",
+    )
     g.add_argument("-c", "--channel", default=None, help=f"channel for the interface (default {BusOptions.channel})")
-    g.add_argument("-b", "--bitrate", type=positive_int, default=None,
-                   help=f"bus bitrate in bit/s (default {BusOptions.bitrate})")
-    g.add_argument("--bus-kwargs", action="append", metavar="KEY=VALUE [KEY=VALUE ...]", default=None,
-                   help="extra keyword arguments for can.Bus, e.g. host=127.0.0.1 port=29536 (socketcand); "
-                        "numbers and true/false are converted")
-    g.add_argument("--host-id", type=nonneg_int, default=None,
-                   help=f"this host's node id on the bus for requests, 1..127 (default {BusOptions.host_id})")
+    g.add_argument(
+        "-b", "--bitrate", type=positive_int, default=None, help=f"bus bitrate in bit/s (default {BusOptions.bitrate})"
+    )
+    g.add_argument(
+        "--bus-kwargs",
+        action="append",
+        metavar="KEY=VALUE [KEY=VALUE ...]",
+        default=None,
+        help="extra keyword arguments for can.Bus, e.g. host=127.0.0.1 port=29536 (socketcand); "
+        "numbers and true/false are converted",
+    )
+    g.add_argument(
+        "--host-id",
+        type=nonneg_int,
+        default=None,
+        help=f"this host's node id on the bus for requests, 1..127 (default {BusOptions.host_id})",
+    )
     sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
-    s = sub.add_parser("log", help="record every frame and the decoded messages", formatter_class=fmt,
-                       description="Records every frame with python-can's writer for the file suffix "
-                                   "(.blf .asc .log .csv .db; can.Logger / can.SizedRotatingLogger) and every "
-                                   "decoded message as JSON Lines in FILE.jsonl. Ctrl-C, SIGTERM, --duration or "
-                                   "a lost bus end the session; files are always flushed and closed.")
-    s.add_argument("-o", "--output", required=True, type=Path, metavar="FILE",
-                   help="recording file; suffix picks the format")
+    s = sub.add_parser(
+        "log",
+        help="record every frame and the decoded messages",
+        formatter_class=fmt,
+        description="Records every frame with python-can's writer for the file suffix "
+        "(.blf .asc .log .csv .db; can.Logger / can.SizedRotatingLogger) and every "
+        "decoded message as JSON Lines in FILE.jsonl. Ctrl-C, SIGTERM, --duration or "
+        "a lost bus end the session; files are always flushed and closed.",
+    )
+    s.add_argument(
+        "-o", "--output", required=True, type=Path, metavar="FILE", help="recording file; suffix picks the format"
+    )
     s.add_argument("--duration", type=positive_float, metavar="S", help="stop after S seconds (default: until Ctrl-C)")
     r = s.add_mutually_exclusive_group()
     r.add_argument("--rotate-size", type=positive_float, metavar="MB", help="start a new file every MB megabytes")
     r.add_argument("--rotate-time", type=positive_float, metavar="S", help="start a new file every S seconds")
     s.add_argument("--jsonl", type=Path, metavar="PATH", help="decoded messages here instead of FILE.jsonl")
     st = s.add_mutually_exclusive_group()
-    st.add_argument("--status", dest="status", action="store_true", default=None,
-                    help="show the live status line (default when stderr is a terminal)")
+    st.add_argument(
+        "--status",
+        dest="status",
+        action="store_true",
+        default=None,
+        help="show the live status line (default when stderr is a terminal)",
+    )
     st.add_argument("--no-status", dest="status", action="store_false", help="no live status line")
 
-    s = sub.add_parser("decode", help="decode a recorded file to JSON Lines or CSV", formatter_class=fmt,
-                       description="Reads any python-can recording (can.LogReader: .blf .asc .log .csv .db ...) "
-                                   "or a cbla .jsonl and writes one decoded message per line/row.")
+    s = sub.add_parser(
+        "decode",
+        help="decode a recorded file to JSON Lines or CSV",
+        formatter_class=fmt,
+        description="Reads any python-can recording (can.LogReader: .blf .asc .log .csv .db ...) "
+        "or a cbla .jsonl and writes one decoded message per line/row.",
+    )
     s.add_argument("file", type=Path, metavar="FILE", help="recording to decode")
-    s.add_argument("--format", choices=("jsonl", "csv"), default=None,
-                   help="output format (default jsonl, or csv when -o ends in .csv)")
+    s.add_argument(
+        "--format",
+        choices=("jsonl", "csv"),
+        default=None,
+        help="output format (default jsonl, or csv when -o ends in .csv)",
+    )
     s.add_argument("-o", "--output", type=Path, metavar="OUT", help="output file (default stdout)")
-    s.add_argument("--kind", nargs="+", metavar="KIND",
-                   help="only these kinds, e.g. step_telemetry heartbeat config_reply tree_region ir_share")
+    s.add_argument(
+        "--kind",
+        nargs="+",
+        metavar="KIND",
+        help="only these kinds, e.g. step_telemetry heartbeat config_reply tree_region ir_share",
+    )
 
     s = sub.add_parser("boards", help="list the boards heard on the bus (from heartbeats)")
-    s.add_argument("--wait", type=positive_float, default=BOARDS_WAIT_S, metavar="S",
-                   help=f"listen this long (default {BOARDS_WAIT_S:g} s; heartbeats come about once a second)")
+    s.add_argument(
+        "--wait",
+        type=positive_float,
+        default=BOARDS_WAIT_S,
+        metavar="S",
+        help=f"listen this long (default {BOARDS_WAIT_S:g} s; heartbeats come about once a second)",
+    )
     s.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
     s = sub.add_parser("config", help="read or change a node's engine parameters")
     csub = s.add_subparsers(dest="config_command", metavar="ACTION", required=True)
     for name in ("get", "set"):
-        c = csub.add_parser(name, formatter_class=fmt, help=("read parameters" if name == "get" else
-                                                            "change parameters (all or none are applied)"),
-                            description=textwrap.fill("Parameter names: " + ", ".join(PARAMS.values())
-                            + (". `telemetry_decimation=N` sets the telemetry rate (every Nth step, 0 = off)."
-                               if name == "set" else ""), 78))
+        c = csub.add_parser(
+            name,
+            formatter_class=fmt,
+            help=("read parameters" if name == "get" else "change parameters (all or none are applied)"),
+            description=textwrap.fill(
+                "Parameter names: "
+                + ", ".join(PARAMS.values())
+                + (
+                    ". `telemetry_decimation=N` sets the telemetry rate (every Nth step, 0 = off)."
+                    if name == "set"
+                    else ""
+                ),
+                78,
+            ),
+        )
         c.add_argument("board", type=nonneg_int, metavar="BOARD", help="board id (1..127)")
         c.add_argument("node", type=nonneg_int, metavar="NODE", help="node index on the board (0..3)")
         if name == "get":
             c.add_argument("keys", nargs="*", metavar="KEY", help="only these parameters (default all)")
         else:
             c.add_argument("assignments", nargs="*", metavar="KEY=VALUE", help="parameters to set")
-            c.add_argument("--file", type=Path, metavar="PARAMS", help="parameters from a .toml or .json table "
-                           "(name = value, optionally under [params]); KEY=VALUE arguments override it")
-        c.add_argument("--timeout", type=request_timeout, default=CONFIG_TIMEOUT_S, metavar="S",
-                       help=f"wait per try, {MIN_TIMEOUT_S:g}..{MAX_TIMEOUT_S:g} s (default {CONFIG_TIMEOUT_S:g} s)")
-        c.add_argument("--retries", type=retries_int, default=CONFIG_RETRIES,
-                       help=f"extra tries when unanswered, 0..{MAX_RETRIES} (default {CONFIG_RETRIES})")
+            c.add_argument(
+                "--file",
+                type=Path,
+                metavar="PARAMS",
+                help="parameters from a .toml or .json table "
+                "(name = value, optionally under [params]); KEY=VALUE arguments override it",
+            )
+        c.add_argument(
+            "--timeout",
+            type=request_timeout,
+            default=CONFIG_TIMEOUT_S,
+            metavar="S",
+            help=f"wait per try, {MIN_TIMEOUT_S:g}..{MAX_TIMEOUT_S:g} s (default {CONFIG_TIMEOUT_S:g} s)",
+        )
+        c.add_argument(
+            "--retries",
+            type=retries_int,
+            default=CONFIG_RETRIES,
+            help=f"extra tries when unanswered, 0..{MAX_RETRIES} (default {CONFIG_RETRIES})",
+        )
         c.add_argument("--json", action="store_true", help="print the reply as JSON")
 
-    s = sub.add_parser("tree", help="dump a node's region tree", formatter_class=fmt,
-                       description="Sends a TreeRequest and collects the TreeRegion transfers of one dump, or reads "
-                                   "the latest complete dump from a recording (--from).")
+    s = sub.add_parser(
+        "tree",
+        help="dump a node's region tree",
+        formatter_class=fmt,
+        description="Sends a TreeRequest and collects the TreeRegion transfers of one dump, or reads "
+        "the latest complete dump from a recording (--from).",
+    )
     s.add_argument("board", type=nonneg_int, metavar="BOARD", help="board id (1..127)")
     s.add_argument("node", type=nonneg_int, metavar="NODE", help="node index on the board (0..3)")
     s.add_argument("--json", type=Path, metavar="FILE", help="also save the dump as JSON")
-    s.add_argument("--from", dest="from_log", type=Path, metavar="LOGFILE",
-                   help="read the latest dump from a recording (python-can log or .jsonl) instead of the bus")
-    s.add_argument("--timeout", type=request_timeout, default=TREE_TIMEOUT_S, metavar="S",
-                   help=f"wait per try, {MIN_TIMEOUT_S:g}..{MAX_TIMEOUT_S:g} s (default {TREE_TIMEOUT_S:g} s)")
-    s.add_argument("--retries", type=retries_int, default=TREE_RETRIES,
-                   help=f"extra tries when incomplete, 0..{MAX_RETRIES} (default {TREE_RETRIES})")
+    s.add_argument(
+        "--from",
+        dest="from_log",
+        type=Path,
+        metavar="LOGFILE",
+        help="read the latest dump from a recording (python-can log or .jsonl) instead of the bus",
+    )
+    s.add_argument(
+        "--timeout",
+        type=request_timeout,
+        default=TREE_TIMEOUT_S,
+        metavar="S",
+        help=f"wait per try, {MIN_TIMEOUT_S:g}..{MAX_TIMEOUT_S:g} s (default {TREE_TIMEOUT_S:g} s)",
+    )
+    s.add_argument(
+        "--retries",
+        type=retries_int,
+        default=TREE_RETRIES,
+        help=f"extra tries when incomplete, 0..{MAX_RETRIES} (default {TREE_RETRIES})",
+    )
 
     s = sub.add_parser("plot", help="draw the figures of a simulator run or a bus recording")
-    s.add_argument("source", type=Path, metavar="RUN_OR_LOG",
-                   help="cbla-sim run folder (steps.csv ...) or a bus recording (python-can log or .jsonl)")
+    s.add_argument(
+        "source",
+        type=Path,
+        metavar="RUN_OR_LOG",
+        help="cbla-sim run folder (steps.csv ...) or a bus recording (python-can log or .jsonl)",
+    )
     s.add_argument("--out", required=True, type=Path, metavar="DIR", help="folder for the figures")
-    s.add_argument("--entry", action="append", type=nonneg_float, metavar="S",
-                   help="mark a person entering at S seconds (repeatable; a run folder's summary.json "
-                        "gives them by default, a recording has none)")
+    s.add_argument(
+        "--entry",
+        action="append",
+        type=nonneg_float,
+        metavar="S",
+        help="mark a person entering at S seconds (repeatable; a run folder's summary.json "
+        "gives them by default, a recording has none)",
+    )
 
-    s = sub.add_parser("web", help="serve a live web page of the whole sculpture", formatter_class=fmt,
-                       description=textwrap.dedent("""\
+    s = sub.add_parser(
+        "web",
+        help="serve a live web page of the whole sculpture",
+        formatter_class=fmt,
+        description=textwrap.dedent("""\
                            Serves a live page of every board heard on the bus (the bus options -i/-c/-b/
                            --bus-kwargs/--host-id go before `web`, as for every command): nodes active/idle
                            with their action, action value and mean error as trailing charts, every heartbeat
@@ -246,41 +349,73 @@ def build_parser() -> argparse.ArgumentParser:
                            loopback makes every request need the token, configuration or not.
 
                            Simulator: cbla-sim row4 --realtime --socketcand 127.0.0.1:29536 &
-                                      cbla --bus-kwargs host=127.0.0.1 port=29536 web --layout scenarios/row4.json"""))
-    s.add_argument("--bind", default=web_options.BIND, metavar="ADDR",
-                   help=f"address to listen on (default {web_options.BIND}; anything but loopback requires the "
-                        "token on every request)")
-    s.add_argument("--port", type=_number(int, "an integer", lambda v: 1 <= v <= 65535, "1..65535"),
-                   default=web_options.PORT, help=f"TCP port of the page (default {web_options.PORT})")
-    s.add_argument("--allow-config", action="store_true",
-                   help="let the page read and change node parameters (ConfigGet/ConfigSet); prints the "
-                        "access token those requests need")
-    s.add_argument("--layout", type=Path, metavar="FILE",
-                   help="board positions: JSON {\"<board id>\": [x, y], ...} or a cbla-sim scenario file "
-                        "(boards[].position); default: boards in id order")
+                                      cbla --bus-kwargs host=127.0.0.1 port=29536 web --layout scenarios/row4.json"""),
+    )
+    s.add_argument(
+        "--bind",
+        default=web_options.BIND,
+        metavar="ADDR",
+        help=f"address to listen on (default {web_options.BIND}; anything but loopback requires the "
+        "token on every request)",
+    )
+    s.add_argument(
+        "--port",
+        type=_number(int, "an integer", lambda v: 1 <= v <= 65535, "1..65535"),
+        default=web_options.PORT,
+        help=f"TCP port of the page (default {web_options.PORT})",
+    )
+    s.add_argument(
+        "--allow-config",
+        action="store_true",
+        help="let the page read and change node parameters (ConfigGet/ConfigSet); prints the "
+        "access token those requests need",
+    )
+    s.add_argument(
+        "--layout",
+        type=Path,
+        metavar="FILE",
+        help='board positions: JSON {"<board id>": [x, y], ...} or a cbla-sim scenario file '
+        "(boards[].position); default: boards in id order",
+    )
     w = web_options
-    s.add_argument("--keep-frames", type=_number(int, "an integer", lambda v: v >= w.MIN_KEEP_FRAMES,
-                                                 f">= {w.MIN_KEEP_FRAMES}"),
-                   default=w.KEEP_FRAMES, metavar="N",
-                   help=f"frames kept for the page's log download, about 200 bytes each (default {w.KEEP_FRAMES}: "
-                        "about 2 min of a 64-board bus, 2 h of one board)")
+    s.add_argument(
+        "--keep-frames",
+        type=_number(int, "an integer", lambda v: v >= w.MIN_KEEP_FRAMES, f">= {w.MIN_KEEP_FRAMES}"),
+        default=w.KEEP_FRAMES,
+        metavar="N",
+        help=f"frames kept for the page's log download, about 200 bytes each (default {w.KEEP_FRAMES}: "
+        "about 2 min of a 64-board bus, 2 h of one board)",
+    )
     push_range = f"{w.MIN_PUSH_INTERVAL_S:g}..{w.MAX_PUSH_INTERVAL_S:g}"
-    s.add_argument("--push-interval", type=_number(float, "a number",
-                                                   lambda v: w.MIN_PUSH_INTERVAL_S <= v <= w.MAX_PUSH_INTERVAL_S,
-                                                   push_range),
-                   default=w.PUSH_INTERVAL_S, metavar="S",
-                   help=f"how often the page is updated, {push_range} s (default {w.PUSH_INTERVAL_S:g})")
-    s.add_argument("--stale-after", type=positive_float, default=w.STALE_AFTER_S, metavar="S",
-                   help=f"a board unheard this long is shown as stale (default {w.STALE_AFTER_S:g} s; heartbeats "
-                        "come every 1 s)")
+    s.add_argument(
+        "--push-interval",
+        type=_number(float, "a number", lambda v: w.MIN_PUSH_INTERVAL_S <= v <= w.MAX_PUSH_INTERVAL_S, push_range),
+        default=w.PUSH_INTERVAL_S,
+        metavar="S",
+        help=f"how often the page is updated, {push_range} s (default {w.PUSH_INTERVAL_S:g})",
+    )
+    s.add_argument(
+        "--stale-after",
+        type=positive_float,
+        default=w.STALE_AFTER_S,
+        metavar="S",
+        help=f"a board unheard this long is shown as stale (default {w.STALE_AFTER_S:g} s; heartbeats come every 1 s)",
+    )
     s.add_argument("--open", dest="open_browser", action="store_true", help="also open the page in a browser")
 
-    s = sub.add_parser("sim", help=f"run the simulator (wraps the {SIM_NAME} binary)",
-                       description=f"Runs {SIM_NAME} with the given arguments, e.g. `cbla sim exp2 --out run "
-                                   f"--realtime --socketcand 127.0.0.1:29536`. The binary is taken from "
-                                   f"--build-dir, else ${BUILD_DIR_ENV}, else the PATH.")
-    s.add_argument("--build-dir", type=Path, metavar="DIR",
-                   help=f"CMake build folder holding {SIM_NAME} (`make build` makes build/native)")
+    s = sub.add_parser(
+        "sim",
+        help=f"run the simulator (wraps the {SIM_NAME} binary)",
+        description=f"Runs {SIM_NAME} with the given arguments, e.g. `cbla sim exp2 --out run "
+        f"--realtime --socketcand 127.0.0.1:29536`. The binary is taken from "
+        f"--build-dir, else ${BUILD_DIR_ENV}, else the PATH.",
+    )
+    s.add_argument(
+        "--build-dir",
+        type=Path,
+        metavar="DIR",
+        help=f"CMake build folder holding {SIM_NAME} (`make build` makes build/native)",
+    )
     s.add_argument("sim_args", nargs=argparse.REMAINDER, metavar="ARGS", help="arguments for cbla-sim")
     return p
 
@@ -299,8 +434,11 @@ def bus_options(args) -> BusOptions:
     channel = args.channel or env.get("CBLA_CHANNEL") or cfg.get("channel") or BusOptions.channel
     try:
         bitrate = _whole(args.bitrate or env.get("CBLA_BITRATE") or cfg.get("bitrate") or BusOptions.bitrate)
-        host_id = _whole(args.host_id if args.host_id is not None else env.get("CBLA_HOST_ID") or cfg.get("host_id")
-                         or BusOptions.host_id)
+        host_id = _whole(
+            args.host_id
+            if args.host_id is not None
+            else env.get("CBLA_HOST_ID") or cfg.get("host_id") or BusOptions.host_id
+        )
     except ValueError as e:
         raise UsageError(f"bad bitrate or host id: {e}") from None
     kwargs = {}
@@ -318,15 +456,19 @@ def dispatch(args) -> int | None:
     cmd = args.command
     if cmd == "sim":
         from cbla.simulator import run_sim
+
         return run_sim(args.sim_args, args.build_dir)
     if cmd == "decode":
         from cbla.logging_ import run_decode
+
         run_decode(args.file, args.format, args.output, args.kind)
     elif cmd == "plot":
         from cbla.plot import run_plot
+
         run_plot(args.source, args.out, args.entry)
     elif cmd == "tree" and args.from_log:
         from cbla.tree import run_tree
+
         run_tree(None, args.board, args.node, args.json, args.from_log, args.timeout, args.retries)
     else:
         run_on_bus(args, bus_options(args))
@@ -338,28 +480,45 @@ def run_on_bus(args, opts: BusOptions) -> None:
     cmd = args.command
     if cmd == "log":
         from cbla.logging_ import run_log
+
         run_log(opts, args.output, args.duration, args.rotate_size, args.rotate_time, args.jsonl, args.status)
         return
     if cmd == "boards":
         from cbla.config import run_boards
+
         run_boards(opts, args.wait, args.json)
         return
     if cmd in ("config", "tree") and args.board == opts.host_id:
-        raise UsageError(f"--host-id {opts.host_id} is the id of the board addressed; the host "
-                         f"needs an id no board uses (default {BusOptions.host_id})")
+        raise UsageError(
+            f"--host-id {opts.host_id} is the id of the board addressed; the host "
+            f"needs an id no board uses (default {BusOptions.host_id})"
+        )
     if cmd == "config":
         from cbla import config
+
         if args.config_command == "get":
             config.run_config_get(opts, args.board, args.node, args.keys, args.timeout, args.retries, args.json)
         else:
-            config.run_config_set(opts, args.board, args.node, args.assignments, args.file, args.timeout,
-                                  args.retries, args.json)
+            config.run_config_set(
+                opts, args.board, args.node, args.assignments, args.file, args.timeout, args.retries, args.json
+            )
     elif cmd == "web":
         from cbla.web.server import run_web
-        run_web(opts, args.bind, args.port, args.allow_config, args.layout, args.keep_frames,
-                args.push_interval, args.stale_after, args.open_browser)
+
+        run_web(
+            opts,
+            args.bind,
+            args.port,
+            args.allow_config,
+            args.layout,
+            args.keep_frames,
+            args.push_interval,
+            args.stale_after,
+            args.open_browser,
+        )
     elif cmd == "tree":
         from cbla.tree import run_tree
+
         run_tree(opts, args.board, args.node, args.json, None, args.timeout, args.retries)
     else:
         raise UsageError(f"unknown command {cmd}")

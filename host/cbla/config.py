@@ -1,4 +1,5 @@
 """`cbla boards`, `cbla config get|set`: heartbeats and request/response."""
+
 from __future__ import annotations
 
 import json
@@ -45,8 +46,9 @@ def collect_boards(opts, wait: float) -> dict[int, dict]:
         boards: dict[int, dict] = {}
         for _msg, rec in req.receive(time.monotonic() + wait):
             src = rec["source"]
-            b = boards.setdefault(src, {"heartbeat": None, "last_seen": None, "host_seen": None,
-                                          "messages": 0, "telemetry": 0})
+            b = boards.setdefault(
+                src, {"heartbeat": None, "last_seen": None, "host_seen": None, "messages": 0, "telemetry": 0}
+            )
             b["messages"] += 1
             b["last_seen"] = rec["timestamp"]  # bus clock of the frame
             b["host_seen"] = time.monotonic()
@@ -63,12 +65,27 @@ def run_boards(opts, wait: float, as_json: bool) -> None:
     boards = collect_boards(opts, wait)
     out = Console() if Console().is_terminal else Console(width=160)
     if as_json:
-        print(json.dumps({str(k): {kk: vv for kk, vv in v.items() if kk != "host_seen"}
-                          for k, v in sorted(boards.items())}))
+        print(
+            json.dumps(
+                {str(k): {kk: vv for kk, vv in v.items() if kk != "host_seen"} for k, v in sorted(boards.items())}
+            )
+        )
     else:
         t = Table(title=f"boards heard in {wait:g} s")
-        for c in ("id", "uptime s", "engines", "overruns", "rx drop/crc/toggle/timeout", "tx ovf", "CAN TEC/REC",
-                  "cfg ver", "store writes", "faults", "max step µs", "last seen"):
+        for c in (
+            "id",
+            "uptime s",
+            "engines",
+            "overruns",
+            "rx drop/crc/toggle/timeout",
+            "tx ovf",
+            "CAN TEC/REC",
+            "cfg ver",
+            "store writes",
+            "faults",
+            "max step µs",
+            "last seen",
+        ):
             t.add_column(c)
         for bid, b in sorted(boards.items()):
             hb = b["heartbeat"] or {}
@@ -76,10 +93,20 @@ def run_boards(opts, wait: float, as_json: bool) -> None:
             errs = "/".join(str(hb.get(k, "?")) for k in ("rx_dropped", "crc_errors", "toggle_errors", "timeouts"))
             age = f"{time.monotonic() - b['host_seen']:.1f} s ago"
             can = "/".join(str(hb.get(k, "?")) for k in ("can_tx_error_count", "can_rx_error_count"))
-            t.add_row(str(bid), str(hb.get("uptime_s", "?")), modes, str(hb.get("step_overruns", "?")), errs,
-                      str(hb.get("tx_overflow", "?")), can, str(hb.get("config_version", "?")),
-                      str(hb.get("store_writes", "?")), f"0x{int(hb.get('fault_flags', 0)):x}",
-                      str(hb.get("max_step_time_us", "?")), age)
+            t.add_row(
+                str(bid),
+                str(hb.get("uptime_s", "?")),
+                modes,
+                str(hb.get("step_overruns", "?")),
+                errs,
+                str(hb.get("tx_overflow", "?")),
+                can,
+                str(hb.get("config_version", "?")),
+                str(hb.get("store_writes", "?")),
+                f"0x{int(hb.get('fault_flags', 0)):x}",
+                str(hb.get("max_step_time_us", "?")),
+                age,
+            )
         out.print(t)
     if not boards:
         raise NoBoardHeard(f"no board heard within {wait:g} s")
@@ -91,16 +118,23 @@ def request_reply(req: Requester, kind: ids.Kind, board: int, message, node: int
     for _attempt in range(retries + 1):
         req.send(kind, board, message)
         for m, rec in req.receive(time.monotonic() + timeout):
-            if (rec["kind"] == "config_reply" and rec["source"] == board and rec["destination"] == req.host_id
-                    and m.node == node):
+            if (
+                rec["kind"] == "config_reply"
+                and rec["source"] == board
+                and rec["destination"] == req.host_id
+                and m.node == node
+            ):
                 return m, rec
     heard = sorted(req.heard_boards)
     if req.host_id in req.heard_boards:
-        raise HostIdInUse(f"a board on this bus uses the host id {req.host_id} (its frames were heard), so "
-                          f"replies to the host cannot be told apart; pick a --host-id no board uses")
+        raise HostIdInUse(
+            f"a board on this bus uses the host id {req.host_id} (its frames were heard), so "
+            f"replies to the host cannot be told apart; pick a --host-id no board uses"
+        )
     hint = f"boards heard: {heard}" if heard else "no board heard at all"
-    raise BoardTimeout(f"board {board} did not answer {kind.name} for node {node} after "
-                       f"{retries + 1} tries of {timeout:g} s ({hint})")
+    raise BoardTimeout(
+        f"board {board} did not answer {kind.name} for node {node} after {retries + 1} tries of {timeout:g} s ({hint})"
+    )
 
 
 def reply_values(m) -> dict[str, float]:
@@ -125,8 +159,15 @@ def reply_dict(m, rec, keys: list[str] | None) -> dict:
     vals = reply_values(m)
     if keys:
         vals = {k: vals[k] for k in keys if k in vals}
-    return {"board": rec["source"], "node": m.node, "accepted": m.accepted, "config_version": m.config_version,
-            "telemetry_decimation": m.telemetry_decimation, "values": vals, "reply": rec["message"]}
+    return {
+        "board": rec["source"],
+        "node": m.node,
+        "accepted": m.accepted,
+        "config_version": m.config_version,
+        "telemetry_decimation": m.telemetry_decimation,
+        "values": vals,
+        "reply": rec["message"],
+    }
 
 
 def print_reply(m, rec, keys: list[str] | None, as_json: bool, title: str) -> None:
@@ -134,8 +175,10 @@ def print_reply(m, rec, keys: list[str] | None, as_json: bool, title: str) -> No
     if as_json:
         print(json.dumps(out))
         return
-    t = Table(title=f"{title} — board {rec['source']} node {m.node}, config version {m.config_version}, "
-              f"telemetry every {m.telemetry_decimation} steps")
+    t = Table(
+        title=f"{title} — board {rec['source']} node {m.node}, config version {m.config_version}, "
+        f"telemetry every {m.telemetry_decimation} steps"
+    )
     t.add_column("parameter")
     t.add_column("id", justify="right")
     t.add_column("value", justify="right")
@@ -227,8 +270,15 @@ def parse_assignments(items: list[str], file: Path | None) -> tuple[dict[str, fl
     return values, decimation
 
 
-def apply_config(req: Requester, board: int, node: int, values: dict[str, float], decimation: int | None,
-                 timeout: float, retries: int):
+def apply_config(
+    req: Requester,
+    board: int,
+    node: int,
+    values: dict[str, float],
+    decimation: int | None,
+    timeout: float,
+    retries: int,
+):
     """ConfigSet of `values` (all or none), then TelemetryRate if asked. Returns
     the last (ConfigReply, record); a refusal is returned, not raised."""
     last = None
@@ -243,8 +293,9 @@ def apply_config(req: Requester, board: int, node: int, values: dict[str, float]
     return last
 
 
-def run_config_set(opts, board: int, node: int, items: list[str], file: Path | None, timeout: float,
-                   retries: int, as_json: bool) -> None:
+def run_config_set(
+    opts, board: int, node: int, items: list[str], file: Path | None, timeout: float, retries: int, as_json: bool
+) -> None:
     check_target(board, node)
     values, decimation = parse_assignments(items, file)
     bus = open_bus(opts)

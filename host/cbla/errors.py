@@ -4,6 +4,7 @@ that happened (python-can's style: `can.CanError` and its subclasses).
 The library raises these and knows nothing of exit codes; `cbla.cli.main`
 maps each to the exit code users see, in its one table (EXIT_CODES).
 """
+
 from __future__ import annotations
 
 from collections.abc import Mapping

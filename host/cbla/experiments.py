@@ -21,6 +21,7 @@ Observations (paper Figures 9-13):
   is idle again at the end, for entries at four phases of the Tentacle
   period and for a person standing on the IR axis from 0.4 to 1.0 m.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -56,10 +57,15 @@ SHARE_TARGET = 0.95
 
 # --------------------------------------------------------------- running
 
+
 def run_sim(sim: Path, scenario: str | Path, seed: int, out: Path, *extra: str, timeout_s: float = 600.0) -> dict:
     """Runs cbla-sim into `out` and returns its summary.json."""
-    r = subprocess.run([str(sim), str(scenario), "--out", str(out), "--seed", str(seed), "--quiet", *extra],
-                       capture_output=True, text=True, timeout=timeout_s)
+    r = subprocess.run(
+        [str(sim), str(scenario), "--out", str(out), "--seed", str(seed), "--quiet", *extra],
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+    )
     if r.returncode != 0:
         raise RuntimeError(f"cbla-sim {scenario} --seed {seed} failed: {r.stderr.strip()}")
     return json.loads((out / "summary.json").read_text())
@@ -76,6 +82,7 @@ def node_steps(run_dir: Path, node: str = "protocell", board: str = "1") -> list
 
 
 # --------------------------------------------------------------- exp1
+
 
 def lag1_autocorrelation(xs: Sequence[float]) -> float:
     n = len(xs)
@@ -104,7 +111,7 @@ def exp1_metrics(summary: dict, run_dir: Path) -> dict[str, float]:
     err = [float(r["error"]) for r in rows]
     n = len(m)
     q = max(1, n // 4)
-    first, second_half, last = m[:q], m[n // 2:], err[n - q:]
+    first, second_half, last = m[:q], m[n // 2 :], err[n - q :]
     node = protocell(summary)
     low = lowest_led_leaf(node)
     return {
@@ -123,10 +130,11 @@ def exp1_band_metrics(summary: dict, run_dir: Path) -> dict[str, float]:
 
 # --------------------------------------------------------------- exp2
 
+
 @dataclass(frozen=True)
 class Exp2Variant:
     name: str
-    enter_s: float | None = None   # None: the scenario's own entry
+    enter_s: float | None = None  # None: the scenario's own entry
     distance_m: float | None = None  # surface distance on the IR axis; None: the scenario's
 
 
@@ -134,8 +142,10 @@ def load_exp2(scenarios_dir: Path | None) -> dict:
     """exp2.json from `scenarios_dir`, else from $CBLA_SCENARIOS."""
     folder = scenarios_dir or (Path(os.environ[SCENARIOS_ENV]) if os.environ.get(SCENARIOS_ENV) else None)
     if folder is None:
-        raise ScenarioNotFound(f"exp2's variants need its scenario file: pass --scenarios DIR (the project's "
-                               f"scenarios/ folder) or set {SCENARIOS_ENV}=DIR")
+        raise ScenarioNotFound(
+            f"exp2's variants need its scenario file: pass --scenarios DIR (the project's "
+            f"scenarios/ folder) or set {SCENARIOS_ENV}=DIR"
+        )
     path = folder / "exp2.json"
     try:
         return json.loads(path.read_text(encoding="utf-8"))
@@ -198,9 +208,38 @@ def exp2_metrics(summary: dict, run_dir: Path | None = None) -> dict[str, float]
 # --------------------------------------------------------------- statistics
 
 # Two-sided 95 % quantiles of Student's t for 1..30 degrees of freedom.
-_T975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145,
-         2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048,
-         2.045, 2.042)
+_T975 = (
+    12.706,
+    4.303,
+    3.182,
+    2.776,
+    2.571,
+    2.447,
+    2.365,
+    2.306,
+    2.262,
+    2.228,
+    2.201,
+    2.179,
+    2.160,
+    2.145,
+    2.131,
+    2.120,
+    2.110,
+    2.101,
+    2.093,
+    2.086,
+    2.080,
+    2.074,
+    2.069,
+    2.064,
+    2.060,
+    2.056,
+    2.052,
+    2.048,
+    2.045,
+    2.042,
+)
 
 
 def t_quantile_975(dof: int) -> float:
@@ -210,15 +249,16 @@ def t_quantile_975(dof: int) -> float:
     if dof <= len(_T975):
         return _T975[dof - 1]
     z = 1.959964
-    g1 = (z ** 3 + z) / 4
-    g2 = (5 * z ** 5 + 16 * z ** 3 + 3 * z) / 96
-    g3 = (3 * z ** 7 + 19 * z ** 5 + 17 * z ** 3 - 15 * z) / 384
-    return z + g1 / dof + g2 / dof ** 2 + g3 / dof ** 3
+    g1 = (z**3 + z) / 4
+    g2 = (5 * z**5 + 16 * z**3 + 3 * z) / 96
+    g3 = (3 * z**7 + 19 * z**5 + 17 * z**3 - 15 * z) / 384
+    return z + g1 / dof + g2 / dof**2 + g3 / dof**3
 
 
 @dataclass(frozen=True)
 class Paired:
     """CBLA and random on the same seeds: means and the paired difference with its 95 % interval."""
+
     cbla: float
     random: float
     diff: float
@@ -239,6 +279,7 @@ def paired(cbla: Sequence[float], random: Sequence[float]) -> Paired:
 
 
 # --------------------------------------------------------------- the report
+
 
 @dataclass
 class Check:
@@ -276,8 +317,15 @@ def _parallel(jobs: int, fn: Callable, items: Iterable) -> list:
         return list(pool.map(fn, items))
 
 
-def measure(sim: Path, scenario: str | Path, seeds: Iterable[int], metrics: Callable[[dict, Path], dict[str, float]],
-            tmp: Path, jobs: int, extra: Sequence[str] = ()) -> list[dict[str, float]]:
+def measure(
+    sim: Path,
+    scenario: str | Path,
+    seeds: Iterable[int],
+    metrics: Callable[[dict, Path], dict[str, float]],
+    tmp: Path,
+    jobs: int,
+    extra: Sequence[str] = (),
+) -> list[dict[str, float]]:
     """One metrics dict per seed (in seed order), each run in its own folder."""
     tag = Path(str(scenario)).stem + "-" + ("-".join(e.strip("-") for e in extra) or "cbla")
 
@@ -302,8 +350,9 @@ def exp1_report(rep: Report, cbla: list[dict[str, float]], rnd: list[dict[str, f
     rep.check(f"{prefix}_rise", rise.lo > 0.0, "rise above random, CI excludes 0")
     ac = paired(col(cbla, "autocorrelation"), col(rnd, "autocorrelation"))
     rep.paired(f"{prefix}_autocorrelation", ac, "")
-    rep.check(f"{prefix}_autocorrelation", ac.lo > 0.1,
-              "lag-1 autocorrelation of M above random's by > 0.1, CI included")
+    rep.check(
+        f"{prefix}_autocorrelation", ac.lo > 0.1, "lag-1 autocorrelation of M above random's by > 0.1, CI included"
+    )
     err = paired(col(cbla, "late_error"), col(rnd, "late_error"))
     rep.paired(f"{prefix}_late_error", err, "counts")
     leaves = paired(col(cbla, "leaves"), col(rnd, "leaves"))
@@ -328,15 +377,19 @@ def band_report(rep: Report, cbla: list[dict[str, float]], rnd: list[dict[str, f
 EXP2_NODES = ("protocell", "tentacle1", "tentacle2", "tentacle3")
 
 
-def exp2_report(rep: Report, variant: str, runs: list[dict[str, float]],
-                rnd: list[dict[str, float]] | None = None) -> None:
+def exp2_report(
+    rep: Report, variant: str, runs: list[dict[str, float]], rnd: list[dict[str, float]] | None = None
+) -> None:
     n = len(runs)
     for node in EXP2_NODES:
         if f"{node}_wake" not in runs[0]:
             continue
         budget = "2 s" if node == "protocell" else f"{TENTACLE_WAKE_BUDGET_PERIODS} periods"
-        for obs, target in (("idle_at_entry", "idle at entry"), ("wake", f"leaves idle within {budget}"),
-                            ("idle_at_end", "idle at the end")):
+        for obs, target in (
+            ("idle_at_entry", "idle at entry"),
+            ("wake", f"leaves idle within {budget}"),
+            ("idle_at_end", "idle at the end"),
+        ):
             hits = int(sum(r[f"{node}_{obs}"] for r in runs))
             rep.share(f"{variant}_{node}_{obs}", hits, n)
             if rnd is not None:
@@ -367,15 +420,25 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="python -m cbla.experiments",
         description="Runs the paper's experiments with CBLA and with the random policy on the same seeds and "
-                    "prints, per observation, both values and the paired difference with its 95 %% interval, "
-                    "then whether each target is met. One `name=value unit` per line.")
+        "prints, per observation, both values and the paired difference with its 95 %% interval, "
+        "then whether each target is met. One `name=value unit` per line.",
+    )
     ap.add_argument("--seeds", type=seed_range, default=seed_range("101-200"), help="N or N-M (default 101-200)")
-    ap.add_argument("--build-dir", type=Path, default=None,
-                    help="CMake build folder holding cbla-sim (default: $CBLA_BUILD_DIR, else cbla-sim on PATH)")
-    ap.add_argument("--scenarios", type=Path, default=None,
-                    help=f"folder of the scenario files, for exp2's variants (default: ${SCENARIOS_ENV})")
-    ap.add_argument("--only", choices=EXPERIMENTS, action="append",
-                    help="limit to these experiments (repeatable; default all)")
+    ap.add_argument(
+        "--build-dir",
+        type=Path,
+        default=None,
+        help="CMake build folder holding cbla-sim (default: $CBLA_BUILD_DIR, else cbla-sim on PATH)",
+    )
+    ap.add_argument(
+        "--scenarios",
+        type=Path,
+        default=None,
+        help=f"folder of the scenario files, for exp2's variants (default: ${SCENARIOS_ENV})",
+    )
+    ap.add_argument(
+        "--only", choices=EXPERIMENTS, action="append", help="limit to these experiments (repeatable; default all)"
+    )
     ap.add_argument("-j", "--jobs", type=int, default=os.cpu_count() or 1, help="simulator runs in parallel")
     ap.add_argument("--strict", action="store_true", help="exit 1 when a target is missed")
     a = ap.parse_args(argv)

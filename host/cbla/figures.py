@@ -9,6 +9,7 @@ Figures (PNG):
   fig13.png         the paper's Figure 13 panel: the nodes of one cluster,
                     action value per region, idle markers beneath each
 """
+
 from __future__ import annotations
 
 import csv
@@ -63,6 +64,7 @@ def _order(keys):
         b = int(board) if board.isdigit() else 0
         n = NODE_NAMES.index(node) if node in NODE_NAMES else 99
         return (b, n, node)
+
     return sorted(keys, key=k)
 
 
@@ -91,7 +93,7 @@ def _symlog(ax, linthresh):
     """Symmetric log scale with ticks at 0 and at ±10^k outside the linear band only,
     so no labels pile up around 0."""
     ax.set_yscale("symlog", linthresh=linthresh)
-    decades = [10.0 ** k for k in range(0, 7) if 10.0 ** k >= linthresh]
+    decades = [10.0**k for k in range(0, 7) if 10.0**k >= linthresh]
     ax.yaxis.set_major_locator(FixedLocator(sorted([-d for d in decades] + [0.0] + decades)))
     ax.yaxis.set_minor_locator(NullLocator())
 
@@ -102,8 +104,14 @@ def _per_region(ax, d, column, ylabel):
     cmap = plt.get_cmap("tab20")
     for i, r in enumerate(regions):
         sel = d["region"] == r
-        ax.plot(d["t"][sel], d[column][sel], ".", ms=2 if sel.sum() > 200 else 4,
-                color=cmap((2 * i) % 20 + (i // 10) % 2), label=f"region {r}")
+        ax.plot(
+            d["t"][sel],
+            d[column][sel],
+            ".",
+            ms=2 if sel.sum() > 200 else 4,
+            color=cmap((2 * i) % 20 + (i // 10) % 2),
+            label=f"region {r}",
+        )
     ax.set_ylabel(ylabel)
     if 0 < len(regions) <= 12:
         ax.legend(fontsize=6, markerscale=3, loc="upper right", ncol=2)
@@ -145,8 +153,10 @@ def plot_run(run_dir, out=None, entries=None) -> list[Path]:
     plt.close(fig)
     written.append(p)
 
-    for column, name, label in (("mean_error", "mean_error.png", "mean error <e>"),
-                                ("action_value", "action_value.png", "action value")):
+    for column, name, label in (
+        ("mean_error", "mean_error.png", "mean error <e>"),
+        ("action_value", "action_value.png", "action value"),
+    ):
         fig, axes = plt.subplots(len(keys), 1, figsize=(10, 1.9 * len(keys) + 0.6), sharex=True, squeeze=False)
         for ax, key in zip(axes[:, 0], keys, strict=True):
             _per_region(ax, data[key], column, label)
@@ -166,8 +176,14 @@ def plot_run(run_dir, out=None, entries=None) -> list[Path]:
     heights = []
     for _ in cluster:
         heights += [4, 0.5]
-    fig, axes = plt.subplots(len(heights), 1, figsize=(10, 2.0 * len(cluster) + 0.8), sharex=True,
-                             gridspec_kw={"height_ratios": heights}, squeeze=False)
+    fig, axes = plt.subplots(
+        len(heights),
+        1,
+        figsize=(10, 2.0 * len(cluster) + 0.8),
+        sharex=True,
+        gridspec_kw={"height_ratios": heights},
+        squeeze=False,
+    )
     for i, key in enumerate(cluster):
         ax, strip = axes[2 * i, 0], axes[2 * i + 1, 0]
         _per_region(ax, data[key], "action_value", "action value")

@@ -1,5 +1,6 @@
 """`cbla log` (record every frame + decoded JSON Lines) and `cbla decode`
 (recorded file -> JSON Lines / CSV)."""
+
 from __future__ import annotations
 
 import csv
@@ -77,7 +78,7 @@ class Stats:
         self.start = time.monotonic()
         self.frames = 0
         self.window = []  # recent frame arrival times for the rate
-        self.boards: dict[int, dict] = {}   # source -> last heartbeat message dict
+        self.boards: dict[int, dict] = {}  # source -> last heartbeat message dict
         self.telemetry = 0
         self.messages = 0
 
@@ -93,16 +94,28 @@ class Stats:
             for mode in hb.get("engine_mode", []):
                 idle += mode_name(mode) == "idle"
                 active += mode_name(mode) == "active"
-        board_errs = sum(int(hb.get(k, 0)) for hb in self.boards.values()
-                         for k in ("rx_dropped", "crc_errors", "toggle_errors", "timeouts", "tx_overflow"))
+        board_errs = sum(
+            int(hb.get(k, 0))
+            for hb in self.boards.values()
+            for k in ("rx_dropped", "crc_errors", "toggle_errors", "timeouts", "tx_overflow")
+        )
         el = time.monotonic() - self.start
-        return Text(f"{el:6.1f}s  frames {self.frames}  {len(self.window):5d} fr/s  boards {len(self.boards)} "
-                    f"{sorted(self.boards)}  engines active {active} idle {idle}  telemetry {self.telemetry}  "
-                    f"host drops {decoder.rx.counters.dropped}  board errors {board_errs}")
+        return Text(
+            f"{el:6.1f}s  frames {self.frames}  {len(self.window):5d} fr/s  boards {len(self.boards)} "
+            f"{sorted(self.boards)}  engines active {active} idle {idle}  telemetry {self.telemetry}  "
+            f"host drops {decoder.rx.counters.dropped}  board errors {board_errs}"
+        )
 
 
-def run_log(opts, out: Path, duration: float | None, rotate_size: float | None, rotate_time: float | None,
-            jsonl: Path | None, status: bool | None) -> None:
+def run_log(
+    opts,
+    out: Path,
+    duration: float | None,
+    rotate_size: float | None,
+    rotate_time: float | None,
+    jsonl: Path | None,
+    status: bool | None,
+) -> None:
     """Records until Ctrl-C, SIGTERM or `duration`; BusLost (after the files
     are closed and the summary printed) when the bus goes away."""
     if rotate_size and rotate_time:
@@ -184,8 +197,10 @@ def run_log(opts, out: Path, duration: float | None, rotate_size: float | None, 
             jf.close()
         bus.shutdown()
     c = decoder.rx.counters
-    err.print(f"recorded {stats.frames} frames, {stats.messages} messages from boards {sorted(stats.boards)} "
-              f"to {out} and {jpath}; dropped {c.dropped} ({stop['why'] or 'duration reached'})")
+    err.print(
+        f"recorded {stats.frames} frames, {stats.messages} messages from boards {sorted(stats.boards)} "
+        f"to {out} and {jpath}; dropped {c.dropped} ({stop['why'] or 'duration reached'})"
+    )
     if bus_lost:
         raise BusLost(f"{stop['why']} (output flushed and closed)")
 
@@ -221,8 +236,10 @@ def check_complete(path: Path, reader, frames: int) -> None:
     size = int(getattr(reader, "file_size", 0) or 0)
     actual = path.stat().st_size
     if (expected and frames < expected) or (size and actual < size):
-        raise TruncatedRecording(f"{path}: truncated recording: {frames} of {expected} frames, "
-                                 f"{actual} of {size} bytes (the file was cut; what was readable has been written)")
+        raise TruncatedRecording(
+            f"{path}: truncated recording: {frames} of {expected} frames, "
+            f"{actual} of {size} bytes (the file was cut; what was readable has been written)"
+        )
 
 
 def iter_records(path: Path, counters_out: dict | None = None):
@@ -300,5 +317,7 @@ def run_decode(path: Path, fmt: str | None, out: Path | None, kinds: list[str] |
     if path.suffix.lower() == ".jsonl" and n == 0 and not kinds:
         raise RecordingError(f"{path}: no records in this file (empty or not a cbla recording)")
     dropped = sum(v for k, v in counters.items() if k not in ("frames", "transfers", "ignored", "discarded"))
-    Console(stderr=True).print(f"decoded {n} messages from {counters.get('frames', '?')} frames"
-                               f"{'' if not counters else f', dropped {dropped}'}")
+    Console(stderr=True).print(
+        f"decoded {n} messages from {counters.get('frames', '?')} frames"
+        f"{'' if not counters else f', dropped {dropped}'}"
+    )

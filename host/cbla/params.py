@@ -6,6 +6,7 @@ from. The board range-checks every value itself and answers with a reason;
 the host checks types only (a whole number where one is needed), so what a
 board says about a value is what the user sees.
 """
+
 from __future__ import annotations
 
 import math

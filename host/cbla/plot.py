@@ -1,6 +1,7 @@
 """`cbla plot`: the figures of a cbla-sim run folder, or of a bus recording
 whose StepTelemetry is first turned into the same steps.csv (cbla.figures
 draws both alike)."""
+
 from __future__ import annotations
 
 import csv
@@ -14,9 +15,30 @@ from cbla.records import node_name
 # steps.csv of a cbla-sim run folder (firmware/sim/app/sim.cpp): the same
 # table is rebuilt from decoded StepTelemetry so cbla.figures reads both alike.
 # Columns the bus does not carry (applied_m, explored, stale) stay empty.
-STEPS_COLUMNS = ("t", "board", "node", "step", "m0", "applied_m", "idle", "region", "error", "mean_error",
-                 "action_value", "best_action_value", "reward", "epsilon", "region_count", "explored", "stale",
-                 "s0", "s1", "s2", "s3", "s4")
+STEPS_COLUMNS = (
+    "t",
+    "board",
+    "node",
+    "step",
+    "m0",
+    "applied_m",
+    "idle",
+    "region",
+    "error",
+    "mean_error",
+    "action_value",
+    "best_action_value",
+    "reward",
+    "epsilon",
+    "region_count",
+    "explored",
+    "stale",
+    "s0",
+    "s1",
+    "s2",
+    "s3",
+    "s4",
+)
 
 
 def telemetry_rows(records) -> list[dict]:
@@ -27,9 +49,16 @@ def telemetry_rows(records) -> list[dict]:
         m = rec["message"]
         s = m.get("s", [])
         mm = m.get("m", [])
-        row = {"t": float(m.get("t_ms", 0)) / 1000.0, "board": rec["source"], "node": node_name(int(m.get("node", 0))),
-               "step": m.get("step", 0), "m0": mm[0] if mm else "", "applied_m": "",
-               "idle": 1 if m.get("idle") else 0, "region": m.get("region", 0)}
+        row = {
+            "t": float(m.get("t_ms", 0)) / 1000.0,
+            "board": rec["source"],
+            "node": node_name(int(m.get("node", 0))),
+            "step": m.get("step", 0),
+            "m0": mm[0] if mm else "",
+            "applied_m": "",
+            "idle": 1 if m.get("idle") else 0,
+            "region": m.get("region", 0),
+        }
         for k in ("error", "mean_error", "action_value", "best_action_value", "reward", "epsilon", "region_count"):
             row[k] = m.get(k, 0)
         row.update({"explored": "", "stale": ""})
@@ -42,6 +71,7 @@ def telemetry_rows(records) -> list[dict]:
 def recording_to_run(path: Path, run_dir: Path) -> Path:
     """Writes steps.csv (+ a minimal summary.json) from a recording's telemetry."""
     from cbla.logging_ import iter_records
+
     rows = telemetry_rows(iter_records(path))
     if not rows:
         raise RecordingError(f"{path}: no step telemetry in this recording")
@@ -51,13 +81,15 @@ def recording_to_run(path: Path, run_dir: Path) -> Path:
         w.writeheader()
         w.writerows(rows)
     boards = sorted({r["board"] for r in rows})
-    (run_dir / "summary.json").write_text(json.dumps({"source": str(path), "boards": boards,
-                                                      "steps": len(rows)}), encoding="utf-8")
+    (run_dir / "summary.json").write_text(
+        json.dumps({"source": str(path), "boards": boards, "steps": len(rows)}), encoding="utf-8"
+    )
     return run_dir
 
 
 def _draw(run_dir: Path, out: Path, entries: list[float] | None) -> None:
     from cbla import figures  # matplotlib is imported only when plotting
+
     try:
         figures.plot_run(run_dir, out, entries=entries)
     except ValueError as e:  # what matplotlib or numpy make of data they cannot draw

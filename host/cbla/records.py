@@ -1,5 +1,6 @@
 """python-can frames decoded into JSON-ready records with the project's
 transfer layer and schema (cbla.bus), and the names records use."""
+
 from __future__ import annotations
 
 import can
@@ -27,8 +28,9 @@ def mode_name(v) -> str:
 
 
 def message_to_dict(m) -> dict:
-    return json_format.MessageToDict(m, preserving_proto_field_name=True,
-                                     always_print_fields_with_no_presence=True, use_integers_for_enums=False)
+    return json_format.MessageToDict(
+        m, preserving_proto_field_name=True, always_print_fields_with_no_presence=True, use_integers_for_enums=False
+    )
 
 
 def make_record(kind: ids.Kind, cid: ids.CanId, transfer_id: int, timestamp: float, m) -> dict:

@@ -1,5 +1,6 @@
 """Host requests on the bus (ConfigGet/Set, TelemetryRate, TreeRequest ...):
 send one, collect the replies addressed to the host id."""
+
 from __future__ import annotations
 
 import os
@@ -37,8 +38,7 @@ class Requester:
 
     def send(self, kind: ids.Kind, board: int, message) -> None:
         try:
-            frames = cbus.message_frames(message, source=self.host_id, destination=board,
-                                         transfer_id=self.tids[kind])
+            frames = cbus.message_frames(message, source=self.host_id, destination=board, transfer_id=self.tids[kind])
         except ValueError as e:
             raise UsageError(f"request does not fit the wire contract: {e}") from None
         self.tids[kind] = (self.tids[kind] + 1) & cbus.transfer.TRANSFER_ID_MASK

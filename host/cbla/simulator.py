@@ -3,6 +3,7 @@
 The host package does not guess where a build tree is: the binary comes
 from an explicit build folder (an option such as `--build-dir`), else
 $CBLA_BUILD_DIR, else the PATH."""
+
 from __future__ import annotations
 
 import os
@@ -15,8 +16,10 @@ from cbla.errors import SimulatorNotFound
 
 SIM_NAME = "cbla-sim"
 BUILD_DIR_ENV = "CBLA_BUILD_DIR"
-HOW_TO_POINT = (f"pass --build-dir DIR or set {BUILD_DIR_ENV}=DIR (the CMake build folder; `make build` makes "
-                f"build/native), or put {SIM_NAME} on PATH")
+HOW_TO_POINT = (
+    f"pass --build-dir DIR or set {BUILD_DIR_ENV}=DIR (the CMake build folder; `make build` makes "
+    f"build/native), or put {SIM_NAME} on PATH"
+)
 
 
 def find_simulator(build_dir: Path | str | None = None) -> Path:
@@ -28,8 +31,7 @@ def find_simulator(build_dir: Path | str | None = None) -> Path:
         if exe.is_file() and os.access(exe, os.X_OK):
             return exe
         where = "--build-dir" if build_dir is not None else f"${BUILD_DIR_ENV}"
-        raise SimulatorNotFound(f"{exe} not built ({where} is {chosen}): build it with `make build`, or "
-                                f"{HOW_TO_POINT}")
+        raise SimulatorNotFound(f"{exe} not built ({where} is {chosen}): build it with `make build`, or {HOW_TO_POINT}")
     found = shutil.which(SIM_NAME)
     if found is None:
         raise SimulatorNotFound(f"{SIM_NAME} not found: {HOW_TO_POINT}")

@@ -1,6 +1,7 @@
 """Reaching the bus: how to (BusOptions and their defaults, --bus-kwargs
 parsing), opening a python-can bus with an error that names what failed,
 and telling a lost TCP bus from a silent one."""
+
 from __future__ import annotations
 
 import socket
@@ -26,6 +27,7 @@ def check_host_id(host_id: int) -> None:
 class BusOptions:
     """How to reach the bus. These defaults are the CLI's: it falls back to
     them after the option, the environment and the config file."""
+
     interface: str = "socketcand"
     channel: str = "can0"
     bitrate: int = 1000000
@@ -74,8 +76,10 @@ def _probe_tcp(host: str, port: int) -> None:
 def open_bus(opts: BusOptions) -> can.BusABC:
     kwargs = dict(opts.kwargs)
     if opts.interface not in can.interfaces.VALID_INTERFACES:
-        raise InterfaceError(f"unknown interface '{opts.interface}' "
-                             f"(python-can knows: {', '.join(sorted(can.interfaces.VALID_INTERFACES))})")
+        raise InterfaceError(
+            f"unknown interface '{opts.interface}' "
+            f"(python-can knows: {', '.join(sorted(can.interfaces.VALID_INTERFACES))})"
+        )
     if opts.interface == "socketcand":
         kwargs.setdefault("host", SOCKETCAND_HOST)
         kwargs.setdefault("port", SOCKETCAND_PORT)

@@ -1,5 +1,6 @@
 """`cbla tree`: fetch a region tree dump (TreeRequest -> TreeRegion transfers)
 or read the latest complete dump from a recording, print it as a rich Tree."""
+
 from __future__ import annotations
 
 import json
@@ -37,8 +38,13 @@ class Dumps:
         part[idx] = m
         if len(part) == count:
             del self.parts[key]
-            dump = {"board": key[0], "node": key[1], "dump_id": key[2], "timestamp": rec["timestamp"],
-                    "regions": [part[i] for i in range(count)]}
+            dump = {
+                "board": key[0],
+                "node": key[1],
+                "dump_id": key[2],
+                "timestamp": rec["timestamp"],
+                "regions": [part[i] for i in range(count)],
+            }
             self.complete.append(dump)
             return dump
         return None
@@ -63,10 +69,14 @@ def request_tree(req: Requester, board: int, node: int, timeout: float, retries:
                 return dump
     heard = sorted(req.heard_boards)
     if req.host_id in req.heard_boards:
-        raise HostIdInUse(f"a board on this bus uses the host id {req.host_id} (its frames were heard); "
-                          "pick a --host-id no board uses")
-    raise BoardTimeout(f"board {board} sent no complete tree for node {node} after {retries + 1} "
-                       f"tries of {timeout:g} s (boards heard: {heard or 'none'})")
+        raise HostIdInUse(
+            f"a board on this bus uses the host id {req.host_id} (its frames were heard); "
+            "pick a --host-id no board uses"
+        )
+    raise BoardTimeout(
+        f"board {board} sent no complete tree for node {node} after {retries + 1} "
+        f"tries of {timeout:g} s (boards heard: {heard or 'none'})"
+    )
 
 
 def fetch_tree(opts, board: int, node: int, timeout: float, retries: int) -> dict:
@@ -80,6 +90,7 @@ def fetch_tree(opts, board: int, node: int, timeout: float, retries: int) -> dic
 
 def tree_from_recording(path: Path, board: int, node: int) -> dict:
     from cbla.logging_ import iter_records
+
     dumps = Dumps()
     latest = None
     for rec in iter_records(path):
@@ -94,9 +105,11 @@ def tree_from_recording(path: Path, board: int, node: int) -> dict:
 
 def _label(r: dict) -> str:
     rid = r.get("region_id", 0)
-    base = (f"[bold]region {rid}[/bold]  exemplars {r.get('exemplar_count', 0)}  "
-            f"mean error {float(r.get('mean_error', 0)):.4g}  action value {float(r.get('action_value', 0)):.4g}  "
-            f"tau1 {float(r.get('tau1', 0)):.4g}")
+    base = (
+        f"[bold]region {rid}[/bold]  exemplars {r.get('exemplar_count', 0)}  "
+        f"mean error {float(r.get('mean_error', 0)):.4g}  action value {float(r.get('action_value', 0)):.4g}  "
+        f"tau1 {float(r.get('tau1', 0)):.4g}"
+    )
     if r.get("is_leaf"):
         co = r.get("coefficients", [])
         shown = ", ".join(f"{float(c):.3g}" for c in co[:9]) + (" …" if len(co) > 9 else "")
@@ -129,8 +142,9 @@ def render(dump: dict) -> Tree:
     return top
 
 
-def run_tree(opts, board: int, node: int, json_out: Path | None, from_log: Path | None, timeout: float,
-             retries: int) -> None:
+def run_tree(
+    opts, board: int, node: int, json_out: Path | None, from_log: Path | None, timeout: float, retries: int
+) -> None:
     dump = tree_from_recording(from_log, board, node) if from_log else fetch_tree(opts, board, node, timeout, retries)
     Console().print(render(dump))
     if json_out:

@@ -1,6 +1,7 @@
 """Receive-side conformance vectors (proto/vectors/rx/*.rxvec) against the
 host's Reassembler; the C++ suite test_bus_vectors runs the same files
 against bus::Reassembler. Format: proto/README.md, "Test vectors"."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -23,19 +24,39 @@ def run(v: RxVector) -> list[str]:
         if step.op == "frame":
             assert step.frame is not None
             t = rx.push(step.frame, step.t_ms)
-            got = None if t is None else (MESSAGE_CLASSES[t.id.kind].DESCRIPTOR.name, t.id.source, t.id.destination,
-                                          t.transfer_id, t.timestamp_ms, t.payload.hex())
-            want = None if step.delivers is None else (
-                MESSAGE_CLASSES[step.delivers.kind].DESCRIPTOR.name, step.delivers.source, step.delivers.destination,
-                step.delivers.transfer_id, step.delivers.timestamp_ms, step.delivers.payload.hex())
+            got = (
+                None
+                if t is None
+                else (
+                    MESSAGE_CLASSES[t.id.kind].DESCRIPTOR.name,
+                    t.id.source,
+                    t.id.destination,
+                    t.transfer_id,
+                    t.timestamp_ms,
+                    t.payload.hex(),
+                )
+            )
+            want = (
+                None
+                if step.delivers is None
+                else (
+                    MESSAGE_CLASSES[step.delivers.kind].DESCRIPTOR.name,
+                    step.delivers.source,
+                    step.delivers.destination,
+                    step.delivers.transfer_id,
+                    step.delivers.timestamp_ms,
+                    step.delivers.payload.hex(),
+                )
+            )
             if got != want:
                 problems.append(f"{where}: delivered {got}, expected {want}")
         elif step.op == "expire":
             rx.expire(step.t_ms)
         else:
             got_counters = {name: getattr(rx.counters, name) for name in RX_COUNTERS}
-            wrong = {n: (got_counters[n], want_n) for n, want_n in (step.counters or {}).items()
-                     if got_counters[n] != want_n}
+            wrong = {
+                n: (got_counters[n], want_n) for n, want_n in (step.counters or {}).items() if got_counters[n] != want_n
+            }
             if wrong:
                 problems.append(f"{where}: counters (got, expected) {wrong}")
     if rx.counters.decode_errors or rx.counters.range_errors:
@@ -63,27 +84,32 @@ def write(tmp_path: Path, text: str) -> Path:
 ALL_ZERO = "counters " + " ".join(f"{n}=0" for n in RX_COUNTERS)
 
 
-@pytest.mark.parametrize("text,error", [
-    ("frame 1 140 00e0\n", "must end with a counters line"),
-    ("frame 1 140 00e0\ncounters frames=1\n", "missing transfers"),
-    ("frame 1 140 00e0\n" + ALL_ZERO + " frames=1\n", "frames twice"),
-    ("frame 1 140 00e0\n" + ALL_ZERO.replace("frames=0", "frame=1") + "\n", "'frame=1'"),
-    ("frame -1 140 00e0\n" + ALL_ZERO + "\n", "not a number"),
-    ("frame 0x100000000 140 00e0\n" + ALL_ZERO + "\n", "not a number"),
-    ("frame 1 140 0e0\n" + ALL_ZERO + "\n", "not hex"),
-    ("frame 1 0x140 00e0\n" + ALL_ZERO + "\n", "frame id"),
-    ("frame 1 140\n" + ALL_ZERO + "\n", "takes 3 values"),
-    ("transfer IrShare 1 0 0 1 00\n" + ALL_ZERO + "\n", "must follow the frame"),
-    ("frame 1 140 00e0\ntransfer Nothing 1 0 0 1 00\n" + ALL_ZERO + "\n", "unknown kind"),
-    ("frame 1 140 00e0\ntransfer IrShare 1 0 0 1 00\ntransfer IrShare 1 0 0 1 00\n" + ALL_ZERO + "\n",
-     "must follow the frame"),
-    ("frame 1 140 00e0\nslots 2\n" + ALL_ZERO + "\n", "before the first frame"),
-    ("slots 17\nframe 1 140 00e0\n" + ALL_ZERO + "\n", "outside 1..16"),
-    ("slots 0\nframe 1 140 00e0\n" + ALL_ZERO + "\n", "outside 1..16"),
-    ("local 128\nframe 1 140 00e0\n" + ALL_ZERO + "\n", "outside 0..127"),
-    ("expire 5\n" + ALL_ZERO + "\n", "no frame"),
-    ("frobnicate 1\n", "unknown statement"),
-])
+@pytest.mark.parametrize(
+    "text,error",
+    [
+        ("frame 1 140 00e0\n", "must end with a counters line"),
+        ("frame 1 140 00e0\ncounters frames=1\n", "missing transfers"),
+        ("frame 1 140 00e0\n" + ALL_ZERO + " frames=1\n", "frames twice"),
+        ("frame 1 140 00e0\n" + ALL_ZERO.replace("frames=0", "frame=1") + "\n", "'frame=1'"),
+        ("frame -1 140 00e0\n" + ALL_ZERO + "\n", "not a number"),
+        ("frame 0x100000000 140 00e0\n" + ALL_ZERO + "\n", "not a number"),
+        ("frame 1 140 0e0\n" + ALL_ZERO + "\n", "not hex"),
+        ("frame 1 0x140 00e0\n" + ALL_ZERO + "\n", "frame id"),
+        ("frame 1 140\n" + ALL_ZERO + "\n", "takes 3 values"),
+        ("transfer IrShare 1 0 0 1 00\n" + ALL_ZERO + "\n", "must follow the frame"),
+        ("frame 1 140 00e0\ntransfer Nothing 1 0 0 1 00\n" + ALL_ZERO + "\n", "unknown kind"),
+        (
+            "frame 1 140 00e0\ntransfer IrShare 1 0 0 1 00\ntransfer IrShare 1 0 0 1 00\n" + ALL_ZERO + "\n",
+            "must follow the frame",
+        ),
+        ("frame 1 140 00e0\nslots 2\n" + ALL_ZERO + "\n", "before the first frame"),
+        ("slots 17\nframe 1 140 00e0\n" + ALL_ZERO + "\n", "outside 1..16"),
+        ("slots 0\nframe 1 140 00e0\n" + ALL_ZERO + "\n", "outside 1..16"),
+        ("local 128\nframe 1 140 00e0\n" + ALL_ZERO + "\n", "outside 0..127"),
+        ("expire 5\n" + ALL_ZERO + "\n", "no frame"),
+        ("frobnicate 1\n", "unknown statement"),
+    ],
+)
 def test_a_bad_vector_file_is_an_error(tmp_path, text, error):
     with pytest.raises(ValueError, match=error) as e:
         parse_rx(write(tmp_path, text))
@@ -92,8 +118,11 @@ def test_a_bad_vector_file_is_an_error(tmp_path, text, error):
 
 def test_the_runner_reports_a_wrong_expectation(tmp_path):
     # IrShare 0x0140 (source 5) payload 00: delivered at once, counted once.
-    good = "frame 7 140 00e0\ntransfer IrShare 5 0 0 7 00\n" + ALL_ZERO.replace("frames=0", "frames=1").replace(
-        "transfers=0", "transfers=1") + "\n"
+    good = (
+        "frame 7 140 00e0\ntransfer IrShare 5 0 0 7 00\n"
+        + ALL_ZERO.replace("frames=0", "frames=1").replace("transfers=0", "transfers=1")
+        + "\n"
+    )
     assert run(parse_rx(write(tmp_path, good))) == []
     assert "delivered" in run(parse_rx(write(tmp_path, good.replace("IrShare 5 0 0 7", "IrShare 5 0 0 8"))))[0]
     assert "counters" in run(parse_rx(write(tmp_path, good.replace("frames=1", "frames=2"))))[0]

@@ -1,5 +1,6 @@
 """Transfer layer on the host: ids, CRC, framing, TX queue, and what the
 receive-side vectors (test_bus_rx_vectors.py) cannot express."""
+
 from __future__ import annotations
 
 import pytest
@@ -36,6 +37,7 @@ def frames(kind, source, payload, tid=0, destination=0):
 
 # ------------------------------------------------------------------- ids, CRC
 
+
 def test_crc_is_ccitt_false():
     assert crc16(b"123456789") == 0x29B1
     assert crc16(b"123456789\x29\xb1") == 0
@@ -53,9 +55,14 @@ def test_id_layout_and_rules():
             assert make_id(Kind.IR_SHARE, 127) < raw
             assert DEFAULT_PRIORITY[kind] > 0
     good = make_id(Kind.HEARTBEAT, 3)
-    for bad, reason in [(good | 1, "reserved_bits"), (good | 1 << 29, "reserved_bits"),
-                        (good & ~(0x7F << 6), "bad_source"), ((10 << 20) | (3 << 6), "unknown_kind"),
-                        (good | 5 << 13, "bad_destination"), ((2 << 26) | (5 << 20) | (3 << 6), "bad_destination")]:
+    for bad, reason in [
+        (good | 1, "reserved_bits"),
+        (good | 1 << 29, "reserved_bits"),
+        (good & ~(0x7F << 6), "bad_source"),
+        ((10 << 20) | (3 << 6), "unknown_kind"),
+        (good | 5 << 13, "bad_destination"),
+        ((2 << 26) | (5 << 20) | (3 << 6), "bad_destination"),
+    ]:
         with pytest.raises(IdError) as e:
             parse_id(bad)
         assert e.value.reason == reason
@@ -64,8 +71,10 @@ def test_id_layout_and_rules():
 
 # ------------------------------------------------------------------ transmit
 
-@pytest.mark.parametrize("size,n", [(0, 1), (7, 1), (8, 2), (12, 2), (13, 3),
-                                    (MAX_TRANSFER_PAYLOAD, MAX_TRANSFER_FRAMES)])
+
+@pytest.mark.parametrize(
+    "size,n", [(0, 1), (7, 1), (8, 2), (12, 2), (13, 3), (MAX_TRANSFER_PAYLOAD, MAX_TRANSFER_FRAMES)]
+)
 def test_split_boundaries(size, n):
     p = pattern(size, 3)
     fs = split_transfer(make_id(Kind.HEARTBEAT, 4), 9, p)
@@ -134,8 +143,8 @@ def test_sender_rolls_ids_and_checks_addressing():
 # in proto/vectors/rx/*.rxvec (test_bus_rx_vectors.py); here only what those
 # cannot express: construction and the host's conveniences.
 
-@pytest.mark.parametrize("kw", [dict(local_node_id=128), dict(local_node_id=-1), dict(timeout_ms=0),
-                                dict(max_slots=0)])
+
+@pytest.mark.parametrize("kw", [dict(local_node_id=128), dict(local_node_id=-1), dict(timeout_ms=0), dict(max_slots=0)])
 def test_reassembler_refuses_a_bad_configuration(kw):
     with pytest.raises(ValueError):
         Reassembler(**kw)
@@ -156,6 +165,7 @@ def test_message_frames_and_decode_counters():
     fs = message_frames(pb.ConfigGet(node=1), source=127, destination=3, transfer_id=4)
     assert len(fs) == 1 and parse_id(fs[0].id).destination == 3
     from cbla.bus import decode_transfer
+
     rx = Reassembler(local_node_id=3)
     t = rx.push(fs[0], 0)
     assert decode_transfer(t, rx.counters) == pb.ConfigGet(node=1)

@@ -1,5 +1,6 @@
 """The shared vectors of proto/vectors/ with Google's protobuf runtime; the
 C++ suite test_bus_vectors checks the same files with nanopb."""
+
 from __future__ import annotations
 
 import pytest
@@ -64,6 +65,8 @@ def test_the_checker_notices_a_stale_vector(tmp_path):
 
 def test_vector_strings_keep_hash_signs(tmp_path):
     p = tmp_path / "x.vec"
-    p.write_text('message ConfigReply\nsource 3\ndestination 127\nfield accepted true\n'
-                 'field reason_text "set #3 ok"   # comment\n')
+    p.write_text(
+        "message ConfigReply\nsource 3\ndestination 127\nfield accepted true\n"
+        'field reason_text "set #3 ok"   # comment\n'
+    )
     assert parse(p).build() == pb.ConfigReply(accepted=True, reason_text="set #3 ok")

@@ -1,5 +1,6 @@
 """CLI behaviour that needs no running bus: help, argument and file errors,
 decoding a recording written by python-can's own writers."""
+
 import json
 
 import can
@@ -11,8 +12,18 @@ from cbla.bus import pb
 from cbla.cli import EXIT_FILE, EXIT_INTERFACE, EXIT_NO_BUS, EXIT_OK, EXIT_UNKNOWN, EXIT_USAGE, main
 from cbla.records import mode_name
 
-COMMANDS = [[], ["log"], ["decode"], ["boards"], ["config"], ["config", "get"], ["config", "set"], ["tree"],
-            ["plot"], ["sim"]]
+COMMANDS = [
+    [],
+    ["log"],
+    ["decode"],
+    ["boards"],
+    ["config"],
+    ["config", "get"],
+    ["config", "set"],
+    ["tree"],
+    ["plot"],
+    ["sim"],
+]
 
 
 @pytest.mark.parametrize("cmd", COMMANDS, ids=lambda c: " ".join(c) or "top")
@@ -37,7 +48,7 @@ def test_top_help_lists_exit_codes(capsys):
 
 def test_usage_errors():
     assert main([]) == EXIT_USAGE
-    assert main(["log"]) == EXIT_USAGE                       # -o missing
+    assert main(["log"]) == EXIT_USAGE  # -o missing
     assert main(["log", "-o", "x.blf", "--rotate-size", "1", "--rotate-time", "2"]) == EXIT_USAGE
     assert main(["--bus-kwargs", "novalue", "boards"]) == EXIT_USAGE
     assert main(["log", "-o", "x.unknown", "--duration", "1"]) == EXIT_USAGE  # checked before the bus
@@ -94,8 +105,13 @@ def test_malformed_files(tmp_path):
     import os
     import subprocess
     import sys
-    r = subprocess.run([sys.executable, "-m", "cbla.cli", "boards"], capture_output=True, text=True,
-                       env=dict(os.environ, CBLA_CONFIG=str(cfg)))
+
+    r = subprocess.run(
+        [sys.executable, "-m", "cbla.cli", "boards"],
+        capture_output=True,
+        text=True,
+        env=dict(os.environ, CBLA_CONFIG=str(cfg)),
+    )
     assert r.returncode == EXIT_FILE
 
 
@@ -110,8 +126,7 @@ def _write_session(path, messages):
             tids[(src, k)] = (tid + 1) % 32
             for f in cb.message_frames(m, src, dst, tid):
                 t += 0.001
-                w.on_message_received(can.Message(timestamp=t, arbitration_id=f.id, is_extended_id=True,
-                                                  data=f.data))
+                w.on_message_received(can.Message(timestamp=t, arbitration_id=f.id, is_extended_id=True, data=f.data))
         # garbage the decoder must count and skip
         w.on_message_received(can.Message(timestamp=t + 1, arbitration_id=0x123, is_extended_id=False, data=b"\x01"))
 
@@ -120,10 +135,23 @@ def _write_session(path, messages):
 def test_decode_recordings_of_every_format(tmp_path, suffix):
     sent = [
         (3, 0, pb.Heartbeat(uptime_s=12, engine_mode=[2, 1], config_version=5)),
-        (3, 0, pb.StepTelemetry(node=1, step=77, t_ms=3850, s=[0.25, 0.5, 1.5], m=[0.75], error=0.125,
-                                region=2, region_count=3)),
-        (3, 126, pb.ConfigReply(node=1, accepted=True, config_version=5,
-                                values=[pb.ParamValue(id=i, value=float(i)) for i in range(1, 21)])),
+        (
+            3,
+            0,
+            pb.StepTelemetry(
+                node=1, step=77, t_ms=3850, s=[0.25, 0.5, 1.5], m=[0.75], error=0.125, region=2, region_count=3
+            ),
+        ),
+        (
+            3,
+            126,
+            pb.ConfigReply(
+                node=1,
+                accepted=True,
+                config_version=5,
+                values=[pb.ParamValue(id=i, value=float(i)) for i in range(1, 21)],
+            ),
+        ),
     ]
     rec = tmp_path / f"s{suffix}"
     _write_session(rec, sent)
@@ -142,10 +170,27 @@ def test_decode_recordings_of_every_format(tmp_path, suffix):
 
 def test_plot_a_recording(tmp_path):
     pytest.importorskip("cbla.figures")
-    sent = [(1, 0, pb.StepTelemetry(node=n, step=k, t_ms=50 * k, s=[0.1 * k, 0.2], m=[0.01 * k],
-                                    error=0.5 / (k + 1), mean_error=0.4 / (k + 1), action_value=0.01 * k,
-                                    region=k % 3, region_count=3, idle=k > 30))
-            for k in range(60) for n in (0, 1)]
+    sent = [
+        (
+            1,
+            0,
+            pb.StepTelemetry(
+                node=n,
+                step=k,
+                t_ms=50 * k,
+                s=[0.1 * k, 0.2],
+                m=[0.01 * k],
+                error=0.5 / (k + 1),
+                mean_error=0.4 / (k + 1),
+                action_value=0.01 * k,
+                region=k % 3,
+                region_count=3,
+                idle=k > 30,
+            ),
+        )
+        for k in range(60)
+        for n in (0, 1)
+    ]
     rec = tmp_path / "tele.blf"
     _write_session(rec, sent)
     out = tmp_path / "fig"

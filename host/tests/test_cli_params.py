@@ -1,4 +1,5 @@
 """cbla.params and the identifier tables come from proto/cbla.proto."""
+
 import subprocess
 import sys
 
@@ -28,8 +29,9 @@ def test_a_changed_option_makes_the_check_fail(tmp_path):
     changed = text.replace(heartbeat + "3", heartbeat + "4")
     assert changed != text
     (proto / "cbla.proto").write_text(changed)
-    r = subprocess.run([sys.executable, str(GENERATOR), "--check", "--proto-dir", str(proto)],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, str(GENERATOR), "--check", "--proto-dir", str(proto)], capture_output=True, text=True
+    )
     assert r.returncode == 1, r.stdout + r.stderr
     assert "wire_kinds.h" in r.stderr and "wire_tables.py" in r.stderr
 
@@ -47,8 +49,13 @@ def test_kind_priorities():
 
 
 def test_types_and_ranges():
-    assert params.INTEGER_PARAMS == {"split_lock_steps", "kga_window", "kga_delay", "idle_window",
-                                     "idle_min_active_steps"}
+    assert params.INTEGER_PARAMS == {
+        "split_lock_steps",
+        "kga_window",
+        "kga_delay",
+        "idle_window",
+        "idle_min_active_steps",
+    }
     assert params.BOOL_PARAMS == {"idle_enabled"}
     row = params.ROWS["kga_window"]
     assert (row.min, row.max, row.range_text) == (1.0, 16.0, "must be an integer in [1, 16]")
@@ -73,4 +80,5 @@ def test_the_protocol_document_shows_the_schemas_kind_table():
     rows = re.findall(r"^\| (\d+) \| (\w+) \| (\d) \| (\w+) \|", (REPO / "proto" / "README.md").read_text(), re.M)
     assert [(int(k), name, int(prio), mode) for k, name, prio, mode in rows] == [
         (int(k), wire_tables.MESSAGE_NAME[k], wire_tables.DEFAULT_PRIORITY[k], wire_tables.ADDRESSING[k].value)
-        for k in wire_tables.Kind]
+        for k in wire_tables.Kind
+    ]

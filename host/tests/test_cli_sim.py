@@ -4,6 +4,7 @@ One simulator run serves the whole module (keeps the suite short). Tests that
 compare with the run folder (steps.csv, trees/) come last: they stop the
 simulator so its files are complete. Skipped only when cbla-sim is not built.
 """
+
 import csv
 import json
 import math
@@ -18,9 +19,9 @@ from test_cli_support import REPO, bus_args, cli, cli_bg, sim_binary, simulator,
 from cbla.cli import EXIT_INTERRUPTED, EXIT_OK, EXIT_REJECTED, EXIT_UNKNOWN
 from cbla.records import NODE_NAMES, mode_name
 
-pytestmark = pytest.mark.skipif(not sim_binary().exists(),
-                                reason=f"cbla-sim not built at {sim_binary()} (set CBLA_BUILD_DIR)")
-
+pytestmark = pytest.mark.skipif(
+    not sim_binary().exists(), reason=f"cbla-sim not built at {sim_binary()} (set CBLA_BUILD_DIR)"
+)
 
 
 class Session:
@@ -91,8 +92,7 @@ def test_config_set_changes_the_engine(sim):
     board = scenario_boards()[0]
     before = config_get(sim, board, 0)
     assert len(before["values"]) == 20
-    p = cli(*sim.args(), "config", "set", board, 0, "epsilon_min=0.05", "epsilon_max=0.05", "--json",
-            check_rc=EXIT_OK)
+    p = cli(*sim.args(), "config", "set", board, 0, "epsilon_min=0.05", "epsilon_max=0.05", "--json", check_rc=EXIT_OK)
     reply = json.loads(p.stdout)
     assert reply["accepted"] and math.isclose(reply["values"]["epsilon_max"], 0.05, rel_tol=1e-6)
     assert reply["config_version"] != before["config_version"]
@@ -106,8 +106,11 @@ def test_config_set_changes_the_engine(sim):
     # telemetry of that node now shows the forced exploration rate
     out = sim.tmp / "after_set.log"
     cli(*sim.args(), "log", "-o", out, "--duration", "3", "--no-status", check_rc=EXIT_OK)
-    tele = [r["message"] for r in records(out)
-            if r["kind"] == "step_telemetry" and r["source"] == board and r["message"]["node"] == 0]
+    tele = [
+        r["message"]
+        for r in records(out)
+        if r["kind"] == "step_telemetry" and r["source"] == board and r["message"]["node"] == 0
+    ]
     assert tele, "no telemetry from the node after the set"
     eps = [m["epsilon"] for m in tele if not m["idle"]]  # idle steps do not explore by epsilon
     assert all(math.isclose(e, 0.05, rel_tol=1e-5) for e in eps), eps
@@ -129,8 +132,18 @@ def test_unknown_node_on_a_real_board(tmp_path):
     # request for one of them gets the board's "no such node" answer. (exp2's
     # board has every slot populated, so this test runs its own simulator.)
     lone = tmp_path / "lone.json"
-    lone.write_text(json.dumps({"name": "lone", "duration_s": 60, "seed": 1, "idle": True,
-                                "boards": [{"id": 1, "nodes": ["protocell"]}], "bus": {"enabled": True}}))
+    lone.write_text(
+        json.dumps(
+            {
+                "name": "lone",
+                "duration_s": 60,
+                "seed": 1,
+                "idle": True,
+                "boards": [{"id": 1, "nodes": ["protocell"]}],
+                "bus": {"enabled": True},
+            }
+        )
+    )
     with simulator(tmp_path / "run", str(lone), duration=60) as (port, _proc):
         time.sleep(1.0)
         boards = json.loads(cli(*bus_args(port), "boards", "--wait", "1.5", "--json", check_rc=EXIT_OK).stdout)
@@ -172,9 +185,24 @@ def test_config_set_from_a_parameter_file(sim):
 
 def test_python_can_logger_and_cbla_log_agree(sim):
     ours = cli_bg(*sim.args(), "log", "-o", sim.tmp / "ours.blf", "--no-status")
-    theirs = subprocess.Popen([sys.executable, "-m", "can.logger", "-i", "socketcand", "-c", "can0",
-                               "--bus-kwargs", "host=127.0.0.1", f"port={sim.port}", "-f", str(sim.tmp / "theirs.log")],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    theirs = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "can.logger",
+            "-i",
+            "socketcand",
+            "-c",
+            "can0",
+            "--bus-kwargs",
+            "host=127.0.0.1",
+            f"port={sim.port}",
+            "-f",
+            str(sim.tmp / "theirs.log"),
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     time.sleep(5)
     assert stop(ours) == EXIT_OK
     stop(theirs, signal.SIGINT)
@@ -182,14 +210,15 @@ def test_python_can_logger_and_cbla_log_agree(sim):
 
     def keys(rs):
         return [(r["kind"], r["source"], r["transfer_id"], json.dumps(r["message"], sort_keys=True)) for r in rs]
+
     ka, kb = keys(a), keys(b)
     # The two recorders attached at different moments (and BLF keeps its own
     # time base), so align the streams on content, then compare the overlap.
     if kb[0] in ka:
-        ka = ka[ka.index(kb[0]):]
+        ka = ka[ka.index(kb[0]) :]
     else:
         assert ka[0] in kb, "the recordings share no message"
-        kb = kb[kb.index(ka[0]):]
+        kb = kb[kb.index(ka[0]) :]
     n = min(len(ka), len(kb)) - 3  # either may stop a few frames earlier
     assert n > 20
     assert ka[:n] == kb[:n]
@@ -197,6 +226,7 @@ def test_python_can_logger_and_cbla_log_agree(sim):
 
 
 # ---- these stop the simulator and compare with its run folder ----
+
 
 def test_decoded_telemetry_matches_steps_csv(sim):
     tele = sim.artifacts.get("session")
@@ -259,8 +289,13 @@ def test_plot_a_bus_recording_of_the_simulator(sim):
 def test_plot_a_simulator_run_folder(tmp_path):
     pytest.importorskip("cbla.figures")
     run = tmp_path / "run"
-    subprocess.run([str(sim_binary()), "exp1", "--out", str(run), "--duration", "20", "--quiet"], cwd=REPO,
-                   check=True, timeout=120, capture_output=True)
+    subprocess.run(
+        [str(sim_binary()), "exp1", "--out", str(run), "--duration", "20", "--quiet"],
+        cwd=REPO,
+        check=True,
+        timeout=120,
+        capture_output=True,
+    )
     p = cli("plot", run, "--out", tmp_path / "fig", timeout=120)
     assert p.returncode == EXIT_OK, p.stderr
     assert any(f.suffix == ".png" for f in (tmp_path / "fig").iterdir())

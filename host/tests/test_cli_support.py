@@ -1,5 +1,6 @@
 """Helpers for the CLI tests (no tests here): locating and starting the
 simulator / socketcand test server, running the real CLI as a subprocess."""
+
 from __future__ import annotations
 
 import glob
@@ -51,16 +52,18 @@ def bus_args(port: int) -> list[str]:
 def cli(*args, timeout: float = 60, check_rc: int | None = None) -> subprocess.CompletedProcess:
     env = dict(os.environ, COLUMNS="200")
     env.pop("CBLA_INTERFACE", None)
-    p = subprocess.run([sys.executable, "-m", "cbla.cli", *map(str, args)], capture_output=True, text=True,
-                       timeout=timeout, env=env)
+    p = subprocess.run(
+        [sys.executable, "-m", "cbla.cli", *map(str, args)], capture_output=True, text=True, timeout=timeout, env=env
+    )
     if check_rc is not None:
         assert p.returncode == check_rc, f"rc {p.returncode}\nstdout:\n{p.stdout}\nstderr:\n{p.stderr}"
     return p
 
 
 def cli_bg(*args) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "cbla.cli", *map(str, args)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "cbla.cli", *map(str, args)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
 
 
 def wait_port(port: int, proc: subprocess.Popen, timeout: float = 20.0) -> None:
@@ -91,8 +94,12 @@ def stop(proc: subprocess.Popen, sig=signal.SIGINT, timeout: float = 20.0) -> in
 def run_testserver(rate: int = 200, seconds: float = 0):
     exe = find_testserver()
     port = free_port()
-    proc = subprocess.Popen([str(exe), "--port", str(port), "--rate", str(rate), "--seconds", str(seconds)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [str(exe), "--port", str(port), "--rate", str(rate), "--seconds", str(seconds)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         wait_port(port, proc)
         yield port, proc
@@ -103,9 +110,24 @@ def run_testserver(rate: int = 200, seconds: float = 0):
 @contextmanager
 def simulator(out: Path, scenario: str = "exp2", duration: float = 600):
     port = free_port()
-    proc = subprocess.Popen([str(sim_binary()), scenario, "--out", str(out), "--realtime", "--quiet",
-                             "--duration", str(duration), "--socketcand", f"127.0.0.1:{port}"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
+    proc = subprocess.Popen(
+        [
+            str(sim_binary()),
+            scenario,
+            "--out",
+            str(out),
+            "--realtime",
+            "--quiet",
+            "--duration",
+            str(duration),
+            "--socketcand",
+            f"127.0.0.1:{port}",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=REPO,
+    )
     try:
         wait_port(port, proc)
         yield port, proc

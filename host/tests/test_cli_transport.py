@@ -1,6 +1,7 @@
 """`cbla log` / `cbla decode` over a real socketcand endpoint (the project's
 socketcand test server). Protocol traffic is put on its bus by a python-can
 client encoding with cbla.bus; the server relays it to every other client."""
+
 import json
 import signal
 import subprocess
@@ -15,8 +16,10 @@ import cbla.bus as cb
 from cbla.bus import pb
 from cbla.cli import EXIT_BUS_LOST, EXIT_OK, EXIT_TIMEOUT
 
-pytestmark = pytest.mark.skipif(find_testserver() is None, reason="socketcand_testserver not built "
-                                "(cmake --build <build dir> --target socketcand_testserver)")
+pytestmark = pytest.mark.skipif(
+    find_testserver() is None,
+    reason="socketcand_testserver not built (cmake --build <build dir> --target socketcand_testserver)",
+)
 
 
 def inject(port: int, seconds: float, board: int = 9) -> int:
@@ -53,10 +56,24 @@ def key(r):
 def test_cbla_log_and_python_can_logger_record_the_same_session(tmp_path):
     with run_testserver(rate=50) as (port, _srv):
         ours = cli_bg(*bus_args(port), "log", "-o", tmp_path / "ours.blf", "--no-status")
-        theirs = subprocess.Popen([sys.executable, "-m", "can.logger", "-i", "socketcand", "-c", "can0",
-                                   "--bus-kwargs", "host=127.0.0.1", f"port={port}",
-                                   "-f", str(tmp_path / "theirs.asc")],
-                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        theirs = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "can.logger",
+                "-i",
+                "socketcand",
+                "-c",
+                "can0",
+                "--bus-kwargs",
+                "host=127.0.0.1",
+                f"port={port}",
+                "-f",
+                str(tmp_path / "theirs.asc"),
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         time.sleep(2.5)  # both attached (python-can start-up + the server's raw-mode quiet period)
         sent = inject(port, 2.0)
         time.sleep(0.5)
@@ -97,8 +114,18 @@ def test_lost_bus_ends_the_log_with_its_exit_code_and_readable_files(tmp_path):
 
 def test_rotation_by_time_keeps_every_frame(tmp_path):
     with run_testserver(rate=400) as (port, _srv):
-        cli(*bus_args(port), "log", "-o", tmp_path / "r.asc", "--rotate-time", "0.7", "--duration", "2.5",
-            "--no-status", check_rc=EXIT_OK)
+        cli(
+            *bus_args(port),
+            "log",
+            "-o",
+            tmp_path / "r.asc",
+            "--rotate-time",
+            "0.7",
+            "--duration",
+            "2.5",
+            "--no-status",
+            check_rc=EXIT_OK,
+        )
     files = sorted(tmp_path.glob("r*.asc"))
     assert len(files) >= 3
     counts = [len(list(can.LogReader(str(f)))) for f in files]

@@ -2,6 +2,7 @@
 only cbla.cli.main turns them into the documented exit codes. Library calls
 run for real here: python-can's `virtual` bus, real protobuf replies, real
 recordings, a real executable on PATH for `cbla sim`."""
+
 import inspect
 import os
 import re
@@ -28,8 +29,11 @@ from cbla.cli import (
 from cbla.requester import Requester
 from cbla.transport import BusOptions
 
-ERROR_CLASSES = [c for _, c in inspect.getmembers(errors, inspect.isclass)
-                 if issubclass(c, errors.CblaError) and c is not errors.CblaError]
+ERROR_CLASSES = [
+    c
+    for _, c in inspect.getmembers(errors, inspect.isclass)
+    if issubclass(c, errors.CblaError) and c is not errors.CblaError
+]
 
 
 @pytest.mark.parametrize("cls", ERROR_CLASSES, ids=lambda c: c.__name__)
@@ -79,8 +83,10 @@ def test_an_unanswered_request_on_a_real_bus_is_a_board_timeout():
 
 
 def test_a_board_using_the_host_id_is_named(capsys):
-    with can.Bus(interface="virtual", channel="test_errors_host_id") as bus, \
-            can.Bus(interface="virtual", channel="test_errors_host_id") as board:
+    with (
+        can.Bus(interface="virtual", channel="test_errors_host_id") as bus,
+        can.Bus(interface="virtual", channel="test_errors_host_id") as board,
+    ):
         req = Requester(bus, 5)
         for f in cbus.message_frames(pb.Heartbeat(uptime_s=1), source=5, destination=0, transfer_id=0):
             board.send(f.to_can())
@@ -93,8 +99,25 @@ def test_main_maps_what_the_library_raises_to_the_documented_codes(capsys):
     # Nothing answers on a virtual bus: the library raises NoBoardHeard / BoardTimeout.
     assert main(["-i", "virtual", "-c", "test_errors_main", "boards", "--wait", "0.1"]) == EXIT_TIMEOUT
     assert "cbla: error: no board heard within 0.1 s" in capsys.readouterr().err
-    assert main(["-i", "virtual", "-c", "test_errors_main", "config", "get", "1", "0", "--timeout", "0.05",
-                 "--retries", "0"]) == EXIT_TIMEOUT
+    assert (
+        main(
+            [
+                "-i",
+                "virtual",
+                "-c",
+                "test_errors_main",
+                "config",
+                "get",
+                "1",
+                "0",
+                "--timeout",
+                "0.05",
+                "--retries",
+                "0",
+            ]
+        )
+        == EXIT_TIMEOUT
+    )
     assert "did not answer" in capsys.readouterr().err
     assert main(["-i", "nope", "boards"]) == EXIT_INTERFACE
     assert main(["config", "get", "0", "0"]) == EXIT_UNKNOWN
@@ -105,8 +128,9 @@ def test_a_cut_recording_is_a_truncated_recording(tmp_path):
     with can.Logger(str(blf)) as w:
         for k in range(2000):
             for f in cbus.message_frames(pb.Heartbeat(uptime_s=k), 3, 0, k % 32):
-                w.on_message_received(can.Message(timestamp=k * 0.01, arbitration_id=f.id, is_extended_id=True,
-                                                  data=f.data))
+                w.on_message_received(
+                    can.Message(timestamp=k * 0.01, arbitration_id=f.id, is_extended_id=True, data=f.data)
+                )
     cut = tmp_path / "cut.blf"
     cut.write_bytes(blf.read_bytes()[: blf.stat().st_size // 2])
     with pytest.raises(errors.TruncatedRecording) as e:
@@ -121,7 +145,7 @@ def fake_sim(folder, status: int):
     """An executable named cbla-sim that prints its arguments and exits with `status`."""
     folder.mkdir(parents=True, exist_ok=True)
     exe = folder / simulator.SIM_NAME
-    exe.write_text(f"#!/bin/sh\necho \"fake sim: $*\"\nexit {status}\n")
+    exe.write_text(f'#!/bin/sh\necho "fake sim: $*"\nexit {status}\n')
     exe.chmod(exe.stat().st_mode | stat.S_IXUSR)
     return exe
 

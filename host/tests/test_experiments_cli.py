@@ -1,4 +1,5 @@
 """cbla.experiments: argument checking and the benchmark's output format, on the real simulator."""
+
 from __future__ import annotations
 
 import argparse
@@ -31,8 +32,12 @@ def test_exp2_without_its_scenario_folder_is_a_clear_error(tmp_path, capsys, mon
     monkeypatch.delenv(experiments.SCENARIOS_ENV, raising=False)
     assert experiments.main(["--build-dir", str(BUILD_DIR), "--only", "exp2", "--seeds", "1"]) == 2
     assert "--scenarios DIR" in capsys.readouterr().err
-    assert experiments.main(["--build-dir", str(BUILD_DIR), "--scenarios", str(tmp_path), "--only", "exp2",
-                             "--seeds", "1"]) == 2
+    assert (
+        experiments.main(
+            ["--build-dir", str(BUILD_DIR), "--scenarios", str(tmp_path), "--only", "exp2", "--seeds", "1"]
+        )
+        == 2
+    )
     assert "exp2.json" in capsys.readouterr().err
 
 
@@ -56,7 +61,7 @@ def test_paired_interval_on_known_samples():
     # Differences 1, 2, 3: mean 2, sd 1, t(0.975, 2) = 4.303 -> half-width 2.484.
     p = experiments.paired([2.0, 4.0, 6.0], [1.0, 2.0, 3.0])
     assert p.diff == pytest.approx(2.0)
-    assert p.hi - p.diff == pytest.approx(4.303 / 3 ** 0.5, rel=1e-3)
+    assert p.hi - p.diff == pytest.approx(4.303 / 3**0.5, rel=1e-3)
     assert experiments.t_quantile_975(100) == pytest.approx(1.984, abs=1e-3)
     assert p.cbla == pytest.approx(4.0) and p.random == pytest.approx(2.0)
     with pytest.raises(ValueError):
@@ -73,6 +78,6 @@ def test_exp2_variants_move_the_entry_and_the_person(tmp_path):
     at1m = json.loads(experiments.write_exp2_variant(vs["exp2_at100cm"], EXP2, tmp_path).read_text())
     occ = at1m["occupants"][0]
     x, y = occ["waypoints"][0][1:]
-    assert (x ** 2 + y ** 2) ** 0.5 - occ["radius_m"] == pytest.approx(1.0)
+    assert (x**2 + y**2) ** 0.5 - occ["radius_m"] == pytest.approx(1.0)
     half = json.loads(experiments.write_exp2_variant(vs["exp2_phase50"], EXP2, tmp_path).read_text())
     assert half["occupants"][0]["enter_s"] % experiments.TENTACLE_PERIOD_S == pytest.approx(6.25)

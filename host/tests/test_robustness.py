@@ -2,6 +2,7 @@
 and the real python-can socketcand client: strict numbers in scenarios and
 on the command line, client frames queued (or refused and counted) instead of
 silently lost, silent connections reaped so a fresh client gets in."""
+
 from __future__ import annotations
 
 import json
@@ -43,12 +44,15 @@ def _set_field(text: str, key: str, value: str) -> str:
     return json.dumps(d).replace('"@@"', value)
 
 
-@pytest.mark.parametrize("key,value,message", [
-    ("duration_s", "1e999", "number overflow"),   # used to abort (std::out_of_range, exit 134)
-    ("seed", "1.5", "whole number"),              # used to run as seed 1
-    ("seed", "-1", "seed"),
-    ("telemetry_every", "2.5", "whole number"),
-])
+@pytest.mark.parametrize(
+    "key,value,message",
+    [
+        ("duration_s", "1e999", "number overflow"),  # used to abort (std::out_of_range, exit 134)
+        ("seed", "1.5", "whole number"),  # used to run as seed 1
+        ("seed", "-1", "seed"),
+        ("telemetry_every", "2.5", "whole number"),
+    ],
+)
 def test_scenario_numbers_are_strict(tmp_path, key, value, message):
     p = exp2_with(tmp_path, lambda t: _set_field(t, key, value))
     r = run_sim(p, "--out", tmp_path / "o", "--quiet", "--duration", "1")
@@ -56,15 +60,25 @@ def test_scenario_numbers_are_strict(tmp_path, key, value, message):
     assert message in r.stderr and "terminate" not in r.stderr, r.stderr
 
 
-@pytest.mark.parametrize("option,value", [
-    ("--duration", "0x10"), ("--duration", "10s"), ("--duration", "inf"), ("--duration", "nan"),
-    ("--seed", "1.5"), ("--seed", "0x10"), ("--seed", "99999999999"),
-    ("--socketcand", "127.0.0.1:abc"),     # used to bind a random port and exit 0
-    ("--socketcand", "127.0.0.1:29652x"),  # used to bind 29652
-    ("--socketcand", "localhostx:29652"),  # used to exit 1
-    ("--socketcand", "127.0.0.1:70000"), ("--socketcand", "127.0.0.1:"), ("--socketcand", ":29652"),
-    ("--socketcand", "127.0.0.1:-1"),
-])
+@pytest.mark.parametrize(
+    "option,value",
+    [
+        ("--duration", "0x10"),
+        ("--duration", "10s"),
+        ("--duration", "inf"),
+        ("--duration", "nan"),
+        ("--seed", "1.5"),
+        ("--seed", "0x10"),
+        ("--seed", "99999999999"),
+        ("--socketcand", "127.0.0.1:abc"),  # used to bind a random port and exit 0
+        ("--socketcand", "127.0.0.1:29652x"),  # used to bind 29652
+        ("--socketcand", "localhostx:29652"),  # used to exit 1
+        ("--socketcand", "127.0.0.1:70000"),
+        ("--socketcand", "127.0.0.1:"),
+        ("--socketcand", ":29652"),
+        ("--socketcand", "127.0.0.1:-1"),
+    ],
+)
 def test_command_line_numbers_are_strict(tmp_path, option, value):
     r = run_sim("exp2", "--out", tmp_path / "o", "--quiet", "--duration", "1", option, value, timeout=20)
     assert r.returncode == 2, (option, value, r.returncode, r.stderr)
@@ -126,8 +140,9 @@ def test_a_56_frame_transfer_and_back_to_back_config_sets_get_through(tmp_path):
         bus = socketcand_bus(port)
         time.sleep(0.3)
         for node in (0, 1):
-            msg = cbus.pb.ConfigSet(node=node, values=[cbus.pb.ParamValue(id=BY_NAME[k], value=v)
-                                                       for k, v in values[node].items()])
+            msg = cbus.pb.ConfigSet(
+                node=node, values=[cbus.pb.ParamValue(id=BY_NAME[k], value=v) for k, v in values[node].items()]
+            )
             assert len(msg.values) == 20
             for f in cbus.message_frames(msg, source=126, destination=board, transfer_id=node):
                 bus.send(f.to_can())
@@ -171,8 +186,9 @@ def test_frames_beyond_the_inbox_are_refused_and_counted(tmp_path):
     sc = summary["socketcand"]
     assert sc["inbox_overflow"] > 0, sc
     assert sc["frames_from_clients"] + sc["inbox_overflow"] == sent, sc
-    assert sc["frames_to_bus"] + sc["frames_waiting_at_end"] == sc["frames_from_clients"], \
+    assert sc["frames_to_bus"] + sc["frames_waiting_at_end"] == sc["frames_from_clients"], (
         "what the inbox took reached the bus, or was still waiting when the run ended"
+    )
 
 
 def test_silent_connections_do_not_lock_clients_out(tmp_path):
@@ -213,6 +229,7 @@ def test_silent_connections_do_not_lock_clients_out(tmp_path):
 # ------------------------------------------------------------------ host tool
 def test_decode_fails_on_an_empty_jsonl_and_a_cut_blf(tmp_path):
     from cbla.cli import EXIT_FILE
+
     empty = tmp_path / "empty.jsonl"
     empty.write_text("")
     p = cli("decode", empty)
@@ -221,8 +238,9 @@ def test_decode_fails_on_an_empty_jsonl_and_a_cut_blf(tmp_path):
     with can.Logger(str(blf)) as w:
         for k in range(3000):
             for f in cbus.message_frames(cbus.pb.Heartbeat(uptime_s=k, config_version=5), 3, 0, k % 32):
-                w.on_message_received(can.Message(timestamp=1000.0 + k * 0.01, arbitration_id=f.id,
-                                                  is_extended_id=True, data=f.data))
+                w.on_message_received(
+                    can.Message(timestamp=1000.0 + k * 0.01, arbitration_id=f.id, is_extended_id=True, data=f.data)
+                )
     assert cli("decode", blf).returncode == EXIT_OK
     data = blf.read_bytes()
     cut = tmp_path / "cut.blf"
@@ -232,12 +250,15 @@ def test_decode_fails_on_an_empty_jsonl_and_a_cut_blf(tmp_path):
     assert p.stdout.count("heartbeat") > 0, "what could be read is still written"
 
 
-@pytest.mark.parametrize("extra", [["--retries", "1000000"], ["--retries", "11"], ["--retries", "-1"],
-                                   ["--timeout", "0.001"], ["--timeout", "1e9"]])
+@pytest.mark.parametrize(
+    "extra",
+    [["--retries", "1000000"], ["--retries", "11"], ["--retries", "-1"], ["--timeout", "0.001"], ["--timeout", "1e9"]],
+)
 def test_request_retries_and_timeouts_are_bounded(extra):
     from test_cli_support import free_port
 
     from cbla.cli import EXIT_USAGE
+
     port = free_port()  # nothing listens: the arguments are refused before the bus
     for cmd in (["config", "get", "1", "0"], ["tree", "1", "0"]):
         p = cli("--bus-kwargs", f"port={port}", *cmd, *extra, timeout=10)
@@ -248,30 +269,47 @@ def test_host_id_must_not_be_a_board_id(tmp_path):
     from test_cli_support import free_port
 
     from cbla.cli import EXIT_USAGE
+
     p = cli("--host-id", "5", "--bus-kwargs", f"port={free_port()}", "config", "get", "5", "0", timeout=10)
     assert p.returncode == EXIT_USAGE and "--host-id 5" in p.stderr, p.stderr
     # A board elsewhere on the bus already uses the host id: say so, do not blame the board asked.
     board = json.loads((REPO / "scenarios" / "exp2.json").read_text())["boards"][0]["id"]
     with simulator(tmp_path / "run", "exp2", duration=30) as (port, _proc):
         time.sleep(1.2)
-        p = cli("--host-id", str(board), *bus_args(port), "config", "get", "99", "0", "--retries", "0",
-                "--timeout", "1.5", timeout=20)
+        p = cli(
+            "--host-id",
+            str(board),
+            *bus_args(port),
+            "config",
+            "get",
+            "99",
+            "0",
+            "--retries",
+            "0",
+            "--timeout",
+            "1.5",
+            timeout=20,
+        )
     assert p.returncode == EXIT_USAGE and f"host id {board}" in p.stderr, (p.returncode, p.stderr)
 
 
-@pytest.mark.parametrize("args,code", [
-    (["config", "get", "0x10", "0"], 2),                  # used to be board 16
-    (["config", "get", "1_0", "0"], 2),
-    (["config", "set", "1", "0", "kga_window=1.5"], 2),   # an integer parameter
-    (["config", "set", "1", "0", "ridge=inf"], 2),
-    (["config", "set", "1", "0", "ridge=0x1p-3"], 2),
-    (["config", "set", "1", "0", "telemetry_decimation=0x10"], 2),
-    (["-b", "1e6", "boards"], 2),
-    (["boards", "--wait", "inf"], 2),
-    (["--host-id", "0x7e", "boards"], 2),
-])
+@pytest.mark.parametrize(
+    "args,code",
+    [
+        (["config", "get", "0x10", "0"], 2),  # used to be board 16
+        (["config", "get", "1_0", "0"], 2),
+        (["config", "set", "1", "0", "kga_window=1.5"], 2),  # an integer parameter
+        (["config", "set", "1", "0", "ridge=inf"], 2),
+        (["config", "set", "1", "0", "ridge=0x1p-3"], 2),
+        (["config", "set", "1", "0", "telemetry_decimation=0x10"], 2),
+        (["-b", "1e6", "boards"], 2),
+        (["boards", "--wait", "inf"], 2),
+        (["--host-id", "0x7e", "boards"], 2),
+    ],
+)
 def test_cli_numbers_are_strict(args, code):
     from test_cli_support import free_port
+
     p = cli("--bus-kwargs", f"port={free_port()}", *args, timeout=10)  # nothing listens: refused before the bus
     assert p.returncode == code, (args, p.returncode, p.stderr)
 
@@ -280,14 +318,20 @@ def test_a_fractional_port_is_not_rounded():
     from test_cli_support import free_port
 
     from cbla.cli import EXIT_INTERFACE
+
     p = cli("--bus-kwargs", f"port={free_port()}.5", "boards", "--wait", "0.2", timeout=10)
     assert p.returncode == EXIT_INTERFACE and "port" in p.stderr, (p.returncode, p.stderr)
 
 
 def _row(n: int) -> dict:
-    return {"name": f"row{n}", "duration_s": 1, "seed": 1, "idle": True,
-            "boards": [{"id": i + 1, "position": [1.2 * i, 0], "nodes": ["protocell"]} for i in range(n)],
-            "bus": {"enabled": True}}
+    return {
+        "name": f"row{n}",
+        "duration_s": 1,
+        "seed": 1,
+        "idle": True,
+        "boards": [{"id": i + 1, "position": [1.2 * i, 0], "nodes": ["protocell"]} for i in range(n)],
+        "bus": {"enabled": True},
+    }
 
 
 def test_a_row_of_78_boards_runs_and_127_are_refused(tmp_path):

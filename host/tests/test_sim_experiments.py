@@ -6,6 +6,7 @@ benchmark. A check the engine does not meet (exp1's rise to the bright range)
 is printed as MISSED by the benchmark and is not asserted here. Build first;
 CBLA_BUILD_DIR points at the build tree (test_cli_support: default build/native).
 """
+
 from __future__ import annotations
 
 import csv
@@ -128,8 +129,15 @@ def test_same_seed_same_run(tmp_path):
 
 def test_bad_scenario_exits_2_with_a_message(tmp_path):
     bad = tmp_path / "bad.json"
-    bad.write_text(json.dumps({"duration_s": 10, "boards": [{"id": 1, "nodes": ["protocell"]}],
-                               "params": {"protocell": {"kga_window": 999}}}))
+    bad.write_text(
+        json.dumps(
+            {
+                "duration_s": 10,
+                "boards": [{"id": 1, "nodes": ["protocell"]}],
+                "params": {"protocell": {"kga_window": 999}},
+            }
+        )
+    )
     r = subprocess.run([str(SIM), str(bad), "--out", str(tmp_path / "o")], capture_output=True, text=True)
     assert r.returncode == 2
     assert "kga_window" in r.stderr
@@ -162,8 +170,11 @@ def test_row4_boards_wake_as_the_occupant_passes(tmp_path):
     for r in runs:
         t = r["wake_order"][0]["left_idle_at_s"]
         resting = [b for b in (1, 2, 3, 4) if r["entry"]["nodes"][f"{b}/protocell"]["idle_at_entry"]]
-        awake = {b: t[f"{b}/protocell"] for b in resting
-                 if t[f"{b}/protocell"] is not None and 300.0 <= t[f"{b}/protocell"] <= 312.0}
+        awake = {
+            b: t[f"{b}/protocell"]
+            for b in resting
+            if t[f"{b}/protocell"] is not None and 300.0 <= t[f"{b}/protocell"] <= 312.0
+        }
         seen.append(awake)
         resting_total += len(resting)
         woke += len(awake)
@@ -195,8 +206,9 @@ def test_thinned_output_leaves_the_results_alone(tmp_path):
 
 def test_bad_thinning_arguments_are_refused(tmp_path):
     for bad in ("0", "-3", "2.5", "many"):
-        r = subprocess.run([str(SIM), "exp1", "--out", str(tmp_path / "o"), "--steps-every", bad],
-                           capture_output=True, text=True)
+        r = subprocess.run(
+            [str(SIM), "exp1", "--out", str(tmp_path / "o"), "--steps-every", bad], capture_output=True, text=True
+        )
         assert r.returncode == 2 and "--steps-every" in r.stderr, (bad, r.stderr)
     r = subprocess.run([str(SIM), "--help"], capture_output=True, text=True)
     assert r.returncode == 0 and "--steps-every" in r.stdout and "--no-bus-log" in r.stdout

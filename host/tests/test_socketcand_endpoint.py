@@ -225,10 +225,18 @@ def test_abrupt_disconnects_are_fine(server):
 def test_can_logger_cli_records_a_readable_log(server, tmp_path):
     log = tmp_path / "bus.log"
     cmd = [
-        sys.executable, "-m", "can.logger",
-        "-i", "socketcand", "-c", "can0",
-        "--bus-kwargs", f"host={server.host}", f"port={server.port}",
-        "-f", str(log),
+        sys.executable,
+        "-m",
+        "can.logger",
+        "-i",
+        "socketcand",
+        "-c",
+        "can0",
+        "--bus-kwargs",
+        f"host={server.host}",
+        f"port={server.port}",
+        "-f",
+        str(log),
     ]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(2.0)

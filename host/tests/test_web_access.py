@@ -2,6 +2,7 @@
 client drives it in-process, so a non-loopback policy is tested without
 listening anywhere) and a real python-can bus (the `virtual` interface):
 denied requests must not put a single frame on the bus."""
+
 import itertools
 import json
 
@@ -23,8 +24,16 @@ class App:
         self.board_side = can.Bus(interface="virtual", channel=channel)  # what a board would hear
         self.access = Access(allow_config, bind)
         self.view = LiveView()
-        self.web = WebApp(self.bus, self.view, self.access, host_id=126, request_timeout=0.1, request_retries=0,
-                         tree_timeout=0.2, tree_retries=0)
+        self.web = WebApp(
+            self.bus,
+            self.view,
+            self.access,
+            host_id=126,
+            request_timeout=0.1,
+            request_retries=0,
+            tree_timeout=0.2,
+            tree_retries=0,
+        )
         self.web.start()
         host = "127.0.0.1" if is_loopback(bind) else bind
         self.client = TestClient(self.web.app, base_url=f"http://{host}:8080")
@@ -52,6 +61,7 @@ def app_factory():
     def make(allow_config: bool, bind: str = "127.0.0.1") -> App:
         apps.append(App(allow_config, bind))
         return apps[-1]
+
     yield make
     for a in apps:
         a.close()
@@ -100,13 +110,17 @@ def test_configuration_needs_the_token(app_factory):
 def test_bad_configuration_values_are_refused_before_the_bus(app_factory):
     a = app_factory(allow_config=True)
     h = {"X-CBLA-Token": a.access.token}
-    cases = [(b"not json", 400), (json.dumps({"values": {"no_such_param": 1}}).encode(), 404),
-             (json.dumps({"values": {"ridge": "abc"}}).encode(), 400), (json.dumps({"values": [1, 2]}).encode(), 400),
-             (b"x" * 20000, 413)]
+    cases = [
+        (b"not json", 400),
+        (json.dumps({"values": {"no_such_param": 1}}).encode(), 404),
+        (json.dumps({"values": {"ridge": "abc"}}).encode(), 400),
+        (json.dumps({"values": [1, 2]}).encode(), 400),
+        (b"x" * 20000, 413),
+    ]
     for body, status in cases:
         assert a.client.post("/api/config/1/0", content=body, headers=h).status_code == status, body[:40]
-    assert a.client.post("/api/config/0/0", content=SET_BODY, headers=h).status_code == 404   # board 0
-    assert a.client.post("/api/config/1/4", content=SET_BODY, headers=h).status_code == 404   # node 4
+    assert a.client.post("/api/config/0/0", content=SET_BODY, headers=h).status_code == 404  # board 0
+    assert a.client.post("/api/config/1/4", content=SET_BODY, headers=h).status_code == 404  # node 4
     assert a.sent_kinds() == []
 
 

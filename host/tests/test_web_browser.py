@@ -8,6 +8,7 @@ waking after the walker (screenshot), tree, configuration, access, download,
 and last the simulator stopping (stale boards, bus lost). Set
 CBLA_WEB_SCREENSHOT=docs/images/web.png to refresh the README's picture.
 """
+
 import json
 import math
 import os
@@ -26,8 +27,9 @@ from web_support import WebServer, chrome, short_row_scenario, wait_for
 from cbla.cli import EXIT_OK, EXIT_REJECTED
 from cbla.records import NODE_NAMES
 
-pytestmark = pytest.mark.skipif(not sim_binary().exists(),
-                                reason=f"cbla-sim not built at {sim_binary()} (set CBLA_BUILD_DIR)")
+pytestmark = pytest.mark.skipif(
+    not sim_binary().exists(), reason=f"cbla-sim not built at {sim_binary()} (set CBLA_BUILD_DIR)"
+)
 
 WALK_AT_S = 20.0
 DURATION_S = 70.0
@@ -50,9 +52,22 @@ def live(tmp_path_factory):
     lv.positions = {b["id"]: b["position"] for b in json.loads(lv.scenario.read_text())["boards"]}
     lv.run = tmp / "run"
     lv.sim_port = free_port()
-    lv.sim = subprocess.Popen([str(sim_binary()), str(lv.scenario), "--out", str(lv.run), "--realtime", "--quiet",
-                               "--socketcand", f"127.0.0.1:{lv.sim_port}"],
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
+    lv.sim = subprocess.Popen(
+        [
+            str(sim_binary()),
+            str(lv.scenario),
+            "--out",
+            str(lv.run),
+            "--realtime",
+            "--quiet",
+            "--socketcand",
+            f"127.0.0.1:{lv.sim_port}",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=REPO,
+    )
     servers, driver = [], None
     try:
         wait_port(lv.sim_port, lv.sim)
@@ -85,16 +100,22 @@ def js(lv, script, *args):
 
 
 def tiles(lv) -> dict:
-    return js(lv, """return [...document.querySelectorAll('.board')].map(b => ({
+    return js(
+        lv,
+        """return [...document.querySelectorAll('.board')].map(b => ({
         id: +b.dataset.board, cls: b.className, col: b.style.gridColumn, row: b.style.gridRow,
         nodes: [...b.querySelectorAll('.node')].map(n => [n.querySelector('.node-name').textContent, n.dataset.mode]),
         counters: Object.fromEntries([...b.querySelectorAll('td[data-key]')].map(c => [c.dataset.key, c.textContent]))
-    }))""")
+    }))""",
+    )
 
 
 def node_mode(lv, board: int, node: int):
-    return js(lv, f"const n = document.querySelector('.node[data-board=\"{board}\"][data-node=\"{node}\"]');"
-                  "return n ? n.dataset.mode : null;")
+    return js(
+        lv,
+        f'const n = document.querySelector(\'.node[data-board="{board}"][data-node="{node}"]\');'
+        "return n ? n.dataset.mode : null;",
+    )
 
 
 def cli_json(lv, *args):
@@ -107,8 +128,11 @@ def test_web_board_list_matches_the_scenario(live):
     wait_for(lambda: [t for t in tiles(lv) if "not-heard" not in t["cls"]], 15, message="a heard board")
     shown = tiles(lv)  # the layout's boards are on the page from the start, heard or not
     assert sorted(t["id"] for t in shown) == lv.board_ids
-    wait_for(lambda: all("not-heard" not in t["cls"] and len(t["nodes"]) == 4 for t in tiles(lv)), 10,
-             message="every scenario board heard")
+    wait_for(
+        lambda: all("not-heard" not in t["cls"] and len(t["nodes"]) == 4 for t in tiles(lv)),
+        10,
+        message="every scenario board heard",
+    )
     shown = {t["id"]: t for t in tiles(lv)}
     # laid out by position: the row's x order is the column order
     by_x = sorted(lv.board_ids, key=lambda b: lv.positions[b][0])
@@ -128,8 +152,11 @@ def test_web_board_list_matches_the_scenario(live):
 def test_web_node_rests_then_wakes_after_the_entry(live):
     lv = live
     By = lv.By
-    wait_for(lambda: node_mode(lv, 1, 0) == "idle", WALK_AT_S - 2 - sim_time(lv),
-             message="board 1's Protocell resting before the walker comes")
+    wait_for(
+        lambda: node_mode(lv, 1, 0) == "idle",
+        WALK_AT_S - 2 - sim_time(lv),
+        message="board 1's Protocell resting before the walker comes",
+    )
     lv.seen["idle_before_entry_at"] = sim_time(lv)
     assert sim_time(lv) < WALK_AT_S
     wait_for(lambda: sim_time(lv) >= WALK_AT_S, 30)
@@ -140,8 +167,7 @@ def test_web_node_rests_then_wakes_after_the_entry(live):
     wait_for(lambda: node_mode(lv, 1, 0) == "active", 12, message="board 1's Protocell awake after the walker")
     lv.seen["board1_active_at"] = sim_time(lv)
     # the walker goes on along the row: the other Protocells wake too
-    wait_for(lambda: all(node_mode(lv, b, 0) == "active" for b in lv.board_ids), 8,
-             message="all Protocells awake")
+    wait_for(lambda: all(node_mode(lv, b, 0) == "active" for b in lv.board_ids), 8, message="all Protocells awake")
     lv.seen["bus_fps"] = float(lv.driver.find_element(By.ID, "bus-fps").text)
     lv.seen["bus_load"] = float(lv.driver.find_element(By.ID, "bus-load").text)
     # the charts carry what the page has heard: action value and mean error lines
@@ -153,10 +179,13 @@ def test_web_node_rests_then_wakes_after_the_entry(live):
 
 
 def shown_tree(lv) -> dict:
-    return js(lv, """const t = document.getElementById('tree');
+    return js(
+        lv,
+        """const t = document.getElementById('tree');
         return {dump: t.dataset.dumpId, regions: [...t.querySelectorAll('g.region')].map(g => ({
             id: +g.dataset.regionId, exemplars: +g.dataset.exemplars, leaf: g.classList.contains('leaf'),
-            text: [...g.querySelectorAll('text')].map(x => x.textContent)}))}""")
+            text: [...g.querySelectorAll('text')].map(x => x.textContent)}))}""",
+    )
 
 
 def assert_tree_shown_equals(shown: dict, dump: dict) -> None:
@@ -210,9 +239,12 @@ def test_web_tree_equals_cbla_tree(live):
 
 
 def config_inputs(lv, board: int, node: int) -> dict:
-    return js(lv, f"const t = document.getElementById('config-table');"
-                  f"if (t.dataset.board !== '{board}' || t.dataset.node !== '{node}') return {{}};"
-                  "return Object.fromEntries([...t.querySelectorAll('input')].map(i => [i.name, i.value]))")
+    return js(
+        lv,
+        f"const t = document.getElementById('config-table');"
+        f"if (t.dataset.board !== '{board}' || t.dataset.node !== '{node}') return {{}};"
+        "return Object.fromEntries([...t.querySelectorAll('input')].map(i => [i.name, i.value]))",
+    )
 
 
 def set_input(lv, name: str, value: str) -> None:
@@ -231,8 +263,11 @@ def test_web_refused_config_shows_the_boards_reason(live):
         assert math.isclose(float(shown[k]), v, rel_tol=5e-4, abs_tol=1e-9), k
     set_input(lv, "split_threshold", "1")
     lv.driver.find_element(By.ID, "config-apply").click()
-    result = wait_for(lambda: (t := lv.driver.find_element(By.ID, "config-result").text).startswith("refused") and t,
-                      10, message="the refusal on the page")
+    result = wait_for(
+        lambda: (t := lv.driver.find_element(By.ID, "config-result").text).startswith("refused") and t,
+        10,
+        message="the refusal on the page",
+    )
     p = cli(*bus_args(lv.sim_port), "--host-id", OTHER_HOST, "config", "set", "2", "1", "split_threshold=1")
     assert p.returncode == EXIT_REJECTED
     reason = p.stderr.split("board rejected the request: ", 1)[1].strip()
@@ -244,8 +279,11 @@ def test_web_refused_config_shows_the_boards_reason(live):
     set_input(lv, "split_threshold", shown["split_threshold"])
     set_input(lv, "ridge", "0.002")
     lv.driver.find_element(By.ID, "config-apply").click()
-    wait_for(lambda: lv.driver.find_element(By.ID, "config-result").text.startswith("accepted"), 10,
-             message="the accepted change")
+    wait_for(
+        lambda: lv.driver.find_element(By.ID, "config-result").text.startswith("accepted"),
+        10,
+        message="the accepted change",
+    )
     now = cli_json(lv, "config", "get", "2", "1", "--json")
     assert math.isclose(now["values"]["ridge"], 0.002, rel_tol=1e-6)
     assert now["config_version"] != before["config_version"]
@@ -253,8 +291,12 @@ def test_web_refused_config_shows_the_boards_reason(live):
 
 
 def http(method: str, url: str, body: dict | None = None, headers: dict | None = None) -> int:
-    req = urllib.request.Request(url, method=method, data=None if body is None else json.dumps(body).encode(),
-                                 headers={"Content-Type": "application/json", **(headers or {})})
+    req = urllib.request.Request(
+        url,
+        method=method,
+        data=None if body is None else json.dumps(body).encode(),
+        headers={"Content-Type": "application/json", **(headers or {})},
+    )
     try:
         with urllib.request.urlopen(req, timeout=10) as r:
             return r.status
@@ -322,7 +364,7 @@ def test_web_boards_turn_stale_when_the_bus_falls_silent(live):
 
 def test_web_ctrl_c_and_sigterm_stop_the_server_with_a_page_open(live):
     lv = live
-    assert lv.driver.current_url.startswith(lv.ro.base)   # this page's event stream is open
+    assert lv.driver.current_url.startswith(lv.ro.base)  # this page's event stream is open
     for server, sig in ((lv.ro, signal.SIGINT), (lv.cfg, signal.SIGTERM)):
         t = time.monotonic()
         assert stop(server.proc, sig) == EXIT_OK

@@ -1,5 +1,6 @@
 """`cbla web` on the command line: help, and the errors it reports before
 serving anything (layout file, busy port, no bus)."""
+
 import argparse
 import json
 import socket
@@ -36,10 +37,20 @@ def test_layout_from_a_scenario_and_from_a_table(tmp_path):
     assert load_layout(f) == {7: (1.0, 2.0), 9: (-3.5, 0.0)}
 
 
-@pytest.mark.parametrize("content,message", [
-    ("{", "malformed layout"), ("[1, 2]", "JSON object"), ('{"x1": [0, 0]}', "position"),
-    ('{"1": [0]}', "position"), ('{"1": [0, "a"]}', "position"), ('{"1": [0, NaN]}', "position"),
-    ('{"0": [0, 0]}', "board id"), ('{"200": [0, 0]}', "board id"), ('{"1": [0, 0, 0]}', "position")])
+@pytest.mark.parametrize(
+    "content,message",
+    [
+        ("{", "malformed layout"),
+        ("[1, 2]", "JSON object"),
+        ('{"x1": [0, 0]}', "position"),
+        ('{"1": [0]}', "position"),
+        ('{"1": [0, "a"]}', "position"),
+        ('{"1": [0, NaN]}', "position"),
+        ('{"0": [0, 0]}', "board id"),
+        ('{"200": [0, 0]}', "board id"),
+        ('{"1": [0, 0, 0]}', "position"),
+    ],
+)
 def test_bad_layout_files_are_refused(tmp_path, content, message):
     f = tmp_path / "layout.json"
     f.write_text(content)
@@ -66,7 +77,9 @@ def test_busy_port_and_missing_bus():
     assert p.returncode == EXIT_NO_BUS and "cannot connect to socketcand" in p.stderr
 
 
-@pytest.mark.parametrize("args", [["--port", "0"], ["--port", "70000"], ["--push-interval", "0"],
-                                  ["--keep-frames", "10"], ["--stale-after", "-1"]])
+@pytest.mark.parametrize(
+    "args",
+    [["--port", "0"], ["--port", "70000"], ["--push-interval", "0"], ["--keep-frames", "10"], ["--stale-after", "-1"]],
+)
 def test_bad_arguments(args):
     assert main(["web", *args]) == EXIT_USAGE

@@ -1,6 +1,7 @@
 """What `cbla web` makes of frames: LiveView fed with frames from the real
 encoder (cbla.bus), decoded by the real decoder; a settable clock stands in
 for time so rates and staleness are exact."""
+
 import json
 import math
 
@@ -22,8 +23,9 @@ class Clock:
 
 
 def frames(msg, source, destination=0, tid=0):
-    return [f.to_can(timestamp=0.0) for f in cb.message_frames(msg, source=source, destination=destination,
-                                                               transfer_id=tid)]
+    return [
+        f.to_can(timestamp=0.0) for f in cb.message_frames(msg, source=source, destination=destination, transfer_id=tid)
+    ]
 
 
 def feed(view, msg, source, **kw):
@@ -38,6 +40,7 @@ def heartbeat(modes, **kw):
 def strict(text):
     def no_constants(name):
         raise ValueError(f"not JSON: {name}")
+
     return json.loads(text, parse_constant=no_constants)
 
 
@@ -46,15 +49,20 @@ def test_heartbeat_and_telemetry_make_boards_and_nodes():
     v = LiveView(clock=clock)
     feed(v, heartbeat([pb.ENGINE_IDLE, pb.ENGINE_ACTIVE, pb.ENGINE_ABSENT, pb.ENGINE_ABSENT], tx_overflow=2), 5)
     clock.t += 0.5
-    feed(v, pb.StepTelemetry(node=1, step=9, m=[2.0], action_value=0.25, mean_error=1.5, idle=True, region=3,
-                             region_count=5), 5)
+    feed(
+        v,
+        pb.StepTelemetry(
+            node=1, step=9, m=[2.0], action_value=0.25, mean_error=1.5, idle=True, region=3, region_count=5
+        ),
+        5,
+    )
     s = strict(to_json(v.snapshot(0)))
     assert s["board_ids"] == [5]
     b = s["boards"][0]
     assert b["heartbeat"]["tx_overflow"] == 2 and b["heartbeat"]["config_version"] == 3
     assert b["last_heard"] == 0.5
     nodes = {n["index"]: n for n in b["nodes"]}
-    assert sorted(nodes) == [0, 1]                        # absent slots are not nodes
+    assert sorted(nodes) == [0, 1]  # absent slots are not nodes
     assert nodes[0]["mode"] == "idle" and nodes[0]["name"] == "protocell"
     # the newer telemetry says idle, over the heartbeat's "active"
     assert nodes[1]["mode"] == "idle" and nodes[1]["action"] == 2.0 and nodes[1]["step"] == 9
@@ -70,10 +78,24 @@ def test_heartbeat_and_telemetry_make_boards_and_nodes():
 
 def test_non_finite_values_reach_the_page_as_null():
     v = LiveView(clock=Clock())
-    feed(v, pb.StepTelemetry(node=0, step=1, m=[float("nan")], action_value=float("inf"),
-                             mean_error=float("-inf")), 2)
-    feed(v, pb.TreeRegion(dump_id=4, node=0, region_index=0, region_count=1, region_id=0, parent=255, left=255,
-                          right=255, mean_error=float("nan"), is_leaf=True), 2, destination=126)
+    feed(v, pb.StepTelemetry(node=0, step=1, m=[float("nan")], action_value=float("inf"), mean_error=float("-inf")), 2)
+    feed(
+        v,
+        pb.TreeRegion(
+            dump_id=4,
+            node=0,
+            region_index=0,
+            region_count=1,
+            region_id=0,
+            parent=255,
+            left=255,
+            right=255,
+            mean_error=float("nan"),
+            is_leaf=True,
+        ),
+        2,
+        destination=126,
+    )
     n = strict(to_json(v.snapshot(0)))["boards"][0]["nodes"][0]
     assert n["action"] is None and n["action_value"] is None and n["mean_error"] is None
     assert n["points"][0][1:4] == [None, None, None]
@@ -87,8 +109,11 @@ def test_bad_frames_are_counted_not_boards():
     assert len(good) > 1
     bad_crc = list(good)
     last = bad_crc[-1]
-    bad_crc[-1] = can.Message(arbitration_id=last.arbitration_id, is_extended_id=True,
-                              data=bytes([last.data[0] ^ 0xFF]) + bytes(last.data[1:]))
+    bad_crc[-1] = can.Message(
+        arbitration_id=last.arbitration_id,
+        is_extended_id=True,
+        data=bytes([last.data[0] ^ 0xFF]) + bytes(last.data[1:]),
+    )
     for m in bad_crc:
         v.on_frame(m)
     v.on_frame(can.Message(arbitration_id=0x123, is_extended_id=False, data=b"\x01"))
@@ -109,13 +134,25 @@ def test_requests_of_hosts_are_not_boards():
 
 def test_tree_dumps_are_kept_whoever_asked():
     v = LiveView(clock=Clock())
-    regions = [pb.TreeRegion(dump_id=9, node=2, region_index=i, region_count=3, region_id=i,
-                             parent=255 if i == 0 else 0, left=1 if i == 0 else 255, right=2 if i == 0 else 255,
-                             exemplar_count=10 * i, is_leaf=i > 0, coefficients=[0.5] * 5 if i else [])
-               for i in range(3)]
+    regions = [
+        pb.TreeRegion(
+            dump_id=9,
+            node=2,
+            region_index=i,
+            region_count=3,
+            region_id=i,
+            parent=255 if i == 0 else 0,
+            left=1 if i == 0 else 255,
+            right=2 if i == 0 else 255,
+            exemplar_count=10 * i,
+            is_leaf=i > 0,
+            coefficients=[0.5] * 5 if i else [],
+        )
+        for i in range(3)
+    ]
     for i, r in enumerate(regions[:2]):
         feed(v, r, 4, destination=125, tid=i)
-    assert v.latest_tree(4, 2) is None                 # incomplete
+    assert v.latest_tree(4, 2) is None  # incomplete
     feed(v, regions[2], 4, destination=125, tid=2)
     d = v.latest_tree(4, 2)
     assert d is not None and d["dump_id"] == 9 and [r["exemplar_count"] for r in d["regions"]] == [0, 10, 20]
@@ -129,11 +166,11 @@ def test_rates_and_load_over_the_last_second():
     assert len(msgs) == 1
     bits = frame_bits(msgs[0].arbitration_id, bytes(msgs[0].data))
     clock.t += 5.0
-    for i in range(300):          # 100 frames in one second, then 200 in the last one
+    for i in range(300):  # 100 frames in one second, then 200 in the last one
         clock.t += 0.01 if i < 100 else 0.005
         v.on_frame(msgs[0])
     bus = v.snapshot(0)["bus"]
-    assert 199 <= bus["frames_per_s"] <= 201       # the frame exactly 1 s old may count
+    assert 199 <= bus["frames_per_s"] <= 201  # the frame exactly 1 s old may count
     assert math.isclose(bus["load_pct"], 100 * bus["frames_per_s"] * bits / 500_000, rel_tol=1e-3)
     clock.t += 2.0
     assert v.snapshot(0)["bus"]["frames_per_s"] == 0
@@ -149,5 +186,5 @@ def test_download_ring_is_bounded():
         v.on_frame(msg)
     got, truncated = v.frames_since(0.0)
     assert len(got) == 50 and truncated
-    got, truncated = v.frames_since(7.05)   # the last 10 frames: all still kept
+    got, truncated = v.frames_since(7.05)  # the last 10 frames: all still kept
     assert len(got) == 10 and not truncated

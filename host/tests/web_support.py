@@ -1,5 +1,6 @@
 """Helpers for the `cbla web` tests (no tests here): a short live scenario,
 starting `cbla web`, headless Chromium from Debian driven by Selenium."""
+
 from __future__ import annotations
 
 import json
@@ -35,9 +36,13 @@ class WebServer:
         self.port = free_port()
         env = dict(os.environ)
         env.pop("CBLA_INTERFACE", None)
-        self.proc = subprocess.Popen([sys.executable, "-m", "cbla.cli", *bus_args(sim_port), "web",
-                                      "--port", str(self.port), *extra],
-                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "cbla.cli", *bus_args(sim_port), "web", "--port", str(self.port), *extra],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=env,
+        )
         self.token = None
         self.url = None
         end = time.monotonic() + 30
@@ -62,15 +67,24 @@ def chrome(download_dir: Path, width: int = 1900, height: int = 1000):
     from selenium.webdriver.chrome.service import Service
 
     if not (Path(CHROMIUM).exists() and Path(CHROMEDRIVER).exists()):
-        raise RuntimeError(f"headless Chromium not installed ({CHROMIUM}, {CHROMEDRIVER}): run tools/setup.sh "
-                           "as root (Debian packages chromium and chromium-driver)")
+        raise RuntimeError(
+            f"headless Chromium not installed ({CHROMIUM}, {CHROMEDRIVER}): run tools/setup.sh "
+            "as root (Debian packages chromium and chromium-driver)"
+        )
     opts = webdriver.ChromeOptions()
     opts.binary_location = CHROMIUM
-    for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
-              f"--window-size={width},{height}", "--hide-scrollbars"):
+    for a in (
+        "--headless=new",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-dev-shm-usage",
+        f"--window-size={width},{height}",
+        "--hide-scrollbars",
+    ):
         opts.add_argument(a)  # --no-sandbox: CI runs as root, where Chromium's sandbox cannot start
-    opts.add_experimental_option("prefs", {"download.default_directory": str(download_dir),
-                                           "download.prompt_for_download": False})
+    opts.add_experimental_option(
+        "prefs", {"download.default_directory": str(download_dir), "download.prompt_for_download": False}
+    )
     return webdriver.Chrome(service=Service(CHROMEDRIVER), options=opts)
 
 

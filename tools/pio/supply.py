@@ -66,8 +66,10 @@ def supply_scons(core: Path) -> None:
     version = scons_package_version(SCons.__version__)
     wanted = get_core_dependencies()["tool-scons"]
     if Version(version) not in SimpleSpec(wanted):
-        sys.exit(f"pio supply: PlatformIO wants tool-scons {wanted}; the installed SCons "
-                 f"{SCons.__version__} is {version} (fix the pins in tools/setup.sh)")
+        sys.exit(
+            f"pio supply: PlatformIO wants tool-scons {wanted}; the installed SCons "
+            f"{SCons.__version__} is {version} (fix the pins in tools/setup.sh)"
+        )
     dst = core / "packages" / "tool-scons"
     copy_tree(HERE / "tool-scons", dst)
     manifest = {
@@ -99,9 +101,11 @@ def main() -> None:
     ap.add_argument("--googletest", type=Path, required=True, help="GoogleTest source tree")
     ap.add_argument("--eigen", type=Path, required=True, help="folder holding Eigen/ (Eigen's headers)")
     args = ap.parse_args()
-    for label, tree, probe in (("nanopb", args.nanopb, "library.json"),
-                               ("googletest", args.googletest, "googletest/src/gtest-all.cc"),
-                               ("Eigen", args.eigen, "Eigen/Core")):
+    for label, tree, probe in (
+        ("nanopb", args.nanopb, "library.json"),
+        ("googletest", args.googletest, "googletest/src/gtest-all.cc"),
+        ("Eigen", args.eigen, "Eigen/Core"),
+    ):
         if not (tree / probe).is_file():
             sys.exit(f"pio supply: {label} sources not found ({tree / probe} missing); run tools/setup.sh")
 
@@ -112,8 +116,13 @@ def main() -> None:
     supply_library(args.libdeps_env_dir, args.nanopb, args.nanopb / "library.json", "nanopb")
     # ArduinoEigen keeps Eigen's headers in ArduinoEigen/Eigen/ under its
     # root, the folder on the include path; the same here.
-    supply_library(args.libdeps_env_dir, args.eigen / "Eigen", HERE / "arduinoeigen" / "library.json",
-                   "hideakitai", into="ArduinoEigen/Eigen")
+    supply_library(
+        args.libdeps_env_dir,
+        args.eigen / "Eigen",
+        HERE / "arduinoeigen" / "library.json",
+        "hideakitai",
+        into="ArduinoEigen/Eigen",
+    )
 
 
 if __name__ == "__main__":

@@ -46,8 +46,12 @@ DRIFTS = [
     ("platformio.ini", "-DPB_BUFFER_ONLY=1 -DPB_VALIDATE_UTF8=1", "-DPB_BUFFER_ONLY=1", "PB_VALIDATE_UTF8"),
     ("platformio.ini", "nanopb/Nanopb@0.4.7", "nanopb/Nanopb@0.4.9", "0.4.9"),
     ("platformio.ini", "board_build.f_cpu = 72000000L", "board_build.f_cpu = 96000000L", "f_cpu"),
-    ("platformio.ini", "build_src_flags =\n  -Wconversion -Wno-sign-conversion", "build_src_flags =\n  -Wconversion",
-     "-Wno-sign-conversion"),
+    (
+        "platformio.ini",
+        "build_src_flags =\n  -Wconversion -Wno-sign-conversion",
+        "build_src_flags =\n  -Wconversion",
+        "-Wno-sign-conversion",
+    ),
     ("cmake/firmware_flags.cmake", "-Wdouble-promotion -Wshadow)", "-Wdouble-promotion -Wshadow -Wundef)", "-Wundef"),
     ("cmake/firmware_flags.cmake", "-fno-threadsafe-statics)", ")", "-fno-threadsafe-statics"),
     ("cmake/firmware_flags.cmake", "set(CBLA_NANOPB_VERSION 0.4.7)", "set(CBLA_NANOPB_VERSION 0.4.8)", "0.4.8"),
@@ -69,17 +73,28 @@ def test_each_drift_is_reported(tmp_path, rel, old, new, word):
 
 def ctest_list(suites: dict) -> dict:
     """ctest --show-only=json-v1's shape: one test per case, the suite's binary as command."""
-    return {"tests": [{"name": case, "command": [f"/b/test/native/{suite}", f"--gtest_filter={case}"]}
-                      for suite, cases in suites.items() for case in cases]}
+    return {
+        "tests": [
+            {"name": case, "command": [f"/b/test/native/{suite}", f"--gtest_filter={case}"]}
+            for suite, cases in suites.items()
+            for case in cases
+        ]
+    }
 
 
 def pio_report(suites: dict, skipped=()) -> dict:
     """`pio test --json-output-path`'s shape (one teensy31 entry skipped, as PlatformIO writes it)."""
-    ran = [{"env_name": "native", "test_name": f"native/{s}", "status": "PASSED",
-            "test_cases": [{"name": c, "status": "PASSED"} for c in cases]} for s, cases in suites.items()]
+    ran = [
+        {
+            "env_name": "native",
+            "test_name": f"native/{s}",
+            "status": "PASSED",
+            "test_cases": [{"name": c, "status": "PASSED"} for c in cases],
+        }
+        for s, cases in suites.items()
+    ]
     ran += [{"env_name": "native", "test_name": f"native/{s}", "status": "SKIPPED", "test_cases": []} for s in skipped]
-    ran += [{"env_name": "teensy31", "test_name": f"native/{s}", "status": "SKIPPED", "test_cases": []}
-            for s in suites]
+    ran += [{"env_name": "teensy31", "test_name": f"native/{s}", "status": "SKIPPED", "test_cases": []} for s in suites]
     return {"test_suites": ran}
 
 
@@ -94,8 +109,9 @@ def test_a_suite_of_one_build_only_fails():
     pio = dict(SUITES, test_extra=["Extra.D"])
     msgs = check_builds.check_suites(ctest_list(SUITES), pio_report(pio))
     assert msgs == ["suite test_extra: PlatformIO only (CMake does not build it)"]
-    msgs = check_builds.check_suites(ctest_list(SUITES), pio_report({"test_bus": SUITES["test_bus"]},
-                                                                     skipped=["test_board"]))
+    msgs = check_builds.check_suites(
+        ctest_list(SUITES), pio_report({"test_bus": SUITES["test_bus"]}, skipped=["test_board"])
+    )
     assert msgs == ["suite test_board: CMake only (PlatformIO did not run it)"]
 
 

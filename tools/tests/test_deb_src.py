@@ -49,8 +49,9 @@ Signed-By:
 
 def run(apt_dir: Path, out_dir: Path) -> subprocess.CompletedProcess:
     out_dir.mkdir(parents=True, exist_ok=True)
-    return subprocess.run(["bash", str(SCRIPT), str(apt_dir), str(out_dir)],
-                          capture_output=True, text=True, check=False)
+    return subprocess.run(
+        ["bash", str(SCRIPT), str(apt_dir), str(out_dir)], capture_output=True, text=True, check=False
+    )
 
 
 def apt_uris(parts: Path, tmp: Path) -> list[str]:
@@ -58,9 +59,21 @@ def apt_uris(parts: Path, tmp: Path) -> list[str]:
     lists = tmp / "lists"
     (lists / "partial").mkdir(parents=True, exist_ok=True)
     done = subprocess.run(
-        ["apt-get", "-o", "Dir::Etc::SourceList=/dev/null", "-o", f"Dir::Etc::SourceParts={parts}",
-         "-o", f"Dir::State::Lists={lists}", "update", "--print-uris"],
-        capture_output=True, text=True, check=True)
+        [
+            "apt-get",
+            "-o",
+            "Dir::Etc::SourceList=/dev/null",
+            "-o",
+            f"Dir::Etc::SourceParts={parts}",
+            "-o",
+            f"Dir::State::Lists={lists}",
+            "update",
+            "--print-uris",
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     return [line.split("'")[1] for line in done.stdout.splitlines() if line.startswith("'")]
 
 
@@ -73,7 +86,8 @@ def make_apt_dir(tmp: Path) -> Path:
     (apt / "sources.list.d" / "other.list.disabled").write_text("deb http://eight.example/x y main\n")
     # A previous run's output is not an input.
     (apt / "sources.list.d" / "cbla-src.sources").write_text(
-        "Types: deb-src\nURIs: http://stale.example/debian\nSuites: bookworm\nComponents: main\n")
+        "Types: deb-src\nURIs: http://stale.example/debian\nSuites: bookworm\nComponents: main\n"
+    )
     return apt
 
 
@@ -88,8 +102,12 @@ def test_copies_each_enabled_deb_entry_as_deb_src(tmp_path):
     stanzas = (out / "cbla-src.sources").read_text(encoding="utf-8").split("\n\n")
     assert len(stanzas) == 2
     assert stanzas[0].splitlines() == [
-        "Types: deb-src", "URIs: http://four.example/debian", "Suites: bookworm bookworm-updates",
-        "Components: main", "Signed-By: /usr/share/keyrings/debian-archive-keyring.gpg"]
+        "Types: deb-src",
+        "URIs: http://four.example/debian",
+        "Suites: bookworm bookworm-updates",
+        "Components: main",
+        "Signed-By: /usr/share/keyrings/debian-archive-keyring.gpg",
+    ]
     assert stanzas[1].startswith("Types: deb-src\nURIs: http://seven.example/debian\n")
     assert " -----END PGP PUBLIC KEY BLOCK-----" in stanzas[1]
 
@@ -98,7 +116,8 @@ def test_apt_reads_the_output_as_source_entries_of_those_archives(tmp_path):
     out = tmp_path / "out"
     assert run(make_apt_dir(tmp_path), out).returncode == 0
     (out / "cbla-src.sources").write_text(  # the inline key is a dummy: keep apt to the file paths
-        (out / "cbla-src.sources").read_text(encoding="utf-8").split("\n\n")[0] + "\n", encoding="utf-8")
+        (out / "cbla-src.sources").read_text(encoding="utf-8").split("\n\n")[0] + "\n", encoding="utf-8"
+    )
     indexes = sorted(u for u in apt_uris(out, tmp_path) if not u.endswith("InRelease"))
     assert indexes == [
         "http://four.example/debian/dists/bookworm-updates/main/source/Sources.xz",

@@ -10,6 +10,7 @@ specification and proto/vectors/ the shared test vectors.
         t = rx.push(f, now_ms=0)
     msg = decode_transfer(t, rx.counters)
 """
+
 from __future__ import annotations
 
 from .crc import CRC_INITIAL, crc16
@@ -60,8 +61,9 @@ from .transfer import (
 from .wire_tables import CRC_SIZE
 
 
-def message_frames(msg, source: int, destination: int = BROADCAST_ID, transfer_id: int = 0,
-                   priority: int | None = None) -> list[Frame]:
+def message_frames(
+    msg, source: int, destination: int = BROADCAST_ID, transfer_id: int = 0, priority: int | None = None
+) -> list[Frame]:
     """The frames one message becomes when `source` sends it."""
     return split_transfer(make_id(kind_of(msg), source, destination, priority), transfer_id, encode(msg))
 
@@ -78,19 +80,52 @@ def send_message(sender: Sender, msg, destination: int = BROADCAST_ID) -> bool:
 
 __all__ = [
     # crc
-    "CRC_INITIAL", "CRC_SIZE", "crc16",
+    "CRC_INITIAL",
+    "CRC_SIZE",
+    "crc16",
     # ids
-    "ADDRESSING", "BROADCAST_ID", "DEFAULT_PRIORITY", "MAX_NODE_ID", "MIN_NODE_ID", "Addressing", "CanId", "IdError",
-    "Kind", "make_id", "parse_id", "transfer_key",
+    "ADDRESSING",
+    "BROADCAST_ID",
+    "DEFAULT_PRIORITY",
+    "MAX_NODE_ID",
+    "MIN_NODE_ID",
+    "Addressing",
+    "CanId",
+    "IdError",
+    "Kind",
+    "make_id",
+    "parse_id",
+    "transfer_key",
     # messages
-    "MESSAGE_CLASSES", "DecodeError", "RangeError", "decode", "decode_transfer", "encode", "is_valid", "kind_of",
-    "options_bounds", "validate",
+    "MESSAGE_CLASSES",
+    "DecodeError",
+    "RangeError",
+    "decode",
+    "decode_transfer",
+    "encode",
+    "is_valid",
+    "kind_of",
+    "options_bounds",
+    "validate",
     # proto
     "pb",
     # transfer
-    "DEFAULT_TRANSFER_TIMEOUT_MS", "FRAME_PAYLOAD", "MAX_FRAME_DATA", "MAX_TRANSFER_FRAMES", "MAX_TRANSFER_PAYLOAD",
-    "Frame", "Reassembler", "RxCounters", "RxTransfer", "Sender", "TxCounters", "TxQueue", "frames_for_payload",
-    "make_tail", "split_transfer",
+    "DEFAULT_TRANSFER_TIMEOUT_MS",
+    "FRAME_PAYLOAD",
+    "MAX_FRAME_DATA",
+    "MAX_TRANSFER_FRAMES",
+    "MAX_TRANSFER_PAYLOAD",
+    "Frame",
+    "Reassembler",
+    "RxCounters",
+    "RxTransfer",
+    "Sender",
+    "TxCounters",
+    "TxQueue",
+    "frames_for_payload",
+    "make_tail",
+    "split_transfer",
     # this module
-    "message_frames", "send_message",
+    "message_frames",
+    "send_message",
 ]

@@ -3,6 +3,7 @@
 Same as bus/crc16.h: a multi-frame transfer carries it big-endian after the
 payload, and the CRC over payload + CRC is 0 for an intact transfer.
 """
+
 from __future__ import annotations
 
 from .wire_tables import CRC_INITIAL

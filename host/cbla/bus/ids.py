@@ -1,11 +1,12 @@
 """29-bit CAN identifier layout (proto/README.md), as bus/can_id.h.
 
-    bit 28..26  priority     0 = highest; IrShare alone uses 0
-    bit 25..20  kind         Kind (= cbla.MessageKind)
-    bit 19..13  destination  board id of a request/reply, 0 = broadcast
-    bit 12..6   source       board id 1..127 of the sender
-    bit  5..0   reserved     0
+bit 28..26  priority     0 = highest; IrShare alone uses 0
+bit 25..20  kind         Kind (= cbla.MessageKind)
+bit 19..13  destination  board id of a request/reply, 0 = broadcast
+bit 12..6   source       board id 1..127 of the sender
+bit  5..0   reserved     0
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -65,8 +66,12 @@ class CanId:
     @property
     def raw(self) -> int:
         self.check()
-        return (self.priority << PRIORITY_SHIFT | int(self.kind) << KIND_SHIFT
-                | self.destination << DESTINATION_SHIFT | self.source << SOURCE_SHIFT)
+        return (
+            self.priority << PRIORITY_SHIFT
+            | int(self.kind) << KIND_SHIFT
+            | self.destination << DESTINATION_SHIFT
+            | self.source << SOURCE_SHIFT
+        )
 
 
 def make_id(kind: Kind, source: int, destination: int = BROADCAST_ID, priority: int | None = None) -> int:
@@ -86,8 +91,12 @@ def parse_id(raw: int) -> CanId:
         kind = Kind(kind_no)
     except ValueError:
         raise IdError("unknown_kind", f"kind {kind_no}") from None
-    cid = CanId(priority=(raw >> PRIORITY_SHIFT) & PRIORITY_MASK, kind=kind,
-                destination=(raw >> DESTINATION_SHIFT) & NODE_MASK, source=(raw >> SOURCE_SHIFT) & NODE_MASK)
+    cid = CanId(
+        priority=(raw >> PRIORITY_SHIFT) & PRIORITY_MASK,
+        kind=kind,
+        destination=(raw >> DESTINATION_SHIFT) & NODE_MASK,
+        source=(raw >> SOURCE_SHIFT) & NODE_MASK,
+    )
     cid.check()
     return cid
 

@@ -11,6 +11,7 @@ bus::valid() in firmware/lib/bus/src/messages.cpp:
 Requests (ConfigGet/Set, TelemetryRate, TreeRequest) get only the bounds:
 a board answers unknown nodes/params with a ConfigReply reason.
 """
+
 from __future__ import annotations
 
 import re
@@ -118,6 +119,7 @@ def _check_bounds(msg: Message) -> None:
 
 # ------------------------------------------------------------ wire contract
 
+
 def _region_id_ok(v: int) -> bool:
     return v < REGION_LIMIT
 
@@ -158,17 +160,27 @@ def _contract_errors(msg: Any) -> str | None:
                 return f"reply carries unknown param {pv.id}"
     elif kind is Kind.TREE_REGION:
         m = msg
-        if (m.node >= MAX_NODES_PER_BOARD or not 1 <= m.region_count <= REGION_LIMIT
-                or m.region_index >= m.region_count or not _region_id_ok(m.region_id)
-                or not _region_link_ok(m.parent) or m.parent == m.region_id):
+        if (
+            m.node >= MAX_NODES_PER_BOARD
+            or not 1 <= m.region_count <= REGION_LIMIT
+            or m.region_index >= m.region_count
+            or not _region_id_ok(m.region_id)
+            or not _region_link_ok(m.parent)
+            or m.parent == m.region_id
+        ):
             return "tree region header out of range"
         no_children = m.left == NO_REGION_ID and m.right == NO_REGION_ID
         if m.is_leaf:
             if not no_children:
                 return "a leaf has no children"
-        elif not (_region_id_ok(m.left) and _region_id_ok(m.right) and m.left != m.right
-                  and m.region_id not in (m.left, m.right) and m.split_dim < INPUT_LIMIT
-                  and len(m.coefficients) == 0):
+        elif not (
+            _region_id_ok(m.left)
+            and _region_id_ok(m.right)
+            and m.left != m.right
+            and m.region_id not in (m.left, m.right)
+            and m.split_dim < INPUT_LIMIT
+            and len(m.coefficients) == 0
+        ):
             return "inner region needs two distinct children, a split dim < 8 and no coefficients"
     elif kind is Kind.FAULT_REPORT:
         if not (msg.node < MAX_NODES_PER_BOARD or msg.node == WHOLE_BOARD):
@@ -195,6 +207,7 @@ def is_valid(msg: Message) -> bool:
 
 
 # ----------------------------------------------------------- encode/decode
+
 
 def encode(msg: Message) -> bytes:
     """Payload bytes of a message; raises ValueError when it breaks a bound."""

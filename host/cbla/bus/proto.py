@@ -10,6 +10,7 @@ protoc's Python code imports a dependency by its file name
 (``import cbla_tables_pb2``), so the two modules are loaded as top-level
 modules from that directory.
 """
+
 from __future__ import annotations
 
 import importlib
@@ -55,8 +56,9 @@ def generate(force: bool = False) -> list[Path]:
     well_known = Path(protoc.__file__).parent / "_proto"  # google/protobuf/descriptor.proto
     GEN_DIR.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=GEN_DIR) as tmp:
-        rc = protoc.main(["grpc_tools.protoc", f"-I{PROTO_DIR}", f"-I{well_known}", f"--python_out={tmp}",
-                          *map(str, PROTO_FILES)])
+        rc = protoc.main(
+            ["grpc_tools.protoc", f"-I{PROTO_DIR}", f"-I{well_known}", f"--python_out={tmp}", *map(str, PROTO_FILES)]
+        )
         if rc != 0:
             raise RuntimeError(f"protoc failed ({rc}) on {PROTO_FILE}")
         for target in _targets():

@@ -9,6 +9,7 @@ The Reassembler follows the same state machine as the C++ one, so the two
 count the same events in the same counters; the receive-side vectors
 (proto/vectors/rx/*.rxvec) are the specification both pass.
 """
+
 from __future__ import annotations
 
 import heapq
@@ -48,6 +49,7 @@ _U32 = 0xFFFFFFFF
 @dataclass(frozen=True)
 class Frame:
     """One CAN 2.0B frame: 29-bit id, 0..8 data bytes."""
+
     id: int
     data: bytes
 
@@ -69,8 +71,12 @@ class Frame:
 
 
 def make_tail(start: bool, end: bool, toggle: bool, transfer_id: int) -> int:
-    return (TAIL_START if start else 0) | (TAIL_END if end else 0) | (TAIL_TOGGLE if toggle else 0) \
+    return (
+        (TAIL_START if start else 0)
+        | (TAIL_END if end else 0)
+        | (TAIL_TOGGLE if toggle else 0)
         | (transfer_id & TRANSFER_ID_MASK)
+    )
 
 
 def frames_for_payload(size: int) -> int:
@@ -91,7 +97,7 @@ def split_transfer(can_id: int, transfer_id: int, payload: bytes) -> list[Frame]
         return [Frame(can_id, payload + bytes([make_tail(True, True, True, tid)]))]
     crc = crc16(payload)
     body = payload + bytes([crc >> 8, crc & 0xFF])
-    pieces = [body[i:i + FRAME_PAYLOAD] for i in range(0, len(body), FRAME_PAYLOAD)]
+    pieces = [body[i : i + FRAME_PAYLOAD] for i in range(0, len(body), FRAME_PAYLOAD)]
     out = []
     for k, piece in enumerate(pieces):
         tail = make_tail(k == 0, k == len(pieces) - 1, k % 2 == 0, tid)
@@ -100,6 +106,7 @@ def split_transfer(can_id: int, transfer_id: int, payload: bytes) -> list[Frame]
 
 
 # ------------------------------------------------------------------ transmit
+
 
 @dataclass
 class TxCounters:
@@ -173,6 +180,7 @@ class Sender:
 
 # ------------------------------------------------------------------- receive
 
+
 @dataclass
 class RxCounters:
     frames: int = 0
@@ -235,8 +243,13 @@ class Reassembler:
     most 10 * 128 * 127). Timestamps are the caller's milliseconds.
     """
 
-    def __init__(self, local_node_id: int = 0, promiscuous: bool = False, timeout_ms: int = DEFAULT_TRANSFER_TIMEOUT_MS,
-                 max_slots: int | None = None):
+    def __init__(
+        self,
+        local_node_id: int = 0,
+        promiscuous: bool = False,
+        timeout_ms: int = DEFAULT_TRANSFER_TIMEOUT_MS,
+        max_slots: int | None = None,
+    ):
         if not 0 <= local_node_id <= MAX_NODE_ID or timeout_ms <= 0 or (max_slots is not None and max_slots < 1):
             raise ValueError("bad reassembler configuration")
         self.local_node_id = local_node_id
@@ -255,8 +268,11 @@ class Reassembler:
         # None free: a live transfer keeps its slot; of the expired slots and
         # those of finished transfers, take the one idle longest, between
         # equals the higher key (proto/README.md), whatever the dict's order.
-        candidates = [((now_ms - s.last_ms) & _U32, k) for k, s in self._slots.items()
-                      if s.state is _State.DONE or self._expired(s, now_ms)]
+        candidates = [
+            ((now_ms - s.last_ms) & _U32, k)
+            for k, s in self._slots.items()
+            if s.state is _State.DONE or self._expired(s, now_ms)
+        ]
         if not candidates:
             return False
         _, key = max(candidates)
@@ -338,11 +354,13 @@ class Reassembler:
             c.toggle_errors += 1
             self._discard(key, tid, now_ms)
             return
-        self._slots[key] = _Slot(_State.ACTIVE, tid, now_ms, first_ms=now_ms, toggle=True, last=data,
-                                 buf=bytearray(data[:-1]))
+        self._slots[key] = _Slot(
+            _State.ACTIVE, tid, now_ms, first_ms=now_ms, toggle=True, last=data, buf=bytearray(data[:-1])
+        )
 
-    def _resume(self, data: bytes, key: int, cid: CanId, tid: int, toggle: bool, end: bool,
-                now_ms: int) -> RxTransfer | None:
+    def _resume(
+        self, data: bytes, key: int, cid: CanId, tid: int, toggle: bool, end: bool, now_ms: int
+    ) -> RxTransfer | None:
         c = self.counters
         s = self._slots.get(key)
         if s is None:

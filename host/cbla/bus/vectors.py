@@ -23,6 +23,7 @@ Receive-side vectors (proto/vectors/rx/*.rxvec, `parse_rx`) state what a
 reassembler must make of a sequence of frames: the transfers it delivers and
 every counter's value. Their format is specified in proto/README.md.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -170,6 +171,7 @@ _HEX = re.compile(r"(?:[0-9a-fA-F]{2})*")
 @dataclass(frozen=True)
 class RxExpected:
     """A transfer the frame just before must complete."""
+
     kind: Kind
     source: int
     destination: int
@@ -181,6 +183,7 @@ class RxExpected:
 @dataclass
 class RxStep:
     """One `frame`, `expire` or `counters` statement, in file order."""
+
     line: int
     op: str
     t_ms: int = 0
@@ -238,7 +241,6 @@ def _counters(rest: list[str]) -> dict[str, int]:
     return out
 
 
-
 def parse_rx(path: Path) -> RxVector:
     """Reads one .rxvec file; raises ValueError naming the file and line."""
     v = RxVector(path=Path(path))
@@ -266,8 +268,14 @@ def parse_rx(path: Path) -> RxVector:
                 t, fid, data = _args(rest, 3, word)
                 if not re.fullmatch(r"[0-9a-fA-F]{1,8}", fid):
                     raise ValueError(f"frame id {fid!r} is not hex of at most 8 digits")
-                v.steps.append(RxStep(lineno, word, _number(t, 0, U32_MAX, "t_ms"),
-                                      frame=Frame(int(fid, 16), _hex_bytes(data, RX_MAX_FRAME_DATA, "frame data"))))
+                v.steps.append(
+                    RxStep(
+                        lineno,
+                        word,
+                        _number(t, 0, U32_MAX, "t_ms"),
+                        frame=Frame(int(fid, 16), _hex_bytes(data, RX_MAX_FRAME_DATA, "frame data")),
+                    )
+                )
             elif word == "transfer":
                 if not v.steps or v.steps[-1].op != "frame" or v.steps[-1].delivers is not None:
                     raise ValueError("transfer must follow the frame that completes it")
@@ -275,9 +283,13 @@ def parse_rx(path: Path) -> RxVector:
                 if kind not in KIND_NAMES:
                     raise ValueError(f"unknown kind {kind!r} (one of {' '.join(KIND_NAMES)})")
                 v.steps[-1].delivers = RxExpected(
-                    KIND_NAMES[kind], _number(src, 1, 127, "source"), _number(dst, 0, 127, "destination"),
-                    _number(tid, 0, 31, "transfer id"), _number(t, 0, U32_MAX, "t_ms"),
-                    _hex_bytes(payload, 384, "payload"))
+                    KIND_NAMES[kind],
+                    _number(src, 1, 127, "source"),
+                    _number(dst, 0, 127, "destination"),
+                    _number(tid, 0, 31, "transfer id"),
+                    _number(t, 0, U32_MAX, "t_ms"),
+                    _hex_bytes(payload, 384, "payload"),
+                )
             elif word == "expire":
                 (t,) = _args(rest, 1, word)
                 v.steps.append(RxStep(lineno, word, _number(t, 0, U32_MAX, "t_ms")))
@@ -301,8 +313,7 @@ def rx_vector_paths(directory: Path = RX_VECTOR_DIR) -> list[Path]:
 def rewrite(v: Vector) -> str:
     """File text with payload/frame lines recomputed from the fields."""
     payload, frames = v.expected()
-    kept = [ln for ln in v.path.read_text().splitlines()
-            if not ln.startswith("payload") and not ln.startswith("frame")]
+    kept = [ln for ln in v.path.read_text().splitlines() if not ln.startswith("payload") and not ln.startswith("frame")]
     while kept and not kept[-1].strip():
         kept.pop()
     kept.append(f"payload {payload.hex() if payload else '-'}")

@@ -7,6 +7,7 @@ DLC 4, data 8·n, CRC-15; stuffing (one complementary bit after five equal
 bits) from SOF to the end of the CRC; then a fixed tail of CRC delimiter,
 ACK slot, ACK delimiter and EOF (10 bits) and the 3-bit intermission.
 """
+
 from __future__ import annotations
 
 import re
@@ -70,7 +71,7 @@ def frame_bits(arbitration_id: int, data: bytes) -> int:
     if not 0 <= arbitration_id <= 0x1FFFFFFF or n > 8:
         return 0
     # SOF(0) base(11) SRR(1) IDE(1) ext(18) RTR(0) r1 r0(00) DLC(4)
-    header = (((arbitration_id >> 18) << 27) | (0b11 << 25) | ((arbitration_id & 0x3FFFF) << 7) | n)
+    header = ((arbitration_id >> 18) << 27) | (0b11 << 25) | ((arbitration_id & 0x3FFFF) << 7) | n
     value = (header << (8 * n)) | int.from_bytes(data, "big")
     nbits = HEADER_BITS + 8 * n
     value = (value << CRC_BITS) | crc15(value, nbits)

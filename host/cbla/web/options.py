@@ -1,6 +1,7 @@
 """Settings of `cbla web` with their defaults and bounds, in one place: the
 command line (cbla.cli) offers them, WebApp and LiveView default to them.
 Kept free of heavy imports so `cbla --help` does not load the web stack."""
+
 from __future__ import annotations
 
 BIND = "127.0.0.1"

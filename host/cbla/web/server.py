@@ -11,6 +11,7 @@ configuration request must carry it (cookie set by opening the printed URL,
 or an `X-CBLA-Token` / `Authorization: Bearer` header), else 401. When the
 server listens on anything but loopback, every request needs the token.
 """
+
 from __future__ import annotations
 
 import asyncio
@@ -103,8 +104,11 @@ class Access:
         return cookies.get(TOKEN_COOKIE)
 
     def valid(self, presented: str | None) -> bool:
-        return (self.token is not None and presented is not None
-                and hmac.compare_digest(presented.encode(), self.token.encode()))
+        return (
+            self.token is not None
+            and presented is not None
+            and hmac.compare_digest(presented.encode(), self.token.encode())
+        )
 
 
 class AccessMiddleware:
@@ -128,14 +132,17 @@ class AccessMiddleware:
             return await _deny(403, "unexpected Host header for a loopback server", scope, receive, send)
         if path.startswith("/api/config"):
             if not a.allow_config:
-                return await _deny(403, "configuration is off: start `cbla web` with --allow-config", scope,
-                                   receive, send)
+                return await _deny(
+                    403, "configuration is off: start `cbla web` with --allow-config", scope, receive, send
+                )
             if not ok:
-                return await _deny(401, "configuration needs the access token printed by `cbla web`", scope,
-                                   receive, send)
+                return await _deny(
+                    401, "configuration needs the access token printed by `cbla web`", scope, receive, send
+                )
         elif a.token_everywhere and not ok:
-            return await _deny(401, "this server needs the access token: open the URL `cbla web` printed",
-                               scope, receive, send)
+            return await _deny(
+                401, "this server needs the access token: open the URL `cbla web` printed", scope, receive, send
+            )
         await self.app(scope, receive, send)
 
 
@@ -145,7 +152,7 @@ def to_json(obj) -> str:
 
 def _host_name(host: str) -> str:
     if host.startswith("["):
-        return host[1:host.find("]")] if "]" in host else host
+        return host[1 : host.find("]")] if "]" in host else host
     return host.rsplit(":", 1)[0] if host.count(":") == 1 else host
 
 
@@ -180,11 +187,20 @@ class BusRequester(Requester):
 
 
 class WebApp:
-    def __init__(self, bus: can.BusABC, view: LiveView, access: Access, host_id: int,
-                 layout: dict[int, tuple[float, float]] | None = None,
-                 push_interval: float = options.PUSH_INTERVAL_S, stale_after: float = options.STALE_AFTER_S,
-                 request_timeout: float = CONFIG_TIMEOUT_S, request_retries: int = CONFIG_RETRIES,
-                 tree_timeout: float = TREE_TIMEOUT_S, tree_retries: int = options.TREE_RETRIES):
+    def __init__(
+        self,
+        bus: can.BusABC,
+        view: LiveView,
+        access: Access,
+        host_id: int,
+        layout: dict[int, tuple[float, float]] | None = None,
+        push_interval: float = options.PUSH_INTERVAL_S,
+        stale_after: float = options.STALE_AFTER_S,
+        request_timeout: float = CONFIG_TIMEOUT_S,
+        request_retries: int = CONFIG_RETRIES,
+        tree_timeout: float = TREE_TIMEOUT_S,
+        tree_retries: int = options.TREE_RETRIES,
+    ):
         self.bus = bus
         self.view = view
         self.access = access
@@ -241,8 +257,11 @@ class WebApp:
             except Exception as e:  # a defect must not freeze the page: report it, keep reading
                 self.reader_errors += 1
                 if self.reader_errors == 1:
-                    print(f"cbla web: frame {msg} not handled: {type(e).__name__}: {e} (please report)",
-                          file=sys.stderr, flush=True)
+                    print(
+                        f"cbla web: frame {msg} not handled: {type(e).__name__}: {e} (please report)",
+                        file=sys.stderr,
+                        flush=True,
+                    )
 
     def _lost(self, why: str) -> None:
         self.view.bus_lost = why
@@ -276,12 +295,18 @@ class WebApp:
         return FileResponse(STATIC / "index.html", headers={"Cache-Control": "no-store"})
 
     async def info(self, request: Request) -> Response:
-        authorized = self.access.valid(self.access.presented(request.headers, request.cookies,
-                                                             request.url.query))
-        return JSONResponse({"config_allowed": self.access.allow_config, "authorized": authorized,
-                             "layout": {str(k): v for k, v in self.layout.items()},
-                             "params": list(PARAMS.values()), "push_interval_s": self.push_interval,
-                             "stale_after_s": self.stale_after, "host_id": self.host_id})
+        authorized = self.access.valid(self.access.presented(request.headers, request.cookies, request.url.query))
+        return JSONResponse(
+            {
+                "config_allowed": self.access.allow_config,
+                "authorized": authorized,
+                "layout": {str(k): v for k, v in self.layout.items()},
+                "params": list(PARAMS.values()),
+                "push_interval_s": self.push_interval,
+                "stale_after_s": self.stale_after,
+                "host_id": self.host_id,
+            }
+        )
 
     def _json(self, obj, status: int = 200) -> Response:
         return Response(to_json(obj), status_code=status, media_type="application/json")
@@ -299,15 +324,20 @@ class WebApp:
                 await asyncio.sleep(self.push_interval)
                 if self.shutting_down() or await request.is_disconnected():
                     return
-        return StreamingResponse(events(), media_type="text/event-stream",
-                                 headers={"Cache-Control": "no-store", "X-Accel-Buffering": "no"})
+
+        return StreamingResponse(
+            events(), media_type="text/event-stream", headers={"Cache-Control": "no-store", "X-Accel-Buffering": "no"}
+        )
 
     async def tree(self, request: Request) -> Response:
         board, node = request.path_params["board"], request.path_params["node"]
         try:
-            dump = await run_in_threadpool(self._request, board, node,
-                                           lambda req: request_tree(req, board, node, self.tree_timeout,
-                                                                           self.tree_retries))
+            dump = await run_in_threadpool(
+                self._request,
+                board,
+                node,
+                lambda req: request_tree(req, board, node, self.tree_timeout, self.tree_retries),
+            )
         except CblaError as e:
             return self._error(e)
         heard = self.view.latest_tree(board, node)  # the same dump, stamped when the reader completed it
@@ -330,10 +360,15 @@ class WebApp:
         for msg in frames:
             writer.on_message_received(msg)
         name = time.strftime("cbla-web-%Y%m%d-%H%M%S.log")
-        return Response(buf.getvalue(), media_type="text/plain",
-                        headers={"Content-Disposition": f'attachment; filename="{name}"',
-                                 "X-CBLA-Frames": str(len(frames)),
-                                 "X-CBLA-Truncated": "1" if truncated else "0"})
+        return Response(
+            buf.getvalue(),
+            media_type="text/plain",
+            headers={
+                "Content-Disposition": f'attachment; filename="{name}"',
+                "X-CBLA-Frames": str(len(frames)),
+                "X-CBLA-Truncated": "1" if truncated else "0",
+            },
+        )
 
     async def config(self, request: Request) -> Response:
         board, node = request.path_params["board"], request.path_params["node"]
@@ -366,12 +401,14 @@ class WebApp:
         return self._json(out)
 
     def _config_get(self, board: int, node: int):
-        return lambda req: C.request_reply(req, ids.Kind.CONFIG_GET, board, pb.ConfigGet(node=node), node,
-                                           self.request_timeout, self.request_retries)
+        return lambda req: C.request_reply(
+            req, ids.Kind.CONFIG_GET, board, pb.ConfigGet(node=node), node, self.request_timeout, self.request_retries
+        )
 
     def _config_set(self, board: int, node: int, values: dict, decimation: int | None):
-        return lambda req: C.apply_config(req, board, node, values, decimation, self.request_timeout,
-                                          self.request_retries)
+        return lambda req: C.apply_config(
+            req, board, node, values, decimation, self.request_timeout, self.request_retries
+        )
 
     def _error(self, e: CblaError) -> Response:
         status = most_specific(HTTP_STATUS, e, 500)
@@ -392,8 +429,17 @@ def listen_socket(bind: str, port: int) -> socket.socket:
     return sock
 
 
-def run_web(opts, bind: str, port: int, allow_config: bool, layout: Path | None, keep_frames: int,
-            push_interval: float, stale_after: float, open_browser: bool) -> None:
+def run_web(
+    opts,
+    bind: str,
+    port: int,
+    allow_config: bool,
+    layout: Path | None,
+    keep_frames: int,
+    push_interval: float,
+    stale_after: float,
+    open_browser: bool,
+) -> None:
     import uvicorn
 
     from cbla.web.state import load_layout
@@ -417,9 +463,19 @@ def run_web(opts, bind: str, port: int, allow_config: bool, layout: Path | None,
     print(f"cbla web: open {url}  ({'configuration allowed' if allow_config else 'read-only'})", flush=True)
     if open_browser:
         import webbrowser
+
         webbrowser.open(url)
-    server = uvicorn.Server(uvicorn.Config(web.app, host=bind, port=port, log_level="warning",
-                                           access_log=False, lifespan="off", timeout_graceful_shutdown=2))
+    server = uvicorn.Server(
+        uvicorn.Config(
+            web.app,
+            host=bind,
+            port=port,
+            log_level="warning",
+            access_log=False,
+            lifespan="off",
+            timeout_graceful_shutdown=2,
+        )
+    )
     web.shutting_down = lambda: server.should_exit  # the event streams end themselves on Ctrl-C
     # uvicorn catches SIGINT/SIGTERM while it runs and raises them again when
     # it is done; these handlers take that second delivery, so Ctrl-C and

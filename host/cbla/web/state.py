@@ -6,6 +6,7 @@ project's own decoder (cbla.records.Decoder, i.e. cbla.bus); tree dumps are
 collected with cbla.tree.Dumps, whoever asked for them. Everything kept is
 bounded: a trailing series per node, a ring of raw frames for the download.
 """
+
 from __future__ import annotations
 
 import json
@@ -56,7 +57,7 @@ class NodeView:
     def __init__(self, index: int, series_len: int):
         self.index = index
         self.name = node_name(index)
-        self.mode = "absent"          # from the heartbeat or, if newer, the telemetry's idle flag
+        self.mode = "absent"  # from the heartbeat or, if newer, the telemetry's idle flag
         self.mode_at = -math.inf
         self.telemetry: dict | None = None
         # (seq, t, action_value, mean_error, action, idle): the trailing chart
@@ -65,11 +66,18 @@ class NodeView:
     def as_dict(self, since_seq: int) -> dict:
         tm = self.telemetry or {}
         m = tm.get("m") or []
-        return {"index": self.index, "name": self.name, "mode": self.mode,
-                "step": tm.get("step"), "action": finite(m[0]) if m else None,
-                "action_value": finite(tm.get("action_value")), "mean_error": finite(tm.get("mean_error")),
-                "region": tm.get("region"), "region_count": tm.get("region_count"),
-                "points": [list(p[1:]) for p in self.series if p[0] > since_seq]}
+        return {
+            "index": self.index,
+            "name": self.name,
+            "mode": self.mode,
+            "step": tm.get("step"),
+            "action": finite(m[0]) if m else None,
+            "action_value": finite(tm.get("action_value")),
+            "mean_error": finite(tm.get("mean_error")),
+            "region": tm.get("region"),
+            "region_count": tm.get("region_count"),
+            "points": [list(p[1:]) for p in self.series if p[0] > since_seq],
+        }
 
 
 class BoardView:
@@ -87,8 +95,14 @@ class BoardView:
 class LiveView:
     """Thread-safe: the reader thread writes, request handlers read."""
 
-    def __init__(self, bitrate: int = BusOptions.bitrate, keep_frames: int = options.KEEP_FRAMES,
-                 series_len: int = 240, host_id: int = BusOptions.host_id, clock=time.monotonic):
+    def __init__(
+        self,
+        bitrate: int = BusOptions.bitrate,
+        keep_frames: int = options.KEEP_FRAMES,
+        series_len: int = 240,
+        host_id: int = BusOptions.host_id,
+        clock=time.monotonic,
+    ):
         self.bitrate = int(bitrate)
         self.host_id = host_id
         self.clock = clock
@@ -120,7 +134,7 @@ class LiveView:
     def on_frame(self, msg: can.Message) -> None:
         t = self.now()
         wall = time.time()
-        bits = frame_bits(int(msg.arbitration_id), bytes(msg.data[:msg.dlc])) if msg.is_extended_id else 0
+        bits = frame_bits(int(msg.arbitration_id), bytes(msg.data[: msg.dlc])) if msg.is_extended_id else 0
         with self.lock:
             self.frames_total += 1
             self.bits_total += bits
@@ -185,8 +199,16 @@ class LiveView:
             n.telemetry = m
             n.mode, n.mode_at = ("idle" if m.get("idle") else "active"), t
             acts = m.get("m") or [None]
-            n.series.append((self.seq, round(t, 3), finite(m.get("action_value")), finite(m.get("mean_error")),
-                             finite(acts[0]), 1 if m.get("idle") else 0))
+            n.series.append(
+                (
+                    self.seq,
+                    round(t, 3),
+                    finite(m.get("action_value")),
+                    finite(m.get("mean_error")),
+                    finite(acts[0]),
+                    1 if m.get("idle") else 0,
+                )
+            )
         elif kind == "tree_region":
             dump = self.dumps.add(rec)
             if dump is not None:
@@ -216,12 +238,16 @@ class LiveView:
         self._trim_window(t)
         c = self.decoder.rx.counters
         span = RATE_WINDOW_S if t >= RATE_WINDOW_S else max(t, 1e-3)
-        return {"frames_per_s": round(len(self.window) / span, 1),
-                "load_pct": round(100.0 * self.window_bits / span / self.bitrate, 3),
-                "bitrate": self.bitrate, "frames": self.frames_total, "host_drops": c.dropped,
-                "host_counters": {k: v for k, v in c.as_dict().items() if v},
-                "last_frame_age_s": None if self.last_frame_t is None else round(t - self.last_frame_t, 3),
-                "bus_lost": self.bus_lost}
+        return {
+            "frames_per_s": round(len(self.window) / span, 1),
+            "load_pct": round(100.0 * self.window_bits / span / self.bitrate, 3),
+            "bitrate": self.bitrate,
+            "frames": self.frames_total,
+            "host_drops": c.dropped,
+            "host_counters": {k: v for k, v in c.as_dict().items() if v},
+            "last_frame_age_s": None if self.last_frame_t is None else round(t - self.last_frame_t, 3),
+            "bus_lost": self.bus_lost,
+        }
 
     def snapshot(self, since_seq: int = 0) -> dict:
         """Everything that changed after `since_seq` (0: everything), with the
@@ -233,14 +259,28 @@ class LiveView:
                 b = self.boards[bid]
                 if b.changed_seq <= since_seq:
                     continue
-                boards.append({"id": bid, "last_heard": round(b.last_heard, 3),
-                               "first_heard": round(b.first_heard, 3), "messages": b.messages,
-                               "heartbeat": b.heartbeat, "heartbeat_at": b.heartbeat_at,
-                               "nodes": [b.nodes[i].as_dict(since_seq) for i in sorted(b.nodes)]})
+                boards.append(
+                    {
+                        "id": bid,
+                        "last_heard": round(b.last_heard, 3),
+                        "first_heard": round(b.first_heard, 3),
+                        "messages": b.messages,
+                        "heartbeat": b.heartbeat,
+                        "heartbeat_at": b.heartbeat_at,
+                        "nodes": [b.nodes[i].as_dict(since_seq) for i in sorted(b.nodes)],
+                    }
+                )
             dumps = {f"{k[0]}/{k[1]}": d["dump_id"] for k, d in self.latest_dump.items()}
-            return {"t": round(t, 3), "wall": time.time(), "seq": self.seq, "bus": self.bus_stats(),
-                    "boards": boards, "board_ids": sorted(self.boards), "dumps": dumps,
-                    "newest_frame_wall": self.last_frame_wall}
+            return {
+                "t": round(t, 3),
+                "wall": time.time(),
+                "seq": self.seq,
+                "bus": self.bus_stats(),
+                "boards": boards,
+                "board_ids": sorted(self.boards),
+                "dumps": dumps,
+                "newest_frame_wall": self.last_frame_wall,
+            }
 
     def latest_tree(self, board: int, node: int) -> dict | None:
         with self.lock:
@@ -253,8 +293,9 @@ class LiveView:
             kept = [h for h in self.history if h[0] >= t_from]
             oldest = self.history[0][0] if self.history else None
             truncated = self.history_dropped > 0 and oldest is not None and oldest > t_from
-        return [can.Message(timestamp=ts, arbitration_id=i, is_extended_id=ext, data=data)
-                for _t, ts, i, ext, data in kept], truncated
+        return [
+            can.Message(timestamp=ts, arbitration_id=i, is_extended_id=ext, data=data) for _t, ts, i, ext, data in kept
+        ], truncated
 
 
 # ------------------------------------------------------------------ layout
@@ -284,8 +325,7 @@ def load_layout(path: Path) -> dict[int, tuple[float, float]]:
             if len(pos) != 2 or not (math.isfinite(x) and math.isfinite(y)):
                 raise ValueError
         except (TypeError, ValueError, KeyError, IndexError):
-            raise LayoutFileError(f"{path}: board {key!r}: position must be two finite numbers, got {pos!r}") \
-                from None
+            raise LayoutFileError(f"{path}: board {key!r}: position must be two finite numbers, got {pos!r}") from None
         if not ids.MIN_NODE_ID <= bid <= ids.MAX_NODE_ID:
             raise LayoutFileError(f"{path}: board id must be {ids.MIN_NODE_ID}..{ids.MAX_NODE_ID}, got {key!r}")
         out[bid] = (x, y)

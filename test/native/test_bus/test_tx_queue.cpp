@@ -121,7 +121,7 @@ TEST(BusTx, OverflowRefusesWholeTransfersAndCountsThem) {
   TxQueue q;
   ASSERT_TRUE(q.init(storage, 5));
   const uint32_t id = id_of(Kind::kStepTelemetry, 7);
-  const auto p = pattern(20, 0);                    // 20 + 2 -> 4 frames
+  const auto p = pattern(20, 0);  // 20 + 2 -> 4 frames
   ASSERT_TRUE(q.push_transfer(id, 0, p.data(), 20));
   EXPECT_EQ(q.size(), 4u);
   EXPECT_FALSE(q.push_transfer(id, 1, p.data(), 20));  // needs 4, 1 free

@@ -53,11 +53,16 @@ struct KindName {
   bus::Kind kind;
 };
 constexpr KindName kKindNames[] = {
-    {"IrShare", bus::Kind::kIrShare},         {"FaultReport", bus::Kind::kFaultReport},
-    {"ConfigSet", bus::Kind::kConfigSet},     {"ConfigGet", bus::Kind::kConfigGet},
-    {"TelemetryRate", bus::Kind::kTelemetryRate}, {"ConfigReply", bus::Kind::kConfigReply},
-    {"Heartbeat", bus::Kind::kHeartbeat},     {"TreeRequest", bus::Kind::kTreeRequest},
-    {"StepTelemetry", bus::Kind::kStepTelemetry}, {"TreeRegion", bus::Kind::kTreeRegion},
+    {"IrShare", bus::Kind::kIrShare},
+    {"FaultReport", bus::Kind::kFaultReport},
+    {"ConfigSet", bus::Kind::kConfigSet},
+    {"ConfigGet", bus::Kind::kConfigGet},
+    {"TelemetryRate", bus::Kind::kTelemetryRate},
+    {"ConfigReply", bus::Kind::kConfigReply},
+    {"Heartbeat", bus::Kind::kHeartbeat},
+    {"TreeRequest", bus::Kind::kTreeRequest},
+    {"StepTelemetry", bus::Kind::kStepTelemetry},
+    {"TreeRegion", bus::Kind::kTreeRegion},
 };
 static_assert(sizeof(kKindNames) / sizeof(kKindNames[0]) == bus::kKindCount, "one name per kind");
 
@@ -69,7 +74,7 @@ const char* kind_name(bus::Kind k) {
 }
 
 constexpr uint64_t kU32Max = 0xFFFFFFFFULL;
-constexpr uint8_t kMaxSlots = 16U;        // the slot array run() gives the reassembler
+constexpr uint8_t kMaxSlots = 16U;           // the slot array run() gives the reassembler
 constexpr size_t kMaxStatedFrameData = 64U;  // lengths no classic controller produces can still be stated
 
 struct Expected {
@@ -115,8 +120,8 @@ bool parse_statement(const std::vector<std::string>& w, int line, RxVector* v, s
   };
   auto number = [&](const std::string& text, uint64_t lo, uint64_t hi, const char* what, uint64_t* out) {
     if (!parse_number(text, lo, hi, out)) {
-      *error = std::string(what) + ": '" + text + "' is not a number in " + std::to_string(lo) + ".." +
-               std::to_string(hi);
+      *error =
+          std::string(what) + ": '" + text + "' is not a number in " + std::to_string(lo) + ".." + std::to_string(hi);
       return false;
     }
     return true;
@@ -162,8 +167,8 @@ bool parse_statement(const std::vector<std::string>& w, int line, RxVector* v, s
     }
     if (!want(6)) return false;
     Expected& e = v->steps.back().transfer;
-    const auto kind = std::find_if(std::begin(kKindNames), std::end(kKindNames),
-                                   [&](const KindName& k) { return w[1] == k.name; });
+    const auto kind =
+        std::find_if(std::begin(kKindNames), std::end(kKindNames), [&](const KindName& k) { return w[1] == k.name; });
     if (kind == std::end(kKindNames)) {
       *error = "unknown kind '" + w[1] + "'";
       return false;
@@ -247,8 +252,7 @@ bool parse_rx(const std::string& file, std::istream& in, RxVector* v, std::strin
   return true;
 }
 
-std::string describe(bus::Kind kind, uint64_t src, uint64_t dst, uint64_t tid, uint64_t t, const uint8_t* p,
-                     size_t n) {
+std::string describe(bus::Kind kind, uint64_t src, uint64_t dst, uint64_t tid, uint64_t t, const uint8_t* p, size_t n) {
   std::ostringstream o;
   o << kind_name(kind) << " " << src << " " << dst << " " << tid << " " << t << " ";
   static const char* d = "0123456789abcdef";
@@ -278,19 +282,17 @@ std::vector<std::string> run(const RxVector& v) {
       case Step::Op::kFrame: {
         bus::RxTransfer t;
         const bool done = rx.push(s.frame, static_cast<uint32_t>(s.t_ms), &t);
-        const std::string got = done ? describe(t.id.kind, t.id.source, t.id.destination, t.transfer_id,
-                                                t.timestamp_ms, t.payload, t.size)
-                                     : "nothing";
+        const std::string got =
+            done ? describe(t.id.kind, t.id.source, t.id.destination, t.transfer_id, t.timestamp_ms, t.payload, t.size)
+                 : "nothing";
         const Expected& e = s.transfer;
-        const std::string want = s.delivers ? describe(e.kind, e.source, e.destination, e.transfer_id,
-                                                       e.timestamp_ms, e.payload.data(), e.payload.size())
+        const std::string want = s.delivers ? describe(e.kind, e.source, e.destination, e.transfer_id, e.timestamp_ms,
+                                                       e.payload.data(), e.payload.size())
                                             : "nothing";
         if (got != want) problems.push_back(where + "delivered " + got + ", expected " + want);
         break;
       }
-      case Step::Op::kExpire:
-        rx.expire(static_cast<uint32_t>(s.t_ms));
-        break;
+      case Step::Op::kExpire: rx.expire(static_cast<uint32_t>(s.t_ms)); break;
       case Step::Op::kCheckCounters:
         for (size_t k = 0; k < kCounterCount; ++k) {
           const uint32_t got = rx.counters().*kCounters[k].member;

@@ -234,11 +234,8 @@ bool Reassembler::resume(const CanFrame& f, uint32_t key, const CanId& id, uint8
         ++counters_.missing_start;
       }
       return false;
-    case RxSlot::State::kFree:
-      CBLA_UNREACHABLE("find() returns only slots in use");
-      return false;
-    case RxSlot::State::kActive:
-      break;
+    case RxSlot::State::kFree: CBLA_UNREACHABLE("find() returns only slots in use"); return false;
+    case RxSlot::State::kActive: break;
   }
   if (tid != s->transfer_id) {
     ++counters_.missing_start;  // a later transfer whose start was lost; keep this one

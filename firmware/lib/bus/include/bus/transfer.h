@@ -103,22 +103,22 @@ class Sender {
 // ----------------------------------------------------------------- receive
 
 struct RxCounters {
-  uint32_t frames = 0U;        // every frame pushed
-  uint32_t transfers = 0U;     // complete transfers delivered
-  uint32_t ignored = 0U;       // frames addressed to another board (not an error)
-  uint32_t discarded = 0U;     // later frames of a transfer already dropped (not counted again)
+  uint32_t frames = 0U;     // every frame pushed
+  uint32_t transfers = 0U;  // complete transfers delivered
+  uint32_t ignored = 0U;    // frames addressed to another board (not an error)
+  uint32_t discarded = 0U;  // later frames of a transfer already dropped (not counted again)
   // Drops, each counted once per event:
-  uint32_t malformed = 0U;     // invalid id, length 0 or > 8, short non-final frame
-  uint32_t missing_start = 0U; // continuation without a start frame
-  uint32_t toggle_errors = 0U; // frame lost or out of order
-  uint32_t duplicates = 0U;    // frame identical to the previous one of the transfer
+  uint32_t malformed = 0U;      // invalid id, length 0 or > 8, short non-final frame
+  uint32_t missing_start = 0U;  // continuation without a start frame
+  uint32_t toggle_errors = 0U;  // frame lost or out of order
+  uint32_t duplicates = 0U;     // frame identical to the previous one of the transfer
   uint32_t crc_errors = 0U;
-  uint32_t oversize = 0U;      // transfer longer than the slot
-  uint32_t timeouts = 0U;      // gap between frames longer than the timeout
+  uint32_t oversize = 0U;  // transfer longer than the slot
+  uint32_t timeouts = 0U;  // gap between frames longer than the timeout
   uint32_t no_free_slot = 0U;
-  uint32_t interrupted = 0U;   // sender started a new transfer before ending this one
-  uint32_t decode_errors = 0U; // undecodable protobuf (counted by decode_transfer)
-  uint32_t range_errors = 0U;  // field values outside the wire contract (ditto)
+  uint32_t interrupted = 0U;    // sender started a new transfer before ending this one
+  uint32_t decode_errors = 0U;  // undecodable protobuf (counted by decode_transfer)
+  uint32_t range_errors = 0U;   // field values outside the wire contract (ditto)
 
   uint32_t dropped() const {
     return malformed + missing_start + toggle_errors + duplicates + crc_errors + oversize + timeouts + no_free_slot +
@@ -127,8 +127,8 @@ struct RxCounters {
 };
 
 struct RxConfig {
-  uint8_t local_node_id = 0U;   // frames for other destinations are ignored ...
-  bool promiscuous = false;     // ... unless this is set (host, logger)
+  uint8_t local_node_id = 0U;  // frames for other destinations are ignored ...
+  bool promiscuous = false;    // ... unless this is set (host, logger)
   uint32_t timeout_ms = kDefaultTransferTimeoutMs;
 };
 
@@ -138,22 +138,22 @@ struct RxSlot {
   enum class State : uint8_t { kFree, kActive, kDiscard, kDone };
   State state = State::kFree;
   uint8_t transfer_id = 0U;
-  bool toggle = false;         // toggle of the last accepted frame
+  bool toggle = false;  // toggle of the last accepted frame
   uint8_t last_len = 0U;
-  uint32_t key = 0U;           // transfer_key() of the identifier
+  uint32_t key = 0U;  // transfer_key() of the identifier
   uint32_t first_ms = 0U;
   uint32_t last_ms = 0U;
-  uint16_t size = 0U;          // payload + CRC bytes so far
+  uint16_t size = 0U;                // payload + CRC bytes so far
   uint8_t last[kMaxFrameData] = {};  // last accepted frame, for duplicate detection
   uint8_t buf[kMaxTransferPayload + kCrcSize] = {};
 };
 
 struct RxTransfer {
-  CanId id;                        // of the completing frame (its priority; kind and addresses are the key)
+  CanId id;  // of the completing frame (its priority; kind and addresses are the key)
   uint8_t transfer_id = 0U;
-  uint32_t timestamp_ms = 0U;      // arrival of the first frame
+  uint32_t timestamp_ms = 0U;        // arrival of the first frame
   const uint8_t* payload = nullptr;  // valid until the next push()/expire()
-  uint16_t size = 0U;              // CRC removed
+  uint16_t size = 0U;                // CRC removed
 };
 
 // Rebuilds transfers from frames of many senders at once. Single-frame
