@@ -4,7 +4,8 @@
 #   make bench   benchmarks, one `name=value unit` per line
 #   make target  Cortex-M4 image under QEMU, on-target figures
 #   make fuzz    bounded libFuzzer run over the bus receive path
-#   make lint    cppcheck + clang-tidy (firmware), ruff + mypy (host)
+#   make lint    cppcheck + clang-tidy (firmware), ruff + mypy (host), clang-format +
+#                ruff format (all C++ and Python), generated wire tables vs proto/
 BUILD     ?= build/native
 ARM_BUILD ?= build/arm
 FUZZ_SECONDS ?= 60
