@@ -45,8 +45,9 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def bus_args(port: int) -> list[str]:
-    return ["-i", "socketcand", "-c", "can0", "--bus-kwargs", "host=127.0.0.1", f"port={port}"]
+def bus_args(port: int, host: str = "127.0.0.1") -> list[str]:
+    """The bus options of `cbla` and python-can's own tools for a socketcand endpoint."""
+    return ["-i", "socketcand", "-c", "can0", "--bus-kwargs", f"host={host}", f"port={port}"]
 
 
 def cli(*args, timeout: float = 60, check_rc: int | None = None) -> subprocess.CompletedProcess:

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import can  # python-can: a dependency of the host tool, never skipped
 import pytest
-from test_cli_support import BUILD_DIR
+from test_cli_support import BUILD_DIR, bus_args
 
 RATE_HZ = 100
 EXE_NAME = "socketcand_testserver"
@@ -228,13 +228,7 @@ def test_can_logger_cli_records_a_readable_log(server, tmp_path):
         sys.executable,
         "-m",
         "can.logger",
-        "-i",
-        "socketcand",
-        "-c",
-        "can0",
-        "--bus-kwargs",
-        f"host={server.host}",
-        f"port={server.port}",
+        *bus_args(server.port, host=server.host),
         "-f",
         str(log),
     ]
