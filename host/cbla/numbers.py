@@ -1,6 +1,7 @@
 """Strict number parsing for command-line and file values: decimal only (no
 hex, no underscores, no surrounding blanks, no inf/nan), whole numbers for
 integers. Python's int()/float() accept all of those; a typo must not pass."""
+
 from __future__ import annotations
 
 import math
