@@ -54,22 +54,16 @@ def check(cond: bool, what: str) -> None:
         raise SoakFailure(what)
 
 
-def cbla(port: int, *args: str, timeout: float = 30.0) -> subprocess.CompletedProcess:
+def cbla_command(port: int, *args: str) -> tuple[list[str], dict[str, str]]:
+    """`cbla ARGS` on the simulator's socketcand endpoint, and its environment."""
     env = dict(os.environ, COLUMNS="200")
     env.pop("CBLA_INTERFACE", None)
-    cmd = [
-        sys.executable,
-        "-m",
-        "cbla.cli",
-        "-i",
-        "socketcand",
-        "-c",
-        "can0",
-        "--bus-kwargs",
-        "host=127.0.0.1",
-        f"port={port}",
-        *args,
-    ]
+    bus = ["-i", "socketcand", "-c", "can0", "--bus-kwargs", "host=127.0.0.1", f"port={port}"]
+    return [sys.executable, "-m", "cbla.cli", *bus, *args], env
+
+
+def cbla(port: int, *args: str, timeout: float = 30.0) -> subprocess.CompletedProcess:
+    cmd, env = cbla_command(port, *args)
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
 
 
@@ -276,32 +270,10 @@ def soak(sim: Path, out: Path) -> dict:
         except RuntimeError as e:
             raise SoakFailure(str(e)) from None
         rec = out / "rec.blf"
-        env_log = dict(os.environ)
-        env_log.pop("CBLA_INTERFACE", None)
-        log = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "cbla.cli",
-                "-i",
-                "socketcand",
-                "-c",
-                "can0",
-                "--bus-kwargs",
-                "host=127.0.0.1",
-                f"port={port}",
-                "log",
-                "-o",
-                str(rec),
-                "--no-status",
-                "--duration",
-                str(DURATION_S - 4.0 - (time.monotonic() - t0)),
-            ],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            env=env_log,
+        log_cmd, env_log = cbla_command(
+            port, "log", "-o", str(rec), "--no-status", "--duration", str(DURATION_S - 4.0 - (time.monotonic() - t0))
         )
+        log = subprocess.Popen(log_cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env_log)
         time.sleep(1.0)
         hostile.start()
         host = Host(port)

@@ -147,6 +147,23 @@ request_timeout = _number(
 BOARDS_WAIT_S = 2.5
 
 
+def add_request_options(p: argparse.ArgumentParser, timeout_s: float, retries: int, retry_when: str) -> None:
+    """--timeout and --retries of a request command, with that command's defaults."""
+    p.add_argument(
+        "--timeout",
+        type=request_timeout,
+        default=timeout_s,
+        metavar="S",
+        help=f"wait per try, {MIN_TIMEOUT_S:g}..{MAX_TIMEOUT_S:g} s (default {timeout_s:g} s)",
+    )
+    p.add_argument(
+        "--retries",
+        type=retries_int,
+        default=retries,
+        help=f"extra tries when {retry_when}, 0..{MAX_RETRIES} (default {retries})",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     fmt = argparse.RawDescriptionHelpFormatter
     p = argparse.ArgumentParser(prog="cbla", description=__doc__, epilog=epilog(), formatter_class=fmt)
@@ -268,19 +285,7 @@ def build_parser() -> argparse.ArgumentParser:
                 help="parameters from a .toml or .json table "
                 "(name = value, optionally under [params]); KEY=VALUE arguments override it",
             )
-        c.add_argument(
-            "--timeout",
-            type=request_timeout,
-            default=CONFIG_TIMEOUT_S,
-            metavar="S",
-            help=f"wait per try, {MIN_TIMEOUT_S:g}..{MAX_TIMEOUT_S:g} s (default {CONFIG_TIMEOUT_S:g} s)",
-        )
-        c.add_argument(
-            "--retries",
-            type=retries_int,
-            default=CONFIG_RETRIES,
-            help=f"extra tries when unanswered, 0..{MAX_RETRIES} (default {CONFIG_RETRIES})",
-        )
+        add_request_options(c, CONFIG_TIMEOUT_S, CONFIG_RETRIES, "unanswered")
         c.add_argument("--json", action="store_true", help="print the reply as JSON")
 
     s = sub.add_parser(
@@ -300,19 +305,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="LOGFILE",
         help="read the latest dump from a recording (python-can log or .jsonl) instead of the bus",
     )
-    s.add_argument(
-        "--timeout",
-        type=request_timeout,
-        default=TREE_TIMEOUT_S,
-        metavar="S",
-        help=f"wait per try, {MIN_TIMEOUT_S:g}..{MAX_TIMEOUT_S:g} s (default {TREE_TIMEOUT_S:g} s)",
-    )
-    s.add_argument(
-        "--retries",
-        type=retries_int,
-        default=TREE_RETRIES,
-        help=f"extra tries when incomplete, 0..{MAX_RETRIES} (default {TREE_RETRIES})",
-    )
+    add_request_options(s, TREE_TIMEOUT_S, TREE_RETRIES, "incomplete")
 
     s = sub.add_parser("plot", help="draw the figures of a simulator run or a bus recording")
     s.add_argument(
