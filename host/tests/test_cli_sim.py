@@ -14,7 +14,7 @@ import sys
 import time
 
 import pytest
-from test_cli_support import REPO, bus_args, cli, cli_bg, sim_binary, simulator, stop
+from test_cli_support import REPO, bus_args, cli, cli_bg, run_simulator, sim_binary, simulator, stop
 
 from cbla.cli import EXIT_INTERRUPTED, EXIT_OK, EXIT_REJECTED, EXIT_UNKNOWN
 from cbla.records import NODE_NAMES, mode_name
@@ -283,13 +283,7 @@ def test_plot_a_bus_recording_of_the_simulator(sim):
 def test_plot_a_simulator_run_folder(tmp_path):
     pytest.importorskip("cbla.figures")
     run = tmp_path / "run"
-    subprocess.run(
-        [str(sim_binary()), "exp1", "--out", str(run), "--duration", "20", "--quiet"],
-        cwd=REPO,
-        check=True,
-        timeout=120,
-        capture_output=True,
-    )
+    run_simulator("exp1", run, 20)
     p = cli("plot", run, "--out", tmp_path / "fig", timeout=120)
     assert p.returncode == EXIT_OK, p.stderr
     assert any(f.suffix == ".png" for f in (tmp_path / "fig").iterdir())

@@ -108,9 +108,18 @@ def run_testserver(rate: int = 200, seconds: float = 0):
         stop(proc)
 
 
+def run_simulator(scenario: str, out: Path, duration: float) -> None:
+    """A whole run of the simulator in virtual time, without a bus endpoint."""
+    cmd = [str(sim_binary()), scenario, "--out", str(out), "--duration", str(duration), "--quiet"]
+    subprocess.run(cmd, cwd=REPO, check=True, timeout=120, capture_output=True)
+
+
 @contextmanager
-def simulator(out: Path, scenario: str = "exp2", duration: float = 600):
+def simulator(out: Path, scenario: str = "exp2", duration: float | None = 600):
+    """The simulator in real time behind a socketcand endpoint; yields (port, process).
+    duration None: the scenario's own."""
     port = free_port()
+    length = [] if duration is None else ["--duration", str(duration)]
     proc = subprocess.Popen(
         [
             str(sim_binary()),
@@ -119,8 +128,7 @@ def simulator(out: Path, scenario: str = "exp2", duration: float = 600):
             str(out),
             "--realtime",
             "--quiet",
-            "--duration",
-            str(duration),
+            *length,
             "--socketcand",
             f"127.0.0.1:{port}",
         ],

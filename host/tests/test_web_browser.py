@@ -15,13 +15,12 @@ import os
 import re
 import shutil
 import signal
-import subprocess
 import time
 import urllib.error
 import urllib.request
 
 import pytest
-from test_cli_support import REPO, bus_args, cli, free_port, sim_binary, stop, wait_port
+from test_cli_support import REPO, bus_args, cli, sim_binary, simulator, stop
 from web_support import WebServer, chrome, short_row_scenario, wait_for
 
 from cbla.cli import EXIT_OK, EXIT_REJECTED
@@ -51,44 +50,26 @@ def live(tmp_path_factory):
     lv.board_ids = sorted(b["id"] for b in json.loads(lv.scenario.read_text())["boards"])
     lv.positions = {b["id"]: b["position"] for b in json.loads(lv.scenario.read_text())["boards"]}
     lv.run = tmp / "run"
-    lv.sim_port = free_port()
-    lv.sim = subprocess.Popen(
-        [
-            str(sim_binary()),
-            str(lv.scenario),
-            "--out",
-            str(lv.run),
-            "--realtime",
-            "--quiet",
-            "--socketcand",
-            f"127.0.0.1:{lv.sim_port}",
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        cwd=REPO,
-    )
     servers, driver = [], None
-    try:
-        wait_port(lv.sim_port, lv.sim)
-        lv.t0 = time.monotonic()  # --realtime: simulated seconds since about now
-        lv.cfg = WebServer(lv.sim_port, "--allow-config", "--layout", str(lv.scenario), "--stale-after", "1.5")
-        servers.append(lv.cfg)
-        lv.ro = WebServer(lv.sim_port, "--layout", str(lv.scenario))
-        servers.append(lv.ro)
-        lv.downloads = tmp / "downloads"
-        lv.downloads.mkdir()
-        driver = lv.driver = chrome(lv.downloads)
-        driver.get(lv.cfg.url)  # the printed URL, with the token
-        lv.By = By
-        lv.seen = {}
-        yield lv
-    finally:
-        if driver is not None:
-            driver.quit()
-        for s in servers:
-            s.stop()
-        stop(lv.sim)
+    with simulator(lv.run, str(lv.scenario), duration=None) as (lv.sim_port, lv.sim):
+        try:
+            lv.t0 = time.monotonic()  # --realtime: simulated seconds since about now
+            lv.cfg = WebServer(lv.sim_port, "--allow-config", "--layout", str(lv.scenario), "--stale-after", "1.5")
+            servers.append(lv.cfg)
+            lv.ro = WebServer(lv.sim_port, "--layout", str(lv.scenario))
+            servers.append(lv.ro)
+            lv.downloads = tmp / "downloads"
+            lv.downloads.mkdir()
+            driver = lv.driver = chrome(lv.downloads)
+            driver.get(lv.cfg.url)  # the printed URL, with the token
+            lv.By = By
+            lv.seen = {}
+            yield lv
+        finally:
+            if driver is not None:
+                driver.quit()
+            for s in servers:
+                s.stop()
 
 
 def sim_time(lv) -> float:

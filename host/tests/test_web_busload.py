@@ -3,11 +3,10 @@ included, checked against hand-computed frames and against the simulated
 bus's own load over a whole run of the real simulator."""
 
 import json
-import subprocess
 
 import can
 import pytest
-from test_cli_support import REPO, sim_binary
+from test_cli_support import run_simulator, sim_binary
 
 from cbla.web.busload import crc15, frame_bits, stuff_bits
 
@@ -38,13 +37,7 @@ def test_stuffing_runs():
 @pytest.mark.skipif(not sim_binary().exists(), reason=f"cbla-sim not built at {sim_binary()}")
 def test_load_equals_the_simulated_bus(tmp_path):
     run = tmp_path / "run"
-    subprocess.run(
-        [str(sim_binary()), "row4", "--out", str(run), "--duration", "30", "--quiet"],
-        cwd=REPO,
-        check=True,
-        timeout=120,
-        capture_output=True,
-    )
+    run_simulator("row4", run, 30)
     summary = json.loads((run / "summary.json").read_text())
     frames = list(can.LogReader(str(run / "bus.log")))
     bits = sum(frame_bits(m.arbitration_id, bytes(m.data[: m.dlc])) for m in frames)
