@@ -420,7 +420,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="python -m cbla.experiments",
         description="Runs the paper's experiments with CBLA and with the random policy on the same seeds and "
-        "prints, per observation, both values and the paired difference with its 95 %% interval, "
+        "prints, per observation, both values and the paired difference with its 95 % interval, "
         "then whether each target is met. One `name=value unit` per line.",
     )
     ap.add_argument("--seeds", type=seed_range, default=seed_range("101-200"), help="N or N-M (default 101-200)")

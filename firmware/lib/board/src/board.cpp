@@ -36,7 +36,7 @@ const char* BoardConfig::validate() const {
   for (uint8_t i = 0U; i < neighbour_count && i < kMaxNeighbours; ++i) {
     if (neighbours[i] == board_id || neighbours[i] == kNoNeighbour) return "bad neighbour id";
   }
-  if (safety.validate() != nullptr) return safety.validate();
+  if (const char* unsafe = safety.validate()) return unsafe;
   if (cbla::validate(protocell_params) != cbla::ParamError::kOk) return "protocell params invalid";
   if (cbla::validate(tentacle_params) != cbla::ParamError::kOk) return "tentacle params invalid";
   return nullptr;
