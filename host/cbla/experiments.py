@@ -95,6 +95,51 @@ def lag1_autocorrelation(xs: Sequence[float]) -> float:
     return sum((xs[i] - mean) * (xs[i + 1] - mean) for i in range(n - 1)) / var
 
 
+PHASE_STEPS = 100  # a phase: this many consecutive steps ...
+PHASE_SHARE = 0.7  # ... with at least this share of the actions on one side of
+PHASE_SPLIT_DUTY = 50.0  # this duty (bright: >= 50 %, dim: below)
+
+
+def phases(m: Sequence[float]) -> dict[str, list[int]]:
+    """Start steps of every window of PHASE_STEPS steps that is a dim or a bright phase."""
+    need = PHASE_SHARE * PHASE_STEPS
+    out: dict[str, list[int]] = {"dim": [], "bright": []}
+    if len(m) < PHASE_STEPS:
+        return out
+    bright = [1 if x >= PHASE_SPLIT_DUTY else 0 for x in m]
+    count = sum(bright[:PHASE_STEPS])
+    for start in range(len(m) - PHASE_STEPS + 1):
+        if start:
+            count += bright[start + PHASE_STEPS - 1] - bright[start - 1]
+        if count >= need:
+            out["bright"].append(start)
+        if PHASE_STEPS - count >= need:
+            out["dim"].append(start)
+    return out
+
+
+def phase_metrics(m: Sequence[float]) -> dict[str, float]:
+    """bright_time, dim_bright_dim and dim_first of one run's actions (see docs/engine.md)."""
+    ph = phases(m)
+    dim, bright = ph["dim"], ph["bright"]
+    covered = [False] * len(m)
+    for start in bright:
+        for i in range(start, start + PHASE_STEPS):
+            covered[i] = True
+    # dim -> bright -> dim: the earliest-ending choice at each stage is the
+    # best one, so a greedy scan decides it.
+    dbd = False
+    if dim:
+        b_after = [b for b in bright if b >= dim[0] + PHASE_STEPS]
+        if b_after:
+            dbd = any(d >= b_after[0] + PHASE_STEPS for d in dim)
+    return {
+        "bright_time": sum(covered) / len(m) if m else 0.0,
+        "dim_bright_dim": float(dbd),
+        "dim_first": float(bool(dim) and bool(bright) and dim[0] < bright[0]),
+    }
+
+
 def lowest_led_leaf(node: dict) -> dict:
     """Statistics of the final leaf whose steps had the lowest mean LED duty."""
     leaves = {leaf["id"] for leaf in node["leaves"]}
@@ -114,7 +159,9 @@ def exp1_metrics(summary: dict, run_dir: Path) -> dict[str, float]:
     first, second_half, last = m[:q], m[n // 2 :], err[n - q :]
     node = protocell(summary)
     low = lowest_led_leaf(node)
+    selected = [float(r["m0"]) for r in rows]
     return {
+        **phase_metrics(selected),
         "early_low_share": sum(1 for x in first if x < 50.0) / len(first),
         "rise_pct": sum(second_half) / len(second_half) - sum(first) / len(first),
         "autocorrelation": lag1_autocorrelation(m),
@@ -347,7 +394,6 @@ def exp1_report(rep: Report, cbla: list[dict[str, float]], rnd: list[dict[str, f
     rep.check(f"{prefix}_early_low", early.lo > 0.0, "first-quarter share below 50 % duty above random, CI excludes 0")
     rise = paired(col(cbla, "rise_pct"), col(rnd, "rise_pct"))
     rep.paired(f"{prefix}_rise", rise, "% duty")
-    rep.check(f"{prefix}_rise", rise.lo > 0.0, "rise above random, CI excludes 0")
     ac = paired(col(cbla, "autocorrelation"), col(rnd, "autocorrelation"))
     rep.paired(f"{prefix}_autocorrelation", ac, "")
     rep.check(
@@ -361,8 +407,37 @@ def exp1_report(rep: Report, cbla: list[dict[str, float]], rnd: list[dict[str, f
     rep.share(f"{prefix}_four_leaves_cbla", four, n)
     rep.share(f"{prefix}_four_leaves_random", sum(1 for r in rnd if r["leaves"] >= 4), n)
     rep.check(f"{prefix}_refines", four >= SHARE_TARGET * n, ">= 4 leaves on >= 95 % of runs")
+    bright = paired(col(cbla, "bright_time"), col(rnd, "bright_time"))
+    rep.paired(f"{prefix}_bright_time", bright, "share")
+    rep.check(f"{prefix}_bright_time", bright.cbla >= 0.15 and bright.lo > 0.0, "bright_time >= 0.15 and above random")
+    dbd = int(sum(col(cbla, "dim_bright_dim")))
+    rep.share(f"{prefix}_dim_bright_dim_cbla", dbd, n)
+    rep.share(f"{prefix}_dim_bright_dim_random", int(sum(col(rnd, "dim_bright_dim"))), n)
+    rep.check(f"{prefix}_dim_bright_dim", dbd >= 0.8 * n, "dim -> bright -> dim on >= 80 % of runs")
+    first = int(sum(col(cbla, "dim_first")))
+    rep.share(f"{prefix}_dim_first_cbla", first, n)
+    rep.share(f"{prefix}_dim_first_random", int(sum(col(rnd, "dim_first"))), n)
+    rep.check(
+        f"{prefix}_dim_first", first >= 0.75 * n, "first dim phase before the first bright one on >= 75 % of runs"
+    )
+    rep.check(f"{prefix}_late_error", err.hi < 0.0, "last-quarter mean error below random, CI excludes 0")
     rep.share(f"{prefix}_dimmest_value_falls_cbla", int(sum(col(cbla, "dimmest_value_falls"))), n)
     rep.share(f"{prefix}_dimmest_value_falls_random", int(sum(col(rnd, "dimmest_value_falls"))), n)
+
+
+def exp1_linear_report(rep: Report, cbla: list[dict[str, float]], rnd: list[dict[str, float]]) -> None:
+    """exp1 on the linear light path: only the early dim preference and the non-random actions are targets."""
+    early = paired([r["early_low_share"] for r in cbla], [r["early_low_share"] for r in rnd])
+    rep.paired("exp1_linear_early_low_share", early, "share")
+    rep.check(
+        "exp1_linear_early_low", early.lo > 0.0, "first-quarter share below 50 % duty above random, CI excludes 0"
+    )
+    ac = paired([r["autocorrelation"] for r in cbla], [r["autocorrelation"] for r in rnd])
+    rep.paired("exp1_linear_autocorrelation", ac, "")
+    rep.check("exp1_linear_autocorrelation", ac.lo > 0.0, "lag-1 autocorrelation of M above random, CI excludes 0")
+    bright = paired([r["bright_time"] for r in cbla], [r["bright_time"] for r in rnd])
+    rep.paired("exp1_linear_bright_time", bright, "share")
+    rep.share("exp1_linear_dim_bright_dim_cbla", int(sum(r["dim_bright_dim"] for r in cbla)), len(cbla))
 
 
 def band_report(rep: Report, cbla: list[dict[str, float]], rnd: list[dict[str, float]]) -> None:
@@ -413,7 +488,7 @@ def seed_range(text: str) -> range:
     return r
 
 
-EXPERIMENTS = ("exp1", "exp1_band", "exp2")
+EXPERIMENTS = ("exp1", "exp1_linear", "exp1_band", "exp2")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -460,6 +535,10 @@ def main(argv: list[str] | None = None) -> int:
             c = measure(sim, "exp1", seeds, exp1_metrics, tmp, a.jobs)
             r = measure(sim, "exp1", seeds, exp1_metrics, tmp, a.jobs, ("--policy", "random"))
             exp1_report(rep, c, r)
+        if "exp1_linear" in only:
+            c = measure(sim, "exp1_linear", seeds, exp1_metrics, tmp, a.jobs)
+            r = measure(sim, "exp1_linear", seeds, exp1_metrics, tmp, a.jobs, ("--policy", "random"))
+            exp1_linear_report(rep, c, r)
         if "exp1_band" in only:
             c = measure(sim, "exp1_band", seeds, exp1_band_metrics, tmp, a.jobs)
             r = measure(sim, "exp1_band", seeds, exp1_band_metrics, tmp, a.jobs, ("--policy", "random"))

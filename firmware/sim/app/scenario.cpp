@@ -282,8 +282,21 @@ Scenario parse_scenario(const std::string& text, const std::string& origin) {
                            {"band_lo_duty", &pp.band_lo_duty},
                            {"band_hi_duty", &pp.band_hi_duty},
                            {"band_min_counts", &pp.band_min_counts},
-                           {"band_max_counts", &pp.band_max_counts}},
-                          {{"band_enabled", &pp.band_enabled}});
+                           {"band_max_counts", &pp.band_max_counts},
+                           {"room_lux", &pp.room_lux},
+                           {"room_drift_sigma_lux", &pp.room_drift_sigma_lux},
+                           {"room_sine_amplitude_lux", &pp.room_sine_amplitude_lux},
+                           {"occupant_shade_fraction", &pp.occupant_shade_fraction},
+                           {"led_full_lux", &pp.led_full_lux},
+                           {"pwm_hz", &pp.pwm_hz},
+                           {"cds_r10_ohm", &pp.cds_r10_ohm},
+                           {"cds_gamma", &pp.cds_gamma},
+                           {"cds_dark_ohm", &pp.cds_dark_ohm},
+                           {"cds_rise_s", &pp.cds_rise_s},
+                           {"cds_decay_s", &pp.cds_decay_s},
+                           {"divider_ohm", &pp.divider_ohm},
+                           {"adc_noise_counts", &pp.adc_noise_counts}},
+                          {{"band_enabled", &pp.band_enabled}, {"linear_response", &pp.linear_response}});
     if (const char* e = pp.validate()) fail(w + ".physics.protocell", e);
     auto& tp = s.tentacle_physics;
     if (p.contains("tentacle"))

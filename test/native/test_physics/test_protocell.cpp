@@ -10,6 +10,14 @@ using physics_test::stats_of;
 
 namespace {
 
+// These tests are of the abstract linear light path (`linear_response`); the
+// default CdS path has its own in test_light_path.cpp.
+ProtocellParams linear() {
+  ProtocellParams p;
+  p.linear_response = true;
+  return p;
+}
+
 // Protocell loop: 0.05 s per step, one reading per step.
 std::vector<uint16_t> run(ProtocellModel& m, float duty, int n, float t0 = 0.0f, const Occupants* room = nullptr) {
   std::vector<uint16_t> out;
@@ -24,23 +32,23 @@ std::vector<uint16_t> run(ProtocellModel& m, float duty, int n, float t0 = 0.0f,
 }  // namespace
 
 TEST(Protocell, DefaultsValidateAndBadParamsAreRejected) {
-  ProtocellParams p;
+  ProtocellParams p = linear();
   EXPECT_EQ(p.validate(), nullptr);
   p.drift_tau_s = 0.0f;
   EXPECT_NE(p.validate(), nullptr);
   EXPECT_THROW(ProtocellModel{p}, std::invalid_argument);
-  p = ProtocellParams{};
+  p = linear();
   p.band_enabled = true;
   p.band_lo_duty = 70.0f;
   p.band_hi_duty = 60.0f;
   EXPECT_NE(p.validate(), nullptr);
-  p = ProtocellParams{};
+  p = linear();
   p.ambient_counts = std::nanf("");
   EXPECT_NE(p.validate(), nullptr);
 }
 
 TEST(Protocell, SameSeedSameReadingsDifferentSeedDiffers) {
-  ProtocellModel a(ProtocellParams{}, 42U), b(ProtocellParams{}, 42U), c(ProtocellParams{}, 43U);
+  ProtocellModel a(linear(), 42U), b(linear(), 42U), c(linear(), 43U);
   std::vector<uint16_t> ra, rb, rc;
   for (float duty : {0.0f, 30.0f, 75.0f, 100.0f}) {
     for (uint16_t v : run(a, duty, 200)) ra.push_back(v);
@@ -52,7 +60,7 @@ TEST(Protocell, SameSeedSameReadingsDifferentSeedDiffers) {
 }
 
 TEST(Protocell, ReadingRisesMonotonicallyWithDuty) {
-  ProtocellParams p;
+  ProtocellParams p = linear();
   p.drift_sigma_counts = 0.0f;
   ProtocellModel m(p);
   float last = -1.0f;
@@ -79,7 +87,7 @@ TEST(Protocell, ReadingRisesMonotonicallyWithDuty) {
 }
 
 TEST(Protocell, NoiseAtHighDutyMuchLargerThanAtLowDuty) {
-  ProtocellModel m(ProtocellParams{}, 7U);
+  ProtocellModel m(linear(), 7U);
   const auto s0 = stats_of(run(m, 0.0f, 4000));
   const auto s10 = stats_of(run(m, 10.0f, 4000));
   const auto s90 = stats_of(run(m, 90.0f, 4000));
@@ -93,14 +101,14 @@ TEST(Protocell, NoiseAtHighDutyMuchLargerThanAtLowDuty) {
 }
 
 TEST(Protocell, SaturatesAt4095AndClampsAtZero) {
-  ProtocellParams bright;
+  ProtocellParams bright = linear();
   bright.ambient_counts = 2000.0f;  // LED light alone would push beyond full scale
   ProtocellModel m(bright, 3U);
   const auto full = stats_of(run(m, 100.0f, 500));
   EXPECT_EQ(full.max, 4095.0f);
   EXPECT_EQ(full.min, 4095.0f);
 
-  ProtocellParams dark;
+  ProtocellParams dark = linear();
   dark.ambient_counts = 0.0f;
   dark.drift_sigma_counts = 0.0f;
   dark.noise_floor_counts = 20.0f;
@@ -114,7 +122,7 @@ TEST(Protocell, SaturatesAt4095AndClampsAtZero) {
 }
 
 TEST(Protocell, UnlearnableBandGivesWideSpreadOnlyInsideIt) {
-  ProtocellParams p;
+  ProtocellParams p = linear();
   p.band_enabled = true;
   p.band_lo_duty = 40.0f;
   p.band_hi_duty = 60.0f;
@@ -133,7 +141,7 @@ TEST(Protocell, UnlearnableBandGivesWideSpreadOnlyInsideIt) {
 }
 
 TEST(Protocell, AmbientDriftStaysBoundedAndMoves) {
-  ProtocellParams p;
+  ProtocellParams p = linear();
   p.noise_floor_counts = 0.0f;
   p.drift_sigma_counts = 10.0f;
   p.drift_tau_s = 30.0f;
@@ -149,7 +157,7 @@ TEST(Protocell, AmbientDriftStaysBoundedAndMoves) {
 }
 
 TEST(Protocell, SlowSinusoidFollowsVirtualTime) {
-  ProtocellParams p;
+  ProtocellParams p = linear();
   p.drift_sigma_counts = 0.0f;
   p.drift_sine_amplitude_counts = 50.0f;
   p.drift_sine_period_s = 100.0f;
@@ -161,7 +169,7 @@ TEST(Protocell, SlowSinusoidFollowsVirtualTime) {
 }
 
 TEST(Protocell, NearbyOccupantShadesTheSensor) {
-  ProtocellParams p;
+  ProtocellParams p = linear();
   p.drift_sigma_counts = 0.0f;
   p.x_m = 1.0f;
   ProtocellModel m(p);
