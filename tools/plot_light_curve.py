@@ -55,8 +55,8 @@ def main(argv: list[str] | None = None) -> int:
         ax.plot(d, mean, color=colour, label=f"{label}: mean")
         ax.fill_between(
             d,
-            [m - s for m, s in zip(mean, sd)],
-            [m + s for m, s in zip(mean, sd)],
+            [m - s for m, s in zip(mean, sd, strict=True)],
+            [m + s for m, s in zip(mean, sd, strict=True)],
             color=colour,
             alpha=0.3,
             label=f"{label}: mean ± 1 σ",
