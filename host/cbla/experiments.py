@@ -51,7 +51,9 @@ TENTACLE_WAKE_BUDGET_PERIODS = 3
 # exp2 variants: entry phases within the Tentacle period, and surface
 # distances of a person on the IR axis.
 ENTRY_PHASES = (0.0, 0.25, 0.5, 0.75)
-DISTANCES_M = (0.4, 0.6, 0.8, 1.0)
+DISTANCES_M = (0.4, 0.6, 0.8, 1.0, 1.2)
+PROTOCELL_STEP_PHASES = (0.25, 0.75)  # entries between two Protocell samples
+OFF_AXIS = ((0.6, 10.0), (1.0, 10.0))  # (surface distance m, bearing deg): inside the 15 deg cone
 SHARE_TARGET = 0.95
 
 
@@ -183,6 +185,7 @@ class Exp2Variant:
     name: str
     enter_s: float | None = None  # None: the scenario's own entry
     distance_m: float | None = None  # surface distance on the IR axis; None: the scenario's
+    off_axis_deg: float = 0.0  # bearing of the person from the IR axis (with distance_m)
 
 
 def load_exp2(scenarios_dir: Path | None) -> dict:
@@ -206,7 +209,15 @@ def exp2_variants(exp2: dict) -> list[Exp2Variant]:
     grid = math.floor(enter / TENTACLE_PERIOD_S) * TENTACLE_PERIOD_S
     out = [Exp2Variant("exp2")]
     out += [Exp2Variant(f"exp2_phase{int(p * 100):02d}", enter_s=grid + p * TENTACLE_PERIOD_S) for p in ENTRY_PHASES]
+    out += [
+        Exp2Variant(f"exp2_step{int(p * 100):02d}", enter_s=grid + p * PROTOCELL_PERIOD_S)
+        for p in PROTOCELL_STEP_PHASES
+    ]
     out += [Exp2Variant(f"exp2_at{int(round(d * 100)):03d}cm", distance_m=d) for d in DISTANCES_M]
+    out += [
+        Exp2Variant(f"exp2_at{int(round(d * 100)):03d}cm_off{int(a)}deg", distance_m=d, off_axis_deg=a)
+        for d, a in OFF_AXIS
+    ]
     return out
 
 
@@ -219,7 +230,7 @@ def write_exp2_variant(v: Exp2Variant, exp2: dict, folder: Path) -> Path:
         occ["enter_s"] = v.enter_s
         occ["waypoints"] = [[v.enter_s, *wp[1:]] for wp in occ["waypoints"]]
     if v.distance_m is not None:
-        heading = math.radians(board.get("facing_deg", 0.0))
+        heading = math.radians(board.get("facing_deg", 0.0) + v.off_axis_deg)
         x0, y0 = board["position"]
         r = v.distance_m + occ.get("radius_m", 0.2)
         occ["waypoints"] = [[occ["enter_s"], x0 + r * math.cos(heading), y0 + r * math.sin(heading)]]

@@ -222,26 +222,35 @@ TEST(RegionTree, SplitPartitionsExemplarsExactlyAndGrowsTau1) {
   EXPECT_FLOAT_EQ(f->tree.region(f->tree.region(root.left).left).tau1, 10.0f * g * g);
 }
 
-TEST(RegionTree, ChildrenInheritTheParentsErrorHistory) {
+TEST(RegionTree, EachChildTakesOverTheErrorsOfItsOwnPart) {
+  // The parent's model was poor in the bright half (errors 80) and good in
+  // the dim half (errors 10), appended in random order. After the split each
+  // child's KGA history is that of its own exemplars: mean error 80 on the
+  // bright side and 10 on the dim side, not the parent's mix for both.
   auto f = std::make_unique<TreeFixture>(10.0f, 1.0f);
   Prng prng(4);
-  append_two_halves(*f, prng);
-  const float parent_mean = f->tree.region(0).kga.mean_error;
-  const float parent_value = f->tree.region(0).action_value;
-  ASSERT_FLOAT_EQ(parent_mean, 50.0f);
-  ASSERT_EQ(f->tree.split(0, f->p, SplitSearch::kExactSweep, f->prng, 60), SplitOutcome::kSplit);
-  const uint8_t left = f->tree.region(0).left;
-  const uint8_t right = f->tree.region(0).right;
-  for (uint8_t child : {left, right}) {
-    EXPECT_FLOAT_EQ(f->tree.region(child).kga.mean_error, parent_mean);
-    EXPECT_FLOAT_EQ(f->tree.region(child).action_value, parent_value);
+  for (int i = 0; i < 60; ++i) {
+    const float m = prng.uniform(0.0f, 100.0f);
+    f->append(prng.uniform(0.0f, 4095.0f), m, m < 50.0f ? 100.0f : 3000.0f, m < 50.0f ? 10.0f : 80.0f);
   }
-  // Measured against the inherited errors, the half that predicts better
-  // shows a fall in error (positive reward) at once, the other a rise.
-  const float s[] = {1000.0f}, m_low[] = {10.0f}, m_high[] = {90.0f}, next_low[] = {100.0f}, next_high[] = {3000.0f};
-  EXPECT_GT(f->tree.append(left, s, m_low, next_low, 10.0f, f->p), 0.0f);
-  EXPECT_LT(f->tree.append(right, s, m_high, next_high, 90.0f, f->p), 0.0f);
-  EXPECT_FLOAT_EQ(f->tree.region(right).kga.mean_error, f->tree.region(left).kga.mean_error + 80.0f / f->p.kga_window);
+  const float parent_mean = f->tree.region(0).kga.mean_error;
+  ASSERT_GT(parent_mean, 10.0f);
+  ASSERT_LT(parent_mean, 80.0f);
+  ASSERT_EQ(f->tree.split(0, f->p, SplitSearch::kExactSweep, f->prng, 60), SplitOutcome::kSplit);
+  const Region& root = f->tree.region(0);
+  ASSERT_EQ(root.split_dim, 1U) << "cut on M";
+  const Region& dim = f->tree.region(root.left);
+  const Region& bright = f->tree.region(root.right);
+  EXPECT_FLOAT_EQ(dim.kga.mean_error, 10.0f);
+  EXPECT_FLOAT_EQ(bright.kga.mean_error, 80.0f);
+  // Steady errors in each part: the replayed rewards, and so the children's
+  // action values, are 0 (nothing learned or lost in either half yet).
+  EXPECT_FLOAT_EQ(dim.action_value, 0.0f);
+  EXPECT_FLOAT_EQ(bright.action_value, 0.0f);
+  // A child's new model does better than the parent's did on its part: a
+  // fall in error, a positive reward, on its own history.
+  const float s[] = {1000.0f}, m_high[] = {90.0f}, next_high[] = {3000.0f};
+  EXPECT_GT(f->tree.append(root.right, s, m_high, next_high, 5.0f, f->p), 0.0f);
 }
 
 TEST(RegionTree, UselessSplitIsRetracted) {
@@ -600,22 +609,16 @@ TEST(RegionTree, ExperienceCountsBeyondWhatThePoolHolds) {
   EXPECT_EQ(tree.split(0, p, SplitSearch::kExactSweep, prng, 101), SplitOutcome::kSplit);
 }
 
-TEST(Splitter, OutputUnitsDoNotDecideTheCut) {
-  // S = [small, large], M. `small` (accelerometer-like units) steps by 20 at
-  // M = 50 with noise 1; `large` (IR-like counts) has noise 300 and a step of
-  // 150 at S0 = 0. In raw units the cut on S0 removes more squared error;
-  // each output relative to its own variance, the cut on M explains far more.
-  NodeSpec spec;
-  spec.n_s = 2;
-  spec.n_m = 1;
-  spec.s[0] = {"small", -512.0f, 511.0f};
-  spec.s[1] = {"large", 0.0f, 4095.0f};
-  spec.m[0] = {"m", 0.0f, 100.0f};
+namespace {
+
+// 400 exemplars of S = [a, b], M with S(t+1) from `next` (prng, s0, m).
+template <typename Next>
+SplitCandidate cut_of(const NodeSpec& spec, Next next) {
   static int16_t values[400 * 5];
   static uint16_t links[400];
   static uint32_t scratch[400];
   ExemplarPool pool;
-  ASSERT_TRUE(pool.init(spec, values, links, 400));
+  EXPECT_TRUE(pool.init(spec, values, links, 400));
   ExemplarList all;
   Prng prng(8);
   for (int i = 0; i < 400; ++i) {
@@ -623,14 +626,56 @@ TEST(Splitter, OutputUnitsDoNotDecideTheCut) {
     const float m = prng.uniform(0.0f, 100.0f);
     const float s[] = {s0, 2000.0f};
     const float mv[] = {m};
-    const float next[] = {(m < 50.0f ? 0.0f : 20.0f) + prng.gaussian(),
-                          2000.0f + (s0 < 0.0f ? 0.0f : 150.0f) + 300.0f * prng.gaussian()};
-    pool.push_back(all, pool.store(s, mv, next));
+    float out[2];
+    next(prng, s0, m, out);
+    pool.push_back(all, pool.store(s, mv, out));
   }
-  const SplitCandidate c = Splitter::find(pool, all, scratch, 400, 4, SplitSearch::kExactSweep, prng);
+  return Splitter::find(pool, all, scratch, 400, 4, SplitSearch::kExactSweep, prng);
+}
+
+}  // namespace
+
+TEST(Splitter, OutputsAreMeasuredInUnitsOfTheirRanges) {
+  // Both outputs step by 100 raw units, `a` at M = 50, `b` at S0 = 0. In raw
+  // units the two cuts tie; `a` is an accelerometer (range 1024) and `b` IR
+  // counts (range 4096), so `a`'s step is four times larger in its range and
+  // the cut on M must win.
+  NodeSpec spec;
+  spec.n_s = 2;
+  spec.n_m = 1;
+  spec.s[0] = {"accel", -512.0f, 511.0f};
+  spec.s[1] = {"ir", 0.0f, 4095.0f};
+  spec.m[0] = {"m", 0.0f, 100.0f};
+  const SplitCandidate c = cut_of(spec, [](Prng& prng, float s0, float m, float* out) {
+    out[0] = (m < 50.0f ? 0.0f : 100.0f) + prng.gaussian();
+    out[1] = 2000.0f + (s0 < 0.0f ? 0.0f : 100.0f) + prng.gaussian();
+  });
   ASSERT_TRUE(c.found);
   EXPECT_EQ(c.dim, 2) << "cut on M";
   EXPECT_NEAR(c.value, 50.0f, 3.0f);
+}
+
+TEST(Splitter, AnOutputThatBarelyVariesCannotDecideTheCut) {
+  // The empty room: `ir` moves by 8 counts with S0 and is otherwise steady
+  // (noise 1), perfectly predictable but tiny; `light` steps by 400 counts at
+  // M = 50 under noise 200. Measured against each output's own variance, the
+  // IR step explains 94 % and the light step 50 %, and a cut on S0 won (the
+  // Protocell's tree split on IR noise in an empty room and ran out of
+  // regions). In the outputs' common range the light's step is what matters.
+  NodeSpec spec;
+  spec.n_s = 2;
+  spec.n_m = 1;
+  spec.s[0] = {"light", 0.0f, 4095.0f};
+  spec.s[1] = {"ir", 0.0f, 4095.0f};
+  spec.m[0] = {"m", 0.0f, 100.0f};
+  const SplitCandidate c = cut_of(spec, [](Prng& prng, float s0, float m, float* out) {
+    out[0] = 1500.0f + (m < 50.0f ? 0.0f : 400.0f) + 200.0f * prng.gaussian();
+    out[1] = 300.0f + (s0 < 0.0f ? 0.0f : 8.0f) + prng.gaussian();
+  });
+  ASSERT_TRUE(c.found);
+  EXPECT_EQ(c.dim, 2) << "cut on M";
+  EXPECT_NEAR(c.value, 50.0f, 5.0f);
+  EXPECT_GT(c.quality(), 0.3f);
 }
 
 TEST(RegionTreeDeathTest, ABadRegionIdIsABrokenInvariantNotTheRoot) {

@@ -568,10 +568,12 @@ TEST(BoardLink, TreeDumpStartsOverWhenTheTreeSplitsMeanwhile) {
                           {pid(cbla::ParamId::kSplitErrorThreshold), 0.0f},
                           {pid(cbla::ParamId::kSplitQualityThreshold), 0.0f}})
                   .accepted);
-  rig.run(4000000);
   const cbla::Engine* e = rig.board->engine(0);
+  // Grow the tree until its dump cannot fit in the TX queue at once (so the
+  // dump is still going when the next split comes), leaving room to split.
+  for (int i = 0; i < 80 && e->tree().count() < 9U; ++i) rig.run(500000);
   const uint32_t splits_before = e->tree().counters().splits;
-  ASSERT_GE(e->tree().count(), 3U) << "steps " << e->steps() << " appends " << e->tree().counters().appends
+  ASSERT_GE(e->tree().count(), 9U) << "steps " << e->steps() << " appends " << e->tree().counters().appends
                                    << " retractions " << e->tree().counters().retractions << " tau1 "
                                    << e->params().split_threshold;
   ASSERT_LT(e->tree().count(), e->tree().capacity()) << "room left to split during the dump";

@@ -4,14 +4,11 @@
 
 namespace cbla {
 
-namespace {
-uint16_t to_fixed(float v) {
+uint16_t Kga::to_fixed(float v) {
   if (!(v > 0.0f)) return 0U;  // also maps NaN to 0
-  const float q = std::nearbyint(v * Kga::kFixedScale);
+  const float q = std::nearbyint(v * kFixedScale);
   return q >= 65535.0f ? static_cast<uint16_t>(65535U) : static_cast<uint16_t>(q);
 }
-float from_fixed(uint16_t q) { return static_cast<float>(q) * (1.0f / Kga::kFixedScale); }
-}  // namespace
 
 float Kga::rms(const float* actual, const float* predicted, uint8_t n) {
   if (n == 0U) return 0.0f;

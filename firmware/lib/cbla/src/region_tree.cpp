@@ -15,7 +15,8 @@ constexpr uint16_t kLearnedFloorPerFeature = 8;
 }  // namespace
 
 bool RegionTree::init(const NodeSpec& spec, const TreeMemory& mem, const EngineParams& params, uint32_t step) {
-  if (mem.regions == nullptr || mem.model_stats == nullptr || mem.kga_rings == nullptr || mem.scratch == nullptr)
+  if (mem.regions == nullptr || mem.model_stats == nullptr || mem.kga_rings == nullptr || mem.scratch == nullptr ||
+      mem.exemplar_errors == nullptr)
     return false;
   if (mem.region_capacity < 1U || mem.region_capacity > kMaxRegions) return false;
   if (mem.kga_window_capacity < 1U || mem.kga_delay_capacity < 1U) return false;
@@ -182,6 +183,8 @@ float RegionTree::append(uint8_t leaf, const float* s, const float* m, const flo
   const uint16_t e = pool_.store(s, m, s_next);
   Region& r = mem_.regions[leaf];
   if (e != kNoExemplar) {
+    CBLA_INVARIANT(e < mem_.exemplar_capacity);  // the pool hands out slots below its capacity
+    mem_.exemplar_errors[e] = Kga::to_fixed(error);
     pool_.push_back(r.exemplars, e);
     add_to_stats(leaf, e, 1.0f);
     ++counters_.appends;
@@ -232,7 +235,6 @@ SplitOutcome RegionTree::split(uint8_t leaf, const EngineParams& params, SplitSe
     child->depth = static_cast<uint8_t>(parent.depth + 1U);
     child->tau1 = parent.tau1 * params.split_threshold_growth;
     child->split_quality_bar = cut.quality() * kSplitQualityDecay;
-    child->action_value = parent.action_value;
   }
   while (parent.exemplars.count > 0U) {
     const uint16_t e = pool_.pop_front(parent.exemplars);
@@ -263,21 +265,37 @@ SplitOutcome RegionTree::split(uint8_t leaf, const EngineParams& params, SplitSe
   parent.split_value = cut.value;
   parent.left = l;
   parent.right = r;
-  inherit_history(l, leaf);
-  inherit_history(r, leaf);
+  inherit_history(l, params);
+  inherit_history(r, params);
   ++counters_.splits;
   return SplitOutcome::kSplit;
 }
 
-void RegionTree::inherit_history(uint8_t child, uint8_t parent) {
-  // Paper §III-B: the children take over the parent's previous errors and
-  // rewards. The better-predicted half then shows a fall in error (a positive
-  // reward) on its first visits and the worse half a rise, which is what
-  // makes the engine turn to the predictable part of the space first.
-  mem_.regions[child].kga = mem_.regions[parent].kga;
-  const uint16_t* from = ring(parent);
-  uint16_t* to = ring(child);
-  for (uint16_t k = 0; k < ring_size_; ++k) to[k] = from[k];
+void RegionTree::inherit_history(uint8_t child, const EngineParams& params) {
+  // Paper §III-B: "previous errors and rewards are passed on". Each child
+  // takes over the errors that were made in its own part of the space: the
+  // KGA history is replayed from the errors stored with its exemplars,
+  // oldest first, so its mean error, metaM, reward and action value are
+  // those of its part alone. (Copying the parent's whole history gave a
+  // child the errors of the other half: a quiet child of a noisy parent
+  // started with a reward of hundreds of counts and kept it, unvisited.)
+  Region& c = mem_.regions[child];
+  c.kga = KgaState{};
+  uint16_t* ring_of_child = ring(child);
+  for (uint16_t k = 0; k < ring_size_; ++k) ring_of_child[k] = 0U;
+  const uint32_t history = static_cast<uint32_t>(params.kga_window) + params.kga_delay;
+  uint32_t skip = c.exemplars.count > history ? c.exemplars.count - history : 0U;
+  float reward = 0.0f;
+  for (uint16_t e = c.exemplars.head; e != kNoExemplar; e = pool_.next(e)) {
+    if (skip > 0U) {
+      --skip;
+      continue;
+    }
+    CBLA_INVARIANT(e < mem_.exemplar_capacity);
+    reward = kga_.update(c.kga, ring_of_child, Kga::from_fixed(mem_.exemplar_errors[e]), params.kga_window,
+                         params.kga_delay);
+  }
+  c.action_value = reward;
 }
 
 void RegionTree::scale_split_thresholds(float factor) {

@@ -92,14 +92,18 @@ SplitCandidate Splitter::find(const ExemplarPool& pool, const ExemplarList& regi
     // in fixed-point units².
     const int64_t num = static_cast<int64_t>(n) * sq - static_cast<int64_t>(tot) * tot;
     const float sse = static_cast<float>(num) / static_cast<float>(n);
-    // Each output is weighed by its own spread in this region, so the cut
-    // minimises the sum of relative variances and an output in large units
-    // (IR counts beside accelerometer counts) cannot decide it alone. An
-    // output that is constant here (variance under a quarter of its
-    // resolution step²) has nothing to explain and is left out.
-    if (sse > 0.25f * static_cast<float>(n)) {
-      unit2[o] = 1.0f / sse;
-      parent += 1.0f;
+    // Each output is measured in units of its own range (the node spec's),
+    // so outputs in different units are commensurate (IR counts beside
+    // accelerometer counts) while an output that barely varies here, such
+    // as the IR of an empty room, weighs as little as its variance is
+    // small: its noise cannot decide the cut. (Weighing by the region's own
+    // spread made that noise count as much as the main output.) An output
+    // that is constant here (variance under a quarter of its resolution
+    // step²) has nothing to explain and is left out.
+    const float range_units = (pool.hi(v) - pool.lo(v)) / pool.resolution(v);
+    if (sse > 0.25f * static_cast<float>(n) && range_units > 0.0f) {
+      unit2[o] = 1.0f / (range_units * range_units);
+      parent += unit2[o] * sse;
     } else {
       unit2[o] = 0.0f;
     }

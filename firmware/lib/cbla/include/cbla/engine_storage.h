@@ -37,6 +37,7 @@ struct EngineStorage {
   uint16_t kga_rings[Regions * kRing];
   int16_t exemplar_values[Exemplars * kExemplarStride];
   uint16_t exemplar_links[Exemplars];
+  uint16_t exemplar_errors[Exemplars];
 
   // `scratch` is shared split workspace (≥ Exemplars entries).
   TreeMemory memory(uint32_t* scratch, uint16_t scratch_capacity) {
@@ -51,6 +52,7 @@ struct EngineStorage {
     m.kga_delay_capacity = Delay;
     m.exemplar_values = exemplar_values;
     m.exemplar_links = exemplar_links;
+    m.exemplar_errors = exemplar_errors;
     m.exemplar_capacity = Exemplars;
     m.scratch = scratch;
     m.scratch_capacity = scratch_capacity;

@@ -25,6 +25,9 @@ struct KgaState {
 class Kga {
  public:
   static constexpr float kFixedScale = 16.0f;
+  // An error as the rings keep it: 1/16 count steps, saturating, NaN as 0.
+  static uint16_t to_fixed(float error);
+  static float from_fixed(uint16_t q) { return static_cast<float>(q) * (1.0f / kFixedScale); }
   static constexpr uint16_t ring_size(uint8_t window_capacity, uint8_t delay_capacity) {
     return static_cast<uint16_t>(window_capacity + delay_capacity + 1U);
   }

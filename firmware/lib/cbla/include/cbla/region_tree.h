@@ -64,6 +64,9 @@ struct TreeMemory {
   uint8_t kga_delay_capacity = 0;
   int16_t* exemplar_values = nullptr;  // exemplar_capacity × (2·n_s + n_m)
   uint16_t* exemplar_links = nullptr;  // exemplar_capacity
+  // exemplar_capacity: the prediction error made on each stored exemplar
+  // (Kga fixed point), so a split can hand each child the errors of its part.
+  uint16_t* exemplar_errors = nullptr;
   uint16_t exemplar_capacity = 0;
   uint32_t* scratch = nullptr;  // ≥ exemplar_capacity; may be shared by engines stepping in turn
   uint16_t scratch_capacity = 0;
@@ -135,7 +138,7 @@ class RegionTree {
   uint8_t allocate(uint32_t step);
   uint8_t take_stats_slot();
   void evict_one(uint8_t preferred_leaf, float error_threshold);
-  void inherit_history(uint8_t child, uint8_t parent);
+  void inherit_history(uint8_t child, const EngineParams& params);
 
   TreeMemory mem_;
   ExemplarPool pool_;
