@@ -87,7 +87,6 @@ class DigestSink final : public board::BoardSink {
       tentacle_this_tick = true;
     }
     if (ev.record->split == cbla::SplitOutcome::kSplit) ++r->splits;
-    if (ev.record->split != cbla::SplitOutcome::kNone) split_this_tick = true;
   }
   void on_ir_sample(uint16_t, uint64_t) override {}
 };
@@ -115,6 +114,83 @@ cbla_test::MemoryConfigStore store;
 EmulatedHal hal;
 DigestSink sink;
 
+// Splits and retractions so far, and whether a split job is pending, over
+// every engine of the board.
+uint32_t split_events() {
+  uint32_t n = 0U;
+  for (uint8_t node = 0U; node < board::kNodesPerBoard; ++node) {
+    const cbla::Engine* e = the_board.engine(node);
+    if (e != nullptr) n += e->tree().counters().splits + e->tree().counters().retractions;
+  }
+  return n;
+}
+bool split_pending() {
+  for (uint8_t node = 0U; node < board::kNodesPerBoard; ++node) {
+    const cbla::Engine* e = the_board.engine(node);
+    if (e != nullptr && e->split_pending()) return true;
+  }
+  return false;
+}
+
+// The host's side of the bus: its requests become the frames the board's
+// bus service receives.
+constexpr uint8_t kHostId = 127U;
+#if defined(__arm__)
+// The host's frames are the environment's, not the board's: kept out of
+// ram_static_bytes (sections.ld's measurement-only .bench section).
+__attribute__((section(".bench")))
+#endif
+bus::CanFrame host_frames[bus::kMaxTransferFrames];
+bus::TxQueue host_queue;
+bus::Sender host;
+
+// Delivers the host's queued frames to the board at `now_us`.
+void deliver_host_frames(uint64_t now_us) {
+  while (const bus::CanFrame* f = host_queue.peek()) {
+    const bus::CanFrame copy = *f;
+    host_queue.pop();
+    the_link.on_frame(copy, now_us);
+  }
+}
+
+// A ConfigSet of one node from the host.
+bool config_set(uint8_t node, const cbla::ParamId* ids, const float* values, uint8_t n) {
+  cbla_ConfigSet m = cbla_ConfigSet_init_zero;
+  m.node = node;
+  for (uint8_t i = 0U; i < n; ++i) {
+    m.values[i].id = static_cast<uint8_t>(ids[i]);
+    m.values[i].value = values[i];
+  }
+  m.values_count = n;
+  return bus::send(host, the_board.config().board_id, m);
+}
+
+// One whole tick of the board as the Teensy's loop() runs it: the frames that
+// arrived, Board::tick(), the bus service; timed by the probe.
+uint32_t timed_tick(const StepProbe& probe, uint32_t i, BoardResult* r) {
+  hal.t_us = static_cast<uint64_t>(i) * kBoardTickUs;
+  sink.split_this_tick = false;
+  sink.tentacle_this_tick = false;
+  sink.protocell_this_tick = false;
+  bus::CanFrame f;
+  const bool share = i % 5U == 0U &&  // the neighbour shares its IR every 50 ms
+                     ir_share_frame(2U, to_adc(triangle(hal.t_us / 1000U + 7000U, 45000U, 200.0f, 1800.0f)),
+                                    static_cast<uint8_t>(i / 5U), &f);
+  const uint32_t t0 = probe.now != nullptr ? probe.now() : 0U;
+  if (share) the_link.on_frame(f, hal.t_us);
+  deliver_host_frames(hal.t_us);
+  the_board.tick();
+  the_link.poll(hal.t_us);
+  const uint32_t dt = probe.now != nullptr ? probe.now() - t0 : 0U;
+  bus::CanFrame out;
+  while (the_link.pop_frame(&out)) {  // what the board would put on the bus
+    ++r->tx_frames;
+    r->digest = fnv1a(r->digest, static_cast<float>(out.id & 0xFFFFU));
+  }
+  ++r->ticks;
+  return dt;
+}
+
 }  // namespace
 
 BoardResult run_board(const StepProbe& probe) {
@@ -132,31 +208,16 @@ BoardResult run_board(const StepProbe& probe) {
   if (!the_link.init(lc, &store, &sink) || !the_board.init(&hal, the_link.sink(), cfg)) return r;
   (void)the_link.attach(&the_board, 0U);
   r.board_bytes = static_cast<uint32_t>(sizeof(board::Board) + sizeof(boardlink::BoardLink));
+  if (!host_queue.init(host_frames, bus::kMaxTransferFrames) || !host.init(&host_queue, kHostId)) return r;
   for (uint32_t i = 0; i < kBoardTicks; ++i) {
-    hal.t_us = static_cast<uint64_t>(i) * kBoardTickUs;
-    if (i % 5U == 0U) {  // the neighbour shares its IR every 50 ms
-      bus::CanFrame f;
-      if (ir_share_frame(2U, to_adc(triangle(hal.t_us / 1000U + 7000U, 45000U, 200.0f, 1800.0f)),
-                         static_cast<uint8_t>(i / 5U), &f)) {
-        the_link.on_frame(f, hal.t_us);
-      }
+    const uint32_t events = split_events();
+    const bool pending = split_pending();
+    const uint32_t dt = timed_tick(probe, i, &r);
+    if (split_events() != events || pending) sink.split_this_tick = true;
+    if (probe.on_step != nullptr && (sink.tentacle_this_tick || sink.protocell_this_tick || pending)) {
+      const bool tentacle = sink.tentacle_this_tick;
+      probe.on_step(tentacle ? StepKind::kTentacle : StepKind::kProtocell, dt, sink.split_this_tick);
     }
-    sink.split_this_tick = false;
-    sink.tentacle_this_tick = false;
-    sink.protocell_this_tick = false;
-    const uint32_t t0 = probe.now != nullptr ? probe.now() : 0U;
-    the_board.tick();
-    the_link.poll(hal.t_us);
-    const uint32_t dt = probe.now != nullptr ? probe.now() - t0 : 0U;
-    bus::CanFrame out;
-    while (the_link.pop_frame(&out)) {  // what the board would put on the bus
-      ++r.tx_frames;
-      r.digest = fnv1a(r.digest, static_cast<float>(out.id & 0xFFFFU));
-    }
-    if (probe.on_step != nullptr && (sink.tentacle_this_tick || sink.protocell_this_tick)) {
-      probe.on_step(sink.tentacle_this_tick ? StepKind::kTentacle : StepKind::kProtocell, dt, sink.split_this_tick);
-    }
-    ++r.ticks;
   }
   r.safety_clips = the_board.safety_counters().total();
   r.engine_errors = the_board.counters().engine_errors;
@@ -164,6 +225,80 @@ BoardResult run_board(const StepProbe& probe) {
   r.ok =
       r.engine_errors == 0U && r.protocell_steps > 0U && r.tentacle_steps > 0U && r.remote_ir > 0U && r.tx_frames > 0U;
   return r;
+}
+
+}  // namespace target
+
+namespace target {
+
+WorstTickResult run_worst_tick(const StepProbe& probe) {
+  WorstTickResult w;
+  BoardResult r;
+  r.digest = 2166136261U;
+  sink.r = &r;
+  // A board whose every engine has a full pool in one region: the split
+  // threshold at its maximum, so nothing splits while the pools fill.
+  // Tentacles every second (the shortest period allowed), so their 96
+  // exemplars fill in 100 s.
+  board::BoardConfig cfg;
+  cfg.board_id = 1U;
+  cfg.seed = 11U;
+  cfg.neighbours[0] = 2U;
+  cfg.neighbour_count = 1U;
+  cfg.tentacle_period_s = 1.0f;
+  cfg.sma_activation_s = 0.5f;
+  cfg.protocell_params.split_threshold = 4096.0f;
+  cfg.tentacle_params.split_threshold = 4096.0f;
+  boardlink::LinkConfig lc;
+  lc.node_id = cfg.board_id;
+  store.erase();
+  hal.t_us = 0U;  // the board's clock starts again
+  if (!the_link.init(lc, &store, &sink) || !the_board.init(&hal, the_link.sink(), cfg)) return w;
+  (void)the_link.attach(&the_board, 0U);
+  constexpr uint32_t kTicksPerTentacle = 100U;
+  if (!host_queue.init(host_frames, bus::kMaxTransferFrames) || !host.init(&host_queue, kHostId)) return w;
+  for (uint32_t i = 0; i < kWorstTickAt - 1U; ++i) (void)timed_tick(probe, i, &r);
+  // The tick before: every node's split criteria are lowered to their
+  // minimum over the bus (applied at once), so each engine splits its whole
+  // pool at its next step: all four at tick kWorstTickAt, where a Tentacle
+  // period starts with a Protocell step.
+  const cbla::ParamId ids[] = {cbla::ParamId::kSplitThreshold, cbla::ParamId::kSplitErrorThreshold,
+                               cbla::ParamId::kSplitLockSteps, cbla::ParamId::kSplitQualityThreshold};
+  const float lowest[] = {2.0f, 0.0f, 0.0f, 0.0f};
+  bool sent = true;
+  for (uint8_t node = 0U; node < board::kNodesPerBoard; ++node) sent = sent && config_set(node, ids, lowest, 4U);
+  (void)timed_tick(probe, kWorstTickAt - 1U, &r);
+  for (uint8_t node = 0U; node < board::kNodesPerBoard; ++node) {
+    const cbla::Engine* e = the_board.engine(node);
+    if (e != nullptr && e->tree().count() == 1U && e->tree().region(0).exemplars.count == e->tree().pool().capacity())
+      ++w.full_pools;
+  }
+  // The tick itself, with a configuration write arriving in it.
+  const uint32_t writes = store.writes();
+  uint32_t pending_before[board::kNodesPerBoard] = {};
+  const cbla::ParamId ridge_id[] = {cbla::ParamId::kRidge};
+  const float ridge[] = {the_board.engine(0U)->params().ridge * 2.0f};
+  sent = sent && config_set(0U, ridge_id, ridge, 1U);
+  for (uint8_t node = 0U; node < board::kNodesPerBoard; ++node) {
+    pending_before[node] = the_board.engine(node)->tree().counters().splits;
+  }
+  w.tick_instr = timed_tick(probe, kWorstTickAt, &r);
+  w.config_writes = store.writes() - writes;
+  for (uint8_t node = 0U; node < board::kNodesPerBoard; ++node) {
+    const cbla::Engine* e = the_board.engine(node);
+    if (e->split_pending() || e->tree().counters().splits != pending_before[node]) ++w.splitting_engines;
+  }
+  // Every tick after it, until two Tentacle periods later (the children
+  // split again, the Protocell's every few steps).
+  w.max_instr = w.tick_instr;
+  for (uint32_t i = kWorstTickAt + 1U; i <= kWorstTickAt + 2U * kTicksPerTentacle; ++i) {
+    const uint32_t dt = timed_tick(probe, i, &r);
+    if (dt > w.max_instr) w.max_instr = dt;
+  }
+  for (uint8_t node = 0U; node < board::kNodesPerBoard; ++node) w.splits += the_board.engine(node)->split_count();
+  w.digest = r.digest;
+  w.ok = sent && the_board.counters().engine_errors == 0U;
+  return w;
 }
 
 }  // namespace target

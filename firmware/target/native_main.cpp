@@ -15,5 +15,10 @@ int main() {
   std::printf("board_protocell_steps=%u\nboard_tentacle_steps=%u\nboard_digest=0x%08x\n", b.protocell_steps,
               b.tentacle_steps, b.digest);
   ok = ok && b.ok;
+  const target::WorstTickResult w = target::run_worst_tick(target::StepProbe{});
+  std::printf("worst_tick_full_pools=%u\nworst_tick_splitting_engines=%u\nworst_tick_config_writes=%u\n", w.full_pools,
+              w.splitting_engines, w.config_writes);
+  std::printf("worst_run_splits=%u\nworst_digest=0x%08x\n", w.splits, w.digest);
+  ok = ok && w.ok;
   return ok ? 0 : 1;
 }

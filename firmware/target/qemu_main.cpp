@@ -148,7 +148,23 @@ int main() {
     semihost::write("FAIL: the board application reported engine errors\n");
     return 1;
   }
-  // Deepest stack use over both runs.
+  // The worst coincidence: every engine splitting a full pool in one tick,
+  // with a configuration write in it.
+  const target::WorstTickResult w = target::run_worst_tick(probe);
+  semihost::line("worst_tick_full_pools", w.full_pools);
+  semihost::line("worst_tick_splitting_engines", w.splitting_engines);
+  semihost::line("worst_tick_config_writes", w.config_writes);
+  semihost::line("worst_tick_instr", to_instr(w.tick_instr));
+  semihost::line("worst_tick_after_instr_max", to_instr(w.max_instr));
+  semihost::line("worst_run_splits", w.splits);
+  semihost::write("worst_digest=");
+  semihost::write_hex(w.digest);
+  semihost::write("\n");
+  if (!w.ok) {
+    semihost::write("FAIL: the worst-tick run reported engine errors or could not send its requests\n");
+    return 1;
+  }
+  // Deepest stack use over all runs.
   semihost::line("stack_high_water_bytes", stack_paint::high_water_bytes());
   return 0;
 }

@@ -8,6 +8,13 @@ made from packages of reachable registries:
   <libdeps>/Nanopb        nanopb's sources (Debian's source package)
   <libdeps>/ArduinoEigen  Debian's Eigen headers (libeigen3-dev) in
                           ArduinoEigen's layout (tools/pio/arduinoeigen)
+  <libdeps>/ArxTypeTraits ArduinoEigen's dependency, which no reachable
+                          registry has: a stand-in written here
+                          (tools/pio/arxtypetraits) that nothing compiles
+
+The teensy31 env cannot be supplied: the Teensy platform, its GCC and the
+Teensyduino framework come only from the PlatformIO registry (tools/pio.sh
+says so instead of letting PlatformIO try to download them).
 
 PlatformIO treats a folder as an installed package when it holds a manifest
 (platform.json, package.json or library.json) and a `.piopm` record naming
@@ -122,6 +129,12 @@ def main() -> None:
         HERE / "arduinoeigen" / "library.json",
         "hideakitai",
         into="ArduinoEigen/Eigen",
+    )
+    supply_library(
+        args.libdeps_env_dir,
+        HERE / "arxtypetraits",
+        HERE / "arxtypetraits" / "library.json",
+        "hideakitai",
     )
 
 

@@ -65,14 +65,17 @@ bool Board::init(Hal* hal, BoardSink* sink, const BoardConfig& config, const cha
     opt.policy = cfg_.policy;
     // Independent, reproducible stream per board and node.
     opt.seed = cfg_.seed * 1000003ULL + static_cast<uint64_t>(cfg_.board_id) * 16ULL + n;
+    opt.split_budget = n == 0U ? kProtocellSplitBudget : kTentacleSplitBudget;
     bool ok = false;
     const char* ewhy = nullptr;
     if (n == 0U) {
-      ok = engines_[0].init(protocell_node_.spec(), cfg_.protocell_params,
-                            protocell_mem_.memory(scratch_.indices, scratch_.kCapacity), opt, &ewhy);
+      ok =
+          engines_[0].init(protocell_node_.spec(), cfg_.protocell_params,
+                           protocell_mem_.memory(protocell_scratch_.indices, protocell_scratch_.kCapacity), opt, &ewhy);
     } else {
+      cbla::SplitScratch<TentacleMem::kExemplars>& scratch = tentacle_scratch_[n - 1U];
       ok = engines_[n].init(tentacle_nodes_[n - 1U].spec(), cfg_.tentacle_params,
-                            tentacle_mem_[n - 1U].memory(scratch_.indices, scratch_.kCapacity), opt, &ewhy);
+                            tentacle_mem_[n - 1U].memory(scratch.indices, scratch.kCapacity), opt, &ewhy);
     }
     if (!ok) {
       if (why != nullptr) *why = ewhy != nullptr ? ewhy : "engine init failed";
@@ -300,6 +303,11 @@ void Board::tick() {
       } while (next_sample_us_ <= now);
     }
     drive_smas(now);
+  }
+  // One slice of every pending region split (its outcome is reported with
+  // the engine's next step).
+  for (uint8_t n = 0U; n < kNodesPerBoard; ++n) {
+    if (has_node(n)) (void)engines_[n].work();
   }
 }
 

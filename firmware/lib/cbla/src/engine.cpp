@@ -4,6 +4,10 @@
 
 namespace cbla {
 
+namespace {
+constexpr uint32_t kUnlimitedWork = 0xFFFFFFFFU;
+}  // namespace
+
 bool Engine::init(const NodeSpec& spec, const EngineParams& params, const TreeMemory& memory,
                   const EngineOptions& options, const char** why) {
   const char* reason = validate(spec);
@@ -126,6 +130,13 @@ bool Engine::learn(const float* s_next_in, StepRecord* rec, const float* applied
     return false;
   }
   if (applied_m != nullptr) take_applied(applied_m);
+  // A split work() has not finished yet ends now, before this step reads the tree.
+  SplitOutcome outcome = finished_split_;
+  finished_split_ = SplitOutcome::kNone;
+  while (tree_.split_pending()) {
+    uint32_t budget = kUnlimitedWork;
+    outcome = tree_.continue_split(params_, &budget);
+  }
   const uint8_t n_s = spec_.n_s;
   const uint8_t n_m = spec_.n_m;
   float s_next[kMaxSensors];
@@ -140,8 +151,13 @@ bool Engine::learn(const float* s_next_in, StepRecord* rec, const float* applied
   const float error = Kga::rms(s_next, s_pred, n_s);
   const float reward = tree_.append(leaf, s_, m_, s_next, error, params_);
 
-  SplitOutcome outcome = SplitOutcome::kNone;
-  if (tree_.wants_split(leaf, params_, step_)) outcome = tree_.split(leaf, params_, options_.search, prng_, step_);
+  if (!tree_.split_pending() && tree_.wants_split(leaf, params_, step_)) {
+    // Without a budget the whole split runs here; with one it only starts
+    // (work() continues it).
+    uint32_t budget = options_.split_budget == 0U ? kUnlimitedWork : 0U;
+    const SplitOutcome now = tree_.start_split(leaf, params_, options_.search, prng_, step_, &budget);
+    if (now != SplitOutcome::kNone) outcome = now;
+  }
 
   if (rec != nullptr) {
     rec->step = step_;
@@ -185,6 +201,14 @@ bool Engine::step(Node& node, StepRecord* rec) {
   float s_next[kMaxSensors];
   node.report(s_next);
   return learn(s_next, rec);
+}
+
+SplitOutcome Engine::work() {
+  if (!tree_.split_pending()) return SplitOutcome::kNone;
+  uint32_t budget = options_.split_budget == 0U ? kUnlimitedWork : options_.split_budget;
+  const SplitOutcome outcome = tree_.continue_split(params_, &budget);
+  if (outcome != SplitOutcome::kNone) finished_split_ = outcome;
+  return outcome;
 }
 
 bool Engine::snapshot(uint8_t id, RegionSnapshot* out) const {

@@ -29,6 +29,7 @@ bool ExemplarPool::init(const NodeSpec& spec, int16_t* values, uint16_t* links, 
     while (bound * scale > kInt16Max) scale *= 0.5f;
     scale_[v] = scale;
     inv_scale_[v] = 1.0f / scale;
+    inv_range_[v] = 1.0f / (var.hi - var.lo);  // validate(): hi > lo
   }
   // Free list through all slots.
   for (uint16_t i = 0; i < capacity_; ++i)
@@ -111,7 +112,7 @@ float ExemplarPool::value(uint16_t index, uint8_t v) const {
 void ExemplarPool::features(uint16_t index, float* x) const {
   x[0] = 1.0f;
   const uint8_t n_in = static_cast<uint8_t>(n_s_ + n_m_);
-  for (uint8_t v = 0; v < n_in; ++v) x[v + 1U] = (value(index, v) - lo_[v]) / (hi_[v] - lo_[v]);
+  for (uint8_t v = 0; v < n_in; ++v) x[v + 1U] = normalised(v, value(index, v));
 }
 
 void ExemplarPool::targets(uint16_t index, float* y) const {

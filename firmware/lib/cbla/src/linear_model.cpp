@@ -123,8 +123,11 @@ void clear(float* stats, uint8_t features, uint8_t outputs) {
 
 void accumulate(float* stats, uint8_t features, uint8_t outputs, const float* x, const float* y, float weight) {
   const uint16_t tri = static_cast<uint16_t>(features * (features + 1) / 2);
+  // ±1 (add, remove) multiplies exactly: skip those soft-float multiplies.
+  const bool add = weight == 1.0f;
+  const bool remove = weight == -1.0f;
   for (uint8_t i = 0; i < features; ++i) {
-    const float wx = weight * x[i];
+    const float wx = add ? x[i] : (remove ? -x[i] : weight * x[i]);
     for (uint8_t j = i; j < features; ++j) stats[tri_index(i, j, features)] += wx * x[j];
     float* b = stats + tri + i * outputs;
     for (uint8_t o = 0; o < outputs; ++o) b[o] += wx * y[o];
@@ -133,15 +136,23 @@ void accumulate(float* stats, uint8_t features, uint8_t outputs, const float* x,
 
 float count(const float* stats) { return stats[0]; }
 
-bool solve(const float* stats, uint8_t features, uint8_t outputs, float ridge, float* weights) {
-  if (features == 0U || features > kMaxFeatures || outputs > kMaxSensors) return false;
-  const uint16_t tri = static_cast<uint16_t>(features * (features + 1) / 2);
-  const float* b = stats + tri;
-  const float n = stats[0];
-  Eigen::Map<WeightMatrix> w(weights, features, outputs);
-  w.setZero();
-  if (!(n >= 1.0f)) return false;  // no data: the caller decides what an empty model predicts
-  const float inv_n = 1.0f / n;
+namespace {
+// The centred, ridged and factored system of a region's statistics, shared
+// by solve() (all weights) and predict_at() (one point).
+struct Centred {
+  float n = 0.0f;
+  float inv_n = 0.0f;
+  Vector mu;
+  Vector n_mu;
+  Square c;  // L of L Lᵀ = C + ridge (lower triangle)
+  Mask informative;
+};
+
+// False when there is no sample.
+bool centre(const float* stats, uint8_t features, float ridge, Centred& s) {
+  s.n = stats[0];
+  if (!(s.n >= 1.0f)) return false;  // no data: the caller decides what an empty model predicts
+  s.inv_n = 1.0f / s.n;
   // Solve in coordinates centred on the region's own mean: the bias becomes
   // the mean output, and the slopes come from the centred covariance. The
   // ridge is relative to each input's spread in this region, so a narrow
@@ -149,24 +160,25 @@ bool solve(const float* stats, uint8_t features, uint8_t outputs, float ridge, f
   // normalised to the whole range would flatten the slope of a region a few
   // percent wide and leave it with an error well above the noise).
   const uint8_t p = static_cast<uint8_t>(features - 1U);
-  Vector mu(p);
-  for (uint8_t j = 0; j < p; ++j) mu(j) = stats[tri_index(0, static_cast<uint8_t>(j + 1U), features)] * inv_n;
-  const Vector n_mu = n * mu;
+  s.mu.resize(p);
+  for (uint8_t j = 0; j < p; ++j) s.mu(j) = stats[tri_index(0, static_cast<uint8_t>(j + 1U), features)] * s.inv_n;
+  s.n_mu = s.n * s.mu;
   // C = Σ x xᵀ − n μ μᵀ over the inputs, lower triangle only.
-  Square c(p, p);
+  Square& c = s.c;
+  c.resize(p, p);
   for (uint8_t i = 0; i < p; ++i) {
     for (uint8_t j = 0; j <= i; ++j) {
       c(i, j) = stats[tri_index(static_cast<uint8_t>(j + 1U), static_cast<uint8_t>(i + 1U), features)];
     }
   }
-  c.triangularView<Eigen::Lower>() -= mu.lazyProduct(n_mu.transpose());
+  c.triangularView<Eigen::Lower>() -= s.mu.lazyProduct(s.n_mu.transpose());
   // Below this spread (a standard deviation of ~1e-4 of the input's range,
   // under the 12-bit quantisation step) an input carries no information
   // here, only round-off: its row and column become the identity's, its
   // right-hand side zero, so its weight stays zero.
-  const Mask informative = c.diagonal().array() > n * kMinInputVariance;
+  s.informative = c.diagonal().array() > s.n * kMinInputVariance;
   for (uint8_t i = 0; i < p; ++i) {
-    if (informative(i)) {
+    if (s.informative(i)) {
       c(i, i) += ridge * c(i, i);
       continue;
     }
@@ -175,13 +187,26 @@ bool solve(const float* stats, uint8_t features, uint8_t outputs, float ridge, f
     c(i, i) = 1.0f;
   }
   factor_with_floor(c);
+  return true;
+}
+}  // namespace
+
+bool solve(const float* stats, uint8_t features, uint8_t outputs, float ridge, float* weights) {
+  if (features == 0U || features > kMaxFeatures || outputs > kMaxSensors) return false;
+  const uint16_t tri = static_cast<uint16_t>(features * (features + 1) / 2);
+  const float* b = stats + tri;
+  Eigen::Map<WeightMatrix> w(weights, features, outputs);
+  w.setZero();
+  Centred s;
+  if (!centre(stats, features, ridge, s)) return false;
+  const uint8_t p = static_cast<uint8_t>(features - 1U);
   bool ok = true;
   Vector z(p);
   for (uint8_t o = 0; o < outputs; ++o) {
-    const float y_mean = b[o] * inv_n;
-    for (uint8_t i = 0; i < p; ++i) z(i) = informative(i) ? b[(i + 1U) * outputs + o] - n_mu(i) * y_mean : 0.0f;
-    if (!substitute(c, z)) ok = false;  // C w = centred Σ x y
-    float bias = y_mean - z.dot(mu);
+    const float y_mean = b[o] * s.inv_n;
+    for (uint8_t i = 0; i < p; ++i) z(i) = s.informative(i) ? b[(i + 1U) * outputs + o] - s.n_mu(i) * y_mean : 0.0f;
+    if (!substitute(s.c, z)) ok = false;  // C w = centred Σ x y
+    float bias = y_mean - z.dot(s.mu);
     if (!std::isfinite(bias)) {
       bias = 0.0f;
       ok = false;
@@ -190,6 +215,30 @@ bool solve(const float* stats, uint8_t features, uint8_t outputs, float ridge, f
     w.col(o).tail(p) = z;
   }
   return ok;
+}
+
+bool predict_at(const float* stats, uint8_t features, uint8_t outputs, float ridge, const float* x, float* y) {
+  if (features == 0U || features > kMaxFeatures || outputs > kMaxSensors) return false;
+  const uint16_t tri = static_cast<uint16_t>(features * (features + 1) / 2);
+  const float* b = stats + tri;
+  Centred s;
+  if (!centre(stats, features, ridge, s)) return false;
+  const uint8_t p = static_cast<uint8_t>(features - 1U);
+  // ŷ_o = ȳ_o + wᵀ(x − μ) with C w = b_o, i.e. ȳ_o + b_oᵀ u with C u = x − μ:
+  // one substitution for all outputs instead of one per output.
+  Vector u(p);
+  for (uint8_t i = 0; i < p; ++i) u(i) = s.informative(i) ? x[i + 1U] - s.mu(i) : 0.0f;
+  if (!substitute(s.c, u)) return false;
+  for (uint8_t o = 0; o < outputs; ++o) {
+    const float y_mean = b[o] * s.inv_n;
+    float v = y_mean;
+    for (uint8_t i = 0; i < p; ++i) {
+      if (s.informative(i)) v += u(i) * (b[(i + 1U) * outputs + o] - s.n_mu(i) * y_mean);
+    }
+    if (!std::isfinite(v)) return false;
+    y[o] = v;
+  }
+  return true;
 }
 
 void predict(const float* weights, uint8_t features, uint8_t outputs, const float* x, float* y) {

@@ -1,6 +1,8 @@
 #include "cbla/region_tree.h"
 
 #include <algorithm>
+#include <cstdint>
+#include <cstring>
 
 #include "cbla/linear_model.h"
 
@@ -12,6 +14,14 @@ namespace {
 constexpr uint16_t kRefitAfterDowndates = 256;
 // Exemplars a learned leaf keeps per model feature when others need room.
 constexpr uint16_t kLearnedFloorPerFeature = 8;
+// Work units (≈ Cortex-M4 instructions) of a split's pieces after the cut
+// search: per statistics float and exemplar of the smaller child's refit,
+// per exemplar passed over, and per exemplar moved at the commit.
+constexpr uint32_t kCostPerRefitFloat = 110;
+constexpr uint32_t kCostPerExemplarVisit = 60;
+constexpr uint32_t kCostPerExemplarMoved = 80;
+
+inline void charge(uint32_t* budget, uint32_t cost) { *budget = *budget > cost ? *budget - cost : 0U; }
 }  // namespace
 
 bool RegionTree::init(const NodeSpec& spec, const TreeMemory& mem, const EngineParams& params, uint32_t step) {
@@ -31,6 +41,7 @@ bool RegionTree::init(const NodeSpec& spec, const TreeMemory& mem, const EngineP
   for (uint8_t i = 0; i < mem_.region_capacity; ++i) mem_.regions[i] = Region{};
   count_ = 0;
   stats_in_use_ = 0;
+  job_ = SplitJob{};
   const uint8_t root = allocate(step);
   if (root == kNoRegion) return false;
   mem_.regions[root].stats_slot = take_stats_slot();
@@ -80,13 +91,28 @@ uint8_t RegionTree::leaf_count() const {
   return n;
 }
 
+namespace {
+// A float's order as an integer's (sign and magnitude to a signed integer,
+// −0 = +0, NaN above everything as `NaN < v` is false): find_leaf compares
+// integers, not soft floats (~4 instructions instead of ~25 on the board),
+// with exactly the decisions of `sm[d] < split_value`.
+inline int32_t ordered(float v) {
+  uint32_t bits = 0;
+  std::memcpy(&bits, &v, sizeof(bits));
+  const uint32_t magnitude = bits & 0x7FFFFFFFU;
+  if (magnitude > 0x7F800000U) return INT32_MAX;
+  const int32_t m = static_cast<int32_t>(magnitude);
+  return (bits >> 31U) != 0U ? -m : m;
+}
+}  // namespace
+
 uint8_t RegionTree::find_leaf(const float* sm) const {
   uint8_t id = 0;
   // Depth is bounded by the region count; the guard also stops a corrupt cycle.
   for (uint8_t hops = 0; hops < mem_.region_capacity; ++hops) {
     const Region& r = mem_.regions[id];
     if (r.is_leaf()) return id;
-    const uint8_t next = sm[r.split_dim] < r.split_value ? r.left : r.right;
+    const uint8_t next = ordered(sm[r.split_dim]) < ordered(r.split_value) ? r.left : r.right;
     if (next >= mem_.region_capacity) return id;
     id = next;
   }
@@ -116,22 +142,20 @@ bool RegionTree::weights(uint8_t id, float ridge, float* w) const {
 }
 
 void RegionTree::predict(uint8_t leaf, const float* sm, float ridge, float* s_pred) const {
-  float w[kMaxFeatures * kMaxSensors];
   float x[kMaxFeatures];
   x[0] = 1.0f;
   const uint8_t n_in = static_cast<uint8_t>(features_ - 1U);
   for (uint8_t v = 0; v < n_in; ++v) {
     const float q = pool_.quantize_roundtrip(v, sm[v]);  // same clamping and rounding as stored exemplars
-    x[v + 1U] = (q - pool_.lo(v)) / (pool_.hi(v) - pool_.lo(v));
+    x[v + 1U] = pool_.normalised(v, q);
   }
-  if (!weights(leaf, ridge, w)) {
+  if (!valid(leaf) || !mem_.regions[leaf].is_leaf() ||
+      !linear_model::predict_at(stats(leaf), features_, pool_.n_s(), ridge, x, s_pred)) {
     // No usable model (a region without exemplars, or a solution that is not
     // finite): predict that nothing changes, S'(t+1) = S(t), as the 2015 code
     // did, rather than 0, which would make the first error the whole reading.
     for (uint8_t i = 0; i < pool_.n_s(); ++i) s_pred[i] = sm[i];
-    return;
   }
-  linear_model::predict(w, features_, pool_.n_s(), x, s_pred);
 }
 
 void RegionTree::evict_one(uint8_t preferred_leaf, float error_threshold) {
@@ -177,6 +201,10 @@ void RegionTree::evict_one(uint8_t preferred_leaf, float error_threshold) {
 
 float RegionTree::append(uint8_t leaf, const float* s, const float* m, const float* s_next, float error,
                          const EngineParams& params) {
+  while (split_pending()) {  // the split job reads this tree's exemplars: finish it first
+    uint32_t unlimited = 0xFFFFFFFFU;
+    (void)continue_split(params, &unlimited);
+  }
   if (!valid(leaf) || !mem_.regions[leaf].is_leaf()) return 0.0f;
   if (pool_.full()) evict_one(leaf, params.split_error_threshold);
   const uint16_t e = pool_.store(s, m, s_next);
@@ -202,28 +230,101 @@ bool RegionTree::wants_split(uint8_t leaf, const EngineParams& params, uint32_t 
 
 SplitOutcome RegionTree::split(uint8_t leaf, const EngineParams& params, SplitSearch search, Prng& prng,
                                uint32_t step) {
-  if (!valid(leaf) || !mem_.regions[leaf].is_leaf()) return SplitOutcome::kNone;
+  uint32_t unlimited = 0xFFFFFFFFU;
+  return start_split(leaf, params, search, prng, step, &unlimited);
+}
+
+SplitOutcome RegionTree::start_split(uint8_t leaf, const EngineParams& params, SplitSearch search, Prng& prng,
+                                     uint32_t step, uint32_t* budget) {
+  if (split_pending() || !valid(leaf) || !mem_.regions[leaf].is_leaf()) return SplitOutcome::kNone;
   if (count_ + 2U > mem_.region_capacity) {
     ++counters_.splits_refused_full;
     return SplitOutcome::kNone;
   }
+  job_ = SplitJob{};
+  job_.leaf = leaf;
+  job_.step = step;
+  job_.phase = SplitJob::Phase::kSearch;
   // Each side needs as many exemplars as the model has inputs, or its least
   // squares problem would be under-determined.
-  Region& parent = mem_.regions[leaf];
-  const SplitCandidate cut =
-      Splitter::find(pool_, parent.exemplars, mem_.scratch, mem_.scratch_capacity, features_, search, prng);
+  const ExemplarList& exemplars = mem_.regions[leaf].exemplars;
+  if (search == SplitSearch::kRandomCuts) {
+    // Draws from the engine's generator: run now, so the draws stay in step order.
+    job_.cut = Splitter::find(pool_, exemplars, mem_.scratch, mem_.scratch_capacity, features_, search, prng);
+    charge(budget, kCostPerExemplarVisit * exemplars.count);
+    const SplitOutcome decided = decide_split(params);
+    return split_pending() ? continue_split(params, budget) : decided;
+  }
+  job_.sweep.start(pool_, exemplars, mem_.scratch, mem_.scratch_capacity, features_);
+  return continue_split(params, budget);
+}
+
+SplitOutcome RegionTree::continue_split(const EngineParams& params, uint32_t* budget) {
+  if (job_.phase == SplitJob::Phase::kSearch) {
+    if (!job_.sweep.run(pool_, mem_.scratch, budget)) return SplitOutcome::kNone;
+    job_.cut = job_.sweep.result();
+    const SplitOutcome decided = decide_split(params);
+    if (!split_pending()) return decided;
+  }
+  if (job_.phase != SplitJob::Phase::kRefit) return SplitOutcome::kNone;
+  // The smaller child's statistics, one exemplar of the leaf at a time.
+  float* small = mem_.model_stats + static_cast<uint32_t>(job_.small_slot) * mem_.model_stride;
+  const uint32_t refit_cost = kCostPerRefitFloat * linear_model::stats_size(features_, pool_.n_s());
+  while (job_.cursor != kNoExemplar) {
+    if (*budget == 0U) return SplitOutcome::kNone;
+    const uint16_t e = job_.cursor;
+    job_.cursor = pool_.next(e);
+    const bool left = pool_.value(e, job_.cut.dim) < job_.cut.value;
+    if (left == job_.small_is_left) {
+      float x[kMaxFeatures];
+      float y[kMaxSensors];
+      pool_.features(e, x);
+      pool_.targets(e, y);
+      linear_model::accumulate(small, features_, pool_.n_s(), x, y, 1.0f);
+      charge(budget, refit_cost);
+    } else {
+      charge(budget, kCostPerExemplarVisit);
+    }
+  }
+  charge(budget, kCostPerExemplarMoved * mem_.regions[job_.leaf].exemplars.count);
+  return commit_split(params);
+}
+
+SplitOutcome RegionTree::decide_split(const EngineParams& params) {
+  Region& parent = mem_.regions[job_.leaf];
+  const SplitCandidate& cut = job_.cut;
   if (!cut.found || cut.quality() < std::max(parent.split_quality_bar, params.split_quality_threshold)) {
     // The cut does not explain enough of the variance: the split is retracted
     // before it takes effect, the region keeps its exemplars and model, and
     // only this region waits split_lock_steps before it tries again.
     parent.split_locked = true;
-    parent.split_locked_at = step;
+    parent.split_locked_at = job_.step;
     ++counters_.retractions;
+    job_.phase = SplitJob::Phase::kNone;
     return SplitOutcome::kRetracted;
   }
+  // The parent's statistics slot will pass to the larger child, which gets
+  // parent − smaller: one pass over the smaller child's exemplars instead of
+  // a refit of both (the split is the engine's most expensive work on the
+  // board). The larger side keeps the parent's slot on a tie, as the left.
+  job_.small_is_left = cut.left_count < cut.right_count;
+  job_.small_slot = take_stats_slot();
+  CBLA_INVARIANT(job_.small_slot != kNoRegion);  // a tree of R regions has at most (R + 1) / 2 leaves
+  linear_model::clear(mem_.model_stats + static_cast<uint32_t>(job_.small_slot) * mem_.model_stride, features_,
+                      pool_.n_s());
+  job_.cursor = parent.exemplars.head;
+  job_.phase = SplitJob::Phase::kRefit;
+  return SplitOutcome::kNone;
+}
+
+SplitOutcome RegionTree::commit_split(const EngineParams& params) {
+  const uint8_t leaf = job_.leaf;
+  const uint32_t step = job_.step;
+  const SplitCandidate cut = job_.cut;
+  Region& parent = mem_.regions[leaf];
   const uint8_t l = allocate(step);
   const uint8_t r = allocate(step);
-  CBLA_INVARIANT(l != kNoRegion && r != kNoRegion);  // two free slots were checked above
+  CBLA_INVARIANT(l != kNoRegion && r != kNoRegion);  // two free slots were checked at the start
   Region& left = mem_.regions[l];
   Region& right = mem_.regions[r];
   Region* const children[2] = {&left, &right};
@@ -241,20 +342,18 @@ SplitOutcome RegionTree::split(uint8_t leaf, const EngineParams& params, SplitSe
   }
   left.experience = left.exemplars.count;
   right.experience = right.exemplars.count;
-  // The parent becomes internal. Its statistics slot passes to the larger
-  // child, which gets parent − smaller: one pass over the smaller child's
-  // exemplars instead of a refit of both (the split step is the engine's
-  // most expensive one on the board).
-  Region& bigger = left.exemplars.count >= right.exemplars.count ? left : right;
-  Region& smaller = &bigger == &left ? right : left;
-  const uint8_t small_id = &smaller == &left ? l : r;
-  const uint8_t big_id = &bigger == &left ? l : r;
+  // The parent becomes internal; its statistics slot passes to the larger child.
+  const uint8_t small_id = job_.small_is_left ? l : r;
+  const uint8_t big_id = job_.small_is_left ? r : l;
+  Region& smaller = mem_.regions[small_id];
+  Region& bigger = mem_.regions[big_id];
+  CBLA_INVARIANT(smaller.exemplars.count <= bigger.exemplars.count);
   bigger.stats_slot = parent.stats_slot;
   bigger.downdates = parent.downdates;
   parent.stats_slot = kNoRegion;
-  smaller.stats_slot = take_stats_slot();
-  CBLA_INVARIANT(smaller.stats_slot != kNoRegion);  // a tree of R regions has at most (R + 1) / 2 leaves
-  refit(small_id);
+  smaller.stats_slot = job_.small_slot;
+  smaller.downdates = 0;
+  ++counters_.refits;
   float* big_stats = stats(big_id);
   const float* small_stats = stats(small_id);
   const uint16_t size = linear_model::stats_size(features_, pool_.n_s());
@@ -266,6 +365,7 @@ SplitOutcome RegionTree::split(uint8_t leaf, const EngineParams& params, SplitSe
   inherit_history(l, leaf);
   inherit_history(r, leaf);
   ++counters_.splits;
+  job_.phase = SplitJob::Phase::kNone;
   return SplitOutcome::kSplit;
 }
 

@@ -104,8 +104,15 @@ class Board {
  public:
   using ProtocellMem = cbla::ProtocellStorage;
   using TentacleMem = cbla::TentacleStorage;
-  static constexpr uint16_t kScratch =
-      ProtocellMem::kExemplars > TentacleMem::kExemplars ? ProtocellMem::kExemplars : TentacleMem::kExemplars;
+  // Work a region split may do per tick (≈ Cortex-M4 instructions): a split
+  // runs as a job over the following ticks (cbla::EngineOptions::split_budget)
+  // so that no tick carries a whole split, however many engines split at
+  // once. The Protocell's job, at most ~1 M units (a full 384-exemplar
+  // region), ends within the 5 ticks before its next step; a Tentacle's
+  // (~0.4 M) long before its next one 12.5 s later. docs/firmware.md has the
+  // measured ticks.
+  static constexpr uint32_t kProtocellSplitBudget = 220000U;
+  static constexpr uint32_t kTentacleSplitBudget = 60000U;
 
   // Validates the config and initialises the engines. On failure returns
   // false with a static reason in *why.
@@ -163,7 +170,10 @@ class Board {
 
   ProtocellMem protocell_mem_;
   TentacleMem tentacle_mem_[kTentacles];
-  cbla::SplitScratch<kScratch> scratch_;
+  // Split jobs of different engines can run in the same ticks: one
+  // scratch each.
+  cbla::SplitScratch<ProtocellMem::kExemplars> protocell_scratch_;
+  cbla::SplitScratch<TentacleMem::kExemplars> tentacle_scratch_[kTentacles];
   cbla::Engine engines_[kNodesPerBoard];
   ProtocellNode protocell_node_;
   TentacleNode tentacle_nodes_[kTentacles];

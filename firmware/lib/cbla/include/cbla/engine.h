@@ -27,6 +27,12 @@ struct EngineOptions {
   Policy policy = Policy::kCbla;
   SplitSearch search = SplitSearch::kExactSweep;
   uint64_t seed = 1;
+  // Work a region split may do per call (≈ Cortex-M4 instructions, see
+  // RegionTree::start_split). 0: a split runs to its end inside learn().
+  // Otherwise learn() only starts it and work() continues it, one slice per
+  // call (a board calls it every tick); a split still pending at the next
+  // learn() is finished there first.
+  uint32_t split_budget = 0;
 };
 
 // What one step did, for logging and telemetry.
@@ -49,6 +55,8 @@ struct StepRecord {
   uint16_t region_exemplars = 0;
   bool idle = false;      // M(t) was chosen in idle mode
   bool explored = false;  // M(t) was a random (ε) choice
+  // A split that finished in this step, or (split_budget > 0) in work()
+  // since the previous step.
   SplitOutcome split = SplitOutcome::kNone;
 };
 
@@ -93,6 +101,10 @@ class Engine {
   [[nodiscard]] bool learn(const float* s_next, StepRecord* rec, const float* applied_m = nullptr);
   // Whole step around a node (Figure 7).
   [[nodiscard]] bool step(Node& node, StepRecord* rec);
+  // One slice (options.split_budget) of a pending split; the outcome when it
+  // finished in this call, else kNone. Its StepRecord is the next learn()'s.
+  SplitOutcome work();
+  bool split_pending() const { return tree_.split_pending(); }
 
   // Replaces the parameters if they validate and fit this engine's memory.
   // A new split_threshold rescales the τ1 of every existing region.
@@ -136,6 +148,7 @@ class Engine {
   float epsilon_ = 0.0f;
   bool chose_idle_ = false;
   bool explored_ = false;
+  SplitOutcome finished_split_ = SplitOutcome::kNone;  // by work(), reported by the next learn()
 };
 
 }  // namespace cbla

@@ -50,6 +50,8 @@ class ExemplarPool {
   void features(uint16_t index, float* x) const;       // writes 1 + n_s + n_m values, x[0] = 1
   void targets(uint16_t index, float* y) const;        // S(t+1), raw units
   float quantize_roundtrip(uint8_t v, float x) const;  // what storing x would give back
+  // (x − lo) / (hi − lo) of variable v (a multiplication: no division on the board).
+  float normalised(uint8_t v, float x) const { return (x - lo_[v]) * inv_range_[v]; }
   // Size of one fixed-point step of variable v, in real units.
   float resolution(uint8_t v) const { return v < stride_ ? inv_scale_[v] : 0.0f; }
 
@@ -74,6 +76,7 @@ class ExemplarPool {
   float hi_[2 * kMaxSensors + kMaxMotors] = {};
   float scale_[2 * kMaxSensors + kMaxMotors] = {};
   float inv_scale_[2 * kMaxSensors + kMaxMotors] = {};
+  float inv_range_[2 * kMaxSensors + kMaxMotors] = {};
 };
 
 }  // namespace cbla

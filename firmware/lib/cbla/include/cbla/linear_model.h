@@ -30,6 +30,11 @@ float count(const float* stats);
 // (row = feature, row 0 = bias). Returns false (W = 0) when there is no
 // sample, or when the solution is not finite.
 [[nodiscard]] bool solve(const float* stats, uint8_t features, uint8_t outputs, float ridge, float* weights);
+// The prediction of solve()'s weights at x (features values, x[0] = 1),
+// without solving for them: one triangular solve for all outputs. False
+// (y untouched) where solve() would fail.
+[[nodiscard]] bool predict_at(const float* stats, uint8_t features, uint8_t outputs, float ridge, const float* x,
+                              float* y);
 void predict(const float* weights, uint8_t features, uint8_t outputs, const float* x, float* y);
 
 }  // namespace linear_model

@@ -75,6 +75,21 @@ enum class SplitOutcome : uint8_t { kNone = 0, kSplit = 1, kRetracted = 2 };
 // split explained (the 2015 code's split_quality_decay).
 constexpr float kSplitQualityDecay = 0.5f;
 
+// A split in progress (RegionTree::start_split): the cut search, then the
+// model statistics of the smaller child, then the commit. All its state is
+// here (fixed size) and in the tree's scratch, which it holds until done.
+struct SplitJob {
+  enum class Phase : uint8_t { kNone = 0, kSearch = 1, kRefit = 2 };
+  Phase phase = Phase::kNone;
+  uint8_t leaf = kNoRegion;
+  uint8_t small_slot = kNoRegion;  // statistics slot the smaller child will take
+  bool small_is_left = false;
+  uint16_t cursor = kNoExemplar;  // next exemplar of the leaf the refit visits
+  uint32_t step = 0;              // step the split was asked at
+  SplitCandidate cut;
+  ExactSweep sweep;
+};
+
 struct TreeCounters {
   uint32_t appends = 0;
   uint32_t evictions = 0;
@@ -103,8 +118,20 @@ class RegionTree {
   // quality reaches both the threshold and the region's own bar (its
   // parent's split quality × kSplitQualityDecay, as in the 2015 code),
   // otherwise retracts it and locks splitting of this region alone for
-  // split_lock_steps.
+  // split_lock_steps. Runs to the end (start_split with no budget).
   SplitOutcome split(uint8_t leaf, const EngineParams& params, SplitSearch search, Prng& prng, uint32_t step);
+  // The same split as a job: starts it and works on it for about `*budget`
+  // units (≈ Cortex-M4 instructions; what was spent is subtracted). Returns
+  // the outcome when it finished, kNone while it is still pending
+  // (split_pending(); continue_split() goes on with it). The exact sweep
+  // runs in slices; the paper's random cuts draw from `prng` and run at once.
+  // Until it finishes, the tree is as before the split, and nothing may
+  // append to or evict from this tree (the engine finishes a pending split
+  // before its next learning step).
+  SplitOutcome start_split(uint8_t leaf, const EngineParams& params, SplitSearch search, Prng& prng, uint32_t step,
+                           uint32_t* budget);
+  SplitOutcome continue_split(const EngineParams& params, uint32_t* budget);
+  bool split_pending() const { return job_.phase != SplitJob::Phase::kNone; }
 
   uint8_t capacity() const { return mem_.region_capacity; }
   uint8_t count() const { return count_; }
@@ -136,6 +163,8 @@ class RegionTree {
   uint8_t take_stats_slot();
   void evict_one(uint8_t preferred_leaf, float error_threshold);
   void inherit_history(uint8_t child, uint8_t parent);
+  SplitOutcome decide_split(const EngineParams& params);
+  SplitOutcome commit_split(const EngineParams& params);
 
   TreeMemory mem_;
   ExemplarPool pool_;
@@ -145,6 +174,7 @@ class RegionTree {
   uint8_t features_ = 0;
   uint8_t count_ = 0;
   uint32_t stats_in_use_ = 0;  // bit per statistics slot
+  SplitJob job_;
 };
 
 }  // namespace cbla

@@ -6,11 +6,15 @@
 //
 // Two searches, both over the region's exemplars:
 //  - kExactSweep: per dimension, sort the exemplars by that input and sweep
-//    every boundary between distinct values with running sums. Sums are exact
-//    integers over the mean-centred fixed-point values; each boundary costs
-//    two reciprocals and a few multiplies per output, because minimising the
+//    every boundary between distinct values with running sums. Minimising the
 //    within-halves sum of squares is maximising the between-halves one,
-//    Σ_o (L_o² / n_L + R_o² / n_R). O(d · n log n).
+//    Σ_o (L_o² / n_L + R_o² / n_R), with each output's deviations divided by
+//    its spread. The sweep scores a boundary in integers only (the board has
+//    no FPU): deviations scaled to 1/256 of their output's standard
+//    deviation, 64-bit sums of squares, the two divisions as 32-bit
+//    reciprocals; the chosen cut's quality is then computed exactly, in
+//    float, from integer sums. O(d · n log n). It runs as a resumable job
+//    (ExactSweep): a caller with a time budget runs it in slices.
 //  - kRandomCuts: the paper's method, 100 uniformly random cut values per
 //    dimension, each scored by a pass over the exemplars. O(d · 100 · n).
 // `make bench` compares them (bench_engine: split_* figures).
@@ -35,6 +39,47 @@ struct SplitCandidate {
   uint16_t right_count = 0;
   // Relative variance reduction 1 − split_sse / parent_sse (0 when parent_sse = 0).
   float quality() const { return parent_sse > 0.0f ? 1.0f - split_sse / parent_sse : 0.0f; }
+};
+
+// The exact sweep as a job that can stop and resume: all its state is in
+// this fixed-size object and the caller's scratch (which it owns until
+// done). Deterministic: the same exemplars give the same cut however the
+// work is sliced. The exemplars of the region must not change while it runs.
+class ExactSweep {
+ public:
+  // Collects the region's exemplars into `scratch`; no other work.
+  void start(const ExemplarPool& pool, const ExemplarList& region, uint32_t* scratch, uint16_t scratch_capacity,
+             uint16_t min_side);
+  // Works until done or about `*budget` units are spent (≈ Cortex-M4
+  // instructions; one atomic piece, such as a sort, may overrun it);
+  // subtracts what it spent. Returns true when the search is done.
+  bool run(const ExemplarPool& pool, uint32_t* scratch, uint32_t* budget);
+  bool done() const { return phase_ == Phase::kDone; }
+  const SplitCandidate& result() const { return best_; }
+
+ private:
+  enum class Phase : uint8_t { kMoments = 0, kSort = 1, kSweep = 2, kQuality = 3, kDone = 4 };
+  void moments(const ExemplarPool& pool, const uint32_t* scratch);
+  int32_t scaled(const ExemplarPool& pool, uint16_t index, uint8_t o) const;
+  void quality(const ExemplarPool& pool, const uint32_t* scratch);
+
+  Phase phase_ = Phase::kDone;
+  SplitCandidate best_;
+  uint16_t n_ = 0;
+  uint16_t min_side_ = 1;
+  uint16_t i_ = 0;  // next boundary of the sweep
+  uint8_t dim_ = 0;
+  uint8_t n_s_ = 0;
+  uint8_t n_in_ = 0;
+  uint8_t shift_ = 0;  // of the sums of squares before the reciprocals
+  bool have_best_ = false;
+  int16_t best_key_ = 0;  // the cut's left side is SM[dim] <= best_key_ (raw)
+  uint64_t best_score_ = 0;
+  int32_t mean_[kMaxSensors] = {};
+  int32_t multiplier_[kMaxSensors] = {};  // 2^24 / σ_o, 0 for a constant output
+  int32_t total_[kMaxSensors] = {};       // Σ of the scaled deviations
+  int32_t left_[kMaxSensors] = {};        // running Σ left of the boundary
+  float unit2_[kMaxSensors] = {};         // 1 / SSE_o (fixed-point units²), 0 if constant
 };
 
 class Splitter {
