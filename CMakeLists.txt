@@ -46,7 +46,7 @@ set(CBLA_HOSTCODE_FLAGS -Wall -Wextra -Werror)
 if(CBLA_TARGET_BUILD)
   # The image's code generation for every file, nanopb's included (the CPU
   # flags come from the toolchain file), and the Teensy platform's defines.
-  add_compile_options(${CBLA_TARGET_CODEGEN_FLAGS})
+  add_compile_options(${CBLA_TARGET_CODEGEN_FLAGS} ${CBLA_TEENSY31_PLATFORM_CODEGEN})
   add_compile_definitions(${CBLA_TEENSY31_DEFINITIONS})
 endif()
 

@@ -36,7 +36,7 @@ struct Timing {
 template <typename Storage, typename Env>
 Timing time_engine(const NodeSpec& spec, EngineParams p, int steps, Env env, SplitSearch search) {
   auto storage = std::make_unique<Storage>();
-  auto scratch = std::make_unique<SplitScratch<Storage::kExemplars>>();
+  auto scratch = std::make_unique<SplitScratch<Storage::kScratchEntries>>();
   p.idle_enabled = false;
   Engine e;
   EngineOptions opt;
@@ -97,7 +97,7 @@ int main() {
 
   // The two split searches on the same full region (512 exemplars of 3-D S).
   auto storage = std::make_unique<ProtocellStorage>();
-  auto scratch = std::make_unique<SplitScratch<ProtocellStorage::kExemplars>>();
+  auto scratch = std::make_unique<SplitScratch<ProtocellStorage::kScratchEntries>>();
   ExemplarPool pool;
   require(pool.init(protocell_spec(), storage->exemplar_values, storage->exemplar_links, ProtocellStorage::kExemplars),
           "exemplar pool init");
@@ -124,6 +124,6 @@ int main() {
   const size_t engine_obj = sizeof(Engine);
   std::printf("engine_bytes_protocell=%zu B\n", sizeof(ProtocellStorage) + engine_obj);
   std::printf("engine_bytes_tentacle=%zu B\n", sizeof(TentacleStorage) + engine_obj);
-  std::printf("split_scratch_bytes_per_board=%zu B\n", sizeof(SplitScratch<ProtocellStorage::kExemplars>));
+  std::printf("split_scratch_bytes_per_board=%zu B\n", sizeof(SplitScratch<ProtocellStorage::kScratchEntries>));
   return 0;
 }

@@ -23,6 +23,14 @@ set(CBLA_STRICT_WARNINGS -Wconversion -Wno-sign-conversion)
 set(CBLA_TARGET_CODEGEN_FLAGS -Os -ffunction-sections -fdata-sections)
 # ... and C++ only: static locals need no guard calls (single-threaded).
 set(CBLA_TARGET_CXX_FLAGS -fno-threadsafe-statics)
+# What the Teensy platform (platformio/teensy@5.2.0, the version
+# platformio.ini pins) adds to every file of a Cortex-M4 board besides the CPU
+# flags: no unaligned loads or stores, unsuffixed floating constants in single
+# precision. PlatformIO's teensy31 env gets them from the platform (so
+# platformio.ini does not repeat them); the QEMU image gets them here, so it
+# runs the instructions the board runs. tools/check_builds.py holds this list
+# to the platform's (its TEENSY31_PLATFORM table).
+set(CBLA_TEENSY31_PLATFORM_CODEGEN -mno-unaligned-access -fsingle-precision-constant)
 # What the Teensy platform defines for a teensy31 board at 72 MHz.
 set(CBLA_TEENSY31_DEFINITIONS __MK20DX256__ ARDUINO_TEENSY31 F_CPU=72000000L)
 
@@ -33,7 +41,7 @@ set(CBLA_NANOPB_DEFINITIONS PB_BUFFER_ONLY=1 PB_VALIDATE_UTF8=1)
 
 set(_cbla_flag_lists CBLA_FIRMWARE_WARNINGS CBLA_FIRMWARE_WERROR CBLA_FIRMWARE_CXX_FLAGS
     CBLA_STRICT_WARNINGS CBLA_TARGET_CODEGEN_FLAGS CBLA_TARGET_CXX_FLAGS
-    CBLA_TEENSY31_DEFINITIONS CBLA_NANOPB_VERSION CBLA_NANOPB_DEFINITIONS)
+    CBLA_TEENSY31_PLATFORM_CODEGEN CBLA_TEENSY31_DEFINITIONS CBLA_NANOPB_VERSION CBLA_NANOPB_DEFINITIONS)
 
 if(CMAKE_SCRIPT_MODE_FILE)
   foreach(name ${_cbla_flag_lists})

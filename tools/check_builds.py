@@ -32,6 +32,43 @@ PIO_CXX_STD = "-std=gnu++17"
 # Appended by the Teensy platform after build_flags; would override -Os.
 TEENSY_PLATFORM_OPT = "-O2"
 
+# The Teensy platform platformio.ini pins, and the compiler flags its builder
+# (builder/frameworks/arduino.py of that version) gives a teensy31 build
+# besides build_flags, sorted by what they change. Read from the platform's
+# source for this version; a new pin needs the table read again.
+TEENSY_PLATFORM = "platformio/teensy@5.2.0"
+TEENSY31_PLATFORM = {
+    # how the code is generated: each must be in CMake's target build (the
+    # QEMU image), or in TEENSY31_NOT_IN_CMAKE with the reason
+    "codegen": [
+        "-mthumb",
+        "-mcpu=cortex-m4",
+        "-ffunction-sections",
+        "-fdata-sections",
+        "-mno-unaligned-access",
+        "-fsingle-precision-constant",
+        "-fno-exceptions",
+        "-fno-rtti",
+        "-felide-constructors",
+        "-fpermissive",
+        TEENSY_PLATFORM_OPT,
+    ],
+    # diagnostics only: the same instructions with or without them
+    "warnings": ["-Wall", "-Wno-error=narrowing", "-Wno-psabi", "-Wno-maybe-uninitialized"],
+    # read by the linker only (the platform passes it with the compile flags)
+    "link": ["-nostdlib"],
+}
+TEENSY31_NOT_IN_CMAKE = {
+    TEENSY_PLATFORM_OPT: "unflagged in platformio.ini (build_unflags), so -Os holds in both builds",
+    # -fpermissive turns some errors about non-conforming code into warnings;
+    # it changes what is accepted, not how accepted code compiles: code that
+    # compiles without it (CMake's builds, with -Werror) compiles to the same
+    # instructions with it
+    "-fpermissive": "not code generation: accepts non-conforming code with a warning; CMake's stricter builds "
+    "leave it out",
+    "-felide-constructors": "GCC's default (copy elision on), mandatory in C++17: no effect",
+}
+
 
 def cmake_lists(flags_file: Path) -> dict:
     """The lists cmake/firmware_flags.cmake defines, as CMake itself reads them."""
@@ -98,6 +135,7 @@ def check_flags(project: Path) -> list:
     msgs += differ(
         "teensy31 build_src_flags", pio_tokens(opt("teensy31", "build_src_flags")), cm["CBLA_STRICT_WARNINGS"]
     )
+    msgs += check_teensy_platform(project, ini, cm)
     f_cpu = [d for d in cm["CBLA_TEENSY31_DEFINITIONS"] if d.startswith("F_CPU=")]
     if [f"F_CPU={ini.get('env:teensy31', 'board_build.f_cpu')}"] != f_cpu:
         msgs.append(f"teensy31 board_build.f_cpu differs from CMake's {f_cpu}")
@@ -139,6 +177,39 @@ def check_flags(project: Path) -> list:
     setup = re.search(r"^NANOPB_VER=(\S+)$", (project / "tools" / "setup.sh").read_text(encoding="utf-8"), re.M)
     if not setup or setup.group(1) != want:
         msgs.append(f"tools/setup.sh NANOPB_VER: {setup.group(1) if setup else 'missing'}, CMake builds nanopb {want}")
+    return msgs
+
+
+def toolchain_cpu_flags(toolchain: Path) -> list:
+    """CMAKE_CXX_FLAGS_INIT of the arm-none-eabi toolchain file (the CPU flags)."""
+    m = re.search(r'^set\(CMAKE_CXX_FLAGS_INIT "([^"]*)"\)', toolchain.read_text(encoding="utf-8"), re.M)
+    return m.group(1).split() if m else []
+
+
+def check_teensy_platform(project: Path, ini, cm: dict) -> list:
+    """The teensy31 env's platform is the pinned one the table describes, and
+    CMake's target build generates code as that platform does."""
+    msgs = []
+    platform = ini.get("env:teensy31", "platform") if ini.has_option("env:teensy31", "platform") else ""
+    if platform != TEENSY_PLATFORM:
+        msgs.append(
+            f"teensy31 platform: {platform or 'missing'}, the flags compared are those of {TEENSY_PLATFORM} "
+            "(pin it, or read the new version's builder into TEENSY31_PLATFORM)"
+        )
+    cmake_target = (
+        toolchain_cpu_flags(project / "cmake" / "arm-none-eabi.cmake")
+        + cm["CBLA_TARGET_CODEGEN_FLAGS"]
+        + cm.get("CBLA_TEENSY31_PLATFORM_CODEGEN", [])
+        + cm["CBLA_FIRMWARE_CXX_FLAGS"]
+        + cm["CBLA_TARGET_CXX_FLAGS"]
+    )
+    for flag in TEENSY31_PLATFORM["codegen"]:
+        if flag not in cmake_target and flag not in TEENSY31_NOT_IN_CMAKE:
+            msgs.append(f"teensy31 platform flag {flag}: not in CMake's target build (cmake/firmware_flags.cmake)")
+    platform_flags = {f for flags in TEENSY31_PLATFORM.values() for f in flags}
+    for flag in cm.get("CBLA_TEENSY31_PLATFORM_CODEGEN", []):
+        if flag not in platform_flags:
+            msgs.append(f"CBLA_TEENSY31_PLATFORM_CODEGEN {flag}: {TEENSY_PLATFORM} does not add it")
     return msgs
 
 

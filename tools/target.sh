@@ -8,8 +8,12 @@
 # not fit) and builds the same cluster natively to compare the action digests.
 #
 # Fails if: a build or link fails, QEMU's exit status is non-zero, the
-# digests differ, ram_static_bytes > 40960, the worst step > 3 600 000
-# instructions, or the image links malloc / operator new.
+# digests differ, ram_static_bytes > 40960, a bare engine step > 3 600 000
+# instructions, any board tick > 900 000 instructions (25 % of the 50 ms
+# Protocell period at 72 MHz) -- the forced worst tick (every engine of the
+# cluster splitting a full pool at once, with a configuration write) and
+# every tick after it included --, the forced case not forced (4 engines
+# splitting, a store write), or the image links malloc / operator new.
 #
 #   bash tools/target.sh [arm-build-dir]   (default build/arm; the native
 #                                          twin is built in $BUILD, build/native)
@@ -21,6 +25,7 @@ ICOUNT_SHIFT=${ICOUNT_SHIFT:-0}
 QEMU_TIMEOUT=${QEMU_TIMEOUT:-300}
 RAM_BUDGET=40960
 STEP_BUDGET=3600000
+TICK_BUDGET=900000
 mkdir -p "$ARM_BUILD"
 LOG=$ARM_BUILD/target-build.log
 quiet() {  # quiet <command>...: its output only if it fails
@@ -72,11 +77,11 @@ set -e
 echo "ram_static_bytes=$ram_static"
 echo "flash_bytes=$flash"
 echo "$qemu_out"
-sed -n 's/^\(board_\)\{0,1\}digest=/native_&/p' <<<"$native_out"
+sed -n 's/^\(board_\|worst_\)\{0,1\}digest=/native_&/p' <<<"$native_out"
 
 fail=0
 if [[ $qemu_rc -ne 0 ]]; then echo "target: FAIL: QEMU exit status $qemu_rc"; fail=1; fi
-for key in digest board_digest; do
+for key in digest board_digest worst_digest; do
   q=$(sed -n "s/^$key=//p" <<<"$qemu_out")
   n=$(sed -n "s/^$key=//p" <<<"$native_out")
   if [[ -z "$q" || "$q" != "$n" ]]; then
@@ -91,4 +96,17 @@ for key in protocell_step_instr_max tentacle_step_instr_max split_step_instr_max
   if [[ -z "$v" ]]; then echo "target: FAIL: $key missing"; fail=1; continue; fi
   if (( v > STEP_BUDGET )); then echo "target: FAIL: $key $v > $STEP_BUDGET instructions"; fail=1; fi
 done
+for key in board_protocell_tick_instr_max board_tentacle_tick_instr_max worst_tick_instr worst_tick_after_instr_max; do
+  v=$(sed -n "s/^$key=//p" <<<"$qemu_out")
+  if [[ -z "$v" ]]; then echo "target: FAIL: $key missing"; fail=1; continue; fi
+  if (( v > TICK_BUDGET )); then echo "target: FAIL: $key $v > $TICK_BUDGET instructions"; fail=1; fi
+done
+forced_engines=$(sed -n "s/^worst_tick_splitting_engines=//p" <<<"$qemu_out")
+forced_pools=$(sed -n "s/^worst_tick_full_pools=//p" <<<"$qemu_out")
+forced_writes=$(sed -n "s/^worst_tick_config_writes=//p" <<<"$qemu_out")
+if [[ "${forced_engines:-0}" != 4 || "${forced_pools:-0}" != 4 || "${forced_writes:-0}" -lt 1 ]]; then
+  echo "target: FAIL: the worst tick was not forced (engines splitting ${forced_engines:-?} of 4, full pools" \
+    "${forced_pools:-?} of 4, store writes ${forced_writes:-?})"
+  fail=1
+fi
 exit $fail

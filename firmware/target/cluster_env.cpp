@@ -21,11 +21,11 @@ constexpr uint16_t kTentacleCandidates = 4;     // rest, left, right, centre
 
 cbla::ProtocellStorage protocell_storage;
 cbla::TentacleStorage tentacle_storage[kTentacles];
-cbla::SplitScratch<cbla::ProtocellStorage::kExemplars> scratch;
+cbla::SplitScratch<cbla::ProtocellStorage::kScratchEntries> scratch;
 cbla::Engine protocell;
 cbla::Engine tentacles[kTentacles];
 
-static_assert(cbla::ProtocellStorage::kExemplars >= cbla::TentacleStorage::kExemplars,
+static_assert(cbla::ProtocellStorage::kScratchEntries >= cbla::TentacleStorage::kScratchEntries,
               "the shared split scratch must fit the largest engine");
 
 // The board application's node definitions, so every build steps the

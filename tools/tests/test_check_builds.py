@@ -15,7 +15,7 @@ import check_builds  # noqa: E402  pylint: disable=wrong-import-position
 
 def copy_project(dst: Path) -> Path:
     """The files the flags check reads, copied so that a test can change them."""
-    for rel in ["platformio.ini", "cmake/firmware_flags.cmake", "tools/setup.sh"]:
+    for rel in ["platformio.ini", "cmake/firmware_flags.cmake", "cmake/arm-none-eabi.cmake", "tools/setup.sh"]:
         (dst / rel).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(ROOT / rel, dst / rel)
     for lib in (ROOT / "firmware" / "lib").iterdir():
@@ -58,6 +58,23 @@ DRIFTS = [
     ("firmware/lib/board/library.json", '"-Wconversion",', "", "conversion"),
     ("firmware/lib/link/library.json", '"-Wno-sign-conversion"', '"-Wno-sign-conversion", "-O3"', "-O3"),
     ("tools/setup.sh", "NANOPB_VER=0.4.7", "NANOPB_VER=0.4.9", "setup.sh"),
+    # the Teensy platform: pinned, and its code generation in CMake's target build
+    ("platformio.ini", "platform = platformio/teensy@5.2.0", "platform = teensy", "platform"),
+    ("platformio.ini", "platform = platformio/teensy@5.2.0", "platform = platformio/teensy@5.3.0", "5.3.0"),
+    (
+        "cmake/firmware_flags.cmake",
+        "-mno-unaligned-access -fsingle-precision-constant)",
+        "-fsingle-precision-constant)",
+        "-mno-unaligned-access",
+    ),
+    (
+        "cmake/firmware_flags.cmake",
+        "-mno-unaligned-access -fsingle-precision-constant)",
+        "-mno-unaligned-access)",
+        "-fsingle-precision-constant",
+    ),
+    ("cmake/firmware_flags.cmake", "-fsingle-precision-constant)", "-fsingle-precision-constant -ffast-math)", "-ffast-math"),
+    ("cmake/arm-none-eabi.cmake", 'CMAKE_CXX_FLAGS_INIT "-mthumb -mcpu=cortex-m4"', 'CMAKE_CXX_FLAGS_INIT "-mthumb"', "-mcpu"),
 ]
 
 
@@ -69,6 +86,22 @@ def test_each_drift_is_reported(tmp_path, rel, old, new, word):
     msgs = check_builds.check_flags(project)
     assert msgs, "drift not reported"
     assert all(word in m for m in msgs), msgs
+
+
+def test_every_platform_code_generation_flag_is_in_cmake_or_explained():
+    """The table's rule itself: a code-generation flag of the platform missing
+    from CMake's target build is reported unless its reason is written."""
+    cm = check_builds.cmake_lists(ROOT / "cmake" / "firmware_flags.cmake")
+    cmake_target = (
+        check_builds.toolchain_cpu_flags(ROOT / "cmake" / "arm-none-eabi.cmake")
+        + cm["CBLA_TARGET_CODEGEN_FLAGS"]
+        + cm["CBLA_TEENSY31_PLATFORM_CODEGEN"]
+        + cm["CBLA_FIRMWARE_CXX_FLAGS"]
+        + cm["CBLA_TARGET_CXX_FLAGS"]
+    )
+    for flag in check_builds.TEENSY31_PLATFORM["codegen"]:
+        assert flag in cmake_target or check_builds.TEENSY31_NOT_IN_CMAKE.get(flag), flag
+    assert "-fpermissive" not in cmake_target
 
 
 def ctest_list(suites: dict) -> dict:

@@ -18,7 +18,7 @@ inline cbla::NodeSpec led_spec() {
 template <typename Storage>
 struct Memory {
   Storage storage{};
-  cbla::SplitScratch<Storage::kExemplars> scratch{};
+  cbla::SplitScratch<Storage::kScratchEntries> scratch{};
   cbla::TreeMemory get() { return storage.memory(scratch.indices, scratch.kCapacity); }
 };
 

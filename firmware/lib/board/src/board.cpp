@@ -73,7 +73,7 @@ bool Board::init(Hal* hal, BoardSink* sink, const BoardConfig& config, const cha
           engines_[0].init(protocell_node_.spec(), cfg_.protocell_params,
                            protocell_mem_.memory(protocell_scratch_.indices, protocell_scratch_.kCapacity), opt, &ewhy);
     } else {
-      cbla::SplitScratch<TentacleMem::kExemplars>& scratch = tentacle_scratch_[n - 1U];
+      cbla::SplitScratch<TentacleMem::kScratchEntries>& scratch = tentacle_scratch_[n - 1U];
       ok = engines_[n].init(tentacle_nodes_[n - 1U].spec(), cfg_.tentacle_params,
                             tentacle_mem_[n - 1U].memory(scratch.indices, scratch.kCapacity), opt, &ewhy);
     }

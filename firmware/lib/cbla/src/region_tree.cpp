@@ -1,6 +1,7 @@
 #include "cbla/region_tree.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <cstring>
 
@@ -17,9 +18,23 @@ constexpr uint16_t kLearnedFloorPerFeature = 8;
 // Work units (≈ Cortex-M4 instructions) of a split's pieces after the cut
 // search: per statistics float and exemplar of the smaller child's refit,
 // per exemplar passed over, and per exemplar moved at the commit.
-constexpr uint32_t kCostPerRefitFloat = 110;
+constexpr uint32_t kCostPerRefitSum = 8;  // per statistics entry and exemplar (64-bit integer sums)
 constexpr uint32_t kCostPerExemplarVisit = 60;
 constexpr uint32_t kCostPerExemplarMoved = 80;
+constexpr uint32_t kCostPerStatsConversion = 250;  // per statistics entry, once
+
+// The refit's 64-bit sums live in the split scratch (the search is done with
+// it), as two 32-bit words each.
+inline void add_to_sum(uint32_t* sums, uint16_t k, int64_t v) {
+  uint64_t cur = static_cast<uint64_t>(sums[2U * k]) | (static_cast<uint64_t>(sums[2U * k + 1U]) << 32U);
+  cur += static_cast<uint64_t>(v);
+  sums[2U * k] = static_cast<uint32_t>(cur);
+  sums[2U * k + 1U] = static_cast<uint32_t>(cur >> 32U);
+}
+inline float sum_of(const uint32_t* sums, uint16_t k) {
+  const uint64_t v = static_cast<uint64_t>(sums[2U * k]) | (static_cast<uint64_t>(sums[2U * k + 1U]) << 32U);
+  return static_cast<float>(static_cast<int64_t>(v));
+}
 
 inline void charge(uint32_t* budget, uint32_t cost) { *budget = *budget > cost ? *budget - cost : 0U; }
 }  // namespace
@@ -33,6 +48,7 @@ bool RegionTree::init(const NodeSpec& spec, const TreeMemory& mem, const EngineP
   if (!pool_.init(spec, mem.exemplar_values, mem.exemplar_links, mem.exemplar_capacity)) return false;
   features_ = static_cast<uint8_t>(1U + spec.n_s + spec.n_m);
   if (mem.model_stride < linear_model::stats_size(features_, spec.n_s)) return false;
+  if (mem.scratch_capacity < split_scratch_entries(mem.exemplar_capacity, features_, spec.n_s)) return false;
   if (mem.stats_capacity < (mem.region_capacity + 1U) / 2U || mem.stats_capacity > 32U) return false;
   mem_ = mem;
   kga_ = Kga(mem.kga_window_capacity, mem.kga_delay_capacity);
@@ -267,25 +283,67 @@ SplitOutcome RegionTree::continue_split(const EngineParams& params, uint32_t* bu
     if (!split_pending()) return decided;
   }
   if (job_.phase != SplitJob::Phase::kRefit) return SplitOutcome::kNone;
-  // The smaller child's statistics, one exemplar of the leaf at a time.
-  float* small = mem_.model_stats + static_cast<uint32_t>(job_.small_slot) * mem_.model_stride;
-  const uint32_t refit_cost = kCostPerRefitFloat * linear_model::stats_size(features_, pool_.n_s());
+  // The smaller child's statistics as exact integer sums over the
+  // fixed-point exemplars, one exemplar of the leaf at a time, in the scratch.
+  uint32_t* sums = mem_.scratch;
+  const uint8_t n_s = pool_.n_s();
+  const uint8_t n_in = static_cast<uint8_t>(features_ - 1U);
+  const uint16_t tri = static_cast<uint16_t>(features_ * (features_ + 1U) / 2U);
+  const uint32_t refit_cost = kCostPerRefitSum * linear_model::stats_size(features_, n_s);
   while (job_.cursor != kNoExemplar) {
     if (*budget == 0U) return SplitOutcome::kNone;
     const uint16_t e = job_.cursor;
     job_.cursor = pool_.next(e);
     const bool left = pool_.value(e, job_.cut.dim) < job_.cut.value;
-    if (left == job_.small_is_left) {
-      float x[kMaxFeatures];
-      float y[kMaxSensors];
-      pool_.features(e, x);
-      pool_.targets(e, y);
-      linear_model::accumulate(small, features_, pool_.n_s(), x, y, 1.0f);
-      charge(budget, refit_cost);
-    } else {
+    if (left != job_.small_is_left) {
       charge(budget, kCostPerExemplarVisit);
+      continue;
+    }
+    const int16_t* row = pool_.row_unchecked(e);
+    int32_t p[kMaxFeatures];  // features as integers from the bottom of each range
+    p[0] = 1;
+    for (uint8_t v = 0; v < n_in; ++v) p[v + 1U] = row[v] - job_.raw_lo[v];
+    uint16_t k = 0;
+    for (uint8_t i = 0; i < features_; ++i) {
+      for (uint8_t j = i; j < features_; ++j) add_to_sum(sums, k++, static_cast<int64_t>(p[i]) * p[j]);
+    }
+    for (uint8_t i = 0; i < features_; ++i) {
+      for (uint8_t o = 0; o < n_s; ++o) {
+        add_to_sum(sums, static_cast<uint16_t>(tri + i * n_s + o), static_cast<int64_t>(p[i]) * row[n_in + o]);
+      }
+    }
+    charge(budget, refit_cost);
+  }
+  // To the model's units: feature i is c_i (p_i + δ_i) (c_i = resolution /
+  // range, δ_i = where the range's bottom falls between two fixed-point
+  // steps, 0 for integer ranges), output o is a_o q_o.
+  float* small = mem_.model_stats + static_cast<uint32_t>(job_.small_slot) * mem_.model_stride;
+  float c[kMaxFeatures];
+  float delta[kMaxFeatures];
+  c[0] = 1.0f;
+  delta[0] = 0.0f;
+  for (uint8_t v = 0; v < n_in; ++v) {
+    c[v + 1U] = pool_.resolution(v) / (pool_.hi(v) - pool_.lo(v));
+    delta[v + 1U] = static_cast<float>(job_.raw_lo[v]) - pool_.lo(v) / pool_.resolution(v);
+  }
+  const float n = sum_of(sums, 0);
+  uint16_t k = 0;
+  for (uint8_t i = 0; i < features_; ++i) {
+    const float sum_i = sum_of(sums, i);  // Σ p_i (row 0: p_0 = 1)
+    for (uint8_t j = i; j < features_; ++j) {
+      const float sum_j = sum_of(sums, j);
+      small[k] = c[i] * c[j] * (sum_of(sums, k) + delta[j] * sum_i + delta[i] * sum_j + n * delta[i] * delta[j]);
+      ++k;
     }
   }
+  for (uint8_t i = 0; i < features_; ++i) {
+    for (uint8_t o = 0; o < n_s; ++o) {
+      const uint16_t at = static_cast<uint16_t>(tri + i * n_s + o);
+      const float q_sum = sum_of(sums, static_cast<uint16_t>(tri + o));  // Σ q_o (row 0)
+      small[at] = c[i] * pool_.resolution(static_cast<uint8_t>(n_in + o)) * (sum_of(sums, at) + delta[i] * q_sum);
+    }
+  }
+  charge(budget, kCostPerStatsConversion * linear_model::stats_size(features_, n_s));
   charge(budget, kCostPerExemplarMoved * mem_.regions[job_.leaf].exemplars.count);
   return commit_split(params);
 }
@@ -310,8 +368,13 @@ SplitOutcome RegionTree::decide_split(const EngineParams& params) {
   job_.small_is_left = cut.left_count < cut.right_count;
   job_.small_slot = take_stats_slot();
   CBLA_INVARIANT(job_.small_slot != kNoRegion);  // a tree of R regions has at most (R + 1) / 2 leaves
-  linear_model::clear(mem_.model_stats + static_cast<uint32_t>(job_.small_slot) * mem_.model_stride, features_,
-                      pool_.n_s());
+  const uint16_t sums = 2U * linear_model::stats_size(features_, pool_.n_s());
+  for (uint16_t k = 0; k < sums; ++k) mem_.scratch[k] = 0U;
+  const uint8_t n_in = static_cast<uint8_t>(features_ - 1U);
+  for (uint8_t v = 0; v < n_in; ++v) {
+    // What storing the range's bottom gives (exemplars are clamped to it).
+    job_.raw_lo[v] = static_cast<int16_t>(std::nearbyint(pool_.lo(v) / pool_.resolution(v)));
+  }
   job_.cursor = parent.exemplars.head;
   job_.phase = SplitJob::Phase::kRefit;
   return SplitOutcome::kNone;

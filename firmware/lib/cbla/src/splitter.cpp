@@ -199,68 +199,57 @@ void ExactSweep::start(const ExemplarPool& pool, const ExemplarList& region, uin
     scratch[n_++] = idx;
   dim_ = 0;
   i_ = 0;
+  max_square_sum_ = 0;
   phase_ = n_ < 2U * min_side_ ? Phase::kDone : Phase::kMoments;
   if (phase_ == Phase::kDone) best_.split_sse = best_.parent_sse;
 }
 
-int32_t ExactSweep::scaled(const ExemplarPool& pool, uint16_t index, uint8_t o) const {
-  const int32_t d = pool.raw_unchecked(index, static_cast<uint8_t>(n_in_ + o)) - mean_[o];
-  return static_cast<int32_t>((static_cast<int64_t>(d) * multiplier_[o]) / 65536);
-}
-
-void ExactSweep::moments(const ExemplarPool& pool, const uint32_t* scratch) {
-  CBLA_INVARIANT(n_ >= 2U);  // min_side >= 1: every division by n below is safe
+void ExactSweep::moments(const ExemplarPool& pool, const uint32_t* scratch, uint8_t o) {
+  CBLA_INVARIANT(n_ >= 2U && o < n_s_);  // min_side >= 1: every division by n below is safe
   const uint16_t n = n_;
-  // Centre the outputs on their integer mean so every running sum fits int32
+  const uint8_t v = static_cast<uint8_t>(n_in_ + o);
+  // Exact n·Σx² − (Σx)² in one pass (|x| < 2^15, n < 2^13: Σx² < 2^43), then
+  // one division: the output's sum of squares in fixed-point units².
+  int64_t sum = 0;
+  int64_t sq = 0;
+  for (uint16_t i = 0; i < n; ++i) {
+    const int32_t x = pool.row_unchecked(index_of(scratch[i]))[v];
+    sum += x;
+    sq += static_cast<int64_t>(x) * x;
+  }
+  // Centre the output on its integer mean so every running sum fits int32
   // (|deviation| < 2^16, n < 2^12) and float round-off stays relative to the
   // spread, not to the absolute level.
-  float parent = 0.0f;
-  uint64_t max_square_sum = 0;
-  for (uint8_t o = 0; o < n_s_; ++o) {
-    const uint8_t v = static_cast<uint8_t>(n_in_ + o);
-    int64_t sum = 0;
-    for (uint16_t i = 0; i < n; ++i) sum += pool.raw_unchecked(index_of(scratch[i]), v);
-    mean_[o] = static_cast<int32_t>(sum / static_cast<int64_t>(n));
-    int64_t sq = 0;
-    int32_t tot = 0;
-    for (uint16_t i = 0; i < n; ++i) {
-      const int32_t d = pool.raw_unchecked(index_of(scratch[i]), v) - mean_[o];
-      tot += d;
-      sq += static_cast<int64_t>(d) * d;
-    }
-    // Exact n·Σd² − (Σd)², then one division: the output's sum of squares
-    // in fixed-point units².
-    const int64_t num = static_cast<int64_t>(n) * sq - static_cast<int64_t>(tot) * tot;
-    const float sse = static_cast<float>(num) / static_cast<float>(n);
-    // Each output is weighed by its own spread in this region, so the cut
-    // minimises the sum of relative variances and an output in large units
-    // (IR counts beside accelerometer counts) cannot decide it alone. An
-    // output that is constant here (variance under a quarter of its
-    // resolution step²) has nothing to explain and is left out.
-    multiplier_[o] = 0;
-    unit2_[o] = 0.0f;
-    if (sse > 0.25f * static_cast<float>(n)) {
-      unit2_[o] = 1.0f / sse;
-      parent += 1.0f;
-      // σ > 0.5 units here, so the multiplier stays below 2^25.
-      const float sigma = std::sqrt(sse / static_cast<float>(n));
-      multiplier_[o] = static_cast<int32_t>(static_cast<float>(1UL << (16 + kDeviationBits)) / sigma);
-    }
-    int32_t total = 0;
-    uint64_t magnitude = 0;
-    for (uint16_t i = 0; i < n; ++i) {
-      const int32_t u = scaled(pool, index_of(scratch[i]), o);
-      total += u;
-      magnitude += static_cast<uint64_t>(u < 0 ? -static_cast<int64_t>(u) : u);
-    }
-    total_[o] = total;
-    // |Σ_left u| ≤ Σ|u|: a bound on every square the sweep forms.
-    max_square_sum += magnitude * magnitude;
+  mean_[o] = static_cast<int32_t>(sum / static_cast<int64_t>(n));
+  const int64_t num = static_cast<int64_t>(n) * sq - sum * sum;
+  const float sse = static_cast<float>(num) / static_cast<float>(n);
+  // Each output is weighed by its own spread in this region, so the cut
+  // minimises the sum of relative variances and an output in large units
+  // (IR counts beside accelerometer counts) cannot decide it alone. An
+  // output that is constant here (variance under a quarter of its
+  // resolution step²) has nothing to explain and is left out.
+  multiplier_[o] = 0;
+  unit2_[o] = 0.0f;
+  if (sse > 0.25f * static_cast<float>(n)) {
+    unit2_[o] = 1.0f / sse;
+    best_.parent_sse += 1.0f;
+    // σ > 0.5 units here, so the multiplier stays below 2^25.
+    const float sigma = std::sqrt(sse / static_cast<float>(n));
+    multiplier_[o] = static_cast<int32_t>(static_cast<float>(1UL << (16 + kDeviationBits)) / sigma);
   }
-  best_.parent_sse = parent;
-  // Sums of squares are shifted to 31 bits before the reciprocals multiply
-  // them, so no product overflows 64 bits.
-  const uint8_t bits = bit_length(max_square_sum);
+  int32_t total = 0;
+  uint64_t magnitude = 0;
+  for (uint16_t i = 0; i < n; ++i) {
+    const int32_t u = scaled(pool.row_unchecked(index_of(scratch[i])), o);
+    total += u;
+    magnitude += static_cast<uint64_t>(u < 0 ? -static_cast<int64_t>(u) : u);
+  }
+  total_[o] = total;
+  // |Σ_left u| ≤ Σ|u|: a bound on every square the sweep forms. Sums of
+  // squares are shifted to 31 bits before the reciprocals multiply them, so
+  // no product overflows 64 bits.
+  max_square_sum_ += magnitude * magnitude;
+  const uint8_t bits = bit_length(max_square_sum_);
   shift_ = bits > 31U ? static_cast<uint8_t>(bits - 31U) : 0U;
 }
 
@@ -302,10 +291,10 @@ bool ExactSweep::run(const ExemplarPool& pool, uint32_t* scratch, uint32_t* budg
   while (phase_ != Phase::kDone) {
     if (*budget == 0U) return false;
     switch (phase_) {
-      case Phase::kMoments:
-        moments(pool, scratch);
-        charge(budget, kCostPerMomentVisit * n_ * n_s_);
-        phase_ = Phase::kSort;
+      case Phase::kMoments:  // one output at a time
+        moments(pool, scratch, i_);
+        charge(budget, kCostPerMomentVisit * n_);
+        if (++i_ >= n_s_) phase_ = Phase::kSort;
         break;
       case Phase::kSort:
         for (uint16_t i = 0; i < n_; ++i) {
@@ -324,7 +313,8 @@ bool ExactSweep::run(const ExemplarPool& pool, uint32_t* scratch, uint32_t* budg
           const uint16_t i = i_++;
           charge(budget, boundary_cost);
           const uint16_t idx = index_of(scratch[i]);
-          for (uint8_t o = 0; o < n_s_; ++o) left_[o] += scaled(pool, idx, o);
+          const int16_t* row = pool.row_unchecked(idx);
+          for (uint8_t o = 0; o < n_s_; ++o) left_[o] += scaled(row, o);
           const uint32_t n_left = i + 1U;
           if (key_of(scratch[i]) == key_of(scratch[i + 1U])) continue;  // cut only between distinct values
           if (n_left < min_side_ || n - n_left < min_side_) continue;

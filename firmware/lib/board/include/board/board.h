@@ -111,8 +111,8 @@ class Board {
   // region), ends within the 5 ticks before its next step; a Tentacle's
   // (~0.4 M) long before its next one 12.5 s later. docs/firmware.md has the
   // measured ticks.
-  static constexpr uint32_t kProtocellSplitBudget = 220000U;
-  static constexpr uint32_t kTentacleSplitBudget = 60000U;
+  static constexpr uint32_t kProtocellSplitBudget = 150000U;
+  static constexpr uint32_t kTentacleSplitBudget = 40000U;
 
   // Validates the config and initialises the engines. On failure returns
   // false with a static reason in *why.
@@ -172,8 +172,8 @@ class Board {
   TentacleMem tentacle_mem_[kTentacles];
   // Split jobs of different engines can run in the same ticks: one
   // scratch each.
-  cbla::SplitScratch<ProtocellMem::kExemplars> protocell_scratch_;
-  cbla::SplitScratch<TentacleMem::kExemplars> tentacle_scratch_[kTentacles];
+  cbla::SplitScratch<ProtocellMem::kScratchEntries> protocell_scratch_;
+  cbla::SplitScratch<TentacleMem::kScratchEntries> tentacle_scratch_[kTentacles];
   cbla::Engine engines_[kNodesPerBoard];
   ProtocellNode protocell_node_;
   TentacleNode tentacle_nodes_[kTentacles];

@@ -30,6 +30,8 @@ struct EngineStorage {
   static constexpr uint16_t kRing = Kga::ring_size(Window, Delay);
   static constexpr uint8_t kExemplarStride = 2 * NS + NM;
   static constexpr uint16_t kExemplars = Exemplars;
+  // Split scratch entries this engine needs (RegionTree::init checks).
+  static constexpr uint16_t kScratchEntries = split_scratch_entries(Exemplars, kFeatures, NS);
   static_assert(kStatsSlots <= 32, "statistics slots are tracked in a 32-bit mask");
 
   Region regions[Regions];

@@ -46,6 +46,8 @@ class ExemplarPool {
   // Hot-loop access for an index taken from a region list (always < capacity)
   // and v < stride(); callers guarantee both, so no check here.
   int16_t raw_unchecked(uint16_t index, uint8_t v) const { return values_[static_cast<uint32_t>(index) * stride_ + v]; }
+  // The exemplar's stride() values, same contract.
+  const int16_t* row_unchecked(uint16_t index) const { return values_ + static_cast<uint32_t>(index) * stride_; }
   // The SM part as model inputs normalised to [0, 1] by the spec's ranges.
   void features(uint16_t index, float* x) const;       // writes 1 + n_s + n_m values, x[0] = 1
   void targets(uint16_t index, float* y) const;        // S(t+1), raw units

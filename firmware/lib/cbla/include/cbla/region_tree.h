@@ -17,6 +17,7 @@
 #include "cbla/exemplar_pool.h"
 #include "cbla/kga.h"
 #include "cbla/limits.h"
+#include "cbla/linear_model.h"
 #include "cbla/params.h"
 #include "cbla/splitter.h"
 #include "support/invariant.h"
@@ -50,6 +51,15 @@ struct Region {
   bool is_leaf() const { return left == kNoRegion; }
 };
 
+// Split scratch entries a tree needs: the cut search sorts one entry per
+// exemplar; the refit of the smaller child keeps one 64-bit sum (two entries)
+// per model statistic.
+constexpr uint16_t split_scratch_entries(uint16_t exemplars, uint8_t features, uint8_t outputs) {
+  return exemplars > 2U * linear_model::stats_size(features, outputs)
+             ? exemplars
+             : 2U * linear_model::stats_size(features, outputs);
+}
+
 // Caller-owned memory of one tree.
 struct TreeMemory {
   Region* regions = nullptr;
@@ -65,7 +75,7 @@ struct TreeMemory {
   int16_t* exemplar_values = nullptr;  // exemplar_capacity × (2·n_s + n_m)
   uint16_t* exemplar_links = nullptr;  // exemplar_capacity
   uint16_t exemplar_capacity = 0;
-  uint32_t* scratch = nullptr;  // ≥ exemplar_capacity; may be shared by engines stepping in turn
+  uint32_t* scratch = nullptr;  // ≥ split_scratch_entries(); shared only by engines whose splits never overlap
   uint16_t scratch_capacity = 0;
 };
 
@@ -84,8 +94,9 @@ struct SplitJob {
   uint8_t leaf = kNoRegion;
   uint8_t small_slot = kNoRegion;  // statistics slot the smaller child will take
   bool small_is_left = false;
-  uint16_t cursor = kNoExemplar;  // next exemplar of the leaf the refit visits
-  uint32_t step = 0;              // step the split was asked at
+  uint16_t cursor = kNoExemplar;    // next exemplar of the leaf the refit visits
+  int16_t raw_lo[kMaxInputs] = {};  // each input's range bottom in fixed point
+  uint32_t step = 0;                // step the split was asked at
   SplitCandidate cut;
   ExactSweep sweep;
 };

@@ -59,15 +59,20 @@ class ExactSweep {
 
  private:
   enum class Phase : uint8_t { kMoments = 0, kSort = 1, kSweep = 2, kQuality = 3, kDone = 4 };
-  void moments(const ExemplarPool& pool, const uint32_t* scratch);
-  int32_t scaled(const ExemplarPool& pool, uint16_t index, uint8_t o) const;
+  // Mean, spread and scaled total of output o.
+  void moments(const ExemplarPool& pool, const uint32_t* scratch, uint8_t o);
+  // Output o's deviation from its mean in 1/2^8 of its σ, from an exemplar's row.
+  int32_t scaled(const int16_t* row, uint8_t o) const {
+    const int32_t d = row[n_in_ + o] - mean_[o];
+    return static_cast<int32_t>((static_cast<int64_t>(d) * multiplier_[o]) / 65536);
+  }
   void quality(const ExemplarPool& pool, const uint32_t* scratch);
 
   Phase phase_ = Phase::kDone;
   SplitCandidate best_;
   uint16_t n_ = 0;
   uint16_t min_side_ = 1;
-  uint16_t i_ = 0;  // next boundary of the sweep
+  uint16_t i_ = 0;  // next output of the moments, next boundary of the sweep
   uint8_t dim_ = 0;
   uint8_t n_s_ = 0;
   uint8_t n_in_ = 0;
@@ -75,6 +80,7 @@ class ExactSweep {
   bool have_best_ = false;
   int16_t best_key_ = 0;  // the cut's left side is SM[dim] <= best_key_ (raw)
   uint64_t best_score_ = 0;
+  uint64_t max_square_sum_ = 0;  // Σ_o (Σ|u|)², bounds every sum of squares
   int32_t mean_[kMaxSensors] = {};
   int32_t multiplier_[kMaxSensors] = {};  // 2^24 / σ_o, 0 for a constant output
   int32_t total_[kMaxSensors] = {};       // Σ of the scaled deviations
