@@ -85,9 +85,31 @@ bool Engine::select(const float* candidates, uint16_t n, const float* idle_actio
   float values[kMaxCandidates];
   float sm[kMaxInputs];
   for (uint8_t i = 0; i < n_s; ++i) sm[i] = s_[i];
-  for (uint16_t c = 0; c < n; ++c) {
-    for (uint8_t j = 0; j < n_m; ++j) sm[n_s + j] = candidates[c * n_m + j];
-    values[c] = tree_.region(tree_.find_leaf(sm)).action_value;
+  if (n_m == 1U) {
+    // One motor: the leaves along M for this S once, then each candidate's
+    // slice (the same leaf find_leaf would give it), mostly in order.
+    sm[n_s] = candidates[0];
+    RegionTree::Slice slices[kMaxRegions];
+    const uint8_t k = tree_.slices(sm, n_s, slices, kMaxRegions);
+    uint8_t at = 0;
+    for (uint16_t c = 0; c < n; ++c) {
+      const int64_t key = RegionTree::key(candidates[c]);
+      if (at >= k || key < slices[at].lo) at = 0;
+      while (at < k && key >= slices[at].hi) ++at;
+      uint8_t leaf = kNoRegion;
+      if (at < k && key >= slices[at].lo) {
+        leaf = slices[at].leaf;
+      } else {  // not covered (a corrupt tree): the walk itself
+        sm[n_s] = candidates[c];
+        leaf = tree_.find_leaf(sm);
+      }
+      values[c] = tree_.region(leaf).action_value;
+    }
+  } else {
+    for (uint16_t c = 0; c < n; ++c) {
+      for (uint8_t j = 0; j < n_m; ++j) sm[n_s + j] = candidates[c * n_m + j];
+      values[c] = tree_.region(tree_.find_leaf(sm)).action_value;
+    }
   }
   Selection sel = ActionSelector::select(params_, values, n, options_.policy, prng_);
   best_value_ = sel.best_value;

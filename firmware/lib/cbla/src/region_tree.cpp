@@ -107,12 +107,11 @@ uint8_t RegionTree::leaf_count() const {
   return n;
 }
 
-namespace {
 // A float's order as an integer's (sign and magnitude to a signed integer,
 // −0 = +0, NaN above everything as `NaN < v` is false): find_leaf compares
 // integers, not soft floats (~4 instructions instead of ~25 on the board),
 // with exactly the decisions of `sm[d] < split_value`.
-inline int32_t ordered(float v) {
+int32_t RegionTree::key(float v) {
   uint32_t bits = 0;
   std::memcpy(&bits, &v, sizeof(bits));
   const uint32_t magnitude = bits & 0x7FFFFFFFU;
@@ -120,7 +119,42 @@ inline int32_t ordered(float v) {
   const int32_t m = static_cast<int32_t>(magnitude);
   return (bits >> 31U) != 0U ? -m : m;
 }
-}  // namespace
+
+uint8_t RegionTree::slices(const float* sm, uint8_t dim, Slice* out, uint8_t capacity) const {
+  // Depth-first, left (smaller SM[dim]) first, each region with the range of
+  // SM[dim] keys that reaches it; splits on other dimensions go the way sm goes.
+  struct Pending {
+    int64_t lo;
+    int64_t hi;
+    uint8_t id;
+  };
+  Pending stack[kMaxRegions];
+  uint8_t depth = 0;
+  uint8_t n = 0;
+  constexpr int64_t kBelowAll = -(int64_t{1} << 40);
+  constexpr int64_t kAboveAll = int64_t{1} << 40;
+  stack[depth++] = Pending{kBelowAll, kAboveAll, 0};
+  // Each region is visited at most once (a tree), the guard also stops a corrupt cycle.
+  for (uint16_t visits = 0; depth > 0U && visits < 2U * mem_.region_capacity; ++visits) {
+    const Pending p = stack[--depth];
+    const Region& r = mem_.regions[p.id];
+    const bool usable = !r.is_leaf() && r.left < mem_.region_capacity && r.right < mem_.region_capacity;
+    if (!usable) {  // a leaf, or where find_leaf stops at a bad link
+      if (n < capacity) out[n++] = Slice{p.lo, p.hi, p.id};
+      continue;
+    }
+    if (r.split_dim != dim) {
+      if (depth < kMaxRegions)
+        stack[depth++] = Pending{p.lo, p.hi, key(sm[r.split_dim]) < key(r.split_value) ? r.left : r.right};
+      continue;
+    }
+    const int64_t v = key(r.split_value);
+    // Right pushed first, so the left range comes out first.
+    if (v < p.hi && depth < kMaxRegions) stack[depth++] = Pending{v > p.lo ? v : p.lo, p.hi, r.right};
+    if (v > p.lo && depth < kMaxRegions) stack[depth++] = Pending{p.lo, v < p.hi ? v : p.hi, r.left};
+  }
+  return n;
+}
 
 uint8_t RegionTree::find_leaf(const float* sm) const {
   uint8_t id = 0;
@@ -128,7 +162,7 @@ uint8_t RegionTree::find_leaf(const float* sm) const {
   for (uint8_t hops = 0; hops < mem_.region_capacity; ++hops) {
     const Region& r = mem_.regions[id];
     if (r.is_leaf()) return id;
-    const uint8_t next = ordered(sm[r.split_dim]) < ordered(r.split_value) ? r.left : r.right;
+    const uint8_t next = key(sm[r.split_dim]) < key(r.split_value) ? r.left : r.right;
     if (next >= mem_.region_capacity) return id;
     id = next;
   }

@@ -116,6 +116,17 @@ class RegionTree {
 
   // Leaf containing the sensorimotor point sm (n_s + n_m values).
   uint8_t find_leaf(const float* sm) const;
+  // The leaves find_leaf() reaches from sm when only SM[dim] varies, in
+  // ascending order of SM[dim], each with its range of key(SM[dim]) values
+  // [lo, hi): find_leaf's decisions for a whole row of candidates at once.
+  struct Slice {
+    int64_t lo;
+    int64_t hi;
+    uint8_t leaf;
+  };
+  uint8_t slices(const float* sm, uint8_t dim, Slice* out, uint8_t capacity) const;
+  // A float's order as an integer's (what find_leaf compares).
+  static int32_t key(float v);
   // Model prediction S'(t+1) of the leaf for sm.
   void predict(uint8_t leaf, const float* sm, float ridge, float* s_pred) const;
   // Stores [S, M, S'] in the leaf (evicting as documented), updates its model
