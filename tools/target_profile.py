@@ -44,7 +44,7 @@ def entry_points(elf: Path) -> dict:
     return names
 
 
-def profile(elf: Path, icount_shift: int, timeout_s: int):
+def profile(elf: Path, icount_shift: int, timeout_s: int, phases: int = len(PHASES)):
     cmd = [
         "qemu-system-arm", "-M", "mps2-an386", "-nographic", "-monitor", "none",
         "-semihosting-config", "enable=on,target=native",
@@ -65,6 +65,9 @@ def profile(elf: Path, icount_shift: int, timeout_s: int):
                 if m:
                     pc = int(m.group(1), 16)
                     phase = max(phase, starts.get(pc, 0))
+                    if phase >= phases:  # the phases asked for are done
+                        qemu.kill()
+                        break
                     runs[phase][pc] += 1
                 block = None
             elif line.startswith("IN:"):
@@ -99,13 +102,16 @@ def main() -> int:
     ap.add_argument("--elf", type=Path, default=DEFAULT_ELF)
     ap.add_argument("--top", type=int, default=40, help="functions listed per phase")
     ap.add_argument("--icount-shift", type=int, default=0)
-    ap.add_argument("--timeout", type=int, default=1800, help="seconds QEMU may run")
+    ap.add_argument("--timeout", type=int, default=3600, help="seconds QEMU may run")
+    ap.add_argument(
+        "--phases", type=int, default=len(PHASES), help="profile only the first N phases (1: the bare cluster, minutes)"
+    )
     args = ap.parse_args()
     if not args.elf.is_file():
         print(f"target_profile: {args.elf} missing; build it with `make target`", file=sys.stderr)
         return 1
-    names, sizes, runs = profile(args.elf, args.icount_shift, args.timeout)
-    for label, phase in zip(PHASES, runs):
+    names, sizes, runs = profile(args.elf, args.icount_shift, args.timeout, args.phases)
+    for label, phase in list(zip(PHASES, runs))[: args.phases]:
         instr, calls = by_function(names, sizes, phase)
         total = sum(instr.values())
         print(f"# {label}: {total} instructions")

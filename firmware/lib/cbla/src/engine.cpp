@@ -91,19 +91,19 @@ bool Engine::select(const float* candidates, uint16_t n, const float* idle_actio
     sm[n_s] = candidates[0];
     RegionTree::Slice slices[kMaxRegions];
     const uint8_t k = tree_.slices(sm, n_s, slices, kMaxRegions);
+    float slice_value[kMaxRegions];
+    for (uint8_t i = 0; i < k; ++i) slice_value[i] = tree_.region(slices[i].leaf).action_value;
     uint8_t at = 0;
     for (uint16_t c = 0; c < n; ++c) {
       const int64_t key = RegionTree::key(candidates[c]);
       if (at >= k || key < slices[at].lo) at = 0;
       while (at < k && key >= slices[at].hi) ++at;
-      uint8_t leaf = kNoRegion;
       if (at < k && key >= slices[at].lo) {
-        leaf = slices[at].leaf;
+        values[c] = slice_value[at];
       } else {  // not covered (a corrupt tree): the walk itself
         sm[n_s] = candidates[c];
-        leaf = tree_.find_leaf(sm);
+        values[c] = tree_.region(tree_.find_leaf(sm)).action_value;
       }
-      values[c] = tree_.region(leaf).action_value;
     }
   } else {
     for (uint16_t c = 0; c < n; ++c) {

@@ -107,19 +107,6 @@ uint8_t RegionTree::leaf_count() const {
   return n;
 }
 
-// A float's order as an integer's (sign and magnitude to a signed integer,
-// −0 = +0, NaN above everything as `NaN < v` is false): find_leaf compares
-// integers, not soft floats (~4 instructions instead of ~25 on the board),
-// with exactly the decisions of `sm[d] < split_value`.
-int32_t RegionTree::key(float v) {
-  uint32_t bits = 0;
-  std::memcpy(&bits, &v, sizeof(bits));
-  const uint32_t magnitude = bits & 0x7FFFFFFFU;
-  if (magnitude > 0x7F800000U) return INT32_MAX;
-  const int32_t m = static_cast<int32_t>(magnitude);
-  return (bits >> 31U) != 0U ? -m : m;
-}
-
 uint8_t RegionTree::slices(const float* sm, uint8_t dim, Slice* out, uint8_t capacity) const {
   // Depth-first, left (smaller SM[dim]) first, each region with the range of
   // SM[dim] keys that reaches it; splits on other dimensions go the way sm goes.
