@@ -124,6 +124,8 @@ int main() {
   const size_t engine_obj = sizeof(Engine);
   std::printf("engine_bytes_protocell=%zu B\n", sizeof(ProtocellStorage) + engine_obj);
   std::printf("engine_bytes_tentacle=%zu B\n", sizeof(TentacleStorage) + engine_obj);
-  std::printf("split_scratch_bytes_per_board=%zu B\n", sizeof(SplitScratch<ProtocellStorage::kScratchEntries>));
+  // Each engine of a board has its own (their split jobs can overlap).
+  std::printf("split_scratch_bytes_protocell=%zu B\n", sizeof(SplitScratch<ProtocellStorage::kScratchEntries>));
+  std::printf("split_scratch_bytes_tentacle=%zu B\n", sizeof(SplitScratch<TentacleStorage::kScratchEntries>));
   return 0;
 }
