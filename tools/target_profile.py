@@ -54,7 +54,9 @@ def profile(elf: Path, icount_shift: int, timeout_s: int, phases: int = len(PHAS
     sizes = {}  # block address -> instructions (the latest translation)
     runs = [defaultdict(int) for _ in PHASES]  # per phase: block address -> executions
     names = entry_points(elf)
-    starts = {a: 1 + PHASE_ENTRIES.index(e) for a, n in names.items() for e in PHASE_ENTRIES if n.split("(")[0].endswith(e)}
+    starts = {
+        a: 1 + PHASE_ENTRIES.index(e) for a, n in names.items() for e in PHASE_ENTRIES if n.split("(")[0].endswith(e)
+    }
     phase = 0
     block = None
     with subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True, bufsize=1 << 20) as qemu:
@@ -111,7 +113,7 @@ def main() -> int:
         print(f"target_profile: {args.elf} missing; build it with `make target`", file=sys.stderr)
         return 1
     names, sizes, runs = profile(args.elf, args.icount_shift, args.timeout, args.phases)
-    for label, phase in list(zip(PHASES, runs))[: args.phases]:
+    for label, phase in list(zip(PHASES, runs, strict=True))[: args.phases]:
         instr, calls = by_function(names, sizes, phase)
         total = sum(instr.values())
         print(f"# {label}: {total} instructions")

@@ -73,8 +73,18 @@ DRIFTS = [
         "-mno-unaligned-access)",
         "-fsingle-precision-constant",
     ),
-    ("cmake/firmware_flags.cmake", "-fsingle-precision-constant)", "-fsingle-precision-constant -ffast-math)", "-ffast-math"),
-    ("cmake/arm-none-eabi.cmake", 'CMAKE_CXX_FLAGS_INIT "-mthumb -mcpu=cortex-m4"', 'CMAKE_CXX_FLAGS_INIT "-mthumb"', "-mcpu"),
+    (
+        "cmake/firmware_flags.cmake",
+        "-fsingle-precision-constant)",
+        "-fsingle-precision-constant -ffast-math)",
+        "-ffast-math",
+    ),
+    (
+        "cmake/arm-none-eabi.cmake",
+        'CMAKE_CXX_FLAGS_INIT "-mthumb -mcpu=cortex-m4"',
+        'CMAKE_CXX_FLAGS_INIT "-mthumb"',
+        "-mcpu",
+    ),
 ]
 
 
