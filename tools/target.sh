@@ -74,8 +74,8 @@ qemu_out=$(timeout "$QEMU_TIMEOUT" qemu-system-arm -M mps2-an386 -nographic -mon
 qemu_rc=$?
 set -e
 
-echo "ram_static_bytes=$ram_static"
-echo "flash_bytes=$flash"
+echo "ram_static_bytes=$ram_static B"
+echo "flash_bytes=$flash B"
 echo "$qemu_out"
 sed -n 's/^\(board_\|worst_\)\{0,1\}digest=/native_&/p' <<<"$native_out"
 
@@ -92,18 +92,19 @@ if (( ram_static > RAM_BUDGET )); then
   echo "target: FAIL: ram_static_bytes $ram_static > $RAM_BUDGET"; fail=1
 fi
 for key in protocell_step_instr_max tentacle_step_instr_max split_step_instr_max; do
-  v=$(sed -n "s/^$key=//p" <<<"$qemu_out")
+  v=$(sed -n "s/^$key=\([^ ]*\).*/\1/p" <<<"$qemu_out")
   if [[ -z "$v" ]]; then echo "target: FAIL: $key missing"; fail=1; continue; fi
   if (( v > STEP_BUDGET )); then echo "target: FAIL: $key $v > $STEP_BUDGET instructions"; fail=1; fi
 done
 for key in board_protocell_tick_instr_max board_tentacle_tick_instr_max worst_tick_instr worst_tick_after_instr_max; do
-  v=$(sed -n "s/^$key=//p" <<<"$qemu_out")
+  v=$(sed -n "s/^$key=\([^ ]*\).*/\1/p" <<<"$qemu_out")
   if [[ -z "$v" ]]; then echo "target: FAIL: $key missing"; fail=1; continue; fi
   if (( v > TICK_BUDGET )); then echo "target: FAIL: $key $v > $TICK_BUDGET instructions"; fail=1; fi
 done
-forced_engines=$(sed -n "s/^worst_tick_splitting_engines=//p" <<<"$qemu_out")
-forced_pools=$(sed -n "s/^worst_tick_full_pools=//p" <<<"$qemu_out")
-forced_writes=$(sed -n "s/^worst_tick_config_writes=//p" <<<"$qemu_out")
+value() { sed -n "s/^$1=\([^ ]*\).*/\1/p" <<<"$qemu_out"; }  # a figure without its unit
+forced_engines=$(value worst_tick_splitting_engines)
+forced_pools=$(value worst_tick_full_pools)
+forced_writes=$(value worst_tick_config_writes)
 if [[ "${forced_engines:-0}" != 4 || "${forced_pools:-0}" != 4 || "${forced_writes:-0}" -lt 1 ]]; then
   echo "target: FAIL: the worst tick was not forced (engines splitting ${forced_engines:-?} of 4, full pools" \
     "${forced_pools:-?} of 4, store writes ${forced_writes:-?})"

@@ -86,8 +86,8 @@ uint32_t to_instr(uint32_t t) {
 void print_spread(const char* median_key, const char* max_key, uint32_t* ticks, uint32_t n) {
   if (n == 0U) return;
   sort(ticks, n);
-  semihost::line(median_key, to_instr(ticks[n / 2U]));
-  semihost::line(max_key, to_instr(ticks[n - 1U]));
+  semihost::line(median_key, to_instr(ticks[n / 2U]), "instructions");
+  semihost::line(max_key, to_instr(ticks[n - 1U]), "instructions");
 }
 
 }  // namespace
@@ -118,7 +118,7 @@ int main() {
   semihost::line("protocell_regions", r.protocell_regions);
   print_spread("protocell_step_instr_median", "protocell_step_instr_max", protocell_ticks, n_protocell);
   print_spread("tentacle_step_instr_median", "tentacle_step_instr_max", tentacle_ticks, n_tentacle);
-  semihost::line("split_step_instr_max", to_instr(split_max));
+  semihost::line("split_step_instr_max", to_instr(split_max), "instructions");
   semihost::line("stack_size_bytes", stack_paint::size_bytes());
   semihost::write("digest=");
   semihost::write_hex(r.digest);
@@ -140,7 +140,7 @@ int main() {
   semihost::line("board_remote_ir", b.remote_ir);
   print_spread("board_protocell_tick_instr_median", "board_protocell_tick_instr_max", protocell_ticks, n_protocell);
   print_spread("board_tentacle_tick_instr_median", "board_tentacle_tick_instr_max", tentacle_ticks, n_tentacle);
-  semihost::line("board_split_tick_instr_max", to_instr(split_max));
+  semihost::line("board_split_tick_instr_max", to_instr(split_max), "instructions");
   semihost::write("board_digest=");
   semihost::write_hex(b.digest);
   semihost::write("\n");
@@ -151,11 +151,11 @@ int main() {
   // The worst coincidence: every engine splitting a full pool in one tick,
   // with a configuration write in it.
   const target::WorstTickResult w = target::run_worst_tick(probe);
-  semihost::line("worst_tick_full_pools", w.full_pools);
-  semihost::line("worst_tick_splitting_engines", w.splitting_engines);
-  semihost::line("worst_tick_config_writes", w.config_writes);
-  semihost::line("worst_tick_instr", to_instr(w.tick_instr));
-  semihost::line("worst_tick_after_instr_max", to_instr(w.max_instr));
+  semihost::line("worst_tick_full_pools", w.full_pools, "engines");
+  semihost::line("worst_tick_splitting_engines", w.splitting_engines, "engines");
+  semihost::line("worst_tick_config_writes", w.config_writes, "writes");
+  semihost::line("worst_tick_instr", to_instr(w.tick_instr), "instructions");
+  semihost::line("worst_tick_after_instr_max", to_instr(w.max_instr), "instructions");
   semihost::line("worst_run_splits", w.splits);
   semihost::write("worst_digest=");
   semihost::write_hex(w.digest);
@@ -165,6 +165,6 @@ int main() {
     return 1;
   }
   // Deepest stack use over all runs.
-  semihost::line("stack_high_water_bytes", stack_paint::high_water_bytes());
+  semihost::line("stack_high_water_bytes", stack_paint::high_water_bytes(), "B");
   return 0;
 }

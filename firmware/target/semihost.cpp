@@ -47,6 +47,15 @@ void line(const char* key, uint32_t value) {
   write("\n");
 }
 
+void line(const char* key, uint32_t value, const char* unit) {
+  write(key);
+  write("=");
+  write_u32(value);
+  write(" ");
+  write(unit);
+  write("\n");
+}
+
 void exit(int status) {
   // On AArch32 SYS_EXIT takes the reason code itself; QEMU maps
   // ApplicationExit to exit status 0 and anything else to 1.

@@ -7,10 +7,11 @@
 
 namespace semihost {
 
-void write(const char* text);                // NUL-terminated, to the host's stdout
-void write_u32(uint32_t value);              // decimal
-void write_hex(uint32_t value);              // 0x + 8 hex digits
-void line(const char* key, uint32_t value);  // "key=value\n"
-[[noreturn]] void exit(int status);          // QEMU exits 0 for status 0, else 1
+void write(const char* text);                                  // NUL-terminated, to the host's stdout
+void write_u32(uint32_t value);                                // decimal
+void write_hex(uint32_t value);                                // 0x + 8 hex digits
+void line(const char* key, uint32_t value);                    // "key=value\n"
+void line(const char* key, uint32_t value, const char* unit);  // "key=value unit\n"
+[[noreturn]] void exit(int status);                            // QEMU exits 0 for status 0, else 1
 
 }  // namespace semihost
