@@ -4,6 +4,10 @@
 
 namespace cbla {
 
+namespace {
+constexpr uint32_t kUnlimitedWork = 0xFFFFFFFFU;
+}  // namespace
+
 bool Engine::init(const NodeSpec& spec, const EngineParams& params, const TreeMemory& memory,
                   const EngineOptions& options, const char** why) {
   const char* reason = validate(spec);
@@ -81,9 +85,31 @@ bool Engine::select(const float* candidates, uint16_t n, const float* idle_actio
   float values[kMaxCandidates];
   float sm[kMaxInputs];
   for (uint8_t i = 0; i < n_s; ++i) sm[i] = s_[i];
-  for (uint16_t c = 0; c < n; ++c) {
-    for (uint8_t j = 0; j < n_m; ++j) sm[n_s + j] = candidates[c * n_m + j];
-    values[c] = tree_.region(tree_.find_leaf(sm)).action_value;
+  if (n_m == 1U) {
+    // One motor: the leaves along M for this S once, then each candidate's
+    // slice (the same leaf find_leaf would give it), mostly in order.
+    sm[n_s] = candidates[0];
+    RegionTree::Slice slices[kMaxRegions];
+    const uint8_t k = tree_.slices(sm, n_s, slices, kMaxRegions);
+    float slice_value[kMaxRegions];
+    for (uint8_t i = 0; i < k; ++i) slice_value[i] = tree_.region(slices[i].leaf).action_value;
+    uint8_t at = 0;
+    for (uint16_t c = 0; c < n; ++c) {
+      const int64_t key = RegionTree::key(candidates[c]);
+      if (at >= k || key < slices[at].lo) at = 0;
+      while (at < k && key >= slices[at].hi) ++at;
+      if (at < k && key >= slices[at].lo) {
+        values[c] = slice_value[at];
+      } else {  // not covered (a corrupt tree): the walk itself
+        sm[n_s] = candidates[c];
+        values[c] = tree_.region(tree_.find_leaf(sm)).action_value;
+      }
+    }
+  } else {
+    for (uint16_t c = 0; c < n; ++c) {
+      for (uint8_t j = 0; j < n_m; ++j) sm[n_s + j] = candidates[c * n_m + j];
+      values[c] = tree_.region(tree_.find_leaf(sm)).action_value;
+    }
   }
   Selection sel = ActionSelector::select(params_, values, n, options_.policy, prng_);
   best_value_ = sel.best_value;
@@ -126,6 +152,13 @@ bool Engine::learn(const float* s_next_in, StepRecord* rec, const float* applied
     return false;
   }
   if (applied_m != nullptr) take_applied(applied_m);
+  // A split work() has not finished yet ends now, before this step reads the tree.
+  SplitOutcome outcome = finished_split_;
+  finished_split_ = SplitOutcome::kNone;
+  while (tree_.split_pending()) {
+    uint32_t budget = kUnlimitedWork;
+    outcome = tree_.continue_split(params_, &budget);
+  }
   const uint8_t n_s = spec_.n_s;
   const uint8_t n_m = spec_.n_m;
   float s_next[kMaxSensors];
@@ -140,8 +173,13 @@ bool Engine::learn(const float* s_next_in, StepRecord* rec, const float* applied
   const float error = Kga::rms(s_next, s_pred, n_s);
   const float reward = tree_.append(leaf, s_, m_, s_next, error, params_);
 
-  SplitOutcome outcome = SplitOutcome::kNone;
-  if (tree_.wants_split(leaf, params_, step_)) outcome = tree_.split(leaf, params_, options_.search, prng_, step_);
+  if (!tree_.split_pending() && tree_.wants_split(leaf, params_, step_)) {
+    // Without a budget the whole split runs here; with one it only starts
+    // (work() continues it).
+    uint32_t budget = options_.split_budget == 0U ? kUnlimitedWork : 0U;
+    const SplitOutcome now = tree_.start_split(leaf, params_, options_.search, prng_, step_, &budget);
+    if (now != SplitOutcome::kNone) outcome = now;
+  }
 
   if (rec != nullptr) {
     rec->step = step_;
@@ -185,6 +223,14 @@ bool Engine::step(Node& node, StepRecord* rec) {
   float s_next[kMaxSensors];
   node.report(s_next);
   return learn(s_next, rec);
+}
+
+SplitOutcome Engine::work() {
+  if (!tree_.split_pending()) return SplitOutcome::kNone;
+  uint32_t budget = options_.split_budget == 0U ? kUnlimitedWork : options_.split_budget;
+  const SplitOutcome outcome = tree_.continue_split(params_, &budget);
+  if (outcome != SplitOutcome::kNone) finished_split_ = outcome;
+  return outcome;
 }
 
 bool Engine::snapshot(uint8_t id, RegionSnapshot* out) const {

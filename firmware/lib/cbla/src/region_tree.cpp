@@ -1,6 +1,9 @@
 #include "cbla/region_tree.h"
 
 #include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
 
 #include "cbla/linear_model.h"
 
@@ -12,6 +15,28 @@ namespace {
 constexpr uint16_t kRefitAfterDowndates = 256;
 // Exemplars a learned leaf keeps per model feature when others need room.
 constexpr uint16_t kLearnedFloorPerFeature = 8;
+// Work units (≈ Cortex-M4 instructions) of a split's pieces after the cut
+// search: per statistics float and exemplar of the smaller child's refit,
+// per exemplar passed over, and per exemplar moved at the commit.
+constexpr uint32_t kCostPerRefitSum = 8;  // per statistics entry and exemplar (64-bit integer sums)
+constexpr uint32_t kCostPerExemplarVisit = 60;
+constexpr uint32_t kCostPerExemplarMoved = 80;
+constexpr uint32_t kCostPerStatsConversion = 250;  // per statistics entry, once
+
+// The refit's 64-bit sums live in the split scratch (the search is done with
+// it), as two 32-bit words each.
+inline void add_to_sum(uint32_t* sums, uint16_t k, int64_t v) {
+  uint64_t cur = static_cast<uint64_t>(sums[2U * k]) | (static_cast<uint64_t>(sums[2U * k + 1U]) << 32U);
+  cur += static_cast<uint64_t>(v);
+  sums[2U * k] = static_cast<uint32_t>(cur);
+  sums[2U * k + 1U] = static_cast<uint32_t>(cur >> 32U);
+}
+inline float sum_of(const uint32_t* sums, uint16_t k) {
+  const uint64_t v = static_cast<uint64_t>(sums[2U * k]) | (static_cast<uint64_t>(sums[2U * k + 1U]) << 32U);
+  return static_cast<float>(static_cast<int64_t>(v));
+}
+
+inline void charge(uint32_t* budget, uint32_t cost) { *budget = *budget > cost ? *budget - cost : 0U; }
 }  // namespace
 
 bool RegionTree::init(const NodeSpec& spec, const TreeMemory& mem, const EngineParams& params, uint32_t step) {
@@ -24,6 +49,7 @@ bool RegionTree::init(const NodeSpec& spec, const TreeMemory& mem, const EngineP
   if (!pool_.init(spec, mem.exemplar_values, mem.exemplar_links, mem.exemplar_capacity)) return false;
   features_ = static_cast<uint8_t>(1U + spec.n_s + spec.n_m);
   if (mem.model_stride < linear_model::stats_size(features_, spec.n_s)) return false;
+  if (mem.scratch_capacity < split_scratch_entries(mem.exemplar_capacity, features_, spec.n_s)) return false;
   if (mem.stats_capacity < (mem.region_capacity + 1U) / 2U || mem.stats_capacity > 32U) return false;
   mem_ = mem;
   kga_ = Kga(mem.kga_window_capacity, mem.kga_delay_capacity);
@@ -32,6 +58,7 @@ bool RegionTree::init(const NodeSpec& spec, const TreeMemory& mem, const EngineP
   for (uint8_t i = 0; i < mem_.region_capacity; ++i) mem_.regions[i] = Region{};
   count_ = 0;
   stats_in_use_ = 0;
+  job_ = SplitJob{};
   const uint8_t root = allocate(step);
   if (root == kNoRegion) return false;
   mem_.regions[root].stats_slot = take_stats_slot();
@@ -81,13 +108,49 @@ uint8_t RegionTree::leaf_count() const {
   return n;
 }
 
+uint8_t RegionTree::slices(const float* sm, uint8_t dim, Slice* out, uint8_t capacity) const {
+  // Depth-first, left (smaller SM[dim]) first, each region with the range of
+  // SM[dim] keys that reaches it; splits on other dimensions go the way sm goes.
+  struct Pending {
+    int64_t lo;
+    int64_t hi;
+    uint8_t id;
+  };
+  Pending stack[kMaxRegions];
+  uint8_t depth = 0;
+  uint8_t n = 0;
+  constexpr int64_t kBelowAll = -(int64_t{1} << 40);
+  constexpr int64_t kAboveAll = int64_t{1} << 40;
+  stack[depth++] = Pending{kBelowAll, kAboveAll, 0};
+  // Each region is visited at most once (a tree), the guard also stops a corrupt cycle.
+  for (uint16_t visits = 0; depth > 0U && visits < 2U * mem_.region_capacity; ++visits) {
+    const Pending p = stack[--depth];
+    const Region& r = mem_.regions[p.id];
+    const bool usable = !r.is_leaf() && r.left < mem_.region_capacity && r.right < mem_.region_capacity;
+    if (!usable) {  // a leaf, or where find_leaf stops at a bad link
+      if (n < capacity) out[n++] = Slice{p.lo, p.hi, p.id};
+      continue;
+    }
+    if (r.split_dim != dim) {
+      if (depth < kMaxRegions)
+        stack[depth++] = Pending{p.lo, p.hi, key(sm[r.split_dim]) < key(r.split_value) ? r.left : r.right};
+      continue;
+    }
+    const int64_t v = key(r.split_value);
+    // Right pushed first, so the left range comes out first.
+    if (v < p.hi && depth < kMaxRegions) stack[depth++] = Pending{v > p.lo ? v : p.lo, p.hi, r.right};
+    if (v > p.lo && depth < kMaxRegions) stack[depth++] = Pending{p.lo, v < p.hi ? v : p.hi, r.left};
+  }
+  return n;
+}
+
 uint8_t RegionTree::find_leaf(const float* sm) const {
   uint8_t id = 0;
   // Depth is bounded by the region count; the guard also stops a corrupt cycle.
   for (uint8_t hops = 0; hops < mem_.region_capacity; ++hops) {
     const Region& r = mem_.regions[id];
     if (r.is_leaf()) return id;
-    const uint8_t next = sm[r.split_dim] < r.split_value ? r.left : r.right;
+    const uint8_t next = key(sm[r.split_dim]) < key(r.split_value) ? r.left : r.right;
     if (next >= mem_.region_capacity) return id;
     id = next;
   }
@@ -117,22 +180,20 @@ bool RegionTree::weights(uint8_t id, float ridge, float* w) const {
 }
 
 void RegionTree::predict(uint8_t leaf, const float* sm, float ridge, float* s_pred) const {
-  float w[kMaxFeatures * kMaxSensors];
   float x[kMaxFeatures];
   x[0] = 1.0f;
   const uint8_t n_in = static_cast<uint8_t>(features_ - 1U);
   for (uint8_t v = 0; v < n_in; ++v) {
     const float q = pool_.quantize_roundtrip(v, sm[v]);  // same clamping and rounding as stored exemplars
-    x[v + 1U] = (q - pool_.lo(v)) / (pool_.hi(v) - pool_.lo(v));
+    x[v + 1U] = pool_.normalised(v, q);
   }
-  if (!weights(leaf, ridge, w)) {
+  if (!valid(leaf) || !mem_.regions[leaf].is_leaf() ||
+      !linear_model::predict_at(stats(leaf), features_, pool_.n_s(), ridge, x, s_pred)) {
     // No usable model (a region without exemplars, or a solution that is not
     // finite): predict that nothing changes, S'(t+1) = S(t), as the 2015 code
     // did, rather than 0, which would make the first error the whole reading.
     for (uint8_t i = 0; i < pool_.n_s(); ++i) s_pred[i] = sm[i];
-    return;
   }
-  linear_model::predict(w, features_, pool_.n_s(), x, s_pred);
 }
 
 void RegionTree::evict_one(uint8_t preferred_leaf, float error_threshold) {
@@ -178,6 +239,10 @@ void RegionTree::evict_one(uint8_t preferred_leaf, float error_threshold) {
 
 float RegionTree::append(uint8_t leaf, const float* s, const float* m, const float* s_next, float error,
                          const EngineParams& params) {
+  while (split_pending()) {  // the split job reads this tree's exemplars: finish it first
+    uint32_t unlimited = 0xFFFFFFFFU;
+    (void)continue_split(params, &unlimited);
+  }
   if (!valid(leaf) || !mem_.regions[leaf].is_leaf()) return 0.0f;
   if (pool_.full()) evict_one(leaf, params.split_error_threshold);
   const uint16_t e = pool_.store(s, m, s_next);
@@ -205,28 +270,148 @@ bool RegionTree::wants_split(uint8_t leaf, const EngineParams& params, uint32_t 
 
 SplitOutcome RegionTree::split(uint8_t leaf, const EngineParams& params, SplitSearch search, Prng& prng,
                                uint32_t step) {
-  if (!valid(leaf) || !mem_.regions[leaf].is_leaf()) return SplitOutcome::kNone;
+  uint32_t unlimited = 0xFFFFFFFFU;
+  return start_split(leaf, params, search, prng, step, &unlimited);
+}
+
+SplitOutcome RegionTree::start_split(uint8_t leaf, const EngineParams& params, SplitSearch search, Prng& prng,
+                                     uint32_t step, uint32_t* budget) {
+  if (split_pending() || !valid(leaf) || !mem_.regions[leaf].is_leaf()) return SplitOutcome::kNone;
   if (count_ + 2U > mem_.region_capacity) {
     ++counters_.splits_refused_full;
     return SplitOutcome::kNone;
   }
+  job_ = SplitJob{};
+  job_.leaf = leaf;
+  job_.step = step;
+  job_.phase = SplitJob::Phase::kSearch;
   // Each side needs as many exemplars as the model has inputs, or its least
   // squares problem would be under-determined.
-  Region& parent = mem_.regions[leaf];
-  const SplitCandidate cut =
-      Splitter::find(pool_, parent.exemplars, mem_.scratch, mem_.scratch_capacity, features_, search, prng);
+  const ExemplarList& exemplars = mem_.regions[leaf].exemplars;
+  if (search == SplitSearch::kRandomCuts) {
+    // Draws from the engine's generator: run now, so the draws stay in step order.
+    job_.cut = Splitter::find(pool_, exemplars, mem_.scratch, mem_.scratch_capacity, features_, search, prng);
+    charge(budget, kCostPerExemplarVisit * exemplars.count);
+    const SplitOutcome decided = decide_split(params);
+    return split_pending() ? continue_split(params, budget) : decided;
+  }
+  job_.sweep.start(pool_, exemplars, mem_.scratch, mem_.scratch_capacity, features_);
+  return continue_split(params, budget);
+}
+
+SplitOutcome RegionTree::continue_split(const EngineParams& params, uint32_t* budget) {
+  if (job_.phase == SplitJob::Phase::kSearch) {
+    if (!job_.sweep.run(pool_, mem_.scratch, budget)) return SplitOutcome::kNone;
+    job_.cut = job_.sweep.result();
+    const SplitOutcome decided = decide_split(params);
+    if (!split_pending()) return decided;
+  }
+  if (job_.phase != SplitJob::Phase::kRefit) return SplitOutcome::kNone;
+  // The smaller child's statistics as exact integer sums over the
+  // fixed-point exemplars, one exemplar of the leaf at a time, in the scratch.
+  uint32_t* sums = mem_.scratch;
+  const uint8_t n_s = pool_.n_s();
+  const uint8_t n_in = static_cast<uint8_t>(features_ - 1U);
+  const uint16_t tri = static_cast<uint16_t>(features_ * (features_ + 1U) / 2U);
+  const uint32_t refit_cost = kCostPerRefitSum * linear_model::stats_size(features_, n_s);
+  while (job_.cursor != kNoExemplar) {
+    if (*budget == 0U) return SplitOutcome::kNone;
+    const uint16_t e = job_.cursor;
+    job_.cursor = pool_.next(e);
+    const bool left = pool_.value(e, job_.cut.dim) < job_.cut.value;
+    if (left != job_.small_is_left) {
+      charge(budget, kCostPerExemplarVisit);
+      continue;
+    }
+    const int16_t* row = pool_.row_unchecked(e);
+    int32_t p[kMaxFeatures];  // features as integers from the bottom of each range
+    p[0] = 1;
+    for (uint8_t v = 0; v < n_in; ++v) p[v + 1U] = row[v] - job_.raw_lo[v];
+    uint16_t k = 0;
+    for (uint8_t i = 0; i < features_; ++i) {
+      for (uint8_t j = i; j < features_; ++j) add_to_sum(sums, k++, static_cast<int64_t>(p[i]) * p[j]);
+    }
+    for (uint8_t i = 0; i < features_; ++i) {
+      for (uint8_t o = 0; o < n_s; ++o) {
+        add_to_sum(sums, static_cast<uint16_t>(tri + i * n_s + o), static_cast<int64_t>(p[i]) * row[n_in + o]);
+      }
+    }
+    charge(budget, refit_cost);
+  }
+  // To the model's units: feature i is c_i (p_i + δ_i) (c_i = resolution /
+  // range, δ_i = where the range's bottom falls between two fixed-point
+  // steps, 0 for integer ranges), output o is a_o q_o.
+  float* small = mem_.model_stats + static_cast<uint32_t>(job_.small_slot) * mem_.model_stride;
+  float c[kMaxFeatures];
+  float delta[kMaxFeatures];
+  c[0] = 1.0f;
+  delta[0] = 0.0f;
+  for (uint8_t v = 0; v < n_in; ++v) {
+    c[v + 1U] = pool_.resolution(v) / (pool_.hi(v) - pool_.lo(v));
+    delta[v + 1U] = static_cast<float>(job_.raw_lo[v]) - pool_.lo(v) / pool_.resolution(v);
+  }
+  const float n = sum_of(sums, 0);
+  uint16_t k = 0;
+  for (uint8_t i = 0; i < features_; ++i) {
+    const float sum_i = sum_of(sums, i);  // Σ p_i (row 0: p_0 = 1)
+    for (uint8_t j = i; j < features_; ++j) {
+      const float sum_j = sum_of(sums, j);
+      small[k] = c[i] * c[j] * (sum_of(sums, k) + delta[j] * sum_i + delta[i] * sum_j + n * delta[i] * delta[j]);
+      ++k;
+    }
+  }
+  for (uint8_t i = 0; i < features_; ++i) {
+    for (uint8_t o = 0; o < n_s; ++o) {
+      const uint16_t at = static_cast<uint16_t>(tri + i * n_s + o);
+      const float q_sum = sum_of(sums, static_cast<uint16_t>(tri + o));  // Σ q_o (row 0)
+      small[at] = c[i] * pool_.resolution(static_cast<uint8_t>(n_in + o)) * (sum_of(sums, at) + delta[i] * q_sum);
+    }
+  }
+  charge(budget, kCostPerStatsConversion * linear_model::stats_size(features_, n_s));
+  charge(budget, kCostPerExemplarMoved * mem_.regions[job_.leaf].exemplars.count);
+  return commit_split(params);
+}
+
+SplitOutcome RegionTree::decide_split(const EngineParams& params) {
+  Region& parent = mem_.regions[job_.leaf];
+  const SplitCandidate& cut = job_.cut;
   if (!cut.found || cut.quality() < std::max(parent.split_quality_bar, params.split_quality_threshold)) {
     // The cut does not explain enough of the variance: the split is retracted
     // before it takes effect, the region keeps its exemplars and model, and
     // only this region waits split_lock_steps before it tries again.
     parent.split_locked = true;
-    parent.split_locked_at = step;
+    parent.split_locked_at = job_.step;
     ++counters_.retractions;
+    job_.phase = SplitJob::Phase::kNone;
     return SplitOutcome::kRetracted;
   }
+  // The parent's statistics slot will pass to the larger child, which gets
+  // parent − smaller: one pass over the smaller child's exemplars instead of
+  // a refit of both (the split is the engine's most expensive work on the
+  // board). The larger side keeps the parent's slot on a tie, as the left.
+  job_.small_is_left = cut.left_count < cut.right_count;
+  job_.small_slot = take_stats_slot();
+  CBLA_INVARIANT(job_.small_slot != kNoRegion);  // a tree of R regions has at most (R + 1) / 2 leaves
+  const uint16_t sums = 2U * linear_model::stats_size(features_, pool_.n_s());
+  for (uint16_t k = 0; k < sums; ++k) mem_.scratch[k] = 0U;
+  const uint8_t n_in = static_cast<uint8_t>(features_ - 1U);
+  for (uint8_t v = 0; v < n_in; ++v) {
+    // What storing the range's bottom gives (exemplars are clamped to it).
+    job_.raw_lo[v] = static_cast<int16_t>(std::nearbyint(pool_.lo(v) / pool_.resolution(v)));
+  }
+  job_.cursor = parent.exemplars.head;
+  job_.phase = SplitJob::Phase::kRefit;
+  return SplitOutcome::kNone;
+}
+
+SplitOutcome RegionTree::commit_split(const EngineParams& params) {
+  const uint8_t leaf = job_.leaf;
+  const uint32_t step = job_.step;
+  const SplitCandidate cut = job_.cut;
+  Region& parent = mem_.regions[leaf];
   const uint8_t l = allocate(step);
   const uint8_t r = allocate(step);
-  CBLA_INVARIANT(l != kNoRegion && r != kNoRegion);  // two free slots were checked above
+  CBLA_INVARIANT(l != kNoRegion && r != kNoRegion);  // two free slots were checked at the start
   Region& left = mem_.regions[l];
   Region& right = mem_.regions[r];
   Region* const children[2] = {&left, &right};
@@ -243,20 +428,18 @@ SplitOutcome RegionTree::split(uint8_t leaf, const EngineParams& params, SplitSe
   }
   left.experience = left.exemplars.count;
   right.experience = right.exemplars.count;
-  // The parent becomes internal. Its statistics slot passes to the larger
-  // child, which gets parent − smaller: one pass over the smaller child's
-  // exemplars instead of a refit of both (the split step is the engine's
-  // most expensive one on the board).
-  Region& bigger = left.exemplars.count >= right.exemplars.count ? left : right;
-  Region& smaller = &bigger == &left ? right : left;
-  const uint8_t small_id = &smaller == &left ? l : r;
-  const uint8_t big_id = &bigger == &left ? l : r;
+  // The parent becomes internal; its statistics slot passes to the larger child.
+  const uint8_t small_id = job_.small_is_left ? l : r;
+  const uint8_t big_id = job_.small_is_left ? r : l;
+  Region& smaller = mem_.regions[small_id];
+  Region& bigger = mem_.regions[big_id];
+  CBLA_INVARIANT(smaller.exemplars.count <= bigger.exemplars.count);
   bigger.stats_slot = parent.stats_slot;
   bigger.downdates = parent.downdates;
   parent.stats_slot = kNoRegion;
-  smaller.stats_slot = take_stats_slot();
-  CBLA_INVARIANT(smaller.stats_slot != kNoRegion);  // a tree of R regions has at most (R + 1) / 2 leaves
-  refit(small_id);
+  smaller.stats_slot = job_.small_slot;
+  smaller.downdates = 0;
+  ++counters_.refits;
   float* big_stats = stats(big_id);
   const float* small_stats = stats(small_id);
   const uint16_t size = linear_model::stats_size(features_, pool_.n_s());
@@ -268,6 +451,7 @@ SplitOutcome RegionTree::split(uint8_t leaf, const EngineParams& params, SplitSe
   inherit_history(l, params);
   inherit_history(r, params);
   ++counters_.splits;
+  job_.phase = SplitJob::Phase::kNone;
   return SplitOutcome::kSplit;
 }
 

@@ -13,10 +13,12 @@
 // When no two free region slots are left, splitting stops.
 #pragma once
 #include <cstdint>
+#include <cstring>
 
 #include "cbla/exemplar_pool.h"
 #include "cbla/kga.h"
 #include "cbla/limits.h"
+#include "cbla/linear_model.h"
 #include "cbla/params.h"
 #include "cbla/splitter.h"
 #include "support/invariant.h"
@@ -50,6 +52,15 @@ struct Region {
   bool is_leaf() const { return left == kNoRegion; }
 };
 
+// Split scratch entries a tree needs: the cut search sorts one entry per
+// exemplar; the refit of the smaller child keeps one 64-bit sum (two entries)
+// per model statistic.
+constexpr uint16_t split_scratch_entries(uint16_t exemplars, uint8_t features, uint8_t outputs) {
+  return exemplars > 2U * linear_model::stats_size(features, outputs)
+             ? exemplars
+             : 2U * linear_model::stats_size(features, outputs);
+}
+
 // Caller-owned memory of one tree.
 struct TreeMemory {
   Region* regions = nullptr;
@@ -68,7 +79,7 @@ struct TreeMemory {
   // (Kga fixed point), so a split can hand each child the errors of its part.
   uint16_t* exemplar_errors = nullptr;
   uint16_t exemplar_capacity = 0;
-  uint32_t* scratch = nullptr;  // ≥ exemplar_capacity; may be shared by engines stepping in turn
+  uint32_t* scratch = nullptr;  // ≥ split_scratch_entries(); shared only by engines whose splits never overlap
   uint16_t scratch_capacity = 0;
 };
 
@@ -77,6 +88,22 @@ enum class SplitOutcome : uint8_t { kNone = 0, kSplit = 1, kRetracted = 2 };
 // A child's split must explain at least this fraction of what its parent's
 // split explained (the 2015 code's split_quality_decay).
 constexpr float kSplitQualityDecay = 0.5f;
+
+// A split in progress (RegionTree::start_split): the cut search, then the
+// model statistics of the smaller child, then the commit. All its state is
+// here (fixed size) and in the tree's scratch, which it holds until done.
+struct SplitJob {
+  enum class Phase : uint8_t { kNone = 0, kSearch = 1, kRefit = 2 };
+  Phase phase = Phase::kNone;
+  uint8_t leaf = kNoRegion;
+  uint8_t small_slot = kNoRegion;  // statistics slot the smaller child will take
+  bool small_is_left = false;
+  uint16_t cursor = kNoExemplar;    // next exemplar of the leaf the refit visits
+  int16_t raw_lo[kMaxInputs] = {};  // each input's range bottom in fixed point
+  uint32_t step = 0;                // step the split was asked at
+  SplitCandidate cut;
+  ExactSweep sweep;
+};
 
 struct TreeCounters {
   uint32_t appends = 0;
@@ -93,6 +120,27 @@ class RegionTree {
 
   // Leaf containing the sensorimotor point sm (n_s + n_m values).
   uint8_t find_leaf(const float* sm) const;
+  // The leaves find_leaf() reaches from sm when only SM[dim] varies, in
+  // ascending order of SM[dim], each with its range of key(SM[dim]) values
+  // [lo, hi): find_leaf's decisions for a whole row of candidates at once.
+  struct Slice {
+    int64_t lo;
+    int64_t hi;
+    uint8_t leaf;
+  };
+  uint8_t slices(const float* sm, uint8_t dim, Slice* out, uint8_t capacity) const;
+  // A float's order as an integer's (sign and magnitude to a signed integer,
+  // −0 = +0, NaN above everything as `NaN < v` is false): find_leaf compares
+  // integers, not soft floats (~4 instructions instead of ~25 on the board),
+  // with exactly the decisions of `sm[d] < split_value`.
+  static int32_t key(float v) {
+    uint32_t bits = 0;
+    std::memcpy(&bits, &v, sizeof(bits));
+    const uint32_t magnitude = bits & 0x7FFFFFFFU;
+    if (magnitude > 0x7F800000U) return INT32_MAX;
+    const int32_t m = static_cast<int32_t>(magnitude);
+    return (bits >> 31U) != 0U ? -m : m;
+  }
   // Model prediction S'(t+1) of the leaf for sm.
   void predict(uint8_t leaf, const float* sm, float ridge, float* s_pred) const;
   // Stores [S, M, S'] in the leaf (evicting as documented), updates its model
@@ -106,8 +154,20 @@ class RegionTree {
   // quality reaches both the threshold and the region's own bar (its
   // parent's split quality × kSplitQualityDecay, as in the 2015 code),
   // otherwise retracts it and locks splitting of this region alone for
-  // split_lock_steps.
+  // split_lock_steps. Runs to the end (start_split with no budget).
   SplitOutcome split(uint8_t leaf, const EngineParams& params, SplitSearch search, Prng& prng, uint32_t step);
+  // The same split as a job: starts it and works on it for about `*budget`
+  // units (≈ Cortex-M4 instructions; what was spent is subtracted). Returns
+  // the outcome when it finished, kNone while it is still pending
+  // (split_pending(); continue_split() goes on with it). The exact sweep
+  // runs in slices; the paper's random cuts draw from `prng` and run at once.
+  // Until it finishes, the tree is as before the split, and nothing may
+  // append to or evict from this tree (the engine finishes a pending split
+  // before its next learning step).
+  SplitOutcome start_split(uint8_t leaf, const EngineParams& params, SplitSearch search, Prng& prng, uint32_t step,
+                           uint32_t* budget);
+  SplitOutcome continue_split(const EngineParams& params, uint32_t* budget);
+  bool split_pending() const { return job_.phase != SplitJob::Phase::kNone; }
 
   uint8_t capacity() const { return mem_.region_capacity; }
   uint8_t count() const { return count_; }
@@ -139,6 +199,8 @@ class RegionTree {
   uint8_t take_stats_slot();
   void evict_one(uint8_t preferred_leaf, float error_threshold);
   void inherit_history(uint8_t child, const EngineParams& params);
+  SplitOutcome decide_split(const EngineParams& params);
+  SplitOutcome commit_split(const EngineParams& params);
 
   TreeMemory mem_;
   ExemplarPool pool_;
@@ -148,6 +210,7 @@ class RegionTree {
   uint8_t features_ = 0;
   uint8_t count_ = 0;
   uint32_t stats_in_use_ = 0;  // bit per statistics slot
+  SplitJob job_;
 };
 
 }  // namespace cbla
