@@ -37,6 +37,11 @@ class HostIdInUse(UsageError):
     told apart from that board's own frames."""
 
 
+class SameFileError(UsageError):
+    """An output file is one of the inputs, or two outputs are one file (also
+    through a symbolic or hard link): refused before anything is opened."""
+
+
 class ListenError(UsageError):
     """`cbla web` cannot listen on the address and port asked for."""
 

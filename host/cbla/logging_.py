@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
@@ -18,6 +19,7 @@ from rich.live import Live
 from rich.text import Text
 
 from cbla.errors import BusLost, CblaError, OutputFileError, RecordingError, TruncatedRecording, UsageError
+from cbla.outputs import check_distinct, check_writable_name, make_parent, open_output, replaced_atomically
 from cbla.records import Decoder, mode_name
 from cbla.transport import bus_alive, open_bus
 
@@ -38,7 +40,45 @@ def dump_record(rec: dict) -> str:
     return json.dumps(rec, separators=(",", ":"), default=json_default)
 
 
-class TimedRotatingLogger(SizedRotatingLogger):
+# python-can writers that take an open file (opened here, see cbla.outputs),
+# and whether in binary mode; the others (.db: sqlite, .mf4) open the name.
+TEXT_WRITERS = (".asc", ".log", ".csv", ".trc", ".txt")
+BINARY_WRITERS = (".blf",)
+# `cbla log` flushes every file this often, so that a `kill -9` loses at
+# most about this much (docs/host.md, "What a kill -9 keeps").
+FLUSH_INTERVAL_S = 0.5
+
+
+def open_writer(path, **kwargs) -> can.io.generic.MessageWriter:
+    """python-can's writer for the suffix of `path`, on a file opened without
+    following a planted link (cbla.outputs.open_output)."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    writers = can.io.logger.MESSAGE_WRITERS
+    if suffix in TEXT_WRITERS or suffix in BINARY_WRITERS:
+        f = open_output(path, binary=suffix in BINARY_WRITERS)
+        try:
+            return writers[suffix](file=f, **kwargs)
+        except BaseException:
+            f.close()
+            raise
+    make_parent(path)
+    check_writable_name(path)
+    writer = can.Logger(str(path), **kwargs)
+    if isinstance(writer, can.SqliteWriter):
+        # Commit at least this often (python-can's default is 5 s).
+        writer.MAX_TIME_BETWEEN_WRITES = FLUSH_INTERVAL_S  # type: ignore[misc]
+    return writer
+
+
+class SafeSizedRotatingLogger(SizedRotatingLogger):
+    """SizedRotatingLogger whose files are opened as open_writer opens them."""
+
+    def _get_new_writer(self, filename) -> can.io.generic.MessageWriter:
+        return open_writer(filename, **self.writer_kwargs)
+
+
+class TimedRotatingLogger(SafeSizedRotatingLogger):
     """SizedRotatingLogger that rolls over after a fixed time instead of size
     (python-can ships only the size-based one)."""
 
@@ -62,15 +102,43 @@ def check_log_suffix(path: Path) -> None:
 
 def make_writer(path: Path, rotate_size_mb: float | None, rotate_time_s: float | None):
     check_log_suffix(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     try:
         if rotate_size_mb:
-            return SizedRotatingLogger(str(path), max_bytes=int(rotate_size_mb * 1024 * 1024))
+            return SafeSizedRotatingLogger(str(path), max_bytes=int(rotate_size_mb * 1024 * 1024))
         if rotate_time_s:
             return TimedRotatingLogger(str(path), max_seconds=rotate_time_s)
-        return can.Logger(str(path))
-    except (OSError, ValueError) as e:
+        return open_writer(path)
+    except CblaError:
+        raise
+    except (OSError, ValueError, ImportError) as e:
         raise OutputFileError(f"cannot create {path}: {e}") from None
+
+
+def flush_writer(writer) -> None:
+    """What python-can holds in memory goes to the file now, so that a
+    killed `cbla log` keeps it. A BLF file keeps frames in a compressed
+    container written when it is full; it is written here, and the header
+    (object count, size) brought up to date, so the file reads whole up to
+    this point. .db commits on its own (MAX_TIME_BETWEEN_WRITES); .mf4
+    cannot: python-can's MF4 writer writes the file only at stop()."""
+    if isinstance(writer, can.io.logger.BaseRotatingLogger):
+        writer = writer.writer
+    if isinstance(writer, can.BLFWriter) and hasattr(writer, "_flush") and hasattr(writer, "_write_header"):
+        f = writer.file
+        if f is None or f.closed:
+            return
+        while writer._buffer_size > 0:
+            before = writer._buffer_size
+            writer._flush()
+            if writer._buffer_size >= before:
+                break
+        end = f.tell()
+        f.seek(0)
+        writer._write_header(end)
+        f.seek(end)
+    f = getattr(writer, "file", None)
+    if f is not None and not f.closed:
+        f.flush()
 
 
 class Stats:
@@ -123,6 +191,8 @@ def run_log(
     if duration is not None and duration <= 0:
         raise UsageError("--duration must be > 0")
     check_log_suffix(out)
+    jpath = jsonl or jsonl_path_for(out)
+    check_distinct([], [("-o", out), ("--jsonl", jpath)])
     err = Console(stderr=True)
     bus = open_bus(opts)
     stop: dict[str, str | None] = {"why": None}
@@ -136,10 +206,9 @@ def run_log(
     bus_lost = False
     decoder = Decoder()
     stats = Stats()
-    jpath = jsonl or jsonl_path_for(out)
     try:
         writer = make_writer(out, rotate_size, rotate_time)
-        jf = open(jpath, "w", encoding="utf-8")
+        jf = open_output(jpath)
         if status is None:
             status = err.is_terminal
         live = Live(stats.render(decoder), console=err, refresh_per_second=4, transient=False) if status else None
@@ -178,9 +247,13 @@ def run_log(
                             stats.telemetry += 1
                         jf.write(dump_record(rec) + "\n")
                         stats.messages += 1
-                if now - last_flush > 0.5:
+                if now - last_flush > FLUSH_INTERVAL_S:
                     last_flush = now
-                    jf.flush()
+                    try:
+                        jf.flush()
+                        flush_writer(writer)
+                    except OSError as e:
+                        raise OutputFileError(f"cannot write {out} or {jpath}: {e.strerror or e}") from None
                     if live:
                         live.update(stats.render(decoder))
         finally:
@@ -191,11 +264,15 @@ def run_log(
         # Whatever ended the session, close the files so nothing is lost.
         for s, h in old.items():
             signal.signal(s, h)
-        if writer is not None:
-            writer.stop()
-        if jf is not None:
-            jf.close()
-        bus.shutdown()
+        try:
+            if writer is not None:
+                writer.stop()
+            if jf is not None:
+                jf.close()
+        except OSError as e:  # a full disk shows here at the latest
+            raise OutputFileError(f"cannot write {out} or {jpath}: {e.strerror or e}") from None
+        finally:
+            bus.shutdown()
     c = decoder.rx.counters
     err.print(
         f"recorded {stats.frames} frames, {stats.messages} messages from boards {sorted(stats.boards)} "
@@ -247,14 +324,24 @@ def iter_records(path: Path, counters_out: dict | None = None):
     if path.suffix.lower() == ".jsonl":
         if not path.exists():
             raise RecordingError(f"{path}: no such file")
-        with open(path, encoding="utf-8") as f:
-            for n, line in enumerate(f, 1):
+        try:
+            f = open(path, "rb")
+        except OSError as e:
+            raise RecordingError(f"{path}: cannot read: {e.strerror or e}") from None
+        with f:
+            for n, raw in enumerate(f, 1):
+                try:
+                    line = raw.decode("utf-8")
+                except UnicodeDecodeError as e:
+                    raise RecordingError(f"{path}:{n}: not UTF-8 text ({e.reason} at byte {e.start})") from None
                 if not line.strip():
                     continue
                 try:
                     rec = json.loads(line)
                     if not isinstance(rec, dict) or "kind" not in rec or "message" not in rec:
-                        raise ValueError("not a cbla record")
+                        raise ValueError("not a cbla record (an object with kind and message)")
+                    if not isinstance(rec["message"], dict) or not isinstance(rec["kind"], str):
+                        raise ValueError("not a cbla record (kind must be a name, message an object)")
                 except ValueError as e:
                     raise RecordingError(f"{path}:{n}: malformed JSON line: {e}") from None
                 yield rec
@@ -281,37 +368,38 @@ def flatten(rec: dict) -> dict:
     return row
 
 
+def _write_decoded(records, fmt: str, sink) -> int:
+    """Writes the records as JSON Lines or CSV; the number written."""
+    if fmt == "jsonl":
+        n = 0
+        for rec in records:
+            sink.write(dump_record(rec) + "\n")
+            n += 1
+        return n
+    rows = [flatten(r) for r in records]
+    cols: list[str] = []
+    seen = set()
+    for r in rows:
+        for k in r:
+            if k not in seen:
+                seen.add(k)
+                cols.append(k)
+    w = csv.DictWriter(sink, fieldnames=cols, extrasaction="ignore")
+    w.writeheader()
+    w.writerows(rows)
+    return len(rows)
+
+
 def run_decode(path: Path, fmt: str | None, out: Path | None, kinds: list[str] | None) -> None:
     if fmt is None:
         fmt = "csv" if out is not None and out.suffix.lower() == ".csv" else "jsonl"
     counters: dict = {}
     want = {k.lower() for k in kinds} if kinds else None
     records = (r for r in iter_records(path, counters) if want is None or r["kind"] in want)
-    sink = open(out, "w", encoding="utf-8", newline="") if out else sys.stdout
-    n = 0
-    try:
-        if fmt == "jsonl":
-            for rec in records:
-                sink.write(dump_record(rec) + "\n")
-                n += 1
-        else:
-            rows = [flatten(r) for r in records]
-            cols: list[str] = []
-            seen = set()
-            for r in rows:
-                for k in r:
-                    if k not in seen:
-                        seen.add(k)
-                        cols.append(k)
-            w = csv.DictWriter(sink, fieldnames=cols, extrasaction="ignore")
-            w.writeheader()
-            w.writerows(rows)
-            n = len(rows)
-    finally:
-        if out:
-            sink.close()
-        else:
-            sink.flush()
+    if out is not None:
+        check_distinct([("recording", path)], [("-o", out)])
+    with replaced_atomically(out) if out is not None else contextlib.nullcontext(sys.stdout) as sink:
+        n = _write_decoded(records, fmt, sink)
     if path.suffix.lower() != ".jsonl" and not counters.get("frames"):
         raise RecordingError(f"{path}: no CAN frames in this file (empty, truncated or not a recording)")
     if path.suffix.lower() == ".jsonl" and n == 0 and not kinds:

@@ -1,0 +1,141 @@
+"""Files the host writes, opened so that nothing already on disk is lost by
+mistake or by someone else's design:
+
+- an output that is one of the inputs (the same path, a symbolic link to
+  it, a hard link of it) is refused before anything is opened;
+- two outputs that are one file are refused (`cbla log -o x.log --jsonl x.log`);
+- a name that is a symbolic link is never written through (O_NOFOLLOW), and
+  a regular file with other hard links is not truncated: a link planted in
+  an output folder cannot make the host overwrite its target.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import stat
+import tempfile
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import IO
+
+from cbla.errors import OutputFileError, SameFileError
+
+
+def same_file(a: Path, b: Path) -> bool:
+    """True when `a` and `b` name one file: the same path once symbolic links
+    are resolved, or two hard links of one inode. A path that does not exist
+    yet is the same as another only by its resolved name."""
+    if os.path.realpath(a) == os.path.realpath(b):
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # one of them does not exist (yet)
+        return False
+
+
+def check_distinct(inputs: Sequence[tuple[str, Path]], outputs: Sequence[tuple[str, Path]]) -> None:
+    """SameFileError when an output is one of the inputs or two outputs are one file."""
+    for out_name, out in outputs:
+        for in_name, src in inputs:
+            if same_file(src, out):
+                raise SameFileError(
+                    f"{out_name} {out} is the {in_name} {src}: writing it would destroy what is being read "
+                    "(name another output file)"
+                )
+    for i, (name_a, a) in enumerate(outputs):
+        for name_b, b in outputs[i + 1 :]:
+            if same_file(a, b):
+                raise SameFileError(f"{name_a} {a} and {name_b} {b} are the same file: each needs its own")
+
+
+def _refuse_links(path: Path, st: os.stat_result) -> None:
+    if stat.S_ISLNK(st.st_mode):
+        raise OutputFileError(f"{path} is a symbolic link: not written through it (remove it or name another file)")
+    if stat.S_ISREG(st.st_mode) and st.st_nlink > 1:
+        raise OutputFileError(
+            f"{path} has {st.st_nlink} hard links: not overwritten, that would change the other names too "
+            "(remove it or name another file)"
+        )
+
+
+def check_writable_name(path: Path) -> None:
+    """For writers that open the file themselves (sqlite): refuse a symbolic
+    link or a multiply linked file at `path` now."""
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return
+    except OSError as e:
+        raise OutputFileError(f"cannot create {path}: {e.strerror or e}") from None
+    _refuse_links(path, st)
+
+
+def make_parent(path: Path) -> None:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OutputFileError(f"cannot create {path}: {e.strerror or e}") from None
+
+
+def open_output(path: Path, binary: bool = False) -> IO:
+    """`path` opened for writing from its start, never through a symbolic
+    link and never truncating a file that has other hard links; OutputFileError
+    (exit 7) with the reason when it cannot be."""
+    make_parent(path)
+    flags = os.O_WRONLY | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+    try:
+        fd = os.open(path, flags, 0o644)
+    except OSError as e:
+        if os.path.islink(path):
+            _refuse_links(path, os.lstat(path))
+        raise OutputFileError(f"cannot create {path}: {e.strerror or e}") from None
+    try:
+        st = os.fstat(fd)
+        _refuse_links(path, st)
+        if not stat.S_ISREG(st.st_mode) and not stat.S_ISCHR(st.st_mode) and not stat.S_ISFIFO(st.st_mode):
+            raise OutputFileError(f"cannot create {path}: not a regular file")
+        if stat.S_ISREG(st.st_mode):
+            os.ftruncate(fd, 0)
+        return os.fdopen(fd, "wb" if binary else "w", **({} if binary else {"encoding": "utf-8", "newline": ""}))
+    except BaseException:
+        os.close(fd)
+        raise
+
+
+@contextlib.contextmanager
+def replaced_atomically(path: Path) -> Iterator[IO]:
+    """A text file written under a temporary name in `path`'s folder and
+    renamed over `path` when the block ends, also when it raises after
+    writing something (what was written is kept); one that raises before
+    writing anything leaves `path` as it was. rename() replaces the name
+    itself, so a symbolic link there is replaced, never followed."""
+    make_parent(path)
+    if os.path.isdir(path):
+        raise OutputFileError(f"cannot create {path}: is a folder")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    except OSError as e:
+        raise OutputFileError(f"cannot create {path}: {e.strerror or e}") from None
+    f = os.fdopen(fd, "w", encoding="utf-8", newline="")
+    keep = False
+    try:
+        try:
+            yield f
+            keep = True
+        except BaseException:
+            keep = f.tell() > 0
+            raise
+        finally:
+            try:
+                f.close()
+                if keep:
+                    os.chmod(tmp, 0o644)
+                    os.replace(tmp, path)
+            except OSError as e:
+                keep = False
+                raise OutputFileError(f"cannot write {path}: {e.strerror or e}") from None
+    finally:
+        if not keep:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
