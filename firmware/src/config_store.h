@@ -54,6 +54,7 @@ class EepromConfigStore final : public boardlink::ConfigStore {
   bool load(uint8_t* buf, size_t cap, size_t* len) override { return slots_.load(buf, cap, len); }
   bool save(const uint8_t* buf, size_t len) override { return slots_.save(buf, len); }
   uint32_t writes() const override { return slots_.writes(); }
+  bool newer_copy_damaged() const override { return slots_.newer_copy_damaged(); }
 
  private:
   EepromMedium medium_;

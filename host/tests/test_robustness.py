@@ -6,6 +6,8 @@ silently lost, silent connections reaped so a fresh client gets in."""
 from __future__ import annotations
 
 import json
+import resource
+import signal
 import socket
 import subprocess
 import time
@@ -61,6 +63,24 @@ def test_scenario_numbers_are_strict(tmp_path, key, value, message):
 
 
 @pytest.mark.parametrize(
+    "edit,message",
+    [
+        # nlohmann keeps the last of two equal keys: this ran for 1e6 s
+        (lambda t: t.replace('"duration_s"', '"duration_s": 5, "duration_s"', 1), 'duplicate key "duration_s"'),
+        (lambda t: t.replace('"bus"', '"bus": {"enabled": false}, "bus"', 1), 'duplicate key "bus"'),
+        (lambda t: t.replace('"enabled"', '"enabled": false, "enabled"', 1), 'duplicate key "enabled" (in "bus")'),
+    ],
+    ids=["top-level number", "top-level object", "nested"],
+)
+def test_duplicate_keys_in_a_scenario_are_refused(tmp_path, edit, message):
+    p = exp2_with(tmp_path, edit)
+    r = run_sim(p, "--out", tmp_path / "o", "--quiet", "--duration", "1")
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    assert message in r.stderr, r.stderr
+    assert not (tmp_path / "o").exists(), "refused before anything is written"
+
+
+@pytest.mark.parametrize(
     "option,value",
     [
         ("--duration", "0x10"),
@@ -85,16 +105,83 @@ def test_command_line_numbers_are_strict(tmp_path, option, value):
     assert option in r.stderr, r.stderr
 
 
+def _file_size_limit(limit: int):
+    """preexec_fn: writes past `limit` bytes fail with EFBIG (SIGXFSZ ignored),
+    as a full disk fails them with ENOSPC."""
+
+    def apply():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    return apply
+
+
 @pytest.mark.parametrize("name", ["steps.csv", "bus.log"])
 def test_a_full_disk_is_an_error_not_a_short_file(tmp_path, name):
     """The rows still buffered at the end go out when the file is closed;
-    a failure there (here: /dev/full, ENOSPC) must not end the run with 0."""
+    a failure there (here: a file size limit, as ENOSPC) must not end the run with 0."""
     out = tmp_path / "o"
-    out.mkdir()
-    (out / name).symlink_to("/dev/full")
-    r = run_sim("exp2", "--out", out, "--quiet", "--duration", "5", timeout=30)
+    fewer_steps = ["--steps-every", "1000000"] if name == "bus.log" else ["--no-bus-log"]
+    r = subprocess.run(
+        [str(SIM), "exp2", "--out", str(out), "--quiet", "--duration", "20", *fewer_steps],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=REPO,
+        preexec_fn=_file_size_limit(20_000),
+    )
     assert r.returncode == 1, (r.returncode, r.stderr)
     assert f"cannot write {out}/{name}" in r.stderr, r.stderr
+
+
+PLANTED = ["summary.json", "steps.csv", "bus.log", "trees/1_protocell.json"]
+
+
+def test_planted_symlinks_in_the_run_folder_are_replaced_never_followed(tmp_path):
+    """Issue 22 R5: every file of the run folder is written in place of the
+    name (unlinked and created exclusively, or written beside it and renamed),
+    so a link planted there cannot make the simulator overwrite its target."""
+    out = tmp_path / "o"
+    (out / "trees").mkdir(parents=True)
+    victims = {}
+    for name in PLANTED:
+        victim = tmp_path / f"victim-{name.replace('/', '_')}"
+        victim.write_text("precious\n")
+        (out / name).symlink_to(victim)
+        victims[name] = victim
+    r = run_sim("exp2", "--out", out, "--quiet", "--duration", "5", "--force", timeout=60)
+    assert r.returncode == 0, r.stderr
+    for name, victim in victims.items():
+        assert victim.read_text() == "precious\n", f"{name}'s target was written"
+        assert not (out / name).is_symlink() and (out / name).stat().st_size > 0, name
+    assert json.loads((out / "summary.json").read_text())["steps"] > 0
+    assert not [p for p in out.iterdir() if p.name.startswith(".cbla-sim-")], "no temporary file left"
+
+
+def test_a_config_store_that_is_a_symlink_is_refused(tmp_path):
+    out = tmp_path / "o"
+    (out / "config").mkdir(parents=True)
+    victim = tmp_path / "victim.bin"
+    victim.write_bytes(b"precious" * 100)
+    (out / "config" / "board1.bin").symlink_to(victim)
+    r = run_sim("exp2", "--out", out, "--quiet", "--duration", "2", "--force", timeout=60)
+    assert r.returncode == 1, (r.returncode, r.stderr)
+    assert "board1.bin is a symbolic link: refused" in r.stderr, r.stderr
+    assert victim.read_bytes() == b"precious" * 100
+
+
+def test_a_previous_run_is_never_replaced_silently(tmp_path):
+    out = tmp_path / "o"
+    r = run_sim("exp1", "--out", out, "--quiet", "--duration", "2", timeout=60)
+    assert r.returncode == 0, r.stderr
+    before = (out / "summary.json").read_bytes()
+    r = run_sim("exp1", "--out", out, "--quiet", "--duration", "3", timeout=60)
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    assert "is not empty" in r.stderr and "--force" in r.stderr, r.stderr
+    assert (out / "summary.json").read_bytes() == before
+    r = run_sim("exp1", "--out", out, "--quiet", "--duration", "3", "--force", timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert json.loads((out / "summary.json").read_text())["duration_s"] == pytest.approx(3.0)
 
 
 # ------------------------------------------------------------------ live endpoint

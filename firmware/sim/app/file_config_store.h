@@ -6,8 +6,12 @@
 // range as the EEPROM is: a write cut short (a killed simulator, or a power
 // cut injected with cut_next_write_after) leaves the previous configuration.
 #pragma once
+#include <sys/stat.h>
+
+#include <cerrno>
 #include <cstdint>
 #include <cstdio>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -27,8 +31,10 @@ class FileMedium final : public boardlink::ByteMedium {
 
   bool read(size_t offset, uint8_t* buf, size_t len) override {
     if (buf == nullptr || offset + len > size_) return false;
-    File f = File::open(path_, "rb");
+    int error = 0;
+    File f = File::open_existing(path_, false, &error);
     if (!f) {
+      if (error != ENOENT) return false;  // a symbolic link (ELOOP), unreadable: not "nothing stored"
       for (size_t i = 0; i < len; ++i) buf[i] = 0xFFU;
       return true;
     }
@@ -46,7 +52,7 @@ class FileMedium final : public boardlink::ByteMedium {
       n = cut_after_ < len ? cut_after_ : len;
       cut_after_ -= n;
     }
-    File f = File::open(path_, "r+b");
+    File f = File::open_existing(path_, true);
     if (!f) return false;
     bool ok = std::fseek(f.get(), static_cast<long>(offset), SEEK_SET) == 0 && std::fwrite(buf, 1, n, f.get()) == n;
     ok = f.close() && ok;
@@ -72,13 +78,20 @@ class FileMedium final : public boardlink::ByteMedium {
   const std::string& path() const { return path_; }
 
  private:
-  bool exists() const { return static_cast<bool>(File::open(path_, "rb")); }
+  bool exists() const {
+    struct stat st;
+    return ::lstat(path_.c_str(), &st) == 0;  // a link counts: never created over
+  }
   // Written to a temporary file renamed into place, so the file is never
-  // half-created.
+  // half-created (File::create: never through a planted link).
   bool create_erased() {
     const std::string tmp = path_ + ".tmp";
-    File f = File::open(tmp, "wb");
-    if (!f) return false;
+    File f;
+    try {
+      f = File::create(tmp);
+    } catch (const std::runtime_error&) {
+      return false;
+    }
     const std::vector<uint8_t> erased(size_, 0xFFU);
     const bool ok = std::fwrite(erased.data(), 1, erased.size(), f.get()) == erased.size();
     if (!f.close() || !ok) {
@@ -104,6 +117,7 @@ class FileConfigStore final : public boardlink::ConfigStore {
   bool load(uint8_t* buf, size_t cap, size_t* len) override { return slots_.load(buf, cap, len); }
   bool save(const uint8_t* buf, size_t len) override { return slots_.save(buf, len); }
   uint32_t writes() const override { return slots_.writes(); }
+  bool newer_copy_damaged() const override { return slots_.newer_copy_damaged(); }
 
   FileMedium& medium() { return medium_; }
   const std::string& path() const { return medium_.path(); }

@@ -1,4 +1,4 @@
-// cbla-sim SCENARIO --out DIR [--seed N] [--policy cbla|random] [--duration S]
+// cbla-sim SCENARIO --out DIR [--force] [--seed N] [--policy cbla|random] [--duration S]
 //          [--realtime] [--socketcand HOST:PORT] [--steps-every N] [--no-bus-log] [--quiet]
 // Exit codes: 0 ok, 1 runtime error, 2 bad arguments or scenario, 130 interrupted.
 #include <cerrno>
@@ -9,6 +9,7 @@
 #include <string>
 
 #include "endpoint.h"
+#include "run_folder.h"
 #include "sim.h"
 
 #ifndef CBLA_SOURCE_DIR
@@ -20,7 +21,7 @@ std::atomic<bool> g_stop{false};
 void on_signal(int) { g_stop.store(true); }
 
 constexpr const char* kUsage =
-    "usage: cbla-sim SCENARIO --out DIR [--seed N] [--policy cbla|random] [--duration S]\n"
+    "usage: cbla-sim SCENARIO --out DIR [--force] [--seed N] [--policy cbla|random] [--duration S]\n"
     "                [--realtime] [--socketcand HOST:PORT] [--steps-every N] [--no-bus-log] [--quiet]\n";
 
 int usage(const char* msg) {
@@ -35,7 +36,10 @@ void help() {
       "models, in virtual time, as fast as the machine allows (deterministic for a seed).\n"
       "\n"
       "  SCENARIO             a JSON file, or a name in scenarios/ (exp1, exp1_band, exp2, row4)\n"
-      "  --out DIR            run folder: steps.csv, summary.json, trees/, bus.log, config/\n"
+      "  --out DIR            run folder: steps.csv, summary.json, trees/, bus.log, config/;\n"
+      "                       a new or empty folder (a previous run is never replaced silently)\n"
+      "  --force              run in a folder that holds a previous run: its files are replaced,\n"
+      "                       its config/ (the boards' stored configuration) is loaded and kept\n"
       "  --seed N             0..4294967295 (default: the scenario's)\n"
       "  --policy P           cbla (default) or random, the baseline\n"
       "  --duration S         virtual seconds, 0.1..604800 (default: the scenario's)\n"
@@ -79,6 +83,7 @@ bool parse_integer(const char* s, uint64_t lo, uint64_t hi, uint64_t* out) {
 int main(int argc, char** argv) {
   std::string scenario_arg;
   cbla::sim::RunOptions opt;
+  bool force = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto value = [&](const char* name) -> const char* {
@@ -90,6 +95,8 @@ int main(int argc, char** argv) {
       const char* v = value("--out");
       if (!v) return usage("--out needs a directory");
       opt.out_dir = v;
+    } else if (a == "--force") {
+      force = true;
     } else if (a == "--seed") {
       if (!parse_integer(value("--seed"), 0, 4294967295U, &opt.seed))
         return usage("--seed needs an integer 0..4294967295");
@@ -138,6 +145,14 @@ int main(int argc, char** argv) {
   }
   if (scenario_arg.empty()) return usage("no scenario given");
   if (opt.out_dir.empty()) return usage("--out DIR is required");
+  const std::string previous = cbla::sim::first_entry(opt.out_dir);
+  if (!previous.empty() && !force) {
+    std::fprintf(stderr,
+                 "cbla-sim: --out %s is not empty (it holds %s): a previous run is never replaced silently;\n"
+                 "  name a new folder, or add --force to replace its files (its config/ is loaded and kept)\n",
+                 opt.out_dir.c_str(), previous.c_str());
+    return 2;
+  }
   const char* sdir = std::getenv("CBLA_SCENARIOS");
   std::string path;
   cbla::sim::Scenario sc;

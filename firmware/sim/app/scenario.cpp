@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 #include <set>
 #include <sstream>
+#include <vector>
 
 namespace cbla::sim {
 
@@ -163,8 +164,29 @@ cbla::EngineParams build_params(cbla::EngineParams p, bool idle, const std::vect
 
 Scenario parse_scenario(const std::string& text, const std::string& origin) {
   json j;
+  // nlohmann keeps the last of two equal keys; a scenario that says
+  // "duration_s" twice is a mistake to name, not a value to pick silently.
+  std::vector<std::set<std::string>> keys_seen;  // per open object
+  std::vector<std::string> last_key{""};         // per depth: the key being read, for the message
+  auto no_duplicates = [&](int depth, json::parse_event_t event, json& parsed) {
+    const size_t d = static_cast<size_t>(depth < 0 ? 0 : depth);
+    if (last_key.size() <= d + 1U) last_key.resize(d + 2U);
+    if (event == json::parse_event_t::object_start) {
+      keys_seen.emplace_back();
+    } else if (event == json::parse_event_t::object_end) {
+      if (!keys_seen.empty()) keys_seen.pop_back();
+    } else if (event == json::parse_event_t::key && !keys_seen.empty()) {
+      const std::string key = parsed.get<std::string>();
+      if (!keys_seen.back().insert(key).second) {
+        const std::string& outer = d >= 1U ? last_key[d - 1U] : last_key[0];
+        fail(origin, "duplicate key \"" + key + "\"" + (outer.empty() || d <= 1U ? "" : " (in \"" + outer + "\")"));
+      }
+      last_key[d] = key;
+    }
+    return true;
+  };
   try {
-    j = json::parse(text);
+    j = json::parse(text, no_duplicates);
   } catch (const json::exception& e) {  // syntax, and numbers beyond double (1e999: out_of_range)
     throw ScenarioError(origin + ": not valid JSON: " + e.what());
   }

@@ -5,6 +5,8 @@
 // through the writers of this folder.
 #include "sim.h"
 
+#include <sys/stat.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -35,6 +37,18 @@ namespace cbla::sim {
 namespace {
 
 constexpr uint32_t kHostMailboxDepth = 64U;  // socketcand clients' frames on their way to the bus
+
+// A board's store is its EEPROM: written in place, so it must be a file of
+// the run folder, never a link to somewhere else (it would be overwritten).
+void check_store_file(const std::string& path) {
+  struct stat st;
+  if (::lstat(path.c_str(), &st) != 0) return;  // missing: created erased at the first write
+  if (S_ISLNK(st.st_mode))
+    throw std::runtime_error(path + " is a symbolic link: refused (a board's store is written in place; remove it)");
+  if (!S_ISREG(st.st_mode) || st.st_nlink > 1)
+    throw std::runtime_error(path + " is not a plain file of the run folder (a folder, or a file with other hard " +
+                             "links): refused (a board's store is written in place; remove it)");
+}
 
 class Runner final : public BoardEvents {
  public:
@@ -250,7 +264,9 @@ void Runner::boot_board(size_t i, bool with_bus) {
     // to the Sink (CSV, metrics). Config persists in DIR/config/.
     if (!b.store) {
       make_dir(opt_.out_dir + "/config");
-      b.store = std::make_unique<FileConfigStore>(opt_.out_dir + "/config/board" + std::to_string(b.spec.id) + ".bin");
+      const std::string store = opt_.out_dir + "/config/board" + std::to_string(b.spec.id) + ".bin";
+      check_store_file(store);
+      b.store = std::make_unique<FileConfigStore>(store);
     }
     b.store->medium().restore_power();
     b.link = std::make_unique<boardlink::BoardLink>();
@@ -271,6 +287,11 @@ void Runner::boot_board(size_t i, bool with_bus) {
     if (lr == boardlink::LoadResult::kOk)
       std::fprintf(stderr, "cbla-sim: board %u: configuration from %s\n", static_cast<unsigned>(b.spec.id),
                    b.store->path().c_str());
+    else if (lr == boardlink::LoadResult::kOlder)
+      std::fprintf(stderr,
+                   "cbla-sim: board %u: the newest configuration in %s is damaged; the one before it is loaded "
+                   "(FAULT_CONFIG_CORRUPT)\n",
+                   static_cast<unsigned>(b.spec.id), b.store->path().c_str());
     else if (lr == boardlink::LoadResult::kCorrupt || lr == boardlink::LoadResult::kRefused)
       std::fprintf(stderr, "cbla-sim: board %u: %s is corrupt, defaults used (FAULT_CONFIG_CORRUPT)\n",
                    static_cast<unsigned>(b.spec.id), b.store->path().c_str());
@@ -357,10 +378,12 @@ RunResult Runner::run() {
     std::fprintf(
         stderr,
         "cbla-sim: socketcand: %llu clients (%llu turned away: table full, %llu closed: no handshake, %llu "
-        "closed: not reading), %llu frames from clients, %llu refused (inbox full)\n",
+        "closed: not reading, %llu closed: idle out of raw mode, %llu evicted: idle while the table was full), "
+        "%llu frames from clients, %llu refused (inbox full)\n",
         static_cast<unsigned long long>(st.clients_accepted), static_cast<unsigned long long>(st.clients_rejected),
         static_cast<unsigned long long>(st.clients_reaped_handshake),
         static_cast<unsigned long long>(st.clients_reaped_stalled),
+        static_cast<unsigned long long>(st.clients_reaped_idle), static_cast<unsigned long long>(st.clients_evicted),
         static_cast<unsigned long long>(st.frames_from_clients), static_cast<unsigned long long>(st.inbox_overflow));
   }
   write_trees("");

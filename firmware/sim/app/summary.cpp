@@ -3,9 +3,10 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <fstream>
 #include <map>
 #include <utility>
+
+#include "run_folder.h"
 
 namespace cbla::sim {
 
@@ -92,6 +93,8 @@ json socketcand_json(const simbus::SocketcandServer& server, const simbus::PortS
           {"clients_rejected", st.clients_rejected},
           {"clients_reaped_handshake", st.clients_reaped_handshake},
           {"clients_reaped_stalled", st.clients_reaped_stalled},
+          {"clients_reaped_idle", st.clients_reaped_idle},
+          {"clients_evicted", st.clients_evicted},
           {"clients_dropped_overlong", st.clients_dropped_overlong},
           {"clients_dropped_garbage", st.clients_dropped_garbage},
           {"bad_messages", st.bad_messages},
@@ -230,9 +233,6 @@ void print_wake_order(const json& summary) {
   }
 }
 
-void write_json(const std::string& path, const json& j) {
-  std::ofstream f(path);
-  f << j.dump(1) << "\n";
-}
+void write_json(const std::string& path, const json& j) { write_file_atomically(path, j.dump(1) + "\n"); }
 
 }  // namespace cbla::sim

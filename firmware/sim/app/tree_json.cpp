@@ -1,6 +1,5 @@
 #include "tree_json.h"
 
-#include <fstream>
 
 #include "node_stats.h"
 #include "run_folder.h"
@@ -54,8 +53,7 @@ void write_trees(const std::string& out_dir, const std::vector<SimBoard>& boards
       path += kNodeNames[n];
       path += suffix;
       path += ".json";
-      std::ofstream f(path);
-      f << j.dump(1) << "\n";
+      write_file_atomically(path, j.dump(1) + "\n");
     }
   }
 }

@@ -74,6 +74,8 @@ struct SocketcandServer::Client {
   bool reached_raw = false;  // the handshake was completed once
   Clock::time_point connected_at{};
   Clock::time_point last_progress{};  // output last drained or moved
+  Clock::time_point last_message{};   // the client last sent a whole message (or connected)
+  Clock::time_point last_active{};    // it last sent a message or took a byte of output
 
   explicit Client(size_t max_len) : splitter(max_len) {}
   size_t pending() const { return out.size() - out_off; }
@@ -240,6 +242,8 @@ SocketcandStats SocketcandServer::stats() const {
   s.frames_dropped_slow = n_.frames_dropped_slow.load();
   s.clients_reaped_handshake = n_.clients_reaped_handshake.load();
   s.clients_reaped_stalled = n_.clients_reaped_stalled.load();
+  s.clients_reaped_idle = n_.clients_reaped_idle.load();
+  s.clients_evicted = n_.clients_evicted.load();
   s.clients_now = clients_now_.load();
   return s;
 }
@@ -279,7 +283,7 @@ void SocketcandServer::accept_clients() {
     }
 #endif
     std::lock_guard<std::mutex> lock(mu_);
-    if (clients_.size() >= config_.max_clients) {
+    if (clients_.size() >= config_.max_clients && !evict_idlest_locked()) {
       const ssize_t r = send(fd, kErrTooMany, sizeof kErrTooMany - 1U, kSendFlags);
       (void)r;
       close(fd);
@@ -290,6 +294,8 @@ void SocketcandServer::accept_clients() {
     c->fd = fd;
     c->connected_at = Clock::now();
     c->last_progress = c->connected_at;
+    c->last_message = c->connected_at;
+    c->last_active = c->connected_at;
     c->id = next_client_id_++;
     if (next_client_id_ == 0U) next_client_id_ = 1U;  // 0 means "nobody"
     queue_text(*c, kHi, sizeof kHi - 1U);
@@ -303,6 +309,8 @@ bool SocketcandServer::handle_message(Client& c, const char* body, size_t len) {
   const socketcand::Command cmd = socketcand::parse_command(body, len);
   using K = socketcand::CommandKind;
   using S = Client::State;
+  c.last_message = Clock::now();
+  c.last_active = c.last_message;
 
   if (cmd.kind == K::kSend && c.state != S::kGreeted) {
     ++n_.messages;
@@ -453,12 +461,37 @@ void SocketcandServer::reap_idle_locked() {
         now - c.connected_at > std::chrono::milliseconds(config_.handshake_timeout_ms)) {
       c.closing = true;
       ++n_.clients_reaped_handshake;
+    } else if (c.reached_raw && !c.streaming() && config_.handshake_timeout_ms > 0U &&
+               now - c.last_message > std::chrono::milliseconds(config_.handshake_timeout_ms)) {
+      // Left raw mode (bcm mode is not served here) and silent since: it
+      // gets nothing from us and asks nothing, so it only holds a slot.
+      c.closing = true;
+      ++n_.clients_reaped_idle;
     } else if (c.pending() > 0U && config_.stall_timeout_ms > 0U &&
                now - c.last_progress > std::chrono::milliseconds(config_.stall_timeout_ms)) {
       c.closing = true;
       ++n_.clients_reaped_stalled;
     }
   }
+}
+
+bool SocketcandServer::evict_idlest_locked() {
+  const Clock::time_point now = Clock::now();
+  size_t idlest = clients_.size();
+  for (size_t i = 0; i < clients_.size(); ++i) {
+    const Client& c = *clients_[i];
+    if (c.closing) {  // already on its way out (closed at the end of this round): take its slot now
+      idlest = i;
+      break;
+    }
+    if (idlest == clients_.size() || c.last_active < clients_[idlest]->last_active) idlest = i;
+  }
+  if (idlest == clients_.size()) return false;
+  const Client& c = *clients_[idlest];
+  if (!c.closing && now - c.last_active < std::chrono::milliseconds(config_.evict_idle_ms)) return false;
+  if (!c.closing) ++n_.clients_evicted;
+  close_client_locked(idlest);
+  return true;
 }
 
 bool SocketcandServer::flush_client(Client& c) {
@@ -468,6 +501,7 @@ bool SocketcandServer::flush_client(Client& c) {
     if (n > 0) {
       c.out_off += static_cast<size_t>(n);
       c.last_progress = Clock::now();
+      c.last_active = c.last_progress;
       continue;
     }
     if (n < 0 && errno == EINTR) continue;

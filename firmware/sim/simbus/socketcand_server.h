@@ -22,12 +22,19 @@
 // and ignored; a message longer than max_message_len, or more than
 // max_garbage_bytes of junk, drops that client only. Each client has a
 // bounded output buffer; a client that does not read loses frames (counted),
-// it never blocks the simulation. Extra clients beyond max_clients get
-// "< error too many clients >" and are closed. A client slot is never held
-// for long by a client that does nothing useful: one that has not reached
-// raw mode within handshake_timeout_ms is closed, and so is one whose
-// pending output has not moved for stall_timeout_ms (it does not read, or
-// its host vanished: the socket's TCP_USER_TIMEOUT is the same). Frames a
+// it never blocks the simulation. A client slot is never held for long by
+// a client that does nothing useful: one that has not reached raw mode
+// within handshake_timeout_ms is closed, so is one that left raw mode
+// (`< bcmmode >`, which this server does not serve) and has said nothing
+// for handshake_timeout_ms, and so is one whose pending output has not
+// moved for stall_timeout_ms (it does not read, or its host vanished: the
+// socket's TCP_USER_TIMEOUT is the same). When all max_clients slots are
+// taken, a new client evicts the client idle longest (nothing sent to us,
+// not one byte taken from us) if that is at least evict_idle_ms; a reading
+// client on a live bus takes bytes at every heartbeat, so a listener such
+// as `cbla log` (python-can sends nothing after its handshake) keeps its
+// slot. Otherwise the new client gets "< error too many clients >" and is
+// closed. Frames a
 // client sends wait in a bounded inbox (at most inbox_per_client of them
 // per client); a send beyond that is refused and counted (inbox_overflow),
 // never lost silently.
@@ -70,6 +77,7 @@ struct SocketcandServerConfig {
   size_t inbox_per_client = 1024U;        // of those, at most this many from one client
   uint32_t handshake_timeout_ms = 3000U;  // connected but not in raw mode by then: closed
   uint32_t stall_timeout_ms = 10000U;     // output pending and not one byte taken for this long: closed
+  uint32_t evict_idle_ms = 3000U;         // table full: a client idle this long gives its slot to a new one
   uint32_t rawmode_quiet_ms = 200U;       // see the quirk above
 };
 
@@ -87,6 +95,8 @@ struct SocketcandStats {
   uint64_t clients_reaped_handshake = 0U;  // closed: no raw mode within handshake_timeout_ms
   uint64_t clients_reaped_stalled = 0U;    // closed: output stuck for stall_timeout_ms (or the kernel's
                                            // TCP_USER_TIMEOUT of the same length expired)
+  uint64_t clients_reaped_idle = 0U;       // closed: out of raw mode and silent for handshake_timeout_ms
+  uint64_t clients_evicted = 0U;           // closed: idle evict_idle_ms while a new client wanted the slot
   uint64_t frames_published = 0U;          // publish() calls with a valid frame
   uint64_t frames_queued_to_clients = 0U;  // per-client copies queued
   uint64_t frames_dropped_slow = 0U;       // per-client copies lost: output buffer full
@@ -133,9 +143,9 @@ class SocketcandServer {
   bool flush_client(Client& c);                              // false: close it; needs mu_
   void queue_text(Client& c, const char* text, size_t len);  // needs mu_
   void close_client_locked(size_t index);
-  void reap_idle_locked();
-  void count_socket_error(int err);  // closed by a socket error: which counter  // marks clients past their handshake
-                                     // or stall timeout as closing
+  void reap_idle_locked();  // marks clients past their handshake, idle or stall timeout as closing
+  bool evict_idlest_locked();  // table full: frees the slot of the client idle longest, if idle enough
+  void count_socket_error(int err);  // closed by a socket error: which counter
   void wake();
 
   SocketcandServerConfig config_;
@@ -167,7 +177,7 @@ class SocketcandServer {
     std::atomic<uint64_t> clients_accepted{0U}, clients_rejected{0U}, clients_closed{0U}, clients_dropped_overlong{0U},
         clients_dropped_garbage{0U}, messages{0U}, bad_messages{0U}, garbage_bytes{0U}, frames_from_clients{0U},
         inbox_overflow{0U}, frames_published{0U}, frames_queued_to_clients{0U}, frames_dropped_slow{0U},
-        clients_reaped_handshake{0U}, clients_reaped_stalled{0U};
+        clients_reaped_handshake{0U}, clients_reaped_stalled{0U}, clients_reaped_idle{0U}, clients_evicted{0U};
   };
   Counters n_;
 };

@@ -148,6 +148,7 @@ void cut_at_every_byte(bool from_second_slot, bool torn_garbage) {
     uint8_t buf[kCap];
     size_t len = 0;
     ASSERT_TRUE(again.load(buf, sizeof(buf), &len));
+    EXPECT_FALSE(again.newer_copy_damaged()) << "a torn save is not damage (cut " << cut << ")";
     const auto next = blob(0.04f, 6);
     ASSERT_TRUE(again.save(next.data(), next.size())) << "cut " << cut;
     EXPECT_EQ(boot_and_load(m, old_blob, next), Found::kNew) << "cut " << cut;

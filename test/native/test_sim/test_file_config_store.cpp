@@ -117,4 +117,51 @@ TEST(FileConfigStore, AnEmptyOrTruncatedFileIsCorruptAndRaisesTheFault) {
   EXPECT_EQ(next_boot_ridge(path), 0.0f);
 }
 
+// Issue 22 R6: the newest slot with a whole commit mark but a bad CRC (a
+// flipped byte, or the file cut inside it) is damage, not a torn save: the
+// configuration before it is loaded, and the board says so.
+TEST(FileConfigStore, ADamagedNewestCopyIsFlaggedNotSilentlyRolledBack) {
+  const std::string path = temp_path("damaged");
+  const auto a = blob(0.02f), b = blob(0.05f);
+  for (int variant = 0; variant < 3; ++variant) {
+    std::remove(path.c_str());
+    size_t newest_at = 0;
+    {
+      FileConfigStore s(path);
+      ASSERT_TRUE(s.save(a.data(), a.size()));  // slot 0
+      ASSERT_TRUE(s.save(b.data(), b.size()));  // slot 1, the newest
+      newest_at = boardlink::kBlobSize + boardlink::kSlotOverhead;
+    }
+    std::vector<uint8_t> bytes = read_file(path);
+    if (variant == 0) bytes[newest_at + boardlink::kSlotHeader + 5U] ^= 0x10U;  // one flipped payload bit
+    if (variant == 1) bytes.resize(newest_at + boardlink::kSlotHeader + b.size() / 2U);  // cut inside it
+    write_file(path, bytes);
+    FileConfigStore store(path);
+    cbla_test::EnvHal hal(1U);
+    board::Board brd;
+    boardlink::BoardLink link;
+    boardlink::LinkConfig lc;
+    lc.node_id = 3U;
+    lc.write_defaults_on_missing = false;
+    ASSERT_TRUE(link.init(lc, &store));
+    board::BoardConfig cfg;
+    cfg.board_id = 3U;
+    const char* why = nullptr;
+    ASSERT_TRUE(brd.init(&hal, link.sink(), cfg, &why));
+    const boardlink::LoadResult lr = link.attach(&brd, 0U);
+    const bool flagged = (link.fault_flags() & (1U << cbla_FaultCode_FAULT_CONFIG_CORRUPT)) != 0U;
+    if (variant == 2) {  // intact: the newest, no fault
+      EXPECT_EQ(lr, boardlink::LoadResult::kOk);
+      EXPECT_FALSE(flagged);
+      EXPECT_EQ(brd.engine(0)->params().ridge, 0.05f);
+      continue;
+    }
+    EXPECT_EQ(lr, boardlink::LoadResult::kOlder) << "variant " << variant;
+    EXPECT_TRUE(flagged) << "variant " << variant << ": the heartbeat's fault flags show it";
+    EXPECT_EQ(link.counters().store_faults, 1U);
+    EXPECT_EQ(brd.engine(0)->params().ridge, 0.02f) << "the configuration before the damaged one";
+  }
+  std::remove(path.c_str());
+}
+
 }  // namespace

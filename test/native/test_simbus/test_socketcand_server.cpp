@@ -444,3 +444,55 @@ TEST(SocketcandServer, AClientThatDoesNotReadIsClosedAfterTheStallTimeout) {
   EXPECT_EQ(s.stats().clients_reaped_stalled, 1U);
   EXPECT_GT(s.stats().frames_dropped_slow, 0U);
 }
+
+// Issue 22 R2: clients that reached raw mode and then went silent (back in
+// bcm mode, or in raw mode taking nothing) cannot lock the table: the first
+// are reaped, the idlest gives its slot to a newcomer; a listener that
+// reads keeps its slot.
+TEST(SocketcandServer, ClientsSilentAfterTheHandshakeCannotLockTheTable) {
+  SocketcandServerConfig c = test_config();
+  c.max_clients = 3U;
+  c.handshake_timeout_ms = 300U;
+  c.evict_idle_ms = 400U;
+  c.socket_send_buffer = 4096;  // a client that does not read stops taking bytes soon
+  SocketcandServer s(c);
+  ASSERT_TRUE(s.start());
+  Conn listener(s.port());
+  listener.handshake();
+  Conn bcm(s.port());
+  bcm.handshake();
+  bcm.send_text("< bcmmode >");
+  ASSERT_EQ(bcm.recv_once(), "< ok >");
+  Conn mute(s.port(), 2048);  // raw mode, then never reads
+  mute.handshake();
+  std::atomic<bool> run{true};
+  std::thread talk([&] {  // a busy bus (about 25 kB/s of text), the listener reads it
+    for (uint8_t k = 0; run.load(); ++k) {
+      bus::CanFrame f = frame(0x100, k);
+      f.len = 8;
+      s.publish(f, 1000U);
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    }
+  });
+  std::thread read([&] {
+    while (run.load()) (void)listener.recv_once(20, 65536);
+  });
+  EXPECT_TRUE(bcm.closed_by_peer(2000)) << "out of raw mode and silent: reaped";
+  EXPECT_EQ(s.stats().clients_reaped_idle, 1U);
+  // The table has room again; fill it, then the newcomer needs the idlest slot.
+  Conn filler(s.port(), 2048);
+  filler.handshake();
+  bool got_in = false;
+  const auto end = Clock::now() + std::chrono::seconds(8);
+  while (!got_in && Clock::now() < end) {
+    Conn newcomer(s.port());
+    got_in = newcomer.recv_once() == "< hi >";
+    if (!got_in) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  EXPECT_TRUE(got_in) << "a newcomer gets the slot of a client idle longer than evict_idle_ms";
+  EXPECT_GE(s.stats().clients_evicted, 1U);
+  run = false;
+  talk.join();
+  read.join();
+  EXPECT_FALSE(listener.closed_by_peer(100)) << "the reading listener keeps its slot";
+}

@@ -55,6 +55,11 @@ LoadResult BoardLink::attach(board::Board* b, uint64_t now_us) {
     return LoadResult::kCorrupt;  // the stored bytes stay until a set overwrites them (post-mortem)
   }
   LoadResult res = LoadResult::kOk;
+  if (store_->newer_copy_damaged()) {  // not the configuration last saved: say so
+    ++counters_.store_faults;
+    (void)raise_fault(bus::kWholeBoard, kFaultConfigCorrupt, 2U);
+    res = LoadResult::kOlder;
+  }
   for (uint8_t n = 0U; n < kNodes; ++n) {
     decimation_[n] = stored.decimation[n];
     if (!stored.present[n] || board_ == nullptr || !board_->has_node(n)) continue;

@@ -68,7 +68,10 @@ bool TwoSlotStore::inspect(int slot, SlotInfo* out) {
     out->erased = erased;
     return true;
   }
-  if (h[0] != kSlotMagic0 || h[1] != kSlotMagic1) return true;
+  if (h[0] != kSlotMagic0 || h[1] != kSlotMagic1) return true;  // never committed, or a save under way
+  // From here the commit mark is whole: what fails below is damage.
+  out->sequence = get_u32(&h[2]);
+  out->damaged = true;
   const uint16_t length = static_cast<uint16_t>(h[6] | (h[7] << 8));
   if (length > cap_) return true;
   uint16_t crc = 0U;
@@ -78,7 +81,7 @@ bool TwoSlotStore::inspect(int slot, SlotInfo* out) {
   }
   if (crc != static_cast<uint16_t>((stored[0] << 8) | stored[1])) return true;
   out->valid = true;
-  out->sequence = get_u32(&h[2]);
+  out->damaged = false;
   out->length = length;
   return true;
 }
@@ -89,6 +92,7 @@ bool TwoSlotStore::scan() {
   sequence_ = 0U;
   newest_length_ = 0U;
   erased_ = false;
+  newer_damaged_ = false;
   if (medium_ == nullptr) return false;
   SlotInfo s[2];
   if (!inspect(0, &s[0]) || !inspect(1, &s[1])) return false;
@@ -99,6 +103,9 @@ bool TwoSlotStore::scan() {
       sequence_ = s[i].sequence;
       newest_length_ = s[i].length;
     }
+  }
+  for (int i = 0; i < 2; ++i) {
+    if (s[i].damaged && newest_ >= 0 && later(s[i].sequence, sequence_)) newer_damaged_ = true;
   }
   scanned_ = true;
   return true;

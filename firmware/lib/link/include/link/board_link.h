@@ -44,6 +44,11 @@ class ConfigStore {
   // Writes made to the medium so far (wear), for the heartbeat; 0 where the
   // store cannot tell.
   virtual uint32_t writes() const { return 0U; }
+  // After load(): true when a copy newer than the one loaded is on the
+  // medium but damaged (intact commit mark, bad CRC or length), i.e. the
+  // configuration loaded is an older one. BoardLink raises it as
+  // FAULT_CONFIG_CORRUPT (detail 2) instead of rolling back silently.
+  virtual bool newer_copy_damaged() const { return false; }
 
  protected:
   ~ConfigStore() = default;
@@ -117,6 +122,7 @@ enum class LoadResult : uint8_t {
   kMissing,  // nothing stored: defaults (and the defaults are written)
   kCorrupt,  // bad blob: defaults, FAULT_CONFIG_CORRUPT raised
   kRefused,  // blob fine but the board refused a node's params: defaults for it, fault raised
+  kOlder,    // an older stored config applied: the newest copy is damaged; fault raised (detail 2)
   kNoStore,
 };
 

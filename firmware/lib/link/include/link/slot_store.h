@@ -12,7 +12,9 @@
 // its second byte the slot's magic is wrong, so power lost at any byte of a
 // save leaves the other slot (the previous configuration) as the newest
 // valid one; once the magic is whole, the new one is. The CRC is for bit
-// rot, not for torn writes. Load takes the valid slot with the later
+// rot, not for torn writes: a slot with a whole magic and a bad CRC (or
+// length) is damage, and when it claims a later sequence than the slot
+// loaded, newer_copy_damaged() says the configuration loaded is an older one. Load takes the valid slot with the later
 // sequence number (serial-number order, so the 32-bit counter may wrap).
 //
 // The sequence number counts the saves over the medium's life: writes()
@@ -58,6 +60,7 @@ class TwoSlotStore final : public ConfigStore {
   // written again. False when the write or its read-back fails.
   bool save(const uint8_t* buf, size_t len) override { return save_to_older(buf, len); }
   uint32_t writes() const override { return sequence_; }
+  bool newer_copy_damaged() const override { return newer_damaged_; }
 
   // -1 when no slot is valid (after the last load/save).
   int newest_slot() const { return newest_; }
@@ -66,6 +69,7 @@ class TwoSlotStore final : public ConfigStore {
   struct SlotInfo {
     bool valid = false;
     bool erased = false;
+    bool damaged = false;  // commit mark (magic) intact, but length or CRC wrong: not a torn save
     uint32_t sequence = 0U;
     uint16_t length = 0U;
   };
@@ -84,6 +88,7 @@ class TwoSlotStore final : public ConfigStore {
   bool scanned_ = false;
   bool erased_ = false;  // both slots read erased at the last scan
   int newest_ = -1;
+  bool newer_damaged_ = false;  // a damaged slot claims a later sequence than newest_ (or none is valid)
   uint32_t sequence_ = 0U;
   uint16_t newest_length_ = 0U;
 };
