@@ -11,6 +11,7 @@ import signal
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import can
 from can.io.logger import SizedRotatingLogger
@@ -54,7 +55,7 @@ def open_writer(path, **kwargs) -> can.io.generic.MessageWriter:
     following a planted link (cbla.outputs.open_output)."""
     path = Path(path)
     suffix = path.suffix.lower()
-    writers = can.io.logger.MESSAGE_WRITERS
+    writers: dict[str, Any] = can.io.logger.MESSAGE_WRITERS  # each takes a path or an open file
     if suffix in TEXT_WRITERS or suffix in BINARY_WRITERS:
         f = open_output(path, binary=suffix in BINARY_WRITERS)
         try:
@@ -67,14 +68,14 @@ def open_writer(path, **kwargs) -> can.io.generic.MessageWriter:
     writer = can.Logger(str(path), **kwargs)
     if isinstance(writer, can.SqliteWriter):
         # Commit at least this often (python-can's default is 5 s).
-        writer.MAX_TIME_BETWEEN_WRITES = FLUSH_INTERVAL_S  # type: ignore[misc]
+        writer.MAX_TIME_BETWEEN_WRITES = FLUSH_INTERVAL_S
     return writer
 
 
 class SafeSizedRotatingLogger(SizedRotatingLogger):
     """SizedRotatingLogger whose files are opened as open_writer opens them."""
 
-    def _get_new_writer(self, filename) -> can.io.generic.MessageWriter:
+    def _get_new_writer(self, filename):  # python-can types it as its sized writer: what open_writer returns
         return open_writer(filename, **self.writer_kwargs)
 
 
@@ -124,18 +125,18 @@ def flush_writer(writer) -> None:
     if isinstance(writer, can.io.logger.BaseRotatingLogger):
         writer = writer.writer
     if isinstance(writer, can.BLFWriter) and hasattr(writer, "_flush") and hasattr(writer, "_write_header"):
-        f = writer.file
-        if f is None or f.closed:
+        blf = writer.file
+        if blf is None or blf.closed:
             return
         while writer._buffer_size > 0:
             before = writer._buffer_size
             writer._flush()
             if writer._buffer_size >= before:
                 break
-        end = f.tell()
-        f.seek(0)
+        end = blf.tell()
+        blf.seek(0)
         writer._write_header(end)
-        f.seek(end)
+        blf.seek(end)
     f = getattr(writer, "file", None)
     if f is not None and not f.closed:
         f.flush()

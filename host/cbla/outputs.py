@@ -97,7 +97,9 @@ def open_output(path: Path, binary: bool = False) -> IO:
             raise OutputFileError(f"cannot create {path}: not a regular file")
         if stat.S_ISREG(st.st_mode):
             os.ftruncate(fd, 0)
-        return os.fdopen(fd, "wb" if binary else "w", **({} if binary else {"encoding": "utf-8", "newline": ""}))
+        if binary:
+            return os.fdopen(fd, "wb")
+        return os.fdopen(fd, "w", encoding="utf-8", newline="")
     except BaseException:
         os.close(fd)
         raise

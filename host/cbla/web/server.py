@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import asyncio
 import hmac
-import io
 import ipaddress
 import json
 import queue
@@ -71,7 +70,24 @@ MAX_BODY = 16 * 1024
 LOOPBACK_NAMES = ("localhost",)
 # What a failed request answers over HTTP (the most specific class first
 # wins, as for exit codes); anything else is a 500.
-HTTP_STATUS = {BoardTimeout: 504, ReplyRejected: 409, UnknownTarget: 404, UsageError: 400, BusLost: 503}
+HTTP_STATUS = {
+    BoardBusy: 429,
+    BoardTimeout: 504,
+    ReplyRejected: 409,
+    UnknownTarget: 404,
+    UsageError: 400,
+    BusLost: 503,
+}
+# Requests that cost bus traffic: what the page's users (holding the token)
+# may ask at once and per second, and what anybody else may (a tree dump on
+# a loopback server without --allow-config) -- separate, so a flood of the
+# second kind cannot hold up the first.
+AUTHORIZED_IN_FLIGHT, AUTHORIZED_RATE_PER_S, AUTHORIZED_BURST = 4, 10.0, 20
+ANONYMOUS_IN_FLIGHT, ANONYMOUS_RATE_PER_S, ANONYMOUS_BURST = 2, 2.0, 4
+# How long a request of the token's holders waits for another one to the same board.
+BOARD_WAIT_S = 5.0
+# Log downloads at once; each holds a 29-byte-a-frame copy of what it sends.
+MAX_DOWNLOADS = 2
 
 
 def is_loopback(host: str) -> bool:
@@ -130,6 +146,11 @@ class AccessMiddleware:
             # A loopback server answers only to loopback names: a web page
             # elsewhere cannot reach it through a rebound DNS name.
             return await _deny(403, "unexpected Host header for a loopback server", scope, receive, send)
+        why = cross_origin(request.headers, scope["method"], path)
+        if why is not None:
+            # Another site's page (a fetch, a form, an <img>) must not make
+            # this server use the bus or its memory, token or not.
+            return await _deny(403, why, scope, receive, send)
         if path.startswith("/api/config"):
             if not a.allow_config:
                 return await _deny(
@@ -144,6 +165,63 @@ class AccessMiddleware:
                 401, "this server needs the access token: open the URL `cbla web` printed", scope, receive, send
             )
         await self.app(scope, receive, send)
+
+
+# Where another site may still send the browser (a link to the page).
+NAVIGABLE_FROM_ELSEWHERE = ("/", "/favicon.ico")
+
+
+def cross_origin(headers, method: str, path: str) -> str | None:
+    """Why a request comes from another site's page, or None. Browsers send
+    `Origin` on cross-origin fetches and every POST, and `Sec-Fetch-Site` on
+    every request to a trustworthy origin (loopback is one); tools such as
+    curl or python-can's users send neither and are not affected."""
+    site = headers.get("sec-fetch-site")
+    if site is not None and site not in ("same-origin", "none"):
+        if method == "GET" and headers.get("sec-fetch-mode") == "navigate" and path in NAVIGABLE_FROM_ELSEWHERE:
+            return None
+        return f"cross-site request refused (Sec-Fetch-Site: {site}); open the page itself"
+    origin = headers.get("origin")
+    if origin is not None:
+        host = headers.get("host", "")
+        if origin.lower() not in (f"http://{host}".lower(), f"https://{host}".lower()):
+            return f"cross-origin request refused (Origin {origin} is not this server)"
+    return None
+
+
+class BusBudget:
+    """At most `in_flight` requests on the bus at once and `rate_per_s` a
+    second on average (bursts of `burst`); beyond, a request is refused at
+    once (HTTP 429) instead of queueing: a flood cannot exhaust the worker
+    threads or the bus. Used from the event loop only."""
+
+    def __init__(self, in_flight: int, rate_per_s: float, burst: int, clock=time.monotonic):
+        self.in_flight = in_flight
+        self.rate_per_s = rate_per_s
+        self.burst = burst
+        self.clock = clock
+        self.tokens = float(burst)
+        self.stamp = clock()
+        self.busy = 0
+        self.refused = 0
+
+    def take(self) -> str | None:
+        """None when the request may go; else why not (it was not counted)."""
+        now = self.clock()
+        self.tokens = min(float(self.burst), self.tokens + (now - self.stamp) * self.rate_per_s)
+        self.stamp = now
+        if self.busy >= self.in_flight:
+            self.refused += 1
+            return f"{self.busy} requests to the boards are under way; try again in a moment"
+        if self.tokens < 1.0:
+            self.refused += 1
+            return f"more than {self.rate_per_s:g} requests to the boards a second; try again in a moment"
+        self.tokens -= 1.0
+        self.busy += 1
+        return None
+
+    def give_back(self) -> None:
+        self.busy -= 1
 
 
 def to_json(obj) -> str:
@@ -215,6 +293,12 @@ class WebApp:
         self.send_lock = threading.Lock()
         # One request per board at a time: its replies are told apart by board only.
         self.board_locks = {b: threading.Lock() for b in range(ids.MIN_NODE_ID, ids.MAX_NODE_ID + 1)}
+        self.budgets = {
+            True: BusBudget(AUTHORIZED_IN_FLIGHT, AUTHORIZED_RATE_PER_S, AUTHORIZED_BURST),
+            False: BusBudget(ANONYMOUS_IN_FLIGHT, ANONYMOUS_RATE_PER_S, ANONYMOUS_BURST),
+        }
+        self.downloads = 0
+        self.downloads_refused = 0
         self.stop = threading.Event()
         self.reader_errors = 0
         self.shutting_down = lambda: False  # run_web: true once uvicorn is asked to stop
@@ -267,14 +351,15 @@ class WebApp:
         self.view.bus_lost = why
         print(f"cbla web: bus lost: {why}; the page shows it, Ctrl-C to stop", file=sys.stderr, flush=True)
 
-    def _request(self, board: int, node: int, work):
-        """Runs `work(requester)` for one board, in a worker thread."""
+    def _request(self, board: int, node: int, work, wait_s: float = 0.0):
+        """Runs `work(requester)` for one board, in a worker thread, waiting
+        up to `wait_s` for a request to the same board to end."""
         C.check_target(board, node)
         if self.view.bus_lost:
             raise BusLost(f"bus lost: {self.view.bus_lost}")
         lock = self.board_locks[board]
-        if not lock.acquire(timeout=5.0):
-            raise BoardBusy(f"board {board} is busy with another request")
+        if not (lock.acquire(timeout=wait_s) if wait_s > 0 else lock.acquire(blocking=False)):
+            raise BoardBusy(f"board {board} is busy with another request; try again in a moment")
         req = BusRequester(self.bus, self.host_id, self.view, self.send_lock)
         try:
             return work(req)
@@ -308,8 +393,8 @@ class WebApp:
             }
         )
 
-    def _json(self, obj, status: int = 200) -> Response:
-        return Response(to_json(obj), status_code=status, media_type="application/json")
+    def _json(self, obj, status: int = 200, headers: dict | None = None) -> Response:
+        return Response(to_json(obj), status_code=status, media_type="application/json", headers=headers)
 
     async def state(self, request: Request) -> Response:
         return self._json(self.view.snapshot(0))
@@ -329,11 +414,29 @@ class WebApp:
             events(), media_type="text/event-stream", headers={"Cache-Control": "no-store", "X-Accel-Buffering": "no"}
         )
 
+    async def _on_bus(self, request: Request, board: int, node: int, work):
+        """Runs `work` for one board in a worker thread, within the budget of
+        the requester's kind (token or not); a refused one raises BoardBusy."""
+        authorized = self._authorized(request)
+        budget = self.budgets[authorized]
+        why = budget.take()
+        if why is not None:
+            raise BoardBusy(why)
+        # The token's holders wait for the board (their few requests are
+        # bounded); anybody else is refused at once rather than hold a thread.
+        try:
+            return await run_in_threadpool(self._request, board, node, work, BOARD_WAIT_S if authorized else 0.0)
+        finally:
+            budget.give_back()
+
+    def _authorized(self, request: Request) -> bool:
+        return self.access.valid(self.access.presented(request.headers, request.cookies, request.url.query))
+
     async def tree(self, request: Request) -> Response:
         board, node = request.path_params["board"], request.path_params["node"]
         try:
-            dump = await run_in_threadpool(
-                self._request,
+            dump = await self._on_bus(
+                request,
                 board,
                 node,
                 lambda req: request_tree(req, board, node, self.tree_timeout, self.tree_retries),
@@ -354,14 +457,37 @@ class WebApp:
             since = float(request.query_params.get("since", "0"))
         except ValueError:
             return self._json({"error": "since must be a number (server seconds)"}, 400)
-        frames, truncated = self.view.frames_since(since)
-        buf = io.StringIO()
-        writer = can.CanutilsLogWriter(buf, channel="can0")
-        for msg in frames:
-            writer.on_message_received(msg)
+        if self.downloads >= MAX_DOWNLOADS:
+            self.downloads_refused += 1
+            return self._json(
+                {"error": f"{self.downloads} log downloads are under way; try again when one is done"},
+                429,
+                headers={"Retry-After": "5"},
+            )
+        self.downloads += 1
+        try:
+            # A compact copy (29 bytes a frame, taken in a few ms under the
+            # view's lock), written out in chunks by a worker thread: the event
+            # loop never formats, so every other request and stream goes on.
+            frames, truncated = await run_in_threadpool(self.view.frame_copy_since, since)
+        except BaseException:
+            self.downloads -= 1
+            raise
+        chunks = frames.log_chunks()
+
+        async def body():
+            try:
+                while True:
+                    chunk = await run_in_threadpool(next, chunks, None)
+                    if chunk is None or self.shutting_down():
+                        return
+                    yield chunk
+            finally:
+                self.downloads -= 1
+
         name = time.strftime("cbla-web-%Y%m%d-%H%M%S.log")
-        return Response(
-            buf.getvalue(),
+        return StreamingResponse(
+            body(),
             media_type="text/plain",
             headers={
                 "Content-Disposition": f'attachment; filename="{name}"',
@@ -391,7 +517,7 @@ class WebApp:
                 return self._error(e)
             work = self._config_set(board, node, values, decimation)
         try:
-            m, rec = await run_in_threadpool(self._request, board, node, work)
+            m, rec = await self._on_bus(request, board, node, work)
         except CblaError as e:
             return self._error(e)
         out = C.reply_dict(m, rec, None)
@@ -412,7 +538,7 @@ class WebApp:
 
     def _error(self, e: CblaError) -> Response:
         status = most_specific(HTTP_STATUS, e, 500)
-        return self._json({"error": str(e)}, status)
+        return self._json({"error": str(e)}, status, headers={"Retry-After": "1"} if status == 429 else None)
 
 
 def listen_socket(bind: str, port: int) -> socket.socket:

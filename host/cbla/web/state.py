@@ -28,6 +28,7 @@ from cbla.transport import BusOptions
 from cbla.tree import Dumps
 from cbla.web import options
 from cbla.web.busload import frame_bits
+from cbla.web.frame_ring import FrameRing
 
 RATE_WINDOW_S = 1.0
 
@@ -116,10 +117,9 @@ class LiveView:
         self.bits_total = 0
         self.window: deque = deque()  # (t, bits) of the last RATE_WINDOW_S
         self.window_bits = 0
-        # (host time since start, frame timestamp, id, extended, data) for the
-        # download, about 200 bytes a frame; the oldest fall out
-        self.history: deque = deque(maxlen=keep_frames)
-        self.history_dropped = 0
+        # every frame for the download, in flat arrays (29 bytes a frame,
+        # cbla.web.frame_ring); the oldest fall out
+        self.history = FrameRing(keep_frames)
         self.dumps = Dumps()
         self.latest_dump: dict[tuple[int, int], dict] = {}
         self.last_frame_t: float | None = None
@@ -141,9 +141,7 @@ class LiveView:
             self.window.append((t, bits))
             self.window_bits += bits
             self._trim_window(t)
-            if len(self.history) == self.history.maxlen:
-                self.history_dropped += 1
-            self.history.append((t, msg.timestamp, msg.arbitration_id, msg.is_extended_id, bytes(msg.data)))
+            self.history.append(t, msg.timestamp, msg.arbitration_id, msg.is_extended_id, msg.data)
             self.last_frame_t = t
             self.last_frame_wall = wall
             out = self.decoder.push(msg)
@@ -289,13 +287,17 @@ class LiveView:
     def frames_since(self, t_from: float) -> tuple[list[can.Message], bool]:
         """Frames heard at or after `t_from` (server seconds), and whether the
         ring had already dropped some of that span."""
+        kept, truncated = self.frame_copy_since(t_from)
+        return kept.messages(), truncated
+
+    def frame_copy_since(self, t_from: float) -> tuple[FrameRing, bool]:
+        """frames_since as a compact copy (29 bytes a frame) for the download,
+        taken under the lock and written out after it."""
         with self.lock:
-            kept = [h for h in self.history if h[0] >= t_from]
-            oldest = self.history[0][0] if self.history else None
-            truncated = self.history_dropped > 0 and oldest is not None and oldest > t_from
-        return [
-            can.Message(timestamp=ts, arbitration_id=i, is_extended_id=ext, data=data) for _t, ts, i, ext, data in kept
-        ], truncated
+            kept = self.history.copy_since(t_from)
+            oldest = self.history.oldest_t()
+            truncated = self.history.dropped > 0 and oldest is not None and oldest > t_from
+        return kept, truncated
 
 
 # ------------------------------------------------------------------ layout
