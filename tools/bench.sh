@@ -14,5 +14,7 @@ PY=.venv/bin/python
 echo "# experiments (seeds 101-200)"
 "$PY" -m cbla.experiments --seeds 101-200 --build-dir "$BUILD" --scenarios scenarios
 # The live web view on a big simulated bus, shown in headless Chromium.
+echo "# cbla web: memory per frame held for the log download"
+"$PY" tools/bench_web_memory.py
 echo "# cbla web (78-board row on the simulator, headless Chromium)"
 "$PY" tools/bench_web.py "$BUILD"

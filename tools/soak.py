@@ -17,17 +17,20 @@ completely. Prints `soak_<name>=<value> <unit>` figures.
 from __future__ import annotations
 
 import argparse
+import http.client
 import json
 import os
 import random
 import re
 import shutil
+import signal
 import socket
 import subprocess
 import sys
 import tempfile
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -40,6 +43,8 @@ POWER_CYCLE_S = 20.0  # board 2, back on 1.5 s later (scenarios/soak4.json)
 MID_WRITE_ARMED_S = 25.0  # board 3 loses power inside its next configuration write
 RIDGE_BEFORE = {2: 0.031, 3: 0.032}
 RIDGE_CUT = 0.045  # the write board 3 does not survive
+LOCK_PHASE_S, LOCK_S = 31.0, 12.0  # R2: eight silent clients from 31 s, for 12 s
+WEB_PHASE_S = 46.0  # R3 R4: the web view's load
 FLOOD_BURST = 3000  # frames per flood burst (more than one client's inbox share)
 FLOOD_SOURCE = 125  # no board has this id
 SANITIZER_MARKS = ("AddressSanitizer", "LeakSanitizer", "runtime error:", "UndefinedBehaviorSanitizer")
@@ -240,6 +245,149 @@ class Host:
         return float(json.loads(p.stdout)["values"]["ridge"])
 
 
+class Lockers:
+    """Issue 22 R2: eight clients that take what they can of the endpoint's
+    eight slots and then say nothing (four back in bcm mode, four in raw mode
+    reading nothing) for `seconds`."""
+
+    def __init__(self, port: int, seconds: float):
+        self.port = port
+        self.end = time.monotonic() + seconds
+        self.connections = 0
+        self.closed = 0  # of the bcm-mode ones, seen closed by the server
+        self.lock = threading.Lock()
+        self.threads = [threading.Thread(target=self.hold, args=(k < 4,), daemon=True) for k in range(8)]
+
+    def start(self) -> None:
+        for t in self.threads:
+            t.start()
+
+    def join(self) -> None:
+        for t in self.threads:
+            t.join(timeout=10)
+
+    def hold(self, bcm: bool) -> None:
+        """Connects until it gets a slot (the table may be full), then holds
+        it silently; once closed it does not come back (the issue's clients)."""
+        while time.monotonic() < self.end:
+            s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+            try:
+                s.settimeout(2.0)
+                s.connect(("127.0.0.1", self.port))
+                if not s.recv(64).startswith(b"< hi >"):  # turned away: try again
+                    time.sleep(0.2)
+                    continue
+                with self.lock:
+                    self.connections += 1
+                s.sendall(b"< open can0 >< rawmode >" + (b"< bcmmode >" if bcm else b""))
+                # A raw-mode one never reads: it holds its slot as long as it is let.
+                while time.monotonic() < self.end:
+                    if bcm and _closed_after_draining(s):
+                        with self.lock:
+                            self.closed += 1
+                        break
+                    time.sleep(0.2)
+                return
+            except OSError:
+                time.sleep(0.2)
+            finally:
+                s.close()
+
+
+def _closed_after_draining(s: socket.socket) -> bool:
+    """Reads whatever is waiting without blocking; whether the server closed `s`."""
+    try:
+        while True:
+            if s.recv(65536, socket.MSG_DONTWAIT) == b"":
+                return True
+    except BlockingIOError:
+        return False
+    except OSError:
+        return True
+
+
+class WebLoad:
+    """Issue 22 R3 R4: a real `cbla web --allow-config` on the endpoint, hit by
+    8 concurrent log downloads, 120 concurrent anonymous tree requests and
+    cross-origin requests, while the page's own requests are timed."""
+
+    def __init__(self, port: int, out: Path):
+        self.port = free_port()
+        cmd, env = cbla_command(port, "web", "--allow-config", "--port", str(self.port))
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=open(out / "cbla-web.stderr", "w"), env=env)
+        self.token = None
+        assert self.proc.stdout is not None
+        for _ in range(5):
+            line = self.proc.stdout.readline().decode()
+            if line.startswith("cbla web: access token "):
+                self.token = line.split()[-1]
+            if line.startswith("cbla web: open "):
+                break
+        wait_port(self.port, self.proc, timeout=30.0)
+
+    def get(self, path: str, headers: dict | None = None, read_slowly: bool = False) -> tuple[int, int, float]:
+        """(status, body bytes, seconds) of one request."""
+        t0 = time.monotonic()
+        c = http.client.HTTPConnection("127.0.0.1", self.port, timeout=60)
+        c.request("GET", path, headers={"Host": f"127.0.0.1:{self.port}", **(headers or {})})
+        r = c.getresponse()
+        size = 0
+        while chunk := r.read(64 * 1024):
+            size += len(chunk)
+            if read_slowly:
+                time.sleep(0.02)
+        c.close()
+        return r.status, size, time.monotonic() - t0
+
+    def run(self) -> dict:
+        token = {"X-CBLA-Token": self.token or ""}
+        with ThreadPoolExecutor(48) as pool:
+            downloads = [pool.submit(self.get, "/api/log", None, True) for _ in range(8)]
+            trees = [pool.submit(self.get, f"/api/tree/{1 + k % 126}/0") for k in range(120)]
+            time.sleep(0.3)
+            state_s = [self.get("/api/state")[2] for _ in range(5)]
+            config = self.get("/api/config/1/0", token)
+            cross = [
+                self.get("/api/config/1/0", {**token, "Origin": "http://attacker.example"})[0],
+                self.get("/api/tree/2/0", {"Sec-Fetch-Site": "cross-site", "Sec-Fetch-Mode": "no-cors"})[0],
+                self.get("/api/log", {"Origin": "null"})[0],
+            ]
+            got_downloads = [f.result() for f in downloads]
+            got_trees = [f.result() for f in trees]
+        check(config[0] == 200, f"cbla web: a tokened configuration request during the flood: HTTP {config[0]}")
+        check(cross == [403, 403, 403], f"cbla web: cross-origin requests answered {cross}")
+        served = [d for d in got_downloads if d[0] == 200]
+        check(served and all(d[1] > 0 for d in served), f"cbla web: downloads {got_downloads}")
+        check(
+            all(d[0] in (200, 429) for d in got_downloads) and all(t[0] in (200, 429, 504) for t in got_trees),
+            f"cbla web: unexpected statuses {[d[0] for d in got_downloads]} {[t[0] for t in got_trees]}",
+        )
+        rss_kb = 0
+        for line in Path(f"/proc/{self.proc.pid}/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                rss_kb = int(line.split()[1])
+        return {
+            "web_state_latency_max_s": max(state_s),
+            "web_config_during_flood_s": config[2],
+            "web_downloads_served": len(served),
+            "web_downloads_refused": sum(d[0] == 429 for d in got_downloads),
+            "web_tree_requests_answered": sum(t[0] != 429 for t in got_trees),
+            "web_tree_requests_refused": sum(t[0] == 429 for t in got_trees),
+            "web_cross_origin_refused": cross.count(403),
+            "web_peak_rss_mb": round(rss_kb / 1024.0, 1),
+        }
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+
+
 def sleep_until(t0: float, t: float) -> None:
     left = t0 + t - time.monotonic()
     if left > 0:
@@ -263,6 +411,7 @@ def soak(sim: Path, out: Path) -> dict:
     t0 = time.monotonic()
     hostile = Hostile(port)
     log = None
+    web: WebLoad | None = None
     figures: dict = {}
     try:
         try:
@@ -274,6 +423,7 @@ def soak(sim: Path, out: Path) -> dict:
             port, "log", "-o", str(rec), "--no-status", "--duration", str(DURATION_S - 4.0 - (time.monotonic() - t0))
         )
         log = subprocess.Popen(log_cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env_log)
+        web = WebLoad(port, out)
         time.sleep(1.0)
         hostile.start()
         host = Host(port)
@@ -296,10 +446,26 @@ def soak(sim: Path, out: Path) -> dict:
                 f"board {board}: ridge {after[board]} after its power cut, {ridge} was set before it",
             )
         figures["client_wait_max_s"] = max(host.waits)
+        # R2: eight silent clients try to lock the endpoint; a new client
+        # (`cbla boards`) must still get in, and `cbla log` keeps recording.
+        lockers = Lockers(port, LOCK_S)
+        lockers.start()
+        sleep_until(t0, LOCK_PHASE_S + 4.0)  # they hold every slot they can get by now
+        t_lock = time.monotonic()
+        host.request("boards", "--wait", "1.5", patience=LOCK_S)
+        figures["r2_new_client_wait_s"] = round(time.monotonic() - t_lock, 3)
+        lockers.join()
+        figures["r2_locker_connections"] = lockers.connections
+        check(lockers.closed > 0, "no silent bcm-mode client was closed by the endpoint")
+        # R3 R4: the web view under downloads, a tree flood and cross-origin requests.
+        sleep_until(t0, WEB_PHASE_S)
+        figures.update(web.run())
         rc = proc.wait(timeout=DURATION_S + 60)
         log_out, log_err = log.communicate(timeout=30)
     finally:
         hostile.join()
+        if web is not None:
+            web.stop()
         if proc.poll() is None:
             proc.kill()
             proc.wait()
@@ -380,6 +546,10 @@ def soak(sim: Path, out: Path) -> dict:
         and sc["bad_messages"] > 0,
         f"hostile clients not handled: {sc}",
     )
+    check(
+        sc["clients_reaped_idle"] + sc["clients_evicted"] > 0,
+        f"silent clients that reached raw mode were never reaped or evicted: {sc}",
+    )
 
     figures.update(
         {
@@ -401,6 +571,8 @@ def soak(sim: Path, out: Path) -> dict:
             "clients_turned_away": sc["clients_rejected"],
             "clients_reaped_handshake": sc["clients_reaped_handshake"],
             "clients_reaped_stalled": sc["clients_reaped_stalled"],
+            "clients_reaped_idle": sc["clients_reaped_idle"],
+            "clients_evicted": sc["clients_evicted"],
             "clients_dropped_garbage": sc["clients_dropped_garbage"],
             "clients_dropped_overlong": sc["clients_dropped_overlong"],
             "bad_messages_counted": sc["bad_messages"],
@@ -414,7 +586,14 @@ def soak(sim: Path, out: Path) -> dict:
     return figures
 
 
-UNITS = {"duration_s": "s", "client_wait_max_s": "s"}
+UNITS = {
+    "duration_s": "s",
+    "client_wait_max_s": "s",
+    "r2_new_client_wait_s": "s",
+    "web_state_latency_max_s": "s",
+    "web_config_during_flood_s": "s",
+    "web_peak_rss_mb": "MB",
+}
 
 
 def main(argv=None) -> int:

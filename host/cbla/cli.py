@@ -376,7 +376,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=_number(int, "an integer", lambda v: v >= w.MIN_KEEP_FRAMES, f">= {w.MIN_KEEP_FRAMES}"),
         default=w.KEEP_FRAMES,
         metavar="N",
-        help=f"frames kept for the page's log download, about 200 bytes each (default {w.KEEP_FRAMES}: "
+        help=f"frames kept for the page's log download, about 55 bytes each (default {w.KEEP_FRAMES}: "
         "about 2 min of a 64-board bus, 2 h of one board)",
     )
     push_range = f"{w.MIN_PUSH_INTERVAL_S:g}..{w.MAX_PUSH_INTERVAL_S:g}"

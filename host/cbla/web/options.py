@@ -6,7 +6,8 @@ from __future__ import annotations
 
 BIND = "127.0.0.1"
 PORT = 8080
-# Frames kept for the page's log download, about 200 bytes each: about 2 min
+# Frames kept for the page's log download, about 55 bytes each (tools/bench_web_memory.py;
+# cbla.web.frame_ring): 16 MB by default, about 2 min
 # of a 64-board bus, 2 h of one board.
 KEEP_FRAMES, MIN_KEEP_FRAMES = 300_000, 1000
 PUSH_INTERVAL_S, MIN_PUSH_INTERVAL_S, MAX_PUSH_INTERVAL_S = 0.25, 0.05, 1.0
