@@ -1,6 +1,5 @@
 #include "tree_json.h"
 
-
 #include "node_stats.h"
 #include "run_folder.h"
 

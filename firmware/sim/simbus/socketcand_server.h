@@ -143,8 +143,8 @@ class SocketcandServer {
   bool flush_client(Client& c);                              // false: close it; needs mu_
   void queue_text(Client& c, const char* text, size_t len);  // needs mu_
   void close_client_locked(size_t index);
-  void reap_idle_locked();  // marks clients past their handshake, idle or stall timeout as closing
-  bool evict_idlest_locked();  // table full: frees the slot of the client idle longest, if idle enough
+  void reap_idle_locked();           // marks clients past their handshake, idle or stall timeout as closing
+  bool evict_idlest_locked();        // table full: frees the slot of the client idle longest, if idle enough
   void count_socket_error(int err);  // closed by a socket error: which counter
   void wake();
 

@@ -133,7 +133,7 @@ TEST(FileConfigStore, ADamagedNewestCopyIsFlaggedNotSilentlyRolledBack) {
       newest_at = boardlink::kBlobSize + boardlink::kSlotOverhead;
     }
     std::vector<uint8_t> bytes = read_file(path);
-    if (variant == 0) bytes[newest_at + boardlink::kSlotHeader + 5U] ^= 0x10U;  // one flipped payload bit
+    if (variant == 0) bytes[newest_at + boardlink::kSlotHeader + 5U] ^= 0x10U;           // one flipped payload bit
     if (variant == 1) bytes.resize(newest_at + boardlink::kSlotHeader + b.size() / 2U);  // cut inside it
     write_file(path, bytes);
     FileConfigStore store(path);
