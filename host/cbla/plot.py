@@ -75,15 +75,15 @@ def recording_to_run(path: Path, run_dir: Path) -> Path:
     rows = telemetry_rows(iter_records(path))
     if not rows:
         raise RecordingError(f"{path}: no step telemetry in this recording")
-    run_dir.mkdir(parents=True, exist_ok=True)
-    with open(run_dir / "steps.csv", "w", newline="", encoding="utf-8") as f:
+    from cbla.outputs import replaced_atomically  # planted links are replaced, never followed
+
+    with replaced_atomically(run_dir / "steps.csv") as f:
         w = csv.DictWriter(f, fieldnames=list(STEPS_COLUMNS))
         w.writeheader()
         w.writerows(rows)
     boards = sorted({r["board"] for r in rows})
-    (run_dir / "summary.json").write_text(
-        json.dumps({"source": str(path), "boards": boards, "steps": len(rows)}), encoding="utf-8"
-    )
+    with replaced_atomically(run_dir / "summary.json") as f:
+        f.write(json.dumps({"source": str(path), "boards": boards, "steps": len(rows)}))
     return run_dir
 
 

@@ -145,8 +145,12 @@ def render(dump: dict) -> Tree:
 def run_tree(
     opts, board: int, node: int, json_out: Path | None, from_log: Path | None, timeout: float, retries: int
 ) -> None:
+    from cbla.outputs import check_distinct, replaced_atomically
+
+    if json_out and from_log:
+        check_distinct([("recording", from_log)], [("--json", json_out)])
     dump = tree_from_recording(from_log, board, node) if from_log else fetch_tree(opts, board, node, timeout, retries)
     Console().print(render(dump))
     if json_out:
-        json_out.parent.mkdir(parents=True, exist_ok=True)
-        json_out.write_text(json.dumps(dump, indent=1), encoding="utf-8")
+        with replaced_atomically(json_out) as f:  # a planted link is replaced, never followed
+            f.write(json.dumps(dump, indent=1))

@@ -172,3 +172,12 @@ def test_decode_to_an_impossible_output_is_exit_7(tmp_path):
     good = tmp_path / "good.jsonl"
     cli("decode", rec, "-o", good, check_rc=EXIT_OK)
     assert [json.loads(line)["kind"] for line in good.read_text().splitlines()] == ["heartbeat", "step_telemetry"]
+
+
+def test_tree_json_over_its_own_recording_is_refused(tmp_path):
+    rec = tmp_path / "rec.jsonl"
+    write_recording(rec)
+    before = rec.read_bytes()
+    p = cli("tree", "1", "0", "--from", rec, "--json", rec)
+    assert p.returncode == EXIT_USAGE and "would destroy" in p.stderr, p.stderr
+    assert rec.read_bytes() == before
