@@ -7,24 +7,47 @@ from __future__ import annotations
 
 import json
 import os
+from dataclasses import dataclass
 
 import can
 import pytest
-from test_cli_support import cli
 
 import cbla.bus as cb
 from cbla.bus import pb
-from cbla.cli import EXIT_FILE, EXIT_OK, EXIT_USAGE
+from cbla.cli import EXIT_FILE, EXIT_OK, EXIT_USAGE, main
+
+
+@dataclass
+class Ran:
+    returncode: int
+    stderr: str
+
+
+@pytest.fixture
+def cli(capfd):
+    """The real CLI in this process (an exception escaping main() fails the
+    test, as a traceback would): exit code and stderr."""
+
+    def run(*args, check_rc: int | None = None) -> Ran:
+        capfd.readouterr()
+        rc = main([str(a) for a in args])
+        r = Ran(rc, capfd.readouterr().err)
+        if check_rc is not None:
+            assert rc == check_rc, r
+        return r
+
+    return run
+
 
 SUFFIXES = [".blf", ".asc", ".log", ".csv", ".db", ".jsonl"]
 
 
-def write_recording(path) -> None:
+def write_recording(path, cli) -> None:
     """A heartbeat and a telemetry message, written by python-can's own writer
     (or, for .jsonl, decoded by `cbla decode` from such a recording)."""
     if path.suffix == ".jsonl":
         src = path.with_suffix(".log")
-        write_recording(src)
+        write_recording(src, cli)
         cli("decode", src, "-o", path, check_rc=EXIT_OK)
         return
     t = 100.0
@@ -41,9 +64,9 @@ def no_traceback(p) -> None:
 
 @pytest.mark.parametrize("suffix", SUFFIXES)
 @pytest.mark.parametrize("how", ["same path", "symlink", "hard link"])
-def test_decode_refuses_to_write_over_its_input(tmp_path, suffix, how):
+def test_decode_refuses_to_write_over_its_input(tmp_path, suffix, how, cli):
     rec = tmp_path / f"rec{suffix}"
-    write_recording(rec)
+    write_recording(rec, cli)
     before = rec.read_bytes()
     out = rec
     if how == "symlink":
@@ -63,9 +86,9 @@ def test_decode_refuses_to_write_over_its_input(tmp_path, suffix, how):
         assert p.returncode == EXIT_USAGE and rec.read_bytes() == before, p.stderr
 
 
-def test_decode_output_replaces_a_planted_symlink_never_its_target(tmp_path):
+def test_decode_output_replaces_a_planted_symlink_never_its_target(tmp_path, cli):
     rec = tmp_path / "rec.log"
-    write_recording(rec)
+    write_recording(rec, cli)
     victim = tmp_path / "victim.txt"
     victim.write_text("precious\n")
     out = tmp_path / "out.jsonl"
@@ -75,7 +98,7 @@ def test_decode_output_replaces_a_planted_symlink_never_its_target(tmp_path):
     assert not out.is_symlink() and len(out.read_text().splitlines()) == 2
 
 
-def test_a_decode_that_fails_before_writing_leaves_the_old_output(tmp_path):
+def test_a_decode_that_fails_before_writing_leaves_the_old_output(tmp_path, cli):
     out = tmp_path / "out.jsonl"
     out.write_text("previous\n")
     bad = tmp_path / "bad.jsonl"
@@ -85,12 +108,12 @@ def test_a_decode_that_fails_before_writing_leaves_the_old_output(tmp_path):
     assert not [f for f in tmp_path.iterdir() if f.name.endswith(".part")], "no temporary file left behind"
 
 
-def virtual_log(*args, duration: float = 0.3):
+def virtual_log(cli, *args, duration: float = 0.3):
     return cli("-i", "virtual", "-c", "cbla-test-output-safety", "log", *map(str, args), "--duration", duration)
 
 
 @pytest.mark.parametrize("how", ["same path", "symlink", "hard link"])
-def test_log_refuses_one_file_for_two_writers(tmp_path, how):
+def test_log_refuses_one_file_for_two_writers(tmp_path, how, cli):
     log = tmp_path / "x.log"
     other = log
     if how == "symlink":
@@ -100,30 +123,30 @@ def test_log_refuses_one_file_for_two_writers(tmp_path, how):
         log.write_text("")
         other = tmp_path / "y.jsonl"
         os.link(log, other)
-    p = virtual_log("-o", log, "--jsonl", other)
+    p = virtual_log(cli, "-o", log, "--jsonl", other)
     assert p.returncode == EXIT_USAGE, p.stderr
     no_traceback(p)
     assert "same file" in p.stderr, p.stderr
 
 
 @pytest.mark.parametrize("suffix", [".log", ".blf", ".asc", ".csv", ".db"])
-def test_log_never_writes_through_a_planted_link(tmp_path, suffix):
+def test_log_never_writes_through_a_planted_link(tmp_path, suffix, cli):
     victim = tmp_path / "victim.txt"
     victim.write_text("precious\n")
     out = tmp_path / f"rec{suffix}"
     out.symlink_to(victim)
-    p = virtual_log("-o", out)
+    p = virtual_log(cli, "-o", out)
     assert p.returncode == EXIT_FILE, p.stderr
     no_traceback(p)
     assert "symbolic link" in p.stderr, p.stderr
     assert victim.read_text() == "precious\n"
     js = tmp_path / "planted.jsonl"
     js.symlink_to(victim)
-    p = virtual_log("-o", tmp_path / f"fine{suffix}", "--jsonl", js)
+    p = virtual_log(cli, "-o", tmp_path / f"fine{suffix}", "--jsonl", js)
     assert p.returncode == EXIT_FILE and victim.read_text() == "precious\n", p.stderr
     hard = tmp_path / f"hard{suffix}"
     os.link(victim, hard)
-    p = virtual_log("-o", hard)
+    p = virtual_log(cli, "-o", hard)
     assert p.returncode == EXIT_FILE and "hard links" in p.stderr and victim.read_text() == "precious\n", p.stderr
 
 
@@ -136,8 +159,8 @@ def test_log_never_writes_through_a_planted_link(tmp_path, suffix):
         ["-o", "{tmp}/ok.log", "--jsonl", "{tmp}"],  # a folder
     ],
 )
-def test_impossible_log_outputs_are_exit_7(tmp_path, args):
-    p = virtual_log(*[a.format(tmp=tmp_path) for a in args])
+def test_impossible_log_outputs_are_exit_7(tmp_path, args, cli):
+    p = virtual_log(cli, *[a.format(tmp=tmp_path) for a in args])
     assert p.returncode == EXIT_FILE, (p.returncode, p.stderr)
     no_traceback(p)
     assert "cannot create" in p.stderr, p.stderr
@@ -153,7 +176,7 @@ def test_impossible_log_outputs_are_exit_7(tmp_path, args):
     ],
 )
 @pytest.mark.parametrize("fmt", ["jsonl", "csv"])
-def test_malformed_jsonl_is_exit_7(tmp_path, content, message, fmt):
+def test_malformed_jsonl_is_exit_7(tmp_path, content, message, fmt, cli):
     bad = tmp_path / "bad.jsonl"
     bad.write_bytes(content)
     p = cli("decode", bad, "--format", fmt, "-o", tmp_path / f"out.{fmt}")
@@ -162,9 +185,9 @@ def test_malformed_jsonl_is_exit_7(tmp_path, content, message, fmt):
     assert message in p.stderr and "bad.jsonl:" in p.stderr, p.stderr
 
 
-def test_decode_to_an_impossible_output_is_exit_7(tmp_path):
+def test_decode_to_an_impossible_output_is_exit_7(tmp_path, cli):
     rec = tmp_path / "rec.log"
-    write_recording(rec)
+    write_recording(rec, cli)
     for out in ("/proc/cbla-no-such/out.jsonl", str(tmp_path)):
         p = cli("decode", rec, "-o", out)
         assert p.returncode == EXIT_FILE, (out, p.returncode, p.stderr)
@@ -174,9 +197,9 @@ def test_decode_to_an_impossible_output_is_exit_7(tmp_path):
     assert [json.loads(line)["kind"] for line in good.read_text().splitlines()] == ["heartbeat", "step_telemetry"]
 
 
-def test_tree_json_over_its_own_recording_is_refused(tmp_path):
+def test_tree_json_over_its_own_recording_is_refused(tmp_path, cli):
     rec = tmp_path / "rec.jsonl"
-    write_recording(rec)
+    write_recording(rec, cli)
     before = rec.read_bytes()
     p = cli("tree", "1", "0", "--from", rec, "--json", rec)
     assert p.returncode == EXIT_USAGE and "would destroy" in p.stderr, p.stderr
