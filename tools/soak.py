@@ -523,9 +523,13 @@ def soak(sim: Path, out: Path) -> dict:
     # Injected faults happened and are counted; their effects show in the boards' heartbeats.
     bus = summary["bus"]
     check(bus["dropped"] > 0 and bus["corrupted"] > 0 and bus["error_frames"] > 0, f"no faults injected: {bus}")
-    board_counted = sum(
-        int(h.get(k, 0)) for h in hb.values() for k in ("rx_dropped", "crc_errors", "toggle_errors", "timeouts")
-    )
+    # Per board the most its heartbeats counted (a power cut restarts the counters).
+    rx_errors: dict[int, int] = {}
+    for r in decoded:
+        if r["kind"] == "heartbeat":
+            n = sum(int(r["message"].get(k, 0)) for k in ("rx_dropped", "crc_errors", "toggle_errors", "timeouts"))
+            rx_errors[r["source"]] = max(rx_errors.get(r["source"], 0), n)
+    board_counted = sum(rx_errors.values())
     check(board_counted > 0, "no board counted a receive error on a faulty bus")
     sc = summary["socketcand"]
     flood = hostile.n["flood_frames_sent"]
