@@ -43,8 +43,8 @@ POWER_CYCLE_S = 20.0  # board 2, back on 1.5 s later (scenarios/soak4.json)
 MID_WRITE_ARMED_S = 25.0  # board 3 loses power inside its next configuration write
 RIDGE_BEFORE = {2: 0.031, 3: 0.032}
 RIDGE_CUT = 0.045  # the write board 3 does not survive
-LOCK_PHASE_S, LOCK_S = 31.0, 12.0  # R2: eight silent clients from 31 s, for 12 s
-WEB_PHASE_S = 46.0  # R3 R4: the web view's load
+WEB_PHASE_S = 31.0  # R3 R4: the web view's load (a few seconds)
+LOCK_PHASE_S, LOCK_PATIENCE_S = 35.0, 16.0  # R2: eight silent clients from 35 s; a new client gets in within 16 s
 FLOOD_BURST = 3000  # frames per flood burst (more than one client's inbox share)
 FLOOD_SOURCE = 125  # no board has this id
 SANITIZER_MARKS = ("AddressSanitizer", "LeakSanitizer", "runtime error:", "UndefinedBehaviorSanitizer")
@@ -248,11 +248,12 @@ class Host:
 class Lockers:
     """Issue 22 R2: eight clients that take what they can of the endpoint's
     eight slots and then say nothing (four back in bcm mode, four in raw mode
-    reading nothing) for `seconds`."""
+    reading nothing) until release() (or `seconds`)."""
 
     def __init__(self, port: int, seconds: float):
         self.port = port
         self.end = time.monotonic() + seconds
+        self.released = threading.Event()
         self.connections = 0
         self.closed = 0  # of the bcm-mode ones, seen closed by the server
         self.lock = threading.Lock()
@@ -262,6 +263,12 @@ class Lockers:
         for t in self.threads:
             t.start()
 
+    def release(self) -> None:
+        self.released.set()
+
+    def holding(self) -> bool:
+        return not self.released.is_set() and time.monotonic() < self.end
+
     def join(self) -> None:
         for t in self.threads:
             t.join(timeout=10)
@@ -269,7 +276,7 @@ class Lockers:
     def hold(self, bcm: bool) -> None:
         """Connects until it gets a slot (the table may be full), then holds
         it silently; once closed it does not come back (the issue's clients)."""
-        while time.monotonic() < self.end:
+        while self.holding():
             s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
             s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
             try:
@@ -282,7 +289,7 @@ class Lockers:
                     self.connections += 1
                 s.sendall(b"< open can0 >< rawmode >" + (b"< bcmmode >" if bcm else b""))
                 # A raw-mode one never reads: it holds its slot as long as it is let.
-                while time.monotonic() < self.end:
+                while self.holding():
                     if bcm and _closed_after_draining(s):
                         with self.lock:
                             self.closed += 1
@@ -446,20 +453,25 @@ def soak(sim: Path, out: Path) -> dict:
                 f"board {board}: ridge {after[board]} after its power cut, {ridge} was set before it",
             )
         figures["client_wait_max_s"] = max(host.waits)
-        # R2: eight silent clients try to lock the endpoint; a new client
-        # (`cbla boards`) must still get in, and `cbla log` keeps recording.
-        lockers = Lockers(port, LOCK_S)
+        # R3 R4: the web view under downloads, a tree flood and cross-origin requests.
+        sleep_until(t0, WEB_PHASE_S)
+        figures.update(web.run())
+        # R2: eight silent clients try to lock the endpoint, and hold on until
+        # a new client (`cbla boards`) got in: it must, by reaping or eviction
+        # alone; `cbla log` and `cbla web` (listeners) keep recording.
+        sleep_until(t0, LOCK_PHASE_S)
+        lockers = Lockers(port, DURATION_S)
         lockers.start()
-        sleep_until(t0, LOCK_PHASE_S + 4.0)  # they hold every slot they can get by now
+        time.sleep(4.0)  # they hold every slot they can get by now
         t_lock = time.monotonic()
-        host.request("boards", "--wait", "1.5", patience=LOCK_S)
+        try:
+            host.request("boards", "--wait", "1.5", patience=LOCK_PATIENCE_S)
+        finally:
+            lockers.release()
         figures["r2_new_client_wait_s"] = round(time.monotonic() - t_lock, 3)
         lockers.join()
         figures["r2_locker_connections"] = lockers.connections
         check(lockers.closed > 0, "no silent bcm-mode client was closed by the endpoint")
-        # R3 R4: the web view under downloads, a tree flood and cross-origin requests.
-        sleep_until(t0, WEB_PHASE_S)
-        figures.update(web.run())
         rc = proc.wait(timeout=DURATION_S + 60)
         log_out, log_err = log.communicate(timeout=30)
     finally:
