@@ -222,6 +222,23 @@ TEST(RegionTree, SplitPartitionsExemplarsExactlyAndGrowsTau1) {
   EXPECT_FLOAT_EQ(f->tree.region(f->tree.region(root.left).left).tau1, 10.0f * g * g);
 }
 
+TEST(Kga, PackedErrorsAreExactBelowTwoCountsAndWithinThreePercentAbove) {
+  uint16_t last = 0;
+  for (uint32_t v = 0; v <= 65535U; ++v) {
+    const uint16_t fixed = static_cast<uint16_t>(v);
+    const uint8_t q = Kga::pack_error(fixed);
+    const uint16_t back = Kga::unpack_error(q);
+    if (v < 32U) {
+      ASSERT_EQ(back, fixed);
+    } else {
+      ASSERT_NEAR(static_cast<double>(back), static_cast<double>(v), 0.032 * static_cast<double>(v)) << v;
+    }
+    ASSERT_GE(back, last) << "monotone at " << v;
+    last = back;
+  }
+  EXPECT_LE(Kga::pack_error(65535U), 207U);
+}
+
 TEST(RegionTree, EachChildTakesOverTheErrorsOfItsOwnPart) {
   // The parent's model was poor in the bright half (errors 80) and good in
   // the dim half (errors 10), appended in random order. After the split each
@@ -241,8 +258,9 @@ TEST(RegionTree, EachChildTakesOverTheErrorsOfItsOwnPart) {
   ASSERT_EQ(root.split_dim, 1U) << "cut on M";
   const Region& dim = f->tree.region(root.left);
   const Region& bright = f->tree.region(root.right);
-  EXPECT_FLOAT_EQ(dim.kga.mean_error, 10.0f);
-  EXPECT_FLOAT_EQ(bright.kga.mean_error, 80.0f);
+  // (Each exemplar's error is kept to within 3.1 %: Kga::pack_error.)
+  EXPECT_NEAR(dim.kga.mean_error, 10.0f, 0.32f);
+  EXPECT_NEAR(bright.kga.mean_error, 80.0f, 2.5f);
   // Steady errors in each part: the replayed rewards, and so the children's
   // action values, are 0 (nothing learned or lost in either half yet).
   EXPECT_FLOAT_EQ(dim.action_value, 0.0f);

@@ -20,6 +20,24 @@ float Kga::rms(const float* actual, const float* predicted, uint8_t n) {
   return std::sqrt(sum / static_cast<float>(n));
 }
 
+uint8_t Kga::pack_error(uint16_t v) {
+  if (v < 32U) return static_cast<uint8_t>(v);
+  uint8_t bits = 0;
+  for (uint16_t x = v; x != 0U; x = static_cast<uint16_t>(x >> 1U)) ++bits;  // 6..16
+  const uint16_t mantissa = static_cast<uint16_t>(v >> (bits - 5U));         // 16..31
+  return static_cast<uint8_t>(32U + (bits - 6U) * 16U + (mantissa - 16U));   // ≤ 207
+}
+
+uint16_t Kga::unpack_error(uint8_t q) {
+  if (q < 32U) return q;
+  const uint8_t bits = static_cast<uint8_t>((q - 32U) / 16U + 6U);
+  if (bits > 16U) return 65535U;  // not produced by pack_error
+  const uint32_t mantissa = (q - 32U) % 16U + 16U;
+  // The middle of the packed step.
+  const uint32_t v = (mantissa << (bits - 5U)) + (1UL << (bits - 6U));
+  return v > 65535U ? static_cast<uint16_t>(65535U) : static_cast<uint16_t>(v);
+}
+
 float Kga::update(KgaState& st, uint16_t* ring, float error, uint8_t window, uint8_t delay) const {
   if (window_cap_ == 0U || delay_cap_ == 0U) return 0.0f;
   if (window < 1U) window = 1U;

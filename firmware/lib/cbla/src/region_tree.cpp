@@ -249,7 +249,7 @@ float RegionTree::append(uint8_t leaf, const float* s, const float* m, const flo
   Region& r = mem_.regions[leaf];
   if (e != kNoExemplar) {
     CBLA_INVARIANT(e < mem_.exemplar_capacity);  // the pool hands out slots below its capacity
-    mem_.exemplar_errors[e] = Kga::to_fixed(error);
+    mem_.exemplar_errors[e] = Kga::pack_error(Kga::to_fixed(error));
     pool_.push_back(r.exemplars, e);
     add_to_stats(leaf, e, 1.0f);
     ++counters_.appends;
@@ -476,7 +476,7 @@ void RegionTree::inherit_history(uint8_t child, const EngineParams& params) {
       continue;
     }
     CBLA_INVARIANT(e < mem_.exemplar_capacity);
-    reward = kga_.update(c.kga, ring_of_child, Kga::from_fixed(mem_.exemplar_errors[e]), params.kga_window,
+    reward = kga_.update(c.kga, ring_of_child, Kga::from_fixed(Kga::unpack_error(mem_.exemplar_errors[e])), params.kga_window,
                          params.kga_delay);
   }
   c.action_value = reward;

@@ -39,7 +39,7 @@ struct EngineStorage {
   uint16_t kga_rings[Regions * kRing];
   int16_t exemplar_values[Exemplars * kExemplarStride];
   uint16_t exemplar_links[Exemplars];
-  uint16_t exemplar_errors[Exemplars];
+  uint8_t exemplar_errors[Exemplars];
 
   // `scratch` is shared split workspace (≥ Exemplars entries).
   TreeMemory memory(uint32_t* scratch, uint16_t scratch_capacity) {

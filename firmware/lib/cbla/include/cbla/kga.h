@@ -28,6 +28,12 @@ class Kga {
   // An error as the rings keep it: 1/16 count steps, saturating, NaN as 0.
   static uint16_t to_fixed(float error);
   static float from_fixed(uint16_t q) { return static_cast<float>(q) * (1.0f / kFixedScale); }
+  // A fixed-point error in one byte, for the per-exemplar errors a split
+  // replays: exact below 2 counts (32 steps of 1/16), then 16 steps per
+  // octave, so at most 3.1 % off; saturates at 65535. Integer arithmetic
+  // only, so the board and the native build agree bit for bit.
+  static uint8_t pack_error(uint16_t fixed);
+  static uint16_t unpack_error(uint8_t packed);
   static constexpr uint16_t ring_size(uint8_t window_capacity, uint8_t delay_capacity) {
     return static_cast<uint16_t>(window_capacity + delay_capacity + 1U);
   }

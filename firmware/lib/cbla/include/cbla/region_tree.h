@@ -76,8 +76,9 @@ struct TreeMemory {
   int16_t* exemplar_values = nullptr;  // exemplar_capacity × (2·n_s + n_m)
   uint16_t* exemplar_links = nullptr;  // exemplar_capacity
   // exemplar_capacity: the prediction error made on each stored exemplar
-  // (Kga fixed point), so a split can hand each child the errors of its part.
-  uint16_t* exemplar_errors = nullptr;
+  // (Kga::to_fixed packed by kga::pack_error: 3 % steps), so a split can hand
+  // each child the errors of its part.
+  uint8_t* exemplar_errors = nullptr;
   uint16_t exemplar_capacity = 0;
   uint32_t* scratch = nullptr;  // ≥ split_scratch_entries(); shared only by engines whose splits never overlap
   uint16_t scratch_capacity = 0;
