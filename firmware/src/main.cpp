@@ -219,21 +219,26 @@ void setup() {
   hal.begin();
 
   ConfigLoad load = config_load(&stored);
+  // Commissioned over the bus (`cbla commission`, docs/installation.md):
+  // the installation in the link's blob wins over the identity area.
+  boardlink::Installation inst;
+  const bool commissioned = boardlink::load_installation(&link_store, &inst);
 #ifdef CBLA_BOARD_ID
-  // Commissioning: `-DCBLA_BOARD_ID=n` at flash time sets this board's id
-  // (there is no bus message that changes a board id, by design: a typo on
-  // the bus must not make two boards share one).
+  // `-DCBLA_BOARD_ID=n` at flash time sets the id of a board not yet
+  // commissioned over the bus (an id set over the bus, with its
+  // confirmation step, is never undone by the flashed one).
   static_assert(CBLA_BOARD_ID >= 1 && CBLA_BOARD_ID <= 127, "CAN node ids are 1..127");
-  if (stored.board_id != CBLA_BOARD_ID) {
+  if (!commissioned && stored.board_id != CBLA_BOARD_ID) {
     stored.board_id = CBLA_BOARD_ID;
     if (load == ConfigLoad::kOk) (void)config_save(stored);
   }
 #endif
   board::BoardConfig cfg;
   config_apply(stored, &cfg);
+  if (commissioned) boardlink::apply_installation(inst, &cfg);
 
   boardlink::LinkConfig lc;
-  lc.node_id = stored.board_id;
+  lc.node_id = cfg.board_id;
   bool link_fallback = false;
   if (!bus_link.init(lc, &link_store)) {
     // The stored id is not a CAN node id: come up as the commissioning

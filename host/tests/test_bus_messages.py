@@ -143,7 +143,7 @@ def test_every_repeated_and_string_field_is_bounded_in_the_options():
         pb.StepTelemetry(region=31),
         pb.ConfigReply(accepted=False),
         pb.ConfigReply(accepted=True, values=[pb.ParamValue(id=21, value=1)]),
-        pb.ConfigReply(accepted=False, reason=7),
+        pb.ConfigReply(accepted=False, reason=max(pb.ReasonCode.values()) + 1),
         full_leaf(left=3),
         full_leaf(is_leaf=False, left=1, right=2),
         full_leaf(is_leaf=False, left=1, right=1, coefficients=[]),

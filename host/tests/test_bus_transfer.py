@@ -59,7 +59,7 @@ def test_id_layout_and_rules():
         (good | 1, "reserved_bits"),
         (good | 1 << 29, "reserved_bits"),
         (good & ~(0x7F << 6), "bad_source"),
-        ((10 << 20) | (3 << 6), "unknown_kind"),
+        ((len(Kind) << 20) | (3 << 6), "unknown_kind"),
         (good | 5 << 13, "bad_destination"),
         ((2 << 26) | (5 << 20) | (3 << 6), "bad_destination"),
     ]:

@@ -256,6 +256,17 @@ void Runner::boot_board(size_t i, bool with_bus) {
     b.link = std::make_unique<boardlink::BoardLink>();
     boardlink::LinkConfig lc;
     lc.node_id = b.spec.id;
+    // Commissioned over the bus (InstallationSet): the stored id, nodes,
+    // neighbours and seed replace the scenario's, as on a Teensy; the run
+    // folder still names the board by its scenario id (its place).
+    boardlink::Installation inst;
+    if (boardlink::load_installation(b.store.get(), &inst)) {
+      boardlink::apply_installation(inst, &cfg);
+      lc.node_id = inst.board_id;
+      std::fprintf(stderr, "cbla-sim: board %u: installation from %s (id %u%s%s)\n", static_cast<unsigned>(b.spec.id),
+                   b.store->path().c_str(), static_cast<unsigned>(inst.board_id), inst.name[0] != '\0' ? ", " : "",
+                   inst.name);
+    }
     lc.decimation[0] = static_cast<uint16_t>(std::min(sc_.telemetry_every, 65535));
     // decimated: the bus is shared (proto/README.md, "Bus load")
     lc.write_defaults_on_missing = false;  // the folder holds only configs set over the bus

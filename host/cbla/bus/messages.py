@@ -8,7 +8,8 @@ bus::valid() in firmware/lib/bus/src/messages.cpp:
   that file so they cannot drift; nanopb rejects the same on decode;
 * the wire contract: IR <= 4095, node < 4, region ids < 31 (255 = none),
   consistent tree links, known enum values in board-sent messages.
-Requests (ConfigGet/Set, TelemetryRate, TreeRequest) get only the bounds:
+Requests (ConfigGet/Set, TelemetryRate, TreeRequest, InstallationGet/Set)
+get only the bounds:
 a board answers unknown nodes/params with a ConfigReply reason.
 """
 
@@ -29,7 +30,10 @@ from .transfer import MAX_TRANSFER_PAYLOAD, RxCounters, RxTransfer
 from .wire_tables import (
     INPUT_LIMIT,
     IR_MAX_VALUE,
+    MAX_NODE_ID,
     MAX_NODES_PER_BOARD,
+    MAX_TENTACLES,
+    MIN_NODE_ID,
     MESSAGE_NAME,
     NO_REGION_ID,
     PARAM_ROWS,
@@ -182,6 +186,15 @@ def _contract_errors(msg: Any) -> str | None:
             and len(m.coefficients) == 0
         ):
             return "inner region needs two distinct children, a split dim < 8 and no coefficients"
+    elif kind is Kind.INSTALLATION_REPLY:
+        if not _enum_known(pb.ReasonCode.DESCRIPTOR, msg.reason):
+            return f"unknown reason {msg.reason}"
+        if msg.accepted != (msg.reason == pb.REASON_OK):
+            return "accepted must equal (reason == REASON_OK)"
+        if not MIN_NODE_ID <= msg.board_id <= MAX_NODE_ID or msg.tentacles > MAX_TENTACLES:
+            return "stored board id or tentacles out of range"
+        if any(not MIN_NODE_ID <= n <= MAX_NODE_ID for n in msg.neighbours):
+            return "neighbour id out of range"
     elif kind is Kind.FAULT_REPORT:
         if not (msg.node < MAX_NODES_PER_BOARD or msg.node == WHOLE_BOARD):
             return f"fault node {msg.node}"

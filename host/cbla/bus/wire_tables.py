@@ -38,6 +38,8 @@ WHOLE_BOARD = 255
 REGION_LIMIT = 31
 NO_REGION_ID = 255
 INPUT_LIMIT = 8
+MAX_NEIGHBOURS = 8
+MAX_TENTACLES = 3
 
 
 class Kind(enum.IntEnum):
@@ -51,6 +53,9 @@ class Kind(enum.IntEnum):
     TREE_REQUEST = 7
     STEP_TELEMETRY = 8
     TREE_REGION = 9
+    INSTALLATION_GET = 10
+    INSTALLATION_SET = 11
+    INSTALLATION_REPLY = 12
 
 
 class Addressing(enum.Enum):
@@ -71,6 +76,9 @@ MESSAGE_NAME: dict[Kind, str] = {
     Kind.TREE_REQUEST: "TreeRequest",
     Kind.STEP_TELEMETRY: "StepTelemetry",
     Kind.TREE_REGION: "TreeRegion",
+    Kind.INSTALLATION_GET: "InstallationGet",
+    Kind.INSTALLATION_SET: "InstallationSet",
+    Kind.INSTALLATION_REPLY: "InstallationReply",
 }
 
 DEFAULT_PRIORITY: dict[Kind, int] = {
@@ -84,6 +92,9 @@ DEFAULT_PRIORITY: dict[Kind, int] = {
     Kind.TREE_REQUEST: 4,
     Kind.STEP_TELEMETRY: 5,
     Kind.TREE_REGION: 6,
+    Kind.INSTALLATION_GET: 2,
+    Kind.INSTALLATION_SET: 2,
+    Kind.INSTALLATION_REPLY: 2,
 }
 
 ADDRESSING: dict[Kind, Addressing] = {
@@ -97,6 +108,9 @@ ADDRESSING: dict[Kind, Addressing] = {
     Kind.TREE_REQUEST: Addressing.REQUEST,
     Kind.STEP_TELEMETRY: Addressing.BROADCAST,
     Kind.TREE_REGION: Addressing.REPLY,
+    Kind.INSTALLATION_GET: Addressing.REQUEST,
+    Kind.INSTALLATION_SET: Addressing.REQUEST,
+    Kind.INSTALLATION_REPLY: Addressing.REPLY,
 }
 
 

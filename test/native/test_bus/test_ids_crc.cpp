@@ -72,7 +72,7 @@ TEST(BusId, RejectsBrokenIdentifiers) {
   EXPECT_EQ(bus::parse_id(good | 1u, &out), IdError::kReservedBits);
   EXPECT_EQ(bus::parse_id(good | 0x20000000u, &out), IdError::kReservedBits);
   EXPECT_EQ(bus::parse_id(good & ~(0x7Fu << 6), &out), IdError::kBadSource);  // source 0
-  EXPECT_EQ(bus::parse_id((10u << 20) | (3u << 6), &out), IdError::kUnknownKind);
+  EXPECT_EQ(bus::parse_id((uint32_t{bus::kKindCount} << 20) | (3u << 6), &out), IdError::kUnknownKind);
   EXPECT_EQ(bus::parse_id(good | (5u << 13), &out), IdError::kBadDestination);  // broadcast kind, dest 5
   const uint32_t reply_to_nobody = (2u << 26) | (5u << 20) | (3u << 6);         // ConfigReply, dest 0
   EXPECT_EQ(bus::parse_id(reply_to_nobody, &out), IdError::kBadDestination);

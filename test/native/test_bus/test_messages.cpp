@@ -207,7 +207,7 @@ TEST(BusMessages, EncodeRefusesOutOfContractValues) {
   std::memset(cr.reason_text, 'y', sizeof(cr.reason_text));  // unterminated
   EXPECT_FALSE(bus::encode(cr, buf, sizeof(buf), &len));
   cr.reason_text[0] = '\0';
-  cr.reason = 7;
+  cr.reason = static_cast<uint8_t>(_cbla_ReasonCode_MAX) + 1U;  // not a ReasonCode
   cr.accepted = false;
   EXPECT_FALSE(bus::encode(cr, buf, sizeof(buf), &len));
 
@@ -384,6 +384,9 @@ TEST(BusMessages, RandomBytesNeverBreakDecode) {
         case Kind::kTreeRequest: ok = bus::encode(m.tree_request, out, sizeof(out), &len); break;
         case Kind::kStepTelemetry: ok = bus::encode(m.step_telemetry, out, sizeof(out), &len); break;
         case Kind::kTreeRegion: ok = bus::encode(m.tree_region, out, sizeof(out), &len); break;
+        case Kind::kInstallationGet: ok = bus::encode(m.installation_get, out, sizeof(out), &len); break;
+        case Kind::kInstallationSet: ok = bus::encode(m.installation_set, out, sizeof(out), &len); break;
+        case Kind::kInstallationReply: ok = bus::encode(m.installation_reply, out, sizeof(out), &len); break;
       }
       EXPECT_TRUE(ok) << int(kind);
     }

@@ -63,6 +63,9 @@ constexpr KindName kKindNames[] = {
     {"TreeRequest", bus::Kind::kTreeRequest},
     {"StepTelemetry", bus::Kind::kStepTelemetry},
     {"TreeRegion", bus::Kind::kTreeRegion},
+    {"InstallationGet", bus::Kind::kInstallationGet},
+    {"InstallationSet", bus::Kind::kInstallationSet},
+    {"InstallationReply", bus::Kind::kInstallationReply},
 };
 static_assert(sizeof(kKindNames) / sizeof(kKindNames[0]) == bus::kKindCount, "one name per kind");
 

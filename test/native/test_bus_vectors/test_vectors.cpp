@@ -276,6 +276,32 @@ bool fill(const Vector& v, bus::Message* m) {
     t.tau1 = r.f("tau1");
     t.coefficients_count = r.floats("coefficients", t.coefficients);
     t.is_leaf = r.b("is_leaf");
+  } else if (v.message == "InstallationGet") {
+    m->kind = bus::Kind::kInstallationGet;
+  } else if (v.message == "InstallationSet") {
+    m->kind = bus::Kind::kInstallationSet;
+    auto& i = m->installation_set;
+    i.board_id = r.u8("board_id");
+    i.protocell = r.b("protocell");
+    i.tentacles = r.u8("tentacles");
+    i.neighbours_count = r.enums("neighbours", i.neighbours);
+    i.seed = r.u("seed");
+    r.str("name", i.name);
+    i.confirm = r.u("confirm");
+  } else if (v.message == "InstallationReply") {
+    m->kind = bus::Kind::kInstallationReply;
+    auto& i = m->installation_reply;
+    i.accepted = r.b("accepted");
+    i.reason = r.u8("reason");
+    r.str("reason_text", i.reason_text);
+    i.board_id = r.u8("board_id");
+    i.protocell = r.b("protocell");
+    i.tentacles = r.u8("tentacles");
+    i.neighbours_count = r.enums("neighbours", i.neighbours);
+    i.seed = r.u("seed");
+    r.str("name", i.name);
+    i.restart_needed = r.b("restart_needed");
+    i.confirm_token = r.u("confirm_token");
   } else if (v.message == "FaultReport") {
     m->kind = bus::Kind::kFaultReport;
     m->fault_report.node = r.u8("node");

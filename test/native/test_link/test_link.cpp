@@ -12,6 +12,7 @@
 #include "../support/memory_config_store.h"
 #include "../support/ram_medium.h"
 #include "board/board.h"
+#include "bus/crc16.h"
 #include "bus/messages.h"
 #include "bus/transfer.h"
 #include "cbla/prng.h"
@@ -734,6 +735,205 @@ TEST(BoardLink, GarbageFramesAreCountedNeverCrash) {
   EXPECT_GT(rig.link->rx_counters().dropped() + rig.link->counters().rx_filtered, 0U);
   // Still answers.
   EXPECT_TRUE(rig.get(0).accepted);
+}
+
+// ------------------------------------------------------------ installation
+
+// Runs until an InstallationReply from the board arrives.
+bool await_installation(Rig& rig, cbla_InstallationReply* out) {
+  for (uint64_t waited = 0; waited < 2000000U; waited += kTickUs) {
+    for (size_t i = rig.seen_; i < rig.rx.size(); ++i) {
+      if (rig.rx[i].msg.kind == bus::Kind::kInstallationReply && rig.rx[i].source == kBoardId) {
+        *out = rig.rx[i].msg.installation_reply;
+        rig.seen_ = i + 1;
+        return true;
+      }
+    }
+    rig.seen_ = rig.rx.size();
+    rig.run(kTickUs);
+  }
+  return false;
+}
+
+cbla_InstallationSet installation(uint8_t id, std::vector<uint8_t> neighbours, uint8_t tentacles = 3U,
+                                  const char* name = "row") {
+  cbla_InstallationSet m = cbla_InstallationSet_init_zero;
+  m.board_id = id;
+  m.protocell = true;
+  m.tentacles = tentacles;
+  for (uint8_t n : neighbours) m.neighbours[m.neighbours_count++] = n;
+  m.seed = 77U;
+  std::strncpy(m.name, name, sizeof(m.name) - 1U);
+  return m;
+}
+
+cbla_InstallationReply send_installation(Rig& rig, const cbla_InstallationSet& m, uint8_t dest = kBoardId) {
+  rig.request(m, dest);
+  cbla_InstallationReply r = cbla_InstallationReply_init_zero;
+  EXPECT_TRUE(await_installation(rig, &r));
+  return r;
+}
+
+TEST(BoardLinkInstallation, SetIsStoredForTheNextStartAndAnUnchangedSetWritesNothing) {
+  MemoryConfigStore store;
+  Rig rig(&store, 2U);
+  // Before commissioning a board reports what it runs, and nothing needs a restart.
+  rig.request(cbla_InstallationGet{});
+  cbla_InstallationReply r = cbla_InstallationReply_init_zero;
+  ASSERT_TRUE(await_installation(rig, &r));
+  EXPECT_EQ(r.board_id, kBoardId);
+  EXPECT_EQ(r.tentacles, 2U);
+  ASSERT_EQ(r.neighbours_count, 1U);
+  EXPECT_EQ(r.neighbours[0], 9U);
+  EXPECT_FALSE(r.restart_needed);
+
+  r = send_installation(rig, installation(kBoardId, {4, 6}, 3U, "north-5"));
+  ASSERT_TRUE(r.accepted) << r.reason_text;
+  EXPECT_TRUE(r.restart_needed);  // two neighbours and three Tentacles from the next start
+  EXPECT_EQ(r.neighbours_count, 2U);
+  EXPECT_STREQ(r.name, "north-5");
+  EXPECT_EQ(rig.board->config().tentacles, 2U);  // the running board is untouched
+  const uint32_t writes = store.writes();
+  boardlink::Installation in;
+  ASSERT_TRUE(boardlink::load_installation(&store, &in));
+  EXPECT_EQ(in.tentacles, 3U);
+  EXPECT_EQ(in.neighbour_count, 2U);
+  EXPECT_EQ(in.neighbours[1], 6U);
+  EXPECT_EQ(in.seed, 77U);
+  EXPECT_STREQ(in.name, "north-5");
+
+  r = send_installation(rig, installation(kBoardId, {4, 6}, 3U, "north-5"));
+  EXPECT_TRUE(r.accepted);
+  EXPECT_EQ(store.writes(), writes);  // unchanged: no write
+  EXPECT_EQ(rig.link->counters().config_unchanged, 1U);
+
+  // After a restart that applies it, the board runs what is stored.
+  board::BoardConfig cfg;
+  boardlink::apply_installation(in, &cfg);
+  EXPECT_EQ(cfg.neighbour_count, 2U);
+  EXPECT_EQ(cfg.tentacles, 3U);
+  EXPECT_EQ(cfg.seed, 77U);
+  rig.boot();  // the Rig's boot keeps its own identity: the stored one is still reported, restart_needed too
+  rig.request(cbla_InstallationGet{});
+  ASSERT_TRUE(await_installation(rig, &r));
+  EXPECT_STREQ(r.name, "north-5");
+  EXPECT_TRUE(r.restart_needed);
+}
+
+TEST(BoardLinkInstallation, BadSettingsAreRefusedAndNothingIsStored) {
+  MemoryConfigStore store;
+  Rig rig(&store);
+  const uint32_t writes = store.writes();  // the first boot's defaults
+  const auto refused = [&](const cbla_InstallationSet& m, const char* what) {
+    const cbla_InstallationReply r = send_installation(rig, m);
+    EXPECT_FALSE(r.accepted) << what;
+    EXPECT_EQ(r.reason, cbla_ReasonCode_REASON_OUT_OF_RANGE) << what;
+    EXPECT_STRNE(r.reason_text, "") << what;
+  };
+  refused(installation(kBoardId, {kBoardId}), "own id as neighbour");
+  refused(installation(kBoardId, {4, 4}), "neighbour twice");
+  refused(installation(kBoardId, {200}), "neighbour id above 127");
+  refused(installation(kBoardId, {}, 4U), "four tentacles");
+  cbla_InstallationSet none = installation(kBoardId, {}, 0U);
+  none.protocell = false;
+  refused(none, "no node at all");
+  refused(installation(kBoardId, {}, 3U, "tab\there"), "control character in the name");
+  boardlink::Installation in;
+  EXPECT_FALSE(boardlink::load_installation(&store, &in));
+  EXPECT_EQ(store.writes(), writes);
+}
+
+TEST(BoardLinkInstallation, AnIdChangeNeedsTheTokenAndIsNeverBroadcastNorToAnIdInUse) {
+  MemoryConfigStore store;
+  Rig rig(&store);
+  // Sent to every board: refused whatever it carries.
+  cbla_InstallationReply r = send_installation(rig, installation(12U, {}), 0U);
+  EXPECT_FALSE(r.accepted);
+  EXPECT_EQ(r.reason, cbla_ReasonCode_REASON_OUT_OF_RANGE);
+  // To this board: the first try asks for confirmation.
+  r = send_installation(rig, installation(12U, {}));
+  ASSERT_EQ(r.reason, cbla_ReasonCode_REASON_CONFIRM_NEEDED);
+  const uint32_t token = r.confirm_token;
+  EXPECT_NE(token, 0U);
+  EXPECT_EQ(r.board_id, kBoardId);  // nothing stored yet
+  // A wrong token, or the token for another id, is not a confirmation.
+  cbla_InstallationSet m = installation(12U, {});
+  m.confirm = token + 1U;
+  r = send_installation(rig, m);
+  EXPECT_EQ(r.reason, cbla_ReasonCode_REASON_CONFIRM_NEEDED);
+  const uint32_t token2 = r.confirm_token;
+  cbla_InstallationSet other = installation(13U, {});
+  other.confirm = token2;
+  r = send_installation(rig, other);
+  EXPECT_EQ(r.reason, cbla_ReasonCode_REASON_CONFIRM_NEEDED);
+  const uint32_t token3 = r.confirm_token;
+  boardlink::Installation in;
+  EXPECT_FALSE(boardlink::load_installation(&store, &in));
+  // The same set with the board's last token: stored, for the next start.
+  other.confirm = token3;
+  r = send_installation(rig, other);
+  ASSERT_TRUE(r.accepted) << r.reason_text;
+  EXPECT_EQ(r.board_id, 13U);
+  EXPECT_TRUE(r.restart_needed);
+  ASSERT_TRUE(boardlink::load_installation(&store, &in));
+  EXPECT_EQ(in.board_id, 13U);
+  EXPECT_EQ(rig.link->node_id(), kBoardId);  // it still answers as itself until it restarts
+
+  // An id heard on the bus (board 9's IrShare) is refused at once.
+  bus::CanFrame storage[4];
+  bus::TxQueue q;
+  ASSERT_TRUE(q.init(storage, 4));
+  bus::Sender nine;
+  ASSERT_TRUE(nine.init(&q, 9U));
+  cbla_IrShare ir = cbla_IrShare_init_zero;
+  ir.value = 100;
+  ASSERT_TRUE(bus::send(nine, 0U, ir));
+  rig.inject(*q.peek());
+  q.pop();
+  rig.run(20000);
+  r = send_installation(rig, installation(9U, {}));
+  EXPECT_EQ(r.reason, cbla_ReasonCode_REASON_ID_IN_USE);
+  // ...and so is the requester's own id.
+  r = send_installation(rig, installation(kHostId, {}));
+  EXPECT_EQ(r.reason, cbla_ReasonCode_REASON_ID_IN_USE);
+  ASSERT_TRUE(boardlink::load_installation(&store, &in));
+  EXPECT_EQ(in.board_id, 13U);
+}
+
+TEST(BoardLinkInstallation, BlobKeepsTheInstallationAndAVersion1BlobStillReads) {
+  boardlink::StoredLinkConfig c;
+  c.has_installation = true;
+  c.installation.board_id = 17U;
+  c.installation.tentacles = 1U;
+  c.installation.neighbour_count = 2U;
+  c.installation.neighbours[0] = 16U;
+  c.installation.neighbours[1] = 18U;
+  c.installation.seed = 0xDEADBEEFU;
+  std::memcpy(c.installation.name, "sixteen-chars-ok", 17U);  // 16 bytes and the NUL
+  uint8_t buf[boardlink::kBlobSize];
+  size_t len = 0;
+  ASSERT_TRUE(boardlink::encode_blob(c, buf, sizeof(buf), &len));
+  boardlink::StoredLinkConfig back;
+  ASSERT_EQ(boardlink::decode_blob(buf, len, &back), boardlink::BlobError::kOk);
+  ASSERT_TRUE(back.has_installation);
+  EXPECT_EQ(back.installation.seed, 0xDEADBEEFU);
+  EXPECT_STREQ(back.installation.name, "sixteen-chars-ok");
+  EXPECT_TRUE(boardlink::same_identity(back.installation, c.installation));
+  // A stored installation that breaks the rules (own id as neighbour) is corrupt.
+  boardlink::StoredLinkConfig bad = c;
+  bad.installation.neighbours[0] = 17U;
+  ASSERT_TRUE(boardlink::encode_blob(bad, buf, sizeof(buf), &len));
+  EXPECT_EQ(boardlink::decode_blob(buf, len, &back), boardlink::BlobError::kCorrupt);
+  // Version 1 (before commissioning): the same bytes without the installation section.
+  ASSERT_TRUE(boardlink::encode_blob(boardlink::StoredLinkConfig{}, buf, sizeof(buf), &len));
+  uint8_t v1[boardlink::kBlobSizeV1];
+  std::memcpy(v1, buf, boardlink::kBlobSizeV1 - 2U);
+  v1[2] = 1U;
+  const uint16_t crc = bus::crc16_add(bus::kCrcInitial, v1, boardlink::kBlobSizeV1 - 2U);
+  v1[boardlink::kBlobSizeV1 - 2U] = static_cast<uint8_t>(crc >> 8);
+  v1[boardlink::kBlobSizeV1 - 1U] = static_cast<uint8_t>(crc & 0xFFU);
+  ASSERT_EQ(boardlink::decode_blob(v1, sizeof(v1), &back), boardlink::BlobError::kOk);
+  EXPECT_FALSE(back.has_installation);
 }
 
 }  // namespace

@@ -36,6 +36,11 @@ static_assert(cbla_ConfigReply_size <= kMaxTransferPayload, "size");
 static_assert(cbla_TreeRequest_size <= kMaxTransferPayload, "size");
 static_assert(cbla_TreeRegion_size <= kMaxTransferPayload, "size");
 static_assert(cbla_FaultReport_size <= kMaxTransferPayload, "size");
+static_assert(cbla_InstallationSet_size <= kMaxTransferPayload, "size");
+static_assert(cbla_InstallationReply_size <= kMaxTransferPayload, "size");
+static_assert(sizeof(cbla_InstallationSet{}.neighbours) == kMaxNeighbours &&
+                  sizeof(cbla_InstallationReply{}.neighbours) == kMaxNeighbours,
+              "one uint8_t id per neighbour");
 
 // Enum-valued fields are plain integers in the structs (see cbla.proto), so
 // any received value can be read without undefined behaviour.
@@ -150,6 +155,34 @@ bool valid(const cbla_TreeRegion& m) {
          m.right != m.region_id && m.split_dim < kInputLimit && m.coefficients_count == 0U;
 }
 
+bool valid(const cbla_InstallationGet&) { return true; }
+
+bool valid(const cbla_InstallationSet& m) {
+  return m.neighbours_count <= capacity_of(m.neighbours) && std::memchr(m.name, '\0', sizeof(m.name)) != nullptr;
+}
+
+bool valid(const cbla_InstallationReply& m) {
+  if (m.reason > static_cast<uint8_t>(_cbla_ReasonCode_MAX) ||
+      m.accepted != (m.reason == static_cast<uint8_t>(cbla_ReasonCode_REASON_OK))) {
+    return false;
+  }
+  if (std::memchr(m.reason_text, '\0', sizeof(m.reason_text)) == nullptr ||
+      std::memchr(m.name, '\0', sizeof(m.name)) == nullptr) {
+    return false;
+  }
+  // What a board stores is a valid installation: ids 1..127, at most 3 Tentacles.
+  if (m.neighbours_count > capacity_of(m.neighbours) || m.tentacles > kMaxTentacles || m.board_id < kMinNodeId ||
+      m.board_id > kMaxNodeId) {
+    return false;
+  }
+  for (pb_size_t i = 0U; i < m.neighbours_count; ++i) {
+    if (m.neighbours[i] < kMinNodeId || m.neighbours[i] > kMaxNodeId) {
+      return false;
+    }
+  }
+  return true;
+}
+
 bool valid(const cbla_FaultReport& m) {
   return (m.node < kMaxNodesPerBoard || m.node == kWholeBoard) && m.code >= 1U &&
          m.code <= static_cast<uint8_t>(_cbla_FaultCode_MAX);
@@ -174,6 +207,9 @@ CBLA_BUS_CODEC(ConfigReply)
 CBLA_BUS_CODEC(TreeRequest)
 CBLA_BUS_CODEC(TreeRegion)
 CBLA_BUS_CODEC(FaultReport)
+CBLA_BUS_CODEC(InstallationGet)
+CBLA_BUS_CODEC(InstallationSet)
+CBLA_BUS_CODEC(InstallationReply)
 #undef CBLA_BUS_CODEC
 
 namespace {
@@ -192,6 +228,9 @@ R with_member(Kind kind, M& m, F&& f, R unknown) {
     case Kind::kTreeRequest: return f(m.tree_request);
     case Kind::kStepTelemetry: return f(m.step_telemetry);
     case Kind::kTreeRegion: return f(m.tree_region);
+    case Kind::kInstallationGet: return f(m.installation_get);
+    case Kind::kInstallationSet: return f(m.installation_set);
+    case Kind::kInstallationReply: return f(m.installation_reply);
   }
   return unknown;
 }

@@ -4,6 +4,8 @@
 // tree_dump.cpp, what the board publishes in telemetry.cpp.
 #include "link/board_link.h"
 
+#include <cstring>
+
 #include "link_wire.h"
 
 namespace boardlink {
@@ -24,6 +26,12 @@ bool BoardLink::init(const LinkConfig& config, ConfigStore* store, board::BoardS
   can_rec_ = 0U;
   ir_seq_ = 0U;
   dump_ = Dump{};
+  installation_ = Installation{};
+  running_ = Installation{};
+  installation_stored_ = false;
+  confirm_token_ = 0U;
+  std::memset(heard_, 0, sizeof(heard_));
+  heard_window_start_us_ = 0U;
   for (uint8_t n = 0U; n < kNodes; ++n) decimation_[n] = cfg_.decimation[n];
   if (!tx_.init(tx_frames_, kTxCapacity) || !sender_.init(&tx_, cfg_.node_id)) return false;
   bus::RxConfig rc;
@@ -38,6 +46,11 @@ LoadResult BoardLink::attach(board::Board* b, uint64_t now_us) {
   board_ = b;
   boot_us_ = now_us;
   next_heartbeat_us_ = now_us;  // first heartbeat at once: announces the (re)start
+  heard_window_start_us_ = now_us;
+  // Until a host commissions the board, what it runs is what the next start uses.
+  running_ = b != nullptr ? installation_of(b->config()) : Installation{};
+  installation_ = running_;
+  installation_stored_ = false;
   if (store_ == nullptr) return LoadResult::kNoStore;
   uint8_t buf[kBlobSize];
   size_t len = 0U;
@@ -53,6 +66,11 @@ LoadResult BoardLink::attach(board::Board* b, uint64_t now_us) {
     ++counters_.store_faults;
     (void)raise_fault(bus::kWholeBoard, kFaultConfigCorrupt, 0U);
     return LoadResult::kCorrupt;  // the stored bytes stay until a set overwrites them (post-mortem)
+  }
+  if (stored.has_installation) {
+    installation_ = stored.installation;
+    installation_stored_ = true;
+    std::memcpy(running_.name, installation_.name, sizeof(running_.name));  // a name needs no restart
   }
   LoadResult res = LoadResult::kOk;
   for (uint8_t n = 0U; n < kNodes; ++n) {
@@ -79,6 +97,7 @@ void BoardLink::on_frame(const bus::CanFrame& frame, uint64_t now_us) {
       ++counters_.own_echoes;  // our own frame (self-reception) or a board sharing our id
       return;
     }
+    note_heard(id.source, now_us);  // ids in use, for InstallationSet
     // Acceptance filter, as a CAN controller's: a board consumes IrShares and
     // requests only, so other boards' telemetry never occupies a slot.
     switch (id.kind) {
@@ -86,7 +105,9 @@ void BoardLink::on_frame(const bus::CanFrame& frame, uint64_t now_us) {
       case bus::Kind::kConfigSet:
       case bus::Kind::kConfigGet:
       case bus::Kind::kTelemetryRate:
-      case bus::Kind::kTreeRequest: break;
+      case bus::Kind::kTreeRequest:
+      case bus::Kind::kInstallationGet:
+      case bus::Kind::kInstallationSet: break;
       default: ++counters_.rx_filtered; return;
     }
   }  // a bad identifier goes on to the reassembler, which counts it as malformed
@@ -98,7 +119,11 @@ void BoardLink::handle(const bus::RxTransfer& t, uint64_t now_us) {
   bus::Message msg;
   const uint8_t from = t.id.source;
   if (!bus::decode_transfer(t, &msg, &rx_)) {
-    if (t.id.kind != bus::Kind::kIrShare) reply(from, 0U, kMalformed, 0U, "undecodable request");
+    if (t.id.kind == bus::Kind::kInstallationGet || t.id.kind == bus::Kind::kInstallationSet) {
+      installation_reply(from, kMalformed, "undecodable request", 0U);
+    } else if (t.id.kind != bus::Kind::kIrShare) {
+      reply(from, 0U, kMalformed, 0U, "undecodable request");
+    }
     return;
   }
   switch (msg.kind) {
@@ -112,6 +137,10 @@ void BoardLink::handle(const bus::RxTransfer& t, uint64_t now_us) {
     case bus::Kind::kConfigSet: config_set(from, msg.config_set); break;
     case bus::Kind::kTelemetryRate: telemetry_rate(from, msg.telemetry_rate); break;
     case bus::Kind::kTreeRequest: tree_request(from, msg.tree_request.node); break;
+    case bus::Kind::kInstallationGet: installation_reply(from, kOk, "", 0U); break;
+    case bus::Kind::kInstallationSet:
+      installation_set(from, t.id.destination == bus::kBroadcastId, msg.installation_set, now_us);
+      break;
     default: break;
   }
 }

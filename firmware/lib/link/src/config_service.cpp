@@ -180,6 +180,8 @@ bool BoardLink::persist() {
     c.present[n] = e != nullptr;
     if (e != nullptr) c.params[n] = e->params();
   }
+  c.has_installation = installation_stored_;
+  c.installation = installation_;
   uint8_t buf[kBlobSize];
   size_t len = 0U;
   if (!encode_blob(c, buf, sizeof(buf), &len) || !store_->save(buf, len)) {

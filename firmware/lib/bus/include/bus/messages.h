@@ -10,7 +10,7 @@
 // peer can never send: readings above 12 bits, node indices above 3, region
 // links that are not region ids, unknown enum values in replies, array
 // counts above their bound. Requests (ConfigGet/Set, TelemetryRate,
-// TreeRequest) are only checked structurally: a board must answer an unknown
+// TreeRequest, InstallationGet/Set) are only checked structurally: a board must answer an unknown
 // node or parameter with a ConfigReply reason, not drop it.
 #pragma once
 #include <cstddef>
@@ -45,6 +45,9 @@ enum class DecodeStatus : uint8_t {
 [[nodiscard]] bool valid(const cbla_TreeRequest& m);
 [[nodiscard]] bool valid(const cbla_TreeRegion& m);
 [[nodiscard]] bool valid(const cbla_FaultReport& m);
+[[nodiscard]] bool valid(const cbla_InstallationGet& m);
+[[nodiscard]] bool valid(const cbla_InstallationSet& m);
+[[nodiscard]] bool valid(const cbla_InstallationReply& m);
 
 // Encodes `m` into buf[0..cap); *len = bytes written. False when `m` is not
 // valid() or does not fit (then *len is 0).
@@ -58,6 +61,9 @@ enum class DecodeStatus : uint8_t {
 [[nodiscard]] bool encode(const cbla_TreeRequest& m, uint8_t* buf, size_t cap, size_t* len);
 [[nodiscard]] bool encode(const cbla_TreeRegion& m, uint8_t* buf, size_t cap, size_t* len);
 [[nodiscard]] bool encode(const cbla_FaultReport& m, uint8_t* buf, size_t cap, size_t* len);
+[[nodiscard]] bool encode(const cbla_InstallationGet& m, uint8_t* buf, size_t cap, size_t* len);
+[[nodiscard]] bool encode(const cbla_InstallationSet& m, uint8_t* buf, size_t cap, size_t* len);
+[[nodiscard]] bool encode(const cbla_InstallationReply& m, uint8_t* buf, size_t cap, size_t* len);
 
 // Decodes buf[0..len) into *m (fully overwritten) and validates it.
 DecodeStatus decode(const uint8_t* buf, size_t len, cbla_IrShare* m);
@@ -70,6 +76,9 @@ DecodeStatus decode(const uint8_t* buf, size_t len, cbla_ConfigReply* m);
 DecodeStatus decode(const uint8_t* buf, size_t len, cbla_TreeRequest* m);
 DecodeStatus decode(const uint8_t* buf, size_t len, cbla_TreeRegion* m);
 DecodeStatus decode(const uint8_t* buf, size_t len, cbla_FaultReport* m);
+DecodeStatus decode(const uint8_t* buf, size_t len, cbla_InstallationGet* m);
+DecodeStatus decode(const uint8_t* buf, size_t len, cbla_InstallationSet* m);
+DecodeStatus decode(const uint8_t* buf, size_t len, cbla_InstallationReply* m);
 
 // kind_of(message): bus/wire_kinds.h, generated from the schema.
 
@@ -87,6 +96,9 @@ struct Message {
     cbla_TreeRequest tree_request;
     cbla_StepTelemetry step_telemetry;
     cbla_TreeRegion tree_region;
+    cbla_InstallationGet installation_get;
+    cbla_InstallationSet installation_set;
+    cbla_InstallationReply installation_reply;
   };
 };
 

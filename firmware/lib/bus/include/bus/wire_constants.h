@@ -34,5 +34,7 @@ constexpr uint8_t kWholeBoard = 255U;
 constexpr uint8_t kRegionLimit = 31U;
 constexpr uint8_t kNoRegionId = 255U;
 constexpr uint8_t kInputLimit = 8U;
+constexpr uint8_t kMaxNeighbours = 8U;
+constexpr uint8_t kMaxTentacles = 3U;
 
 }  // namespace bus

@@ -20,8 +20,11 @@ enum class Kind : uint8_t {
   kTreeRequest = 7,
   kStepTelemetry = 8,
   kTreeRegion = 9,
+  kInstallationGet = 10,
+  kInstallationSet = 11,
+  kInstallationReply = 12,
 };
-constexpr uint8_t kKindCount = 10U;
+constexpr uint8_t kKindCount = 13U;
 
 // How a kind uses the destination field.
 enum class Addressing : uint8_t {
@@ -47,6 +50,9 @@ constexpr KindRow kKindRows[kKindCount] = {
     {4U, Addressing::kRequest},  // kTreeRequest
     {5U, Addressing::kBroadcast},  // kStepTelemetry
     {6U, Addressing::kReply},  // kTreeRegion
+    {2U, Addressing::kRequest},  // kInstallationGet
+    {2U, Addressing::kRequest},  // kInstallationSet
+    {2U, Addressing::kReply},  // kInstallationReply
 };
 
 // The kind a message travels as.
@@ -60,5 +66,8 @@ constexpr Kind kind_of(const cbla_Heartbeat&) { return Kind::kHeartbeat; }
 constexpr Kind kind_of(const cbla_TreeRequest&) { return Kind::kTreeRequest; }
 constexpr Kind kind_of(const cbla_StepTelemetry&) { return Kind::kStepTelemetry; }
 constexpr Kind kind_of(const cbla_TreeRegion&) { return Kind::kTreeRegion; }
+constexpr Kind kind_of(const cbla_InstallationGet&) { return Kind::kInstallationGet; }
+constexpr Kind kind_of(const cbla_InstallationSet&) { return Kind::kInstallationSet; }
+constexpr Kind kind_of(const cbla_InstallationReply&) { return Kind::kInstallationReply; }
 
 }  // namespace bus

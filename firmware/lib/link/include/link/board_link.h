@@ -49,27 +49,69 @@ class ConfigStore {
   ~ConfigStore() = default;
 };
 
+// ------------------------------------------------------------ installation
+
+// A board's installation settings (commissioning, docs/installation.md):
+// its id, the nodes fitted, its neighbours, its seed and a name. Set over
+// the bus (InstallationSet), kept in the blob, used from the next start
+// (load_installation() before Board::init); the name applies at once.
+static_assert(bus::kMaxNeighbours == board::kMaxNeighbours, "the wire carries every neighbour");
+static_assert(bus::kMaxTentacles == board::kTentacles, "the wire carries every Tentacle");
+constexpr size_t kNameCapacity = sizeof(cbla_InstallationSet{}.name);  // 16 bytes + NUL
+static_assert(kNameCapacity == sizeof(cbla_InstallationReply{}.name), "one name size");
+
+struct Installation {
+  uint8_t board_id = 1U;
+  bool protocell = true;
+  uint8_t tentacles = board::kTentacles;
+  uint8_t neighbour_count = 0U;
+  uint8_t neighbours[board::kMaxNeighbours] = {};
+  uint32_t seed = 1U;
+  char name[kNameCapacity] = {};  // NUL-terminated printable ASCII
+};
+
+// nullptr when `in` is a valid installation, else why not (static text).
+const char* check_installation(const Installation& in);
+// Equal in what a restart would change (everything but the name).
+bool same_identity(const Installation& a, const Installation& b);
+// The identity a board runs with (the name is left empty).
+Installation installation_of(const board::BoardConfig& cfg);
+// Puts the installation's identity onto a board configuration.
+void apply_installation(const Installation& in, board::BoardConfig* cfg);
+
 // What the blob holds: per node the engine parameters and the telemetry
-// decimation, plus which nodes had a value.
+// decimation, plus which nodes had a value; the installation settings once
+// a host has set them.
 struct StoredLinkConfig {
   bool present[kNodes] = {};
   cbla::EngineParams params[kNodes] = {};
   uint16_t decimation[kNodes] = {};
+  bool has_installation = false;
+  Installation installation{};
 };
 
 // Layout: magic (2) | layout version (1) | node count (1) | params size (2) |
 // per node: present (1), decimation (2, LE), params (sizeof EngineParams) |
-// CRC-16/CCITT-FALSE over everything before it (2, MSB first). A different
-// EngineParams layout changes the size field, so an old blob reads as corrupt
-// rather than as garbage parameters.
+// installation (version 2): present (1), board id (1), protocell (1),
+// tentacles (1), neighbour count (1), neighbours (8), seed (4, LE), name (16,
+// NUL-padded) | CRC-16/CCITT-FALSE over everything before it (2, MSB first).
+// A different EngineParams layout changes the size field, so an old blob
+// reads as corrupt rather than as garbage parameters; a version 1 blob (no
+// installation) still reads.
 constexpr uint16_t kBlobMagic = 0xCB1CU;
-constexpr uint8_t kBlobVersion = 1U;
+constexpr uint8_t kBlobVersion = 2U;
 constexpr size_t kBlobHeader = 6U;
 constexpr size_t kBlobNode = 3U + sizeof(cbla::EngineParams);
-constexpr size_t kBlobSize = kBlobHeader + kNodes * kBlobNode + bus::kCrcSize;
+constexpr size_t kBlobInstallation = 5U + board::kMaxNeighbours + 4U + (kNameCapacity - 1U);
+constexpr size_t kBlobSizeV1 = kBlobHeader + kNodes * kBlobNode + bus::kCrcSize;
+constexpr size_t kBlobSize = kBlobSizeV1 + kBlobInstallation;
 static_assert(kBlobSize <= 512U, "the blob must fit a small EEPROM area");
 
 enum class BlobError : uint8_t { kOk = 0, kMissing, kCorrupt };
+
+// The installation kept in `store`, for the caller to apply before
+// Board::init: true when a host has set one (and the blob checks out).
+[[nodiscard]] bool load_installation(ConfigStore* store, Installation* out);
 
 // Serialises `c`; false when cap < kBlobSize.
 [[nodiscard]] bool encode_blob(const StoredLinkConfig& c, uint8_t* buf, size_t cap, size_t* len);
@@ -106,10 +148,11 @@ struct LinkCounters {
   uint32_t telemetry_lost = 0U;  // refused by a full TX queue
   uint32_t ir_lost = 0U;
   uint32_t heartbeats = 0U;
-  uint32_t tree_regions = 0U;      // TreeRegion transfers queued
-  uint32_t tree_restarts = 0U;     // dumps restarted (new dump id) because the tree split meanwhile
-  uint32_t store_faults = 0U;      // corrupt / refused blob at load, failed saves (not a blank store)
-  uint32_t config_unchanged = 0U;  // accepted requests that changed nothing (so nothing was written)
+  uint32_t tree_regions = 0U;        // TreeRegion transfers queued
+  uint32_t tree_restarts = 0U;       // dumps restarted (new dump id) because the tree split meanwhile
+  uint32_t store_faults = 0U;        // corrupt / refused blob at load, failed saves (not a blank store)
+  uint32_t config_unchanged = 0U;    // accepted requests that changed nothing (so nothing was written)
+  uint32_t id_changes_refused = 0U;  // InstallationSets refused for the board id (unconfirmed, in use, broadcast)
 };
 
 enum class LoadResult : uint8_t {
@@ -181,6 +224,12 @@ class BoardLink final {
   const bus::TxCounters& tx_counters() const { return tx_.counters(); }
   uint16_t tx_pending() const { return tx_.size(); }
   uint8_t node_id() const { return cfg_.node_id; }
+  // The installation the next start uses (the stored one, else what runs).
+  const Installation& installation() const { return installation_; }
+  bool installation_stored() const { return installation_stored_; }
+  // The seconds an id must be unheard before a board may take it.
+  static constexpr uint64_t kIdHeardWindowUs = 5000000U;
+  static constexpr uint64_t kConfirmWindowUs = 30000000U;  // a confirmation token lives this long
 
  private:
   class Sink final : public board::BoardSink {
@@ -212,6 +261,10 @@ class BoardLink final {
   void config_set(uint8_t from, const cbla_ConfigSet& m);
   void telemetry_rate(uint8_t from, const cbla_TelemetryRate& m);
   void tree_request(uint8_t from, uint32_t node);
+  void installation_set(uint8_t from, bool broadcast, const cbla_InstallationSet& m, uint64_t now_us);
+  void installation_reply(uint8_t to, uint8_t reason, const char* text, uint32_t token);
+  void note_heard(uint8_t id, uint64_t now_us);
+  bool id_heard(uint8_t id) const;
   void reply(uint8_t to, uint32_t node, uint8_t reason, uint8_t param, const char* text);
   void pump_dump();
   void send_heartbeat(uint64_t now_us);
@@ -246,6 +299,18 @@ class BoardLink final {
   uint16_t next_dump_id_ = 0U;
   Dump dump_{};
   LinkCounters counters_{};
+
+  // Installation: the stored settings (or what runs), what runs, and the
+  // pending id change waiting for its confirmation.
+  Installation installation_{};
+  Installation running_{};
+  bool installation_stored_ = false;
+  uint32_t confirm_token_ = 0U;
+  uint8_t confirm_id_ = 0U;
+  uint64_t confirm_until_us_ = 0U;
+  // Source ids heard in this window and the one before (bit n = id n).
+  uint32_t heard_[2][4] = {};
+  uint64_t heard_window_start_us_ = 0U;
 };
 
 }  // namespace boardlink
