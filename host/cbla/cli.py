@@ -289,6 +289,46 @@ def build_parser() -> argparse.ArgumentParser:
         c.add_argument("--json", action="store_true", help="print the reply as JSON")
 
     s = sub.add_parser(
+        "commission",
+        help="set every board's installation and parameters from one file (or --dump it)",
+        formatter_class=fmt,
+        description=textwrap.dedent("""\
+            Applies an installation file (TOML or JSON, docs/installation.md) to every board it
+            lists: the installation settings (name, nodes fitted, neighbours, seed; used from the
+            board's next start) and engine parameters (at once). Reads each back to verify, writes
+            nothing that is unchanged, prints a table of what it did. A scenario file of the
+            simulator is an installation file too. Board ids are changed with `cbla set-id`.
+
+            With --dump, FILE is written instead: the installation of every board that answers,
+            as the boards store it.
+
+            Example:  cbla commission scenarios/row4.json
+                      cbla commission --dump installation.toml"""),
+    )
+    s.add_argument("file", type=Path, metavar="FILE", help="installation file (.toml or .json)")
+    s.add_argument("--dump", action="store_true", help="write FILE from the boards instead of applying it")
+    s.add_argument(
+        "--wait",
+        type=positive_float,
+        default=BOARDS_WAIT_S,
+        metavar="S",
+        help=f"--dump: listen this long for boards (default {BOARDS_WAIT_S:g} s)",
+    )
+    add_request_options(s, CONFIG_TIMEOUT_S, CONFIG_RETRIES, "unanswered")
+
+    s = sub.add_parser(
+        "set-id",
+        help="change a board's id (asks for confirmation; used from its next start)",
+        description="Changes the CAN id of board OLD to NEW in two steps: the board asks for a "
+        "confirmation token, and you confirm by typing NEW (or give --yes). Refused when NEW is "
+        "heard on the bus. The board answers as OLD until it restarts.",
+    )
+    s.add_argument("old", type=nonneg_int, metavar="OLD", help="the board's id now (1..127)")
+    s.add_argument("new", type=nonneg_int, metavar="NEW", help="its id from its next start (1..127)")
+    s.add_argument("--yes", action="store_true", help="do not ask (scripts)")
+    add_request_options(s, CONFIG_TIMEOUT_S, CONFIG_RETRIES, "unanswered")
+
+    s = sub.add_parser(
         "tree",
         help="dump a node's region tree",
         formatter_class=fmt,
@@ -480,6 +520,19 @@ def run_on_bus(args, opts: BusOptions) -> None:
         from cbla.config import run_boards
 
         run_boards(opts, args.wait, args.json)
+        return
+    if cmd == "commission":
+        from cbla import commission
+
+        if args.dump:
+            commission.run_dump(opts, args.file, args.wait, args.timeout, args.retries)
+        else:
+            commission.run_commission(opts, args.file, args.timeout, args.retries)
+        return
+    if cmd == "set-id":
+        from cbla.commission import run_set_id
+
+        run_set_id(opts, args.old, args.new, args.yes, args.timeout, args.retries)
         return
     if cmd in ("config", "tree") and args.board == opts.host_id:
         raise UsageError(

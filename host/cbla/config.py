@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import time
 from pathlib import Path
 
@@ -23,12 +24,26 @@ from cbla.errors import (
     UsageError,
 )
 from cbla.numbers import decimal_int
-from cbla.records import mode_name
+from cbla.records import mode_name, node_name
 from cbla.requester import Requester
 from cbla.transport import open_bus
 
 MAX_NODES = 4
 TELEMETRY_KEY = "telemetry_decimation"
+# Without a terminal (a pipe, a file) tables are this wide; on one, as wide as it is.
+PIPE_WIDTH = 100
+
+
+def console() -> Console:
+    """A console as wide as the terminal, or PIPE_WIDTH columns when not on one
+    ($COLUMNS overrides both)."""
+    c = Console()
+    return c if c.is_terminal or "COLUMNS" in os.environ else Console(width=PIPE_WIDTH)
+
+
+def fitted_table(title: str) -> Table:
+    """A table that folds its cells to fit the console instead of running past it."""
+    return Table(title=title)
 
 
 def check_target(board: int, node: int) -> None:
@@ -39,15 +54,30 @@ def check_target(board: int, node: int) -> None:
 
 
 # ------------------------------------------------------------------ boards
+SHORT_NODE = ("P", "T1", "T2", "T3")  # protocell, tentacle1..3
+MODE_LETTER = {"active": "a", "idle": "i", "absent": "-"}
+
+
 def collect_boards(opts, wait: float) -> dict[int, dict]:
+    """Every board heard within `wait`: its last heartbeat, and its stored
+    installation (name, nodes fitted) from a broadcast InstallationGet."""
     bus = open_bus(opts)
     try:
         req = Requester(bus, opts.host_id)
         boards: dict[int, dict] = {}
+        req.send(ids.Kind.INSTALLATION_GET, ids.BROADCAST_ID, pb.InstallationGet())
         for _msg, rec in req.receive(time.monotonic() + wait):
             src = rec["source"]
             b = boards.setdefault(
-                src, {"heartbeat": None, "last_seen": None, "host_seen": None, "messages": 0, "telemetry": 0}
+                src,
+                {
+                    "heartbeat": None,
+                    "installation": None,
+                    "last_seen": None,
+                    "host_seen": None,
+                    "messages": 0,
+                    "telemetry": 0,
+                },
             )
             b["messages"] += 1
             b["last_seen"] = rec["timestamp"]  # bus clock of the frame
@@ -56,47 +86,67 @@ def collect_boards(opts, wait: float) -> dict[int, dict]:
                 b["heartbeat"] = rec["message"]
             elif rec["kind"] == "step_telemetry":
                 b["telemetry"] += 1
+            elif rec["kind"] == "installation_reply" and rec["destination"] == req.host_id:
+                b["installation"] = rec["message"]
         return boards
     finally:
         bus.shutdown()
 
 
+def fitted_nodes(b: dict) -> list[int]:
+    """The nodes a board has: from its installation, else the engines its heartbeat reports."""
+    inst = b.get("installation")
+    if inst:
+        return ([0] if inst.get("protocell") else []) + list(range(1, 1 + int(inst.get("tentacles", 0))))
+    modes = (b.get("heartbeat") or {}).get("engine_mode", [])
+    return [i for i, m in enumerate(modes) if mode_name(m) != "absent"]
+
+
 def run_boards(opts, wait: float, as_json: bool) -> None:
     boards = collect_boards(opts, wait)
-    out = Console() if Console().is_terminal else Console(width=160)
     if as_json:
-        print(
-            json.dumps(
-                {str(k): {kk: vv for kk, vv in v.items() if kk != "host_seen"} for k, v in sorted(boards.items())}
-            )
-        )
+        out = {}
+        for k, v in sorted(boards.items()):
+            row = {kk: vv for kk, vv in v.items() if kk != "host_seen"}
+            row["nodes"] = [node_name(n) for n in fitted_nodes(v)]
+            row["name"] = (v.get("installation") or {}).get("name", "")
+            out[str(k)] = row
+        print(json.dumps(out))
     else:
-        t = Table(title=f"boards heard in {wait:g} s")
+        t = fitted_table(f"boards heard in {wait:g} s")
         for c in (
             "id",
-            "uptime s",
-            "engines",
+            "name",
+            "nodes",
+            "up s",
             "overruns",
-            "rx drop/crc/toggle/timeout",
+            "rx drop/crc/tog/tmo",
             "tx ovf",
-            "CAN TEC/REC",
-            "cfg ver",
-            "store writes",
+            "TEC/REC",
+            "cfg",
+            "writes",
             "faults",
-            "max step µs",
-            "last seen",
+            "step µs",
+            "seen",
         ):
-            t.add_column(c)
+            t.add_column(c, overflow="fold")
         for bid, b in sorted(boards.items()):
             hb = b["heartbeat"] or {}
-            modes = " ".join(mode_name(m) for m in hb.get("engine_mode", [])) or "?"
+            modes = hb.get("engine_mode", [])
+            nodes = " ".join(
+                SHORT_NODE[n] + (MODE_LETTER.get(mode_name(modes[n]), "?") if n < len(modes) else "?")
+                for n in fitted_nodes(b)
+            )
             errs = "/".join(str(hb.get(k, "?")) for k in ("rx_dropped", "crc_errors", "toggle_errors", "timeouts"))
             age = f"{time.monotonic() - b['host_seen']:.1f} s ago"
             can = "/".join(str(hb.get(k, "?")) for k in ("can_tx_error_count", "can_rx_error_count"))
+            inst = b.get("installation") or {}
+            name = inst.get("name", "") + (" (restart needed)" if inst.get("restart_needed") else "")
             t.add_row(
                 str(bid),
+                name,
+                nodes or "?",
                 str(hb.get("uptime_s", "?")),
-                modes,
                 str(hb.get("step_overruns", "?")),
                 errs,
                 str(hb.get("tx_overflow", "?")),
@@ -107,7 +157,11 @@ def run_boards(opts, wait: float, as_json: bool) -> None:
                 str(hb.get("max_step_time_us", "?")),
                 age,
             )
-        out.print(t)
+        console().print(t)
+        print(
+            "nodes: P = protocell (node 0), T1..T3 = tentacle1..3 (nodes 1..3); a = active, i = idle; "
+            "TEC/REC = CAN error counters; writes = store writes"
+        )
     if not boards:
         raise NoBoardHeard(f"no board heard within {wait:g} s")
 
