@@ -30,8 +30,10 @@ from cbla.errors import (
     UsageError,
     most_specific,
 )
+from cbla.logging_ import LOG_SUFFIXES
 from cbla.numbers import decimal_float, decimal_int
-from cbla.params import PARAMS
+from cbla.params import PARAMS, did_you_mean
+from cbla.records import NODE_NAMES
 from cbla.requester import (
     CONFIG_RETRIES,
     CONFIG_TIMEOUT_S,
@@ -113,7 +115,10 @@ def epilog() -> str:
         f"exit codes:\n{codes}\n  {EXIT_INTERRUPTED}  interrupted (Ctrl-C) outside of `log`\n\n"
         "Defaults for -i/-c/-b/--host-id/--bus-kwargs come from $CBLA_INTERFACE, $CBLA_CHANNEL, "
         "$CBLA_BITRATE, $CBLA_HOST_ID, $CBLA_BUS_KWARGS, then ~/.config/cbla.toml ($CBLA_CONFIG).\n"
-        "Simulator example:  cbla -i socketcand --bus-kwargs host=127.0.0.1 port=29536 boards"
+        "Nodes: 0 = protocell, 1..3 = tentacle1..tentacle3 (either form is accepted).\n\n"
+        "Example (the simulator, from the repository root):\n"
+        "  $ cbla sim exp2 --out run --realtime --socketcand 127.0.0.1:29536 &\n"
+        "  $ cbla -i socketcand --bus-kwargs host=127.0.0.1 port=29536 boards"
     )
 
 
@@ -143,6 +148,24 @@ request_timeout = _number(
     lambda v: MIN_TIMEOUT_S <= v <= MAX_TIMEOUT_S,
     f"{MIN_TIMEOUT_S:g}..{MAX_TIMEOUT_S:g} s",
 )
+NODE_HELP = "node: protocell (0), tentacle1 (1), tentacle2 (2) or tentacle3 (3)"
+
+
+def node_arg(s: str) -> int:
+    """A node by name or index: node 0 is the Protocell, 1..3 the Tentacles."""
+    key = s.strip().lower()
+    if key in NODE_NAMES:
+        return NODE_NAMES.index(key)
+    try:
+        v = decimal_int(key)
+    except ValueError:
+        v = -1
+    if v < 0:  # an index past 3 is the board's to refuse (exit 6, as an unknown board)
+        hint = did_you_mean(key, NODE_NAMES)
+        raise argparse.ArgumentTypeError(f"not a node: {s} ({hint}{NODE_HELP})")
+    return v
+
+
 # `cbla boards` listens this long by default: heartbeats come about once a second.
 BOARDS_WAIT_S = 2.5
 
@@ -199,10 +222,17 @@ def build_parser() -> argparse.ArgumentParser:
         "log",
         help="record every frame and the decoded messages",
         formatter_class=fmt,
-        description="Records every frame with python-can's writer for the file suffix "
-        "(.blf .asc .log .csv .db; can.Logger / can.SizedRotatingLogger) and every "
-        "decoded message as JSON Lines in FILE.jsonl. Ctrl-C, SIGTERM, --duration or "
-        "a lost bus end the session; files are always flushed and closed.",
+        description=textwrap.fill(
+            "Records every frame with python-can's writer for the file suffix "
+            f"({' '.join(LOG_SUFFIXES)}: formats python-can reads back; can.Logger / "
+            "can.SizedRotatingLogger) and every decoded message as JSON Lines in FILE.jsonl. "
+            "Ctrl-C, SIGTERM, --duration or a lost bus end the session; files are always flushed and closed.",
+            78,
+        )
+        + "\n\nExample (the simulator, from the repository root):\n"
+        "  $ cbla sim exp2 --out run --realtime --socketcand 127.0.0.1:29536 &\n"
+        "  $ cbla --bus-kwargs host=127.0.0.1 port=29536 log -o session.blf --duration 5\n"
+        "  $ cbla decode session.blf -o session.csv",
     )
     s.add_argument(
         "-o", "--output", required=True, type=Path, metavar="FILE", help="recording file; suffix picks the format"
@@ -273,7 +303,7 @@ def build_parser() -> argparse.ArgumentParser:
             ),
         )
         c.add_argument("board", type=nonneg_int, metavar="BOARD", help="board id (1..127)")
-        c.add_argument("node", type=nonneg_int, metavar="NODE", help="node index on the board (0..3)")
+        c.add_argument("node", type=node_arg, metavar="NODE", help=NODE_HELP)
         if name == "get":
             c.add_argument("keys", nargs="*", metavar="KEY", help="only these parameters (default all)")
         else:
@@ -302,8 +332,10 @@ def build_parser() -> argparse.ArgumentParser:
             With --dump, FILE is written instead: the installation of every board that answers,
             as the boards store it.
 
-            Example:  cbla commission scenarios/row4.json
-                      cbla commission --dump installation.toml"""),
+            Example (the simulator, from the repository root):
+              $ cbla sim row4 --out run --realtime --socketcand 127.0.0.1:29536 &
+              $ cbla --bus-kwargs host=127.0.0.1 port=29536 commission scenarios/row4.json
+              $ cbla --bus-kwargs host=127.0.0.1 port=29536 commission --dump installation.toml"""),
     )
     s.add_argument("file", type=Path, metavar="FILE", help="installation file (.toml or .json)")
     s.add_argument("--dump", action="store_true", help="write FILE from the boards instead of applying it")
@@ -336,7 +368,7 @@ def build_parser() -> argparse.ArgumentParser:
         "the latest complete dump from a recording (--from).",
     )
     s.add_argument("board", type=nonneg_int, metavar="BOARD", help="board id (1..127)")
-    s.add_argument("node", type=nonneg_int, metavar="NODE", help="node index on the board (0..3)")
+    s.add_argument("node", type=node_arg, metavar="NODE", help=NODE_HELP)
     s.add_argument("--json", type=Path, metavar="FILE", help="also save the dump as JSON")
     s.add_argument(
         "--from",
@@ -381,8 +413,9 @@ def build_parser() -> argparse.ArgumentParser:
                            (401 without). Without --allow-config configuration answers 403. A --bind other than
                            loopback makes every request need the token, configuration or not.
 
-                           Simulator: cbla-sim row4 --realtime --socketcand 127.0.0.1:29536 &
-                                      cbla --bus-kwargs host=127.0.0.1 port=29536 web --layout scenarios/row4.json"""),
+                           Example (the simulator, from the repository root):
+                             $ cbla sim row4 --out run --realtime --socketcand 127.0.0.1:29536 &
+                             $ cbla --bus-kwargs host=127.0.0.1 port=29536 web --layout scenarios/row4.json"""),
     )
     s.add_argument(
         "--bind",
@@ -439,9 +472,12 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser(
         "sim",
         help=f"run the simulator (wraps the {SIM_NAME} binary)",
-        description=f"Runs {SIM_NAME} with the given arguments, e.g. `cbla sim exp2 --out run "
-        f"--realtime --socketcand 127.0.0.1:29536`. The binary is taken from "
-        f"--build-dir, else ${BUILD_DIR_ENV}, else the PATH.",
+        formatter_class=fmt,
+        description=f"Runs {SIM_NAME} with the given arguments (`{SIM_NAME} --help` lists them). The binary "
+        f"is taken from --build-dir, else ${BUILD_DIR_ENV}, else build/native/ of the current folder, "
+        "else the PATH.\n\n"
+        "Example:\n"
+        "  $ cbla sim exp2 --out run --duration 60",
     )
     s.add_argument(
         "--build-dir",

@@ -46,6 +46,7 @@ from cbla.errors import (
     OutputFileError,
     ReplyRejected,
     UnknownOnBoard,
+    UnknownTarget,
     UsageError,
 )
 from cbla.records import NODE_NAMES
@@ -254,6 +255,7 @@ def installation_request(req: Requester, board: int, message, kind: ids.Kind, ti
     for _ in range(retries + 1):
         req.send(kind, board, message)
         for m, rec in req.receive(time.monotonic() + timeout):
+            req.check_present(board)
             if rec["kind"] == "installation_reply" and rec["source"] == board and rec["destination"] == req.host_id:
                 return m
     raise BoardTimeout(
@@ -417,7 +419,7 @@ def run_commission(opts, path: Path, timeout: float, retries: int) -> None:
         for e in inst.boards:
             try:
                 rows.append(commission_board(req, inst, e, timeout, retries))
-            except (BoardTimeout, ReplyRejected) as err:
+            except (BoardTimeout, ReplyRejected, UnknownTarget) as err:
                 rows.append(Row(board=e.id, error=err))
     finally:
         bus.shutdown()

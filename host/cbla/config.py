@@ -50,7 +50,7 @@ def check_target(board: int, node: int) -> None:
     if not ids.MIN_NODE_ID <= board <= ids.MAX_NODE_ID:
         raise UnknownTarget(f"board id must be {ids.MIN_NODE_ID}..{ids.MAX_NODE_ID}, got {board}")
     if not 0 <= node < MAX_NODES:
-        raise UnknownTarget(f"node index must be 0..{MAX_NODES - 1}, got {node}")
+        raise UnknownTarget(f"node must be 0..{MAX_NODES - 1} (protocell, tentacle1..3), got {node}")
 
 
 # ------------------------------------------------------------------ boards
@@ -157,8 +157,9 @@ def run_boards(opts, wait: float, as_json: bool) -> None:
                 str(hb.get("max_step_time_us", "?")),
                 age,
             )
-        console().print(t)
-        print(
+        con = console()
+        con.print(t)
+        con.print(
             "nodes: P = protocell (node 0), T1..T3 = tentacle1..3 (nodes 1..3); a = active, i = idle; "
             "TEC/REC = CAN error counters; writes = store writes"
         )
@@ -172,6 +173,7 @@ def request_reply(req: Requester, kind: ids.Kind, board: int, message, node: int
     for _attempt in range(retries + 1):
         req.send(kind, board, message)
         for m, rec in req.receive(time.monotonic() + timeout):
+            req.check_present(board)
             if (
                 rec["kind"] == "config_reply"
                 and rec["source"] == board
@@ -209,8 +211,9 @@ def check_reply(m) -> None:
 
 
 def reply_dict(m, rec, keys: list[str] | None) -> dict:
-    """A ConfigReply as JSON: what `config get/set --json` prints and `cbla web` serves."""
-    vals = reply_values(m)
+    """A ConfigReply as JSON: what `config get/set --json` prints and `cbla web` serves
+    (booleans as true/false, integers whole; `reply` is the message as the wire has it)."""
+    vals = {k: P.json_value(k, v) for k, v in reply_values(m).items()}
     if keys:
         vals = {k: vals[k] for k in keys if k in vals}
     return {
@@ -229,16 +232,16 @@ def print_reply(m, rec, keys: list[str] | None, as_json: bool, title: str) -> No
     if as_json:
         print(json.dumps(out))
         return
-    t = Table(
-        title=f"{title} — board {rec['source']} node {m.node}, config version {m.config_version}, "
+    t = fitted_table(
+        f"{title} — board {rec['source']} {node_name(m.node)} (node {m.node}), config version {m.config_version}, "
         f"telemetry every {m.telemetry_decimation} steps"
     )
     t.add_column("parameter")
     t.add_column("id", justify="right")
     t.add_column("value", justify="right")
     for k, v in out["values"].items():
-        t.add_row(k, str(P.BY_NAME.get(k, "?")), P.format_value(k, v))
-    Console().print(t)
+        t.add_row(k, str(P.BY_NAME.get(k, "?")), P.format_value(k, float(v)))
+    console().print(t)
 
 
 def parse_keys(keys: list[str]) -> list[str]:

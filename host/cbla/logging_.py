@@ -21,7 +21,9 @@ from cbla.errors import BusLost, CblaError, OutputFileError, RecordingError, Tru
 from cbla.records import Decoder, mode_name
 from cbla.transport import bus_alive, open_bus
 
-LOG_SUFFIXES = (".blf", ".asc", ".log", ".csv", ".db", ".trc", ".mf4", ".txt")
+# Formats python-can writes *and* reads back (`cbla decode`, `plot`, `tree --from`):
+# not .txt (can.Printer's text has no reader).
+LOG_SUFFIXES = (".blf", ".asc", ".log", ".csv", ".db", ".trc", ".mf4")
 
 
 def jsonl_path_for(path: Path) -> Path:
@@ -57,7 +59,8 @@ class TimedRotatingLogger(SizedRotatingLogger):
 
 def check_log_suffix(path: Path) -> None:
     if path.suffix.lower() not in LOG_SUFFIXES:
-        raise UsageError(f"unsupported log suffix '{path.suffix}' (use one of {', '.join(LOG_SUFFIXES)})")
+        unreadable = " (python-can cannot read it back)" if path.suffix.lower() == ".txt" else ""
+        raise UsageError(f"unsupported log suffix '{path.suffix}'{unreadable}: use one of {', '.join(LOG_SUFFIXES)}")
 
 
 def make_writer(path: Path, rotate_size_mb: float | None, rotate_time_s: float | None):

@@ -9,6 +9,7 @@ board says about a value is what the user sees.
 
 from __future__ import annotations
 
+import difflib
 import math
 
 from cbla.bus.wire_tables import PARAM_ROWS, ParamRow, ParamType
@@ -29,10 +30,16 @@ class ParamError(ValueError):
     pass
 
 
+def did_you_mean(word: str, choices) -> str:
+    close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
+    return f"did you mean '{close[0]}'? " if close else ""
+
+
 def param_id(name: str) -> int:
     key = name.strip().lower().replace("-", "_")
     if key not in BY_NAME:
-        raise ParamError(f"unknown parameter '{name}' (known: {', '.join(PARAMS.values())})")
+        hint = did_you_mean(key, [*BY_NAME, "telemetry_decimation"])
+        raise ParamError(f"unknown parameter '{name}' ({hint}known: {', '.join(PARAMS.values())})")
     return BY_NAME[key]
 
 
@@ -48,16 +55,20 @@ def parse_value(name: str, text) -> float:
         v = float(text)
     else:
         s = str(text).strip().lower()
-        if name in BOOL_PARAMS and s in ("true", "on", "yes"):
-            return 1.0
-        if name in BOOL_PARAMS and s in ("false", "off", "no"):
-            return 0.0
+        if name in BOOL_PARAMS:
+            if s in ("true", "on", "yes", "1"):
+                return 1.0
+            if s in ("false", "off", "no", "0"):
+                return 0.0
+            raise ParamError(f"value for {name} must be true or false, got '{text}'")
         try:
             v = decimal_float(s)
         except ValueError:
             raise ParamError(f"value for {name} is not a decimal number: '{text}'") from None
     if not math.isfinite(v):
         raise ParamError(f"value for {name} is not finite: '{text}'")
+    if name in BOOL_PARAMS and v not in (0.0, 1.0):
+        raise ParamError(f"value for {name} must be true or false, got '{text}'")
     if name in INTEGER_PARAMS and not v.is_integer():
         raise ParamError(f"value for {name} must be a whole number, got '{text}'")
     return v
@@ -69,3 +80,12 @@ def format_value(name: str, v: float) -> str:
     if name in INTEGER_PARAMS and float(v).is_integer():
         return str(int(v))
     return f"{v:.7g}"
+
+
+def json_value(name: str, v: float):
+    """A value as JSON shows it: true/false for booleans, whole numbers for integers."""
+    if name in BOOL_PARAMS:
+        return v != 0.0
+    if name in INTEGER_PARAMS and float(v).is_integer():
+        return int(v)
+    return v

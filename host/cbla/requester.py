@@ -10,7 +10,7 @@ import can
 
 import cbla.bus as cbus
 from cbla.bus import ids
-from cbla.errors import BusLost, SendError, UsageError
+from cbla.errors import BusLost, SendError, UnknownTarget, UsageError
 from cbla.records import Decoder
 from cbla.transport import bus_alive, check_host_id
 
@@ -23,6 +23,10 @@ MIN_TIMEOUT_S, MAX_TIMEOUT_S = 0.05, 60.0
 # extends the wait: a big tree is many transfers).
 CONFIG_TIMEOUT_S, CONFIG_RETRIES = 0.5, 3
 TREE_TIMEOUT_S, TREE_RETRIES = 2.0, 2
+# Every board sends a heartbeat once a second: after listening this long, the
+# boards heard are the boards on the bus, and a request to another one can
+# fail at once instead of after every retry.
+HEARD_ALL_AFTER_S = 1.3
 
 
 class Requester:
@@ -35,6 +39,7 @@ class Requester:
         self.decoder = Decoder()
         self.tids = {k: (os.getpid() + int(k)) & cbus.transfer.TRANSFER_ID_MASK for k in ids.Kind}
         self.heard_boards: set[int] = set()
+        self.started = time.monotonic()
 
     def send(self, kind: ids.Kind, board: int, message) -> None:
         try:
@@ -47,6 +52,23 @@ class Requester:
                 self.bus.send(f.to_can(), timeout=1.0)
             except can.CanError as e:
                 raise SendError(f"cannot send on the bus: {e}") from None
+
+    def absent(self, board: int) -> bool:
+        """True when `board` is surely not on the bus: other boards' heartbeats
+        have been heard for a whole heartbeat period, never one of its frames."""
+        return (
+            board != ids.BROADCAST_ID
+            and bool(self.heard_boards - {self.host_id})
+            and board not in self.heard_boards
+            and time.monotonic() - self.started >= HEARD_ALL_AFTER_S
+        )
+
+    def check_present(self, board: int) -> None:
+        if self.absent(board):
+            raise UnknownTarget(
+                f"board {board} is not on the bus: no frame of it in {time.monotonic() - self.started:.1f} s "
+                f"(boards heard: {sorted(self.heard_boards - {self.host_id})})"
+            )
 
     def receive(self, deadline: float):
         """Yields (message, record) until the deadline."""

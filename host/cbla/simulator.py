@@ -2,7 +2,8 @@
 
 The host package does not guess where a build tree is: the binary comes
 from an explicit build folder (an option such as `--build-dir`), else
-$CBLA_BUILD_DIR, else the PATH."""
+$CBLA_BUILD_DIR, else build/native/ of the current folder (`make build` run in
+the repository root makes it: what the README does), else the PATH."""
 
 from __future__ import annotations
 
@@ -16,14 +17,15 @@ from cbla.errors import SimulatorNotFound
 
 SIM_NAME = "cbla-sim"
 BUILD_DIR_ENV = "CBLA_BUILD_DIR"
+DEFAULT_BUILD_DIR = Path("build") / "native"  # relative to the current folder
 HOW_TO_POINT = (
-    f"pass --build-dir DIR or set {BUILD_DIR_ENV}=DIR (the CMake build folder; `make build` makes "
-    f"build/native), or put {SIM_NAME} on PATH"
+    f"run `make build` in the repository root and start from there (build/native/{SIM_NAME}), "
+    f"pass --build-dir DIR or set {BUILD_DIR_ENV}=DIR (the CMake build folder), or put {SIM_NAME} on PATH"
 )
 
 
 def find_simulator(build_dir: Path | str | None = None) -> Path:
-    """cbla-sim in `build_dir`, else in $CBLA_BUILD_DIR, else on PATH.
+    """cbla-sim in `build_dir`, else in $CBLA_BUILD_DIR, else in ./build/native, else on PATH.
     CMake puts it at the top of the build folder (RUNTIME_OUTPUT_DIRECTORY)."""
     chosen = build_dir if build_dir is not None else os.environ.get(BUILD_DIR_ENV) or None
     if chosen is not None:
@@ -32,6 +34,9 @@ def find_simulator(build_dir: Path | str | None = None) -> Path:
             return exe
         where = "--build-dir" if build_dir is not None else f"${BUILD_DIR_ENV}"
         raise SimulatorNotFound(f"{exe} not built ({where} is {chosen}): build it with `make build`, or {HOW_TO_POINT}")
+    here = Path.cwd() / DEFAULT_BUILD_DIR / SIM_NAME
+    if here.is_file() and os.access(here, os.X_OK):
+        return here
     found = shutil.which(SIM_NAME)
     if found is None:
         raise SimulatorNotFound(f"{SIM_NAME} not found: {HOW_TO_POINT}")

@@ -4,6 +4,11 @@ and telling a lost TCP bus from a silent one."""
 
 from __future__ import annotations
 
+import difflib
+import importlib
+import inspect
+import logging
+import re
 import socket
 from dataclasses import dataclass, field
 
@@ -60,6 +65,55 @@ def parse_bus_kwargs(items: list[str] | None) -> dict:
     return out
 
 
+# Options python-can itself handles for any interface (can.util, can.BusABC).
+GENERIC_BUS_KWARGS = ("can_filters", "receive_own_messages", "fd", "data_bitrate", "timing")
+# Taken from -c/-b, never from --bus-kwargs.
+OWN_OPTIONS = ("channel", "bitrate", "interface")
+
+
+def interface_options(interface: str) -> set[str] | None:
+    """The keyword arguments interface `interface` takes: its bus class's named
+    parameters and those its docstring documents (python-can's `:param name:`
+    style, where the rest arrive through **kwargs). None when the class cannot
+    be imported here (a missing vendor package): then nothing is checked."""
+    backend = can.interfaces.BACKENDS.get(interface)
+    if backend is None:
+        return None
+    module, cls_name = backend
+    quiet = logging.getLogger("can")
+    level = quiet.level
+    quiet.setLevel(logging.CRITICAL)  # some modules log about missing vendor libraries on import
+    try:
+        cls = getattr(importlib.import_module(module), cls_name)
+    except Exception:
+        return None
+    finally:
+        quiet.setLevel(level)
+    doc = (cls.__init__.__doc__ or "") + (cls.__doc__ or "")
+    named = {p for p in inspect.signature(cls.__init__).parameters if p not in ("self", "kwargs", "args")}
+    documented = set(re.findall(r":param\s+(?:[\w\[\], .|]+\s+)?(\w+)\s*:", doc)) - {"kwargs", "args"}
+    return (named | documented | set(GENERIC_BUS_KWARGS)) - set(OWN_OPTIONS)
+
+
+def check_bus_kwargs(interface: str, kwargs: dict) -> None:
+    """Refuses --bus-kwargs the interface does not take (python-can would
+    ignore most of them silently), naming the ones it does."""
+    for k in kwargs:
+        if k in OWN_OPTIONS:
+            raise InterfaceError(f"--bus-kwargs {k}=...: give it with -{k[0]}/--{k} instead")
+    valid = interface_options(interface)
+    if valid is None:
+        return
+    unknown = sorted(set(kwargs) - valid)
+    if unknown:
+        close = difflib.get_close_matches(unknown[0], sorted(valid), n=1, cutoff=0.6)
+        hint = f" (did you mean '{close[0]}'?)" if close else ""
+        raise InterfaceError(
+            f"interface '{interface}' takes no option {', '.join(unknown)}{hint}; "
+            f"its options: {', '.join(sorted(valid))}"
+        )
+
+
 def _probe_tcp(host: str, port: int) -> None:
     """python-can's socketcand client retries a refused connect for 10 s with
     a warning per attempt; probe once so the user gets a clear, fast error."""
@@ -80,6 +134,7 @@ def open_bus(opts: BusOptions) -> can.BusABC:
             f"unknown interface '{opts.interface}' "
             f"(python-can knows: {', '.join(sorted(can.interfaces.VALID_INTERFACES))})"
         )
+    check_bus_kwargs(opts.interface, kwargs)
     if opts.interface == "socketcand":
         kwargs.setdefault("host", SOCKETCAND_HOST)
         kwargs.setdefault("port", SOCKETCAND_PORT)

@@ -4,20 +4,48 @@ or read the latest complete dump from a recording, print it as a rich Tree."""
 from __future__ import annotations
 
 import json
+import math
 import time
 from pathlib import Path
 
 from rich.console import Console
+from rich.markup import escape
 from rich.tree import Tree
 
 from cbla.bus import ids
 from cbla.bus.proto import pb
 from cbla.config import check_target
 from cbla.errors import BoardTimeout, HostIdInUse, RecordingError
+from cbla.records import node_name
 from cbla.requester import Requester
 from cbla.transport import open_bus
 
 NONE = 255
+# The node's variables as the board names them (firmware/lib/board/src/nodes.cpp):
+# S(t) first (a board without neighbours, or experiment 1, has fewer), then M(t).
+PROTOCELL_S = ("ambient_light", "ir", "ir_neighbours")
+TENTACLE_S = ("accel_x", "accel_y", "accel_z", "ir", "ir_neighbours")
+MOTOR = ("led_duty", "motion")
+TENTACLE_ACTIONS = ("rest", "left", "right", "centre")
+
+
+def sm_names(node: int, regions: list[dict]) -> list[str]:
+    """Names of SM = S(t) + M(t): |S| from a leaf's model, |S| x (|S| + 1 + 1) coefficients."""
+    sensors = PROTOCELL_S if node == 0 else TENTACLE_S
+    n = len(sensors)
+    for r in regions:
+        co = len(r.get("coefficients", []))
+        if r.get("is_leaf") and co:
+            s = round(math.sqrt(co + 1) - 1)  # co = s * (s + 2)
+            if s * (s + 2) == co and 1 <= s <= len(sensors):
+                n = s
+                break
+    return [*sensors[:n], MOTOR[0 if node == 0 else 1]]
+
+
+def features(names: list[str]) -> int:
+    """Coefficients per output of a leaf's model: one per SM input and the intercept."""
+    return len(names) + 1
 
 
 class Dumps:
@@ -58,6 +86,7 @@ def request_tree(req: Requester, board: int, node: int, timeout: float, retries:
         req.send(ids.Kind.TREE_REQUEST, board, pb.TreeRequest(node=node))
         deadline = time.monotonic() + timeout
         for _m, rec in req.receive(deadline):
+            req.check_present(board)
             if rec["kind"] != "tree_region" or rec["source"] != board or rec["destination"] != req.host_id:
                 continue
             if int(rec["message"].get("node", 0)) != node:
@@ -103,7 +132,7 @@ def tree_from_recording(path: Path, board: int, node: int) -> dict:
     return latest
 
 
-def _label(r: dict) -> str:
+def _label(r: dict, names: list[str]) -> str:
     rid = r.get("region_id", 0)
     base = (
         f"[bold]region {rid}[/bold]  exemplars {r.get('exemplar_count', 0)}  "
@@ -112,15 +141,29 @@ def _label(r: dict) -> str:
     )
     if r.get("is_leaf"):
         co = r.get("coefficients", [])
+        n = int(r.get("exemplar_count", 0))
+        if n < features(names):
+            # Fewer exemplars than model inputs: the ridge keeps the solve finite, not meaningful.
+            return (
+                base
+                + f"  [green]leaf[/green] [yellow]under-determined ({n} exemplars < {features(names)} inputs)[/yellow]"
+            )
         shown = ", ".join(f"{float(c):.3g}" for c in co[:9]) + (" …" if len(co) > 9 else "")
         return base + f"  [green]leaf[/green] model [{len(co)} coeffs: {shown}]"
-    return base + f"  [cyan]split SM[{r.get('split_dim', 0)}] <= {float(r.get('split_value', 0)):.4g}[/cyan]"
+    dim = int(r.get("split_dim", 0))
+    var = names[dim] if 0 <= dim < len(names) else f"SM[{dim}]"
+    return base + f"  [cyan]split {var} (SM[{dim}]) <= {float(r.get('split_value', 0)):.4g}[/cyan]"
 
 
 def render(dump: dict) -> Tree:
     by_id = {int(r.get("region_id", 0)): r for r in dump["regions"]}
     root = next((r for r in dump["regions"] if int(r.get("parent", NONE)) == NONE), dump["regions"][0])
-    top = Tree(f"board {dump['board']} node {dump['node']}  dump {dump['dump_id']}  {len(by_id)} regions")
+    node = int(dump["node"])
+    names = sm_names(node, dump["regions"])
+    top = Tree(
+        f"board {dump['board']} {node_name(node)} (node {node})  dump {dump['dump_id']}  {len(by_id)} regions  "
+        + escape(f"SM = [{', '.join(names)}]")
+    )
     seen: set[int] = set()
 
     def add(parent: Tree, r: dict):
@@ -129,7 +172,7 @@ def render(dump: dict) -> Tree:
             parent.add(f"[red]region {rid} repeated[/red]")
             return
         seen.add(rid)
-        branch = parent.add(_label(r))
+        branch = parent.add(_label(r, names))
         if not r.get("is_leaf"):
             for side in ("left", "right"):
                 cid = int(r.get(side, NONE))
@@ -142,6 +185,27 @@ def render(dump: dict) -> Tree:
     return top
 
 
+def dump_json(dump: dict) -> dict:
+    """The dump as `--json` writes it: "none" links as null, the SM names, and
+    under-determined leaves marked."""
+    names = sm_names(int(dump["node"]), dump["regions"])
+    regions = []
+    for r in dump["regions"]:
+        out = dict(r)
+        for k in ("parent", "left", "right"):
+            if int(out.get(k, NONE)) == NONE:
+                out[k] = None
+        if out.get("is_leaf"):
+            out["under_determined"] = int(out.get("exemplar_count", 0)) < features(names)
+            out.pop("split_dim", None)
+            out.pop("split_value", None)
+        else:
+            dim = int(out.get("split_dim", 0))
+            out["split_variable"] = names[dim] if 0 <= dim < len(names) else None
+        regions.append(out)
+    return {**dump, "inputs": names, "regions": regions}
+
+
 def run_tree(
     opts, board: int, node: int, json_out: Path | None, from_log: Path | None, timeout: float, retries: int
 ) -> None:
@@ -149,4 +213,4 @@ def run_tree(
     Console().print(render(dump))
     if json_out:
         json_out.parent.mkdir(parents=True, exist_ok=True)
-        json_out.write_text(json.dumps(dump, indent=1), encoding="utf-8")
+        json_out.write_text(json.dumps(dump_json(dump), indent=1), encoding="utf-8")

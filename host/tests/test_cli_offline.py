@@ -77,7 +77,7 @@ def test_unknown_parameter_and_node_are_refused_before_the_bus():
     p = cli("--bus-kwargs", f"port={port}", "config", "set", "1", "0", "warp=9")
     assert p.returncode == EXIT_UNKNOWN
     p = cli("--bus-kwargs", f"port={port}", "config", "get", "1", "7")
-    assert p.returncode == EXIT_UNKNOWN and "node index" in p.stderr
+    assert p.returncode == EXIT_UNKNOWN and "node must be 0..3" in p.stderr
     p = cli("--bus-kwargs", f"port={port}", "tree", "200", "0")
     assert p.returncode == EXIT_UNKNOWN and "board id" in p.stderr
 

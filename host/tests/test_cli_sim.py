@@ -167,6 +167,10 @@ def test_tree_fetch(sim):
     assert len(dump["regions"]) == dump["regions"][0]["region_count"]
     assert [r["region_index"] for r in dump["regions"]] == list(range(len(dump["regions"])))
     assert "region 0" in p.stdout
+    assert "SM = [ambient_light, ir, led_duty]" in p.stdout  # exp2: one board, no neighbours
+    # A Tentacle has had a handful of 12.5 s steps: fewer exemplars than its model has inputs.
+    young = cli(*sim.args(), "tree", board, "tentacle1", check_rc=EXIT_OK)
+    assert "under-determined" in young.stdout and "coeffs" not in young.stdout, young.stdout
     # the same dump, read back from the recording made meanwhile
     again = sim.tmp / "tree_from_log.json"
     cli("tree", board, 0, "--from", sim.tmp / "with_tree.asc", "--json", again, check_rc=EXIT_OK)
@@ -261,15 +265,19 @@ def test_tree_agrees_with_the_simulator_snapshot(sim):
         rid = r["region_id"]
         assert rid in final, f"region {rid} missing from the snapshot"
         s = final[rid]
-        parent = r.get("parent", 255)
-        assert (s["parent"] is None) == (parent == 255)
-        if s["parent"] is not None:
-            assert s["parent"] == parent
+        assert s["parent"] == r["parent"]  # the root's parent is none (null) in both
         if not r.get("is_leaf"):
             assert not s["leaf"]
             assert (s["left"], s["right"], s["split_dim"]) == (r["left"], r["right"], r["split_dim"])
             assert math.isclose(s["split_value"], r["split_value"], rel_tol=1e-6, abs_tol=1e-7)
     assert len(final) >= len(dump["regions"])
+    # The host names the dump's variables as the board does (the snapshot's `inputs`).
+    assert dump["inputs"] == snap["inputs"]
+    for r in dump["regions"]:
+        if r["is_leaf"]:
+            assert r["under_determined"] == (r["exemplar_count"] < len(snap["inputs"]) + 1)
+        else:
+            assert r["split_variable"] == snap["inputs"][r["split_dim"]]
 
 
 def test_plot_a_bus_recording_of_the_simulator(sim):

@@ -152,6 +152,7 @@ def fake_sim(folder, status: int):
 
 def test_cbla_sim_from_the_option_the_environment_or_path(tmp_path, monkeypatch):
     monkeypatch.delenv(simulator.BUILD_DIR_ENV, raising=False)
+    monkeypatch.chdir(tmp_path)  # no build/native here
     monkeypatch.setenv("PATH", str(tmp_path / "empty"))
     with pytest.raises(errors.SimulatorNotFound) as e:
         simulator.find_simulator()
@@ -160,6 +161,9 @@ def test_cbla_sim_from_the_option_the_environment_or_path(tmp_path, monkeypatch)
     on_path = fake_sim(tmp_path / "bin", 0)
     monkeypatch.setenv("PATH", str(on_path.parent))
     assert simulator.find_simulator() == on_path
+    # build/native of the current folder (the repository root) comes before PATH.
+    root_build = fake_sim(tmp_path / "build" / "native", 0)
+    assert simulator.find_simulator() == root_build
     built = fake_sim(tmp_path / "build", 0)
     monkeypatch.setenv(simulator.BUILD_DIR_ENV, str(built.parent))
     assert simulator.find_simulator() == built
@@ -175,6 +179,7 @@ def test_cbla_sim_from_the_option_the_environment_or_path(tmp_path, monkeypatch)
 
 def test_cbla_sim_runs_the_binary_and_passes_its_status(tmp_path, monkeypatch, capfd):
     monkeypatch.delenv(simulator.BUILD_DIR_ENV, raising=False)
+    monkeypatch.chdir(tmp_path)
     exe = fake_sim(tmp_path / "build", 4)
     assert main(["sim", "--build-dir", str(exe.parent), "exp2", "--out", "run"]) == 4
     assert "fake sim: exp2 --out run" in capfd.readouterr().out

@@ -211,10 +211,21 @@ json summary_json(const SummaryInput& in) {
 }
 
 void print_wake_order(const json& summary) {
+  const double end_s = summary.contains("duration_s") ? summary["duration_s"].get<double>() : 0.0;
   for (const json& w : summary["wake_order"]) {
     const json& per = w["left_idle_at_s"];
-    std::printf("occupant %zu enters at %.1f s; boards leave idle in this order:\n", w["occupant"].get<size_t>() + 1,
-                w["enter_s"].get<double>());
+    const size_t occupant = w["occupant"].get<size_t>() + 1;
+    const double enter_s = w["enter_s"].get<double>();
+    if (w["board_order"].empty()) {
+      // Stopped before the occupant came (Ctrl-C), or nobody woke: say so, not an empty list.
+      if (enter_s >= end_s)
+        std::printf("occupant %zu would enter at %.1f s: the run ended at %.1f s\n", occupant, enter_s, end_s);
+      else
+        std::printf("occupant %zu enters at %.1f s; no board left idle before the run ended at %.1f s\n", occupant,
+                    enter_s, end_s);
+      continue;
+    }
+    std::printf("occupant %zu enters at %.1f s; boards leave idle in this order:\n", occupant, enter_s);
     for (const json& id : w["board_order"]) {
       const int board_id = id.get<int>();
       std::printf("  board %d at %.1f s:", board_id, per[std::to_string(board_id) + "/protocell"].get<double>());
