@@ -31,7 +31,8 @@ test: setup
 bench: build
 	@bash tools/bench.sh $(BUILD)
 
-demo: build
+# Installs and builds only what the demo runs (tools/setup.sh --demo, cbla-sim).
+demo:
 	@bash tools/demo.sh $(BUILD)
 
 target: setup

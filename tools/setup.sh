@@ -7,15 +7,24 @@
 #   - Python packages into the project virtual environment .venv/, with
 #     PlatformIO Core and the SCons it runs (tools/pio.sh supplies the rest).
 # Idempotent: a second run only checks.
+#
+#   tools/setup.sh          everything (build, tests, lint, PlatformIO)
+#   tools/setup.sh --demo   only what `make demo` runs: the simulator's build
+#                           and the host package without its test/lint tools
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$PWD
+DEMO=0
+[[ "${1:-}" == "--demo" ]] && DEMO=1
 
-APT_PACKAGES=(cmake ninja-build g++ make libgtest-dev googletest
+# What building cbla-sim and drawing the figures need.
+DEMO_APT_PACKAGES=(cmake ninja-build g++ make libgtest-dev googletest nanopb protobuf-compiler
+  python3-venv xz-utils nlohmann-json3-dev libeigen3-dev fonts-dejavu-core)
+APT_PACKAGES=("${DEMO_APT_PACKAGES[@]}"
   gcc-arm-none-eabi libnewlib-arm-none-eabi libstdc++-arm-none-eabi-newlib
-  qemu-system-arm nanopb protobuf-compiler clang libclang-rt-14-dev cppcheck clang-tidy clang-format
-  python3-venv xz-utils nlohmann-json3-dev libeigen3-dev
-  chromium chromium-driver fonts-dejavu-core)  # headless browser + WebDriver for the `cbla web` tests
+  qemu-system-arm clang libclang-rt-14-dev cppcheck clang-tidy clang-format
+  chromium chromium-driver)  # headless browser + WebDriver for the `cbla web` tests
+((DEMO)) && APT_PACKAGES=("${DEMO_APT_PACKAGES[@]}")
 
 missing=()
 for p in "${APT_PACKAGES[@]}"; do
@@ -60,8 +69,17 @@ fi
 if [[ ! -x $ROOT/.venv/bin/python ]]; then
   python3 -m venv "$ROOT/.venv"
 fi
-stamp=$ROOT/.venv/.cbla-installed
-if [[ ! -f $stamp || host/pyproject.toml -nt $stamp ]]; then
+stamp=$ROOT/.venv/.cbla-installed            # host[test,dev]
+demo_stamp=$ROOT/.venv/.cbla-installed-demo  # host alone (make demo)
+fresh() { [[ -f $1 && ! host/pyproject.toml -nt $1 ]]; }
+if ((DEMO)); then
+  if ! fresh "$stamp" && ! fresh "$demo_stamp"; then
+    "$ROOT/.venv/bin/pip" install -q --disable-pip-version-check -e host
+    touch "$demo_stamp"
+  fi
+  exit 0  # no PlatformIO, no test or lint tools
+fi
+if ! fresh "$stamp"; then
   "$ROOT/.venv/bin/pip" install -q --upgrade pip >/dev/null
   "$ROOT/.venv/bin/pip" install -q -e "host[test,dev]"  # dev: ruff, mypy (tools/lint.sh)
   touch "$stamp"
