@@ -7,6 +7,7 @@
 #   make lint    cppcheck + clang-tidy (firmware), ruff + mypy (host), clang-format +
 #                ruff format (all C++ and Python), generated wire tables vs proto/
 BUILD     ?= build/native
+DEMO_BUILD ?= build/demo
 ARM_BUILD ?= build/arm
 FUZZ_SECONDS ?= 60
 JOBS ?= $(shell nproc)
@@ -31,9 +32,10 @@ test: setup
 bench: build
 	@bash tools/bench.sh $(BUILD)
 
-# Installs and builds only what the demo runs (tools/setup.sh --demo, cbla-sim).
+# Installs and builds only what the demo runs (tools/setup.sh --demo, cbla-sim
+# in its own build folder).
 demo:
-	@bash tools/demo.sh $(BUILD)
+	@bash tools/demo.sh $(DEMO_BUILD)
 
 target: setup
 	@bash tools/target.sh $(ARM_BUILD)
@@ -42,4 +44,4 @@ fuzz: setup
 	@bash tools/fuzz.sh $(FUZZ_SECONDS)
 
 clean:
-	rm -rf build/native build/arm build/fuzz
+	rm -rf build/native build/demo build/arm build/fuzz

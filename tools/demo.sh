@@ -1,10 +1,13 @@
 #!/usr/bin/env bash
 # Demo: run experiment 2 in the simulator and draw its figures, installing and
 # building only what that needs. Says what each phase does and how long it took.
-#   tools/demo.sh [BUILD_DIR]      (default build/native)
+#   tools/demo.sh [BUILD_DIR]      (default build/demo)
+# The demo has its own build folder, compiled without debug information at
+# -O1: a third less compile time than `make build`'s RelWithDebInfo, and the
+# same run (the simulator's results do not depend on the optimisation level).
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
-build="${1:-$root/build/native}"
+build="${1:-$root/build/demo}"
 cd "$root"
 start=$SECONDS
 phase_start=$SECONDS
@@ -19,7 +22,8 @@ bash tools/setup.sh --demo
 done_phase
 
 phase 2/4 "build: cbla-sim only (the simulator and the board code it runs), in $build"
-cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo >/dev/null
+cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release \
+  -DCMAKE_CXX_FLAGS_RELEASE="-O1 -DNDEBUG" -DCMAKE_C_FLAGS_RELEASE="-O1 -DNDEBUG" >/dev/null
 # Progress every 10 compile steps; the whole output goes to a log, shown if it fails.
 log="$build/demo-build.log"
 if ! cmake --build "$build" --target cbla-sim -j "$(nproc)" 2>&1 | tee "$log" |

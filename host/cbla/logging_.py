@@ -26,6 +26,14 @@ from cbla.transport import bus_alive, open_bus
 LOG_SUFFIXES = (".blf", ".asc", ".log", ".csv", ".db", ".trc", ".mf4")
 
 
+# One clock for a recording (docs/host.md, "Time"): `cbla log` stamps every
+# frame with the host's wall clock when it arrives (whatever the adapter's own
+# timestamps are: simulated time over socketcand, time since open on slcan),
+# so every format keeps a real date; everything that reads a recording back
+# (decode, plot, tree --from, the .jsonl) counts seconds since its first frame.
+CLOCK_NOTE = "time: s since the recording's first frame (host clock)"
+
+
 def jsonl_path_for(path: Path) -> Path:
     return path.with_name(path.name + ".jsonl")
 
@@ -140,6 +148,7 @@ def run_log(
     decoder = Decoder()
     stats = Stats()
     jpath = jsonl or jsonl_path_for(out)
+    first_frame_at: float | None = None
     try:
         writer = make_writer(out, rotate_size, rotate_time)
         jf = open(jpath, "w", encoding="utf-8")
@@ -170,11 +179,15 @@ def run_log(
                             bus_lost = True
                             break
                 else:
+                    msg.timestamp = time.time()  # the recording's clock (CLOCK_NOTE)
+                    if first_frame_at is None:
+                        first_frame_at = msg.timestamp
                     writer(msg)
                     stats.frame(now)
                     out_rec = decoder.push(msg)
                     if out_rec is not None:
                         _, rec = out_rec
+                        rec["timestamp"] = round(rec["timestamp"] - first_frame_at, 6)
                         if rec["kind"] == "heartbeat":
                             stats.boards[rec["source"]] = rec["message"]
                         elif rec["kind"] == "step_telemetry":
@@ -202,7 +215,8 @@ def run_log(
     c = decoder.rx.counters
     err.print(
         f"recorded {stats.frames} frames, {stats.messages} messages from boards {sorted(stats.boards)} "
-        f"to {out} and {jpath}; dropped {c.dropped} ({stop['why'] or 'duration reached'})"
+        f"to {out} and {jpath}; dropped {c.dropped} ({stop['why'] or 'duration reached'}); "
+        f"{out.name} holds host wall-clock times, {jpath.name} and every reader {CLOCK_NOTE}"
     )
     if bus_lost:
         raise BusLost(f"{stop['why']} (output flushed and closed)")
@@ -220,10 +234,16 @@ def iter_frames(path: Path):
     except Exception as e:  # the readers raise many types on garbage
         raise RecordingError(f"{path}: cannot read recording: {e}") from None
     n = 0
+    first: float | None = None
     try:
         with reader:
             for msg in reader:
                 n += 1
+                # Every format, its own time base (a date in .blf and .asc, epoch seconds in .log
+                # and .csv, the adapter's clock elsewhere): rebased to the first frame (CLOCK_NOTE).
+                if first is None:
+                    first = float(msg.timestamp)
+                msg.timestamp = round(float(msg.timestamp) - first, 6)
                 yield msg
     except CblaError:
         raise
@@ -322,5 +342,5 @@ def run_decode(path: Path, fmt: str | None, out: Path | None, kinds: list[str] |
     dropped = sum(v for k, v in counters.items() if k not in ("frames", "transfers", "ignored", "discarded"))
     Console(stderr=True).print(
         f"decoded {n} messages from {counters.get('frames', '?')} frames"
-        f"{'' if not counters else f', dropped {dropped}'}"
+        f"{'' if not counters else f', dropped {dropped}'}; {CLOCK_NOTE}"
     )

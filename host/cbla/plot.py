@@ -50,7 +50,8 @@ def telemetry_rows(records) -> list[dict]:
         s = m.get("s", [])
         mm = m.get("m", [])
         row = {
-            "t": float(m.get("t_ms", 0)) / 1000.0,
+            # The recording's clock, one for every board (each board's t_ms is its own uptime).
+            "t": float(rec["timestamp"]),
             "board": rec["source"],
             "node": node_name(int(m.get("node", 0))),
             "step": m.get("step", 0),
@@ -70,7 +71,7 @@ def telemetry_rows(records) -> list[dict]:
 
 def recording_to_run(path: Path, run_dir: Path) -> Path:
     """Writes steps.csv (+ a minimal summary.json) from a recording's telemetry."""
-    from cbla.logging_ import iter_records
+    from cbla.logging_ import CLOCK_NOTE, iter_records
 
     rows = telemetry_rows(iter_records(path))
     if not rows:
@@ -82,7 +83,8 @@ def recording_to_run(path: Path, run_dir: Path) -> Path:
         w.writerows(rows)
     boards = sorted({r["board"] for r in rows})
     (run_dir / "summary.json").write_text(
-        json.dumps({"source": str(path), "boards": boards, "steps": len(rows)}), encoding="utf-8"
+        json.dumps({"source": str(path), "boards": boards, "steps": len(rows), "clock": CLOCK_NOTE}),
+        encoding="utf-8",
     )
     return run_dir
 
