@@ -413,6 +413,10 @@ def build_parser() -> argparse.ArgumentParser:
                            (401 without). Without --allow-config configuration answers 403. A --bind other than
                            loopback makes every request need the token, configuration or not.
 
+                           A lost bus (an unplugged adapter, a restarted simulator) is opened again with
+                           back-off (0.5 s, doubling up to 5 s); the page says so meanwhile. --replay FILE plays a
+                           recording into the page instead of a bus.
+
                            Example (the simulator, from the repository root):
                              $ cbla sim row4 --out run --realtime --socketcand 127.0.0.1:29536 &
                              $ cbla --bus-kwargs host=127.0.0.1 port=29536 web --layout scenarios/row4.json"""),
@@ -468,6 +472,20 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"a board unheard this long is shown as stale (default {w.STALE_AFTER_S:g} s; heartbeats come every 1 s)",
     )
     s.add_argument("--open", dest="open_browser", action="store_true", help="also open the page in a browser")
+    s.add_argument(
+        "--replay",
+        type=Path,
+        metavar="FILE",
+        help="play a recording (any python-can format, e.g. from `cbla log` or the page's download) into "
+        "the page at its recorded pace instead of reading a bus: post-mortems, demos without a simulator",
+    )
+    s.add_argument(
+        "--speed",
+        type=_number(float, "a number", lambda v: 0.1 <= v <= 100, "0.1..100"),
+        default=1.0,
+        metavar="X",
+        help="--replay: play X times faster than recorded (default 1)",
+    )
 
     s = sub.add_parser(
         "sim",
@@ -597,6 +615,8 @@ def run_on_bus(args, opts: BusOptions) -> None:
             args.push_interval,
             args.stale_after,
             args.open_browser,
+            args.replay,
+            args.speed,
         )
     elif cmd == "tree":
         from cbla.tree import run_tree

@@ -30,7 +30,7 @@ M_LABEL = {"protocell": "LED duty (%)"}
 # A Tentacle's actions M = 0..3 (firmware/lib/board/src/nodes.cpp).
 TENTACLE_ACTIONS = ("rest", "left", "right", "centre")
 IDLE_COLOUR = "0.85"
-ENTRY_STYLE = {"color": "k", "ls": "--", "lw": 0.8}
+ENTRY_COLOUR, ENTRY_LINE, ENTRY_WIDTH = "k", "--", 0.8
 # Multi-board runs: one set of figures per board (files *_board<N>.png), each
 # as tall as one board's; no figure grows with the number of boards.
 MAX_LEGEND_REGIONS = 12
@@ -160,7 +160,7 @@ def _legend(ax, regions: list[int], entries, idle: bool) -> None:
         handles.append(plt.Rectangle((0, 0), 1, 1, color=IDLE_COLOUR))
         labels.append("idle")
     if entries:
-        handles.append(plt.Line2D([], [], **ENTRY_STYLE))
+        handles.append(plt.Line2D([], [], color=ENTRY_COLOUR, ls=ENTRY_LINE, lw=ENTRY_WIDTH))
         labels.append("person enters")
     if handles:
         ax.legend(handles, labels, fontsize=6, markerscale=3, loc="upper right", ncol=2)
@@ -168,7 +168,7 @@ def _legend(ax, regions: list[int], entries, idle: bool) -> None:
 
 def _mark_entries(ax, entries):
     for e in entries:
-        ax.axvline(e, **ENTRY_STYLE)
+        ax.axvline(e, color=ENTRY_COLOUR, ls=ENTRY_LINE, lw=ENTRY_WIDTH)
 
 
 def _action_axis(ax, node: str) -> None:

@@ -152,8 +152,10 @@ def test_web_node_rests_then_wakes_after_the_entry(live):
     lv.seen["bus_fps"] = float(lv.driver.find_element(By.ID, "bus-fps").text)
     lv.seen["bus_load"] = float(lv.driver.find_element(By.ID, "bus-load").text)
     # the charts carry what the page has heard: action value and mean error lines
-    assert js(lv, "return document.querySelectorAll('svg.chart polyline.line-av').length") == charts
-    assert js(lv, "return document.querySelectorAll('svg.chart polyline.line-me').length") == charts
+    # one action-value line per chart: a polyline, or held dots for a node with few steps yet
+    lines = "svg.chart polyline.line-av, svg.chart path.line-av.held"
+    assert js(lv, f"return document.querySelectorAll('{lines}').length") == charts
+    assert js(lv, f"return document.querySelectorAll('{lines.replace('-av', '-me')}').length") == charts
     stats = js(lv, "return window.cblaStats")
     assert stats["updates"] > 20
     assert max(stats["latencyMs"][-20:]) < 1000  # the page is less than a second behind the bus
@@ -184,12 +186,14 @@ def assert_tree_shown_equals(shown: dict, dump: dict) -> None:
         assert math.isclose(val, r["action_value"], rel_tol=5e-4, abs_tol=1e-9), (val, r)
         assert s["leaf"] == bool(r["is_leaf"])
         if r["is_leaf"]:
-            assert s["text"][3] == f"leaf, {len(r['coefficients'])} coefficients"
+            want = "leaf, under-determined" if r["under_determined"] else f"leaf, {len(r['coefficients'])} coefficients"
+            assert s["text"][3] == want
         else:
-            m = re.fullmatch(r"SM\[(\d+)\] ≤ (\S+)", s["text"][3])
+            # the split by its variable's name, as `cbla tree` names it
+            m = re.fullmatch(r"(\S+) ≤ (\S+)", s["text"][3])
             assert m, s["text"][3]
-            dim, cut = m.groups()
-            assert int(dim) == r["split_dim"]
+            name, cut = m.groups()
+            assert name == r["split_variable"] == dump["inputs"][r["split_dim"]]
             assert math.isclose(float(cut), r["split_value"], rel_tol=5e-4, abs_tol=1e-9)
 
 
@@ -241,6 +245,9 @@ def test_web_refused_config_shows_the_boards_reason(live):
     shown = wait_for(lambda: len(v := config_inputs(lv, 2, 1)) == 20 and v, 10, message="20 parameters on the page")
     before = cli_json(lv, "config", "get", "2", "1", "--json")
     for k, v in before["values"].items():
+        if isinstance(v, bool):  # booleans as true/false on the page and in the CLI's JSON
+            assert shown[k] == ("true" if v else "false"), k
+            continue
         assert math.isclose(float(shown[k]), v, rel_tol=5e-4, abs_tol=1e-9), k
     set_input(lv, "split_threshold", "1")
     lv.driver.find_element(By.ID, "config-apply").click()

@@ -14,3 +14,8 @@ PUSH_INTERVAL_S, MIN_PUSH_INTERVAL_S, MAX_PUSH_INTERVAL_S = 0.25, 0.05, 1.0
 STALE_AFTER_S = 3.0
 # Extra tries of the page's TreeRequest (one fewer than `cbla tree`'s default).
 TREE_RETRIES = 1
+
+# A lost bus is opened again after RECONNECT_FIRST_S, then twice as long after
+# every failed try, up to RECONNECT_MAX_S between tries.
+RECONNECT_FIRST_S = 0.5
+RECONNECT_MAX_S = 5.0

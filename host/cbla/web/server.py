@@ -52,6 +52,7 @@ from cbla.errors import (
     BusLost,
     CblaError,
     ListenError,
+    RecordingError,
     ReplyRejected,
     UnknownTarget,
     UsageError,
@@ -200,8 +201,13 @@ class WebApp:
         request_retries: int = CONFIG_RETRIES,
         tree_timeout: float = TREE_TIMEOUT_S,
         tree_retries: int = options.TREE_RETRIES,
+        reopen=None,
+        replay: str | None = None,
     ):
         self.bus = bus
+        # Opens the bus again after it was lost (None: a lost bus stays lost).
+        self.reopen = reopen
+        self.replay = replay  # the recording played into the page, or None for a live bus
         self.view = view
         self.access = access
         self.host_id = host_id
@@ -238,19 +244,29 @@ class WebApp:
         self.reader.start()
 
     def _read_bus(self) -> None:
+        while not self.stop.is_set():
+            why = self._read_until_lost()
+            if why is None:
+                return  # stopped
+            self._lost(why)
+            if self.reopen is None or not self._reconnect(why):
+                return
+
+    def _read_until_lost(self) -> str | None:
+        """Feeds the view until the bus goes; why it went, or None when stopped."""
         last_check = time.monotonic()
         while not self.stop.is_set():
             try:
                 msg = self.bus.recv(timeout=0.2)
             except can.CanError as e:
-                self._lost(str(e))
-                return
+                return str(e)
             if msg is None:
+                if getattr(self.bus, "finished", False):
+                    return f"end of the recording ({self.view.frames_total} frames replayed)"
                 if time.monotonic() - last_check > 0.5:
                     last_check = time.monotonic()
                     if not bus_alive(self.bus):
-                        self._lost("the server closed the connection")
-                        return
+                        return "the server closed the connection"
                 continue
             try:
                 self.view.on_frame(msg)
@@ -262,14 +278,44 @@ class WebApp:
                         file=sys.stderr,
                         flush=True,
                     )
+        return None
+
+    def _reconnect(self, why: str) -> bool:
+        """Opens the bus again, waiting RECONNECT_FIRST_S, then twice as long
+        after every failure up to RECONNECT_MAX_S. True once it is back."""
+        try:
+            self.bus.shutdown()
+        except Exception:  # the old connection is gone already
+            pass
+        delay = options.RECONNECT_FIRST_S
+        while not self.stop.is_set():
+            self.view.next_try_t = self.view.now() + delay
+            if self.stop.wait(delay):
+                return False
+            try:
+                bus = self.reopen()
+            except CblaError as e:
+                self.view.bus_lost = f"{why}; retrying: {e}"
+                delay = min(delay * 2.0, options.RECONNECT_MAX_S)
+                continue
+            self.bus = bus
+            self.view.next_try_t = None
+            self.view.bus_lost = None
+            self.view.reconnects += 1
+            print(f"cbla web: bus back (reconnect {self.view.reconnects})", file=sys.stderr, flush=True)
+            return True
+        return False
 
     def _lost(self, why: str) -> None:
         self.view.bus_lost = why
-        print(f"cbla web: bus lost: {why}; the page shows it, Ctrl-C to stop", file=sys.stderr, flush=True)
+        then = "reconnecting with back-off" if self.reopen is not None else "the page shows it"
+        print(f"cbla web: bus lost: {why}; {then}, Ctrl-C to stop", file=sys.stderr, flush=True)
 
     def _request(self, board: int, node: int, work):
         """Runs `work(requester)` for one board, in a worker thread."""
         C.check_target(board, node)
+        if self.replay is not None:
+            raise UsageError(f"this page replays {self.replay}: there is no bus to ask")
         if self.view.bus_lost:
             raise BusLost(f"bus lost: {self.view.bus_lost}")
         lock = self.board_locks[board]
@@ -305,6 +351,9 @@ class WebApp:
                 "push_interval_s": self.push_interval,
                 "stale_after_s": self.stale_after,
                 "host_id": self.host_id,
+                "replay": self.replay,
+                "reconnect_first_s": options.RECONNECT_FIRST_S,
+                "reconnect_max_s": options.RECONNECT_MAX_S,
             }
         )
 
@@ -415,6 +464,46 @@ class WebApp:
         return self._json({"error": str(e)}, status)
 
 
+class ReplayBus(can.BusABC):
+    """A recording played back in real time (`cbla web --replay`): frames come
+    out at their recorded pace (times `speed`); nothing can be sent."""
+
+    def __init__(self, path: Path, speed: float = 1.0):
+        from cbla.logging_ import iter_frames
+
+        self.path = path
+        self.speed = speed
+        self.finished = False
+        self._frames = iter_frames(path)  # RecordingError for a file it cannot read
+        self._first = next(self._frames, None)
+        if self._first is None:
+            raise RecordingError(f"{path}: no frames to replay")
+        self._pending: can.Message | None = self._first
+        self._start = time.monotonic()
+        super().__init__(channel="replay")
+
+    def _recv_internal(self, timeout):
+        if self._pending is None:
+            self._pending = next(self._frames, None)
+            if self._pending is None:
+                self.finished = True
+                time.sleep(min(timeout or 0.0, 0.2))
+                return None, False
+        due = self._start + float(self._pending.timestamp) / self.speed
+        wait = due - time.monotonic()
+        if timeout is not None and wait > timeout:
+            time.sleep(max(timeout, 0.0))
+            return None, False
+        if wait > 0:
+            time.sleep(wait)
+        msg, self._pending = self._pending, None
+        msg.timestamp = time.time()  # heard now, as a live frame
+        return msg, False
+
+    def send(self, msg, timeout=None):
+        raise can.CanOperationError(f"a replay of {self.path} cannot send")
+
+
 def listen_socket(bind: str, port: int) -> socket.socket:
     """The page's listening socket, opened here so that a busy port or a bad
     address is a clear error before anything else starts."""
@@ -439,6 +528,8 @@ def run_web(
     push_interval: float,
     stale_after: float,
     open_browser: bool,
+    replay: Path | None = None,
+    speed: float = 1.0,
 ) -> None:
     import uvicorn
 
@@ -448,12 +539,24 @@ def run_web(
     access = Access(allow_config, bind)
     sock = listen_socket(bind, port)
     try:
-        bus = open_bus(opts)
+        bus = ReplayBus(replay, speed) if replay is not None else open_bus(opts)
     except CblaError:
         sock.close()
         raise
     view = LiveView(bitrate=opts.bitrate, keep_frames=keep_frames, host_id=opts.host_id)
-    web = WebApp(bus, view, access, opts.host_id, positions, push_interval, stale_after)
+    if replay is not None:
+        view.source = f"replay of {replay.name}"
+    web = WebApp(
+        bus,
+        view,
+        access,
+        opts.host_id,
+        positions,
+        push_interval,
+        stale_after,
+        reopen=None if replay is not None else (lambda: open_bus(opts)),
+        replay=str(replay) if replay is not None else None,
+    )
     web.start()
     host = f"[{bind}]" if ":" in bind else bind
     url = f"http://{host}:{port}/"

@@ -22,7 +22,8 @@ from typing import Any
 import can
 
 from cbla.bus import ids
-from cbla.errors import LayoutFileError
+from cbla.bus.wire_tables import ADDRESSING, Addressing
+from cbla.errors import FileError, LayoutFileError
 from cbla.records import NODE_NAMES, Decoder, mode_name, node_name
 from cbla.transport import BusOptions
 from cbla.tree import Dumps
@@ -92,6 +93,10 @@ class BoardView:
         self.changed_seq = 0
 
 
+# What only hosts send (ConfigGet, TreeRequest, InstallationSet ...): never a board's tile.
+HOST_REQUESTS = {k.name.lower() for k, a in ADDRESSING.items() if a is Addressing.REQUEST}
+
+
 class LiveView:
     """Thread-safe: the reader thread writes, request handlers read."""
 
@@ -125,6 +130,11 @@ class LiveView:
         self.last_frame_t: float | None = None
         self.last_frame_wall: float | None = None
         self.bus_lost: str | None = None
+        # Reconnection (cbla web reopens a lost bus with back-off): how many
+        # times it came back, and when the next try is (view seconds).
+        self.reconnects = 0
+        self.next_try_t: float | None = None
+        self.source = "bus"  # or "replay of FILE"
         self._waiters: list[tuple[Callable[[dict], bool], queue.Queue]] = []
 
     def now(self) -> float:
@@ -177,7 +187,7 @@ class LiveView:
         kind, src, m = rec["kind"], rec["source"], rec["message"]
         if not ids.MIN_NODE_ID <= src <= ids.MAX_NODE_ID or src == self.host_id:
             return  # requests of hosts (ours or another cbla) are not boards
-        if kind in ("config_get", "config_set", "telemetry_rate", "tree_request"):
+        if kind in HOST_REQUESTS:
             return
         self.seq += 1
         b = self._board(src, t)
@@ -247,6 +257,10 @@ class LiveView:
             "host_counters": {k: v for k, v in c.as_dict().items() if v},
             "last_frame_age_s": None if self.last_frame_t is None else round(t - self.last_frame_t, 3),
             "bus_lost": self.bus_lost,
+            "state": "live" if self.bus_lost is None else ("reconnecting" if self.next_try_t is not None else "lost"),
+            "reconnects": self.reconnects,
+            "next_try_in_s": None if self.next_try_t is None else round(max(0.0, self.next_try_t - t), 1),
+            "source": self.source,
         }
 
     def snapshot(self, since_seq: int = 0) -> dict:
@@ -301,9 +315,17 @@ class LiveView:
 # ------------------------------------------------------------------ layout
 def load_layout(path: Path) -> dict[int, tuple[float, float]]:
     """Board positions: a JSON object `{"<board id>": [x, y]}` (or {"x":, "y":}),
-    or a simulator scenario (its boards[].id and boards[].position)."""
+    or a simulator scenario or installation file, JSON or TOML (its
+    boards[].id and boards[].position; docs/installation.md)."""
     try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
+        if Path(path).suffix.lower() == ".toml":
+            from cbla.commission import read_table
+
+            data = read_table(Path(path))
+        else:
+            data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileError as e:
+        raise LayoutFileError(str(e)) from None
     except FileNotFoundError:
         raise LayoutFileError(f"{path}: no such layout file") from None
     except (OSError, ValueError) as e:

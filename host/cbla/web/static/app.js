@@ -8,17 +8,22 @@ const CHART_W = 272, CHART_H = 34;
 const TILE_W = 292;          // px, as .board in app.css
 const SVG_NS = "http://www.w3.org/2000/svg";
 const HB_LABELS = {          // heartbeat fields with a short label; any other field is shown by its name
-  uptime_s: "uptime s", config_version: "config ver", fault_flags: "faults", step_overruns: "overruns",
+  uptime_s: "board uptime s", config_version: "config ver", fault_flags: "faults", step_overruns: "overruns",
   max_step_time_us: "max step µs", rx_dropped: "rx dropped", crc_errors: "crc errors",
   toggle_errors: "toggle errors", timeouts: "rx timeouts", tx_overflow: "tx overflow",
   can_tx_error_count: "CAN TEC", can_rx_error_count: "CAN REC",
 };
+const TENTACLE_ACTIONS = ["rest", "left", "right", "centre"];  // M of a Tentacle (firmware/lib/board/src/nodes.cpp)
+// SM of each node type as the board names them (a board without neighbours has one input fewer).
+const PROTOCELL_S = ["ambient_light", "ir", "ir_neighbours"], TENTACLE_S = ["accel_x", "accel_y", "accel_z", "ir",
+  "ir_neighbours"];
+const FEW_POINTS = 8;        // fewer points than this are drawn as dots joined by steps, not a line
 const GOOD_ZERO = new Set(["fault_flags", "step_overruns", "rx_dropped", "crc_errors", "toggle_errors", "timeouts",
   "tx_overflow", "can_tx_error_count", "can_rx_error_count"]);
 
 const view = {
   info: null, t: 0, tPerf: 0, openedAt: null, boards: new Map(), entries: [], selected: null,
-  firstOfStream: true, lastChartDraw: 0, shownDump: null,
+  firstOfStream: true, lastChartDraw: 0, shownDump: null, streamUp: false, bus: null,
 };
 // Read by the browser tests and the benchmark: what the page has drawn.
 window.cblaStats = { updates: 0, latencyMs: [], lastSeq: 0 };
@@ -71,14 +76,16 @@ function nodeRow(b, n) {
   const mode = el("span", "mode", n.mode);
   const nums = el("span", "node-nums");
   const numAction = el("span", "num-m", "M –"), numValue = el("span", "num-av", "–"), numError = el("span", "num-me", "–");
-  numAction.title = "current action M";
+  numAction.title = n.index > 0 ? "current action M: the Tentacle's motion" : "current action M: LED duty (%)";
   numValue.title = "action value";
   numError.title = "mean error";
   nums.append(numAction, numValue, numError);
   const chart = svg("svg", { class: "chart", viewBox: `0 0 ${CHART_W} ${CHART_H}`, preserveAspectRatio: "none" });
-  root.append(name, mode, nums, chart);
+  const scale = el("div", "chart-scale", "");
+  scale.title = "range of each line over the chart's window (each line has its own scale); time runs left to right";
+  root.append(name, mode, nums, chart, scale);
   root.addEventListener("click", () => selectNode(b.id, n.index, n.name));
-  r = { root, mode, nums, numAction, numValue, numError, chart, points: [], name: n.name, dirty: true };
+  r = { root, mode, nums, numAction, numValue, numError, chart, scale, points: [], name: n.name, dirty: true };
   b.nodes.set(n.index, r);
   const rows = [...b.nodes.keys()].sort((x, y) => x - y);
   b.nodesEl.replaceChildren(...rows.map((k) => b.nodes.get(k).root));
@@ -105,6 +112,13 @@ function updateCounters(b, hb) {
   }
 }
 
+// The current action in words: a Tentacle's motion by name, the Protocell's LED duty in %.
+function actionText(n) {
+  if (n.action === null || n.action === undefined) return "M –";
+  if (n.index > 0) return TENTACLE_ACTIONS[Math.round(n.action)] ?? `M ${fmt(n.action, 3)}`;
+  return `LED ${fmt(n.action, 3)} %`;
+}
+
 function applyBoard(msg) {
   const b = boardTile(msg.id);
   b.lastHeard = msg.last_heard;
@@ -119,7 +133,7 @@ function applyBoard(msg) {
     r.mode.textContent = n.mode;
     r.mode.className = "mode " + n.mode;
     r.root.dataset.mode = n.mode;
-    r.numAction.textContent = `M ${fmt(n.action, 3)}`;
+    r.numAction.textContent = actionText(n);
     r.numValue.textContent = fmt(n.action_value, 3);
     r.numError.textContent = fmt(n.mean_error, 3);
     r.nums.title = `step ${n.step ?? "–"}, region ${n.region ?? "–"} of ${n.region_count ?? "–"}`;
@@ -140,7 +154,10 @@ function placeBoards() {
   const ys = [...new Set(placed.map((id) => layout[id][1]))].sort((a, b) => a - b);
   const rest = ids.filter((id) => !layout[id]);
   for (const id of ids) view.boards.get(id).root.style.gridColumn = view.boards.get(id).root.style.gridRow = "";
-  if (!placed.length || xs.length * (TILE_W + 10) > Math.max(box.clientWidth, 600)) {
+  // Against the window, not the boards' box: opening the side panel narrows the
+  // box, and the plan must not reflow then (the box scrolls sideways instead).
+  const room = document.documentElement.clientWidth - 20;
+  if (!placed.length || xs.length * (TILE_W + 10) > Math.max(room, 600)) {
     // No positions, or a plan wider than the screen (a long row): wrap the
     // tiles in position order (by y, then x), the others after in id order.
     box.classList.remove("positioned");
@@ -179,16 +196,29 @@ function drawChart(r, now) {
     const b = i + 1 < r.points.length ? x(r.points[i + 1][0]) : x(now);
     if (b > a) parts.push(svg("rect", { class: "idle-span", x: a, y: 0, width: b - a, height: CHART_H }));
   }
-  for (const [col, cls] of [[1, "line-av"], [2, "line-me"]]) {
+  const scales = [];
+  for (const [col, cls, name] of [[1, "line-av", "value"], [2, "line-me", "error"]]) {
     const vals = r.points.filter((p) => p[col] !== null);
     if (!vals.length) continue;
     let lo = Math.min(...vals.map((p) => p[col])), hi = Math.max(...vals.map((p) => p[col]));
+    scales.push(`${name} ${fmt(lo, 2)}…${fmt(hi, 2)}`);
     if (hi - lo < 1e-12) { lo -= 1; hi += 1; }
     const y = (v) => CHART_H - 2 - ((v - lo) / (hi - lo)) * (CHART_H - 4);
+    if (vals.length < FEW_POINTS) {
+      // A few steps (a Tentacle's every 12.5 s): a dot per step, held until the next, never a slanted line.
+      const d = vals.map((p, i) => {
+        const x1 = i + 1 < vals.length ? x(vals[i + 1][0]) : x(now);
+        return `M${x(p[0]).toFixed(1)},${y(p[col]).toFixed(1)} H${x1.toFixed(1)}`;
+      }).join(" ");
+      parts.push(svg("path", { class: cls + " held", d }));
+      for (const p of vals) parts.push(svg("circle", { class: cls + " dot", cx: x(p[0]), cy: y(p[col]), r: 1.8 }));
+      continue;
+    }
     const pts = vals.map((p) => `${x(p[0]).toFixed(1)},${y(p[col]).toFixed(1)}`);
-    if (pts.length === 1) pts.push(`${x(now).toFixed(1)},${y(vals[0][col]).toFixed(1)}`);
     parts.push(svg("polyline", { class: cls, points: pts.join(" ") }));
   }
+  // The scales: each line's own range (min…max over the window) and the time span.
+  r.scale.textContent = `${scales.join(" · ") || "no steps yet"} · last ${Math.round(span)} s`;
   for (const e of view.entries) {
     if (e < t0) continue;
     parts.push(svg("line", { class: "entry-marker", x1: x(e), x2: x(e), y1: 0, y2: CHART_H, "data-t": e }));
@@ -230,8 +260,8 @@ function applySnapshot(s) {
   $("bus-frames").textContent = bus.frames;
   $("bus-drops").textContent = bus.host_drops;
   $("bus-boards").textContent = s.board_ids.length;
-  $("bus-lost").hidden = !bus.bus_lost;
-  $("bus-lost").textContent = bus.bus_lost ? `bus lost: ${bus.bus_lost}` : "";
+  view.bus = bus;
+  showConnection();
   const stale = view.info.stale_after_s;
   for (const b of view.boards.values()) {
     if (b.lastHeard === null) continue;
@@ -259,11 +289,37 @@ function applySnapshot(s) {
   }
 }
 
+// The header pill and the banner say the same thing, from one place: the
+// page's stream to `cbla web`, then the bus behind it.
+function showConnection() {
+  const pill = $("conn"), banner = $("bus-lost");
+  const bus = view.bus;
+  let state, text, why = "";
+  if (!view.streamUp) {
+    state = "down"; text = "page reconnecting…"; why = "lost the connection to cbla web; the browser retries";
+  } else if (!bus || bus.state === "live") {
+    state = "live"; text = view.info && view.info.replay ? "replay" : "live";
+  } else if (view.info && view.info.replay) {
+    state = "ended"; text = "replay ended"; why = bus.bus_lost;
+  } else {
+    state = "down"; text = "bus lost";
+    const next = bus.next_try_in_s === null || bus.next_try_in_s === undefined ? "" :
+      `; next try in ${bus.next_try_in_s.toFixed(1)} s`;
+    why = `bus lost: ${bus.bus_lost}${next} (reconnecting with back-off)`;
+  }
+  pill.textContent = text;
+  pill.className = "conn " + state;
+  pill.dataset.state = state;
+  banner.hidden = !why;
+  banner.textContent = why;
+  banner.dataset.state = state;
+}
+
 function connect() {
   const es = new EventSource("/api/stream");
-  es.onopen = () => { view.firstOfStream = true; $("conn").textContent = "live"; $("conn").className = "conn live"; };
-  es.onerror = () => { $("conn").textContent = "reconnecting…"; $("conn").className = "conn down"; };
-  es.onmessage = (ev) => applySnapshot(JSON.parse(ev.data));
+  es.onopen = () => { view.firstOfStream = true; view.streamUp = true; showConnection(); };
+  es.onerror = () => { view.streamUp = false; showConnection(); };
+  es.onmessage = (ev) => { view.streamUp = true; applySnapshot(JSON.parse(ev.data)); };
 }
 
 // ------------------------------------------------------------------ tree
@@ -273,7 +329,7 @@ function selectNode(board, node, name) {
   if (row) row.root.classList.add("selected");
   view.selected = { board, node };
   view.shownDump = null;
-  if ($("panel").hidden) { $("panel").hidden = false; placeBoards(); }
+  if ($("panel").hidden) { $("panel").hidden = false; document.body.classList.add("panel-open"); placeBoards(); }
   $("panel-title").textContent = `board ${board} · ${name} (node ${node})`;
   $("tree").replaceChildren();
   requestTree();
@@ -296,6 +352,24 @@ async function loadLatestTree() {
   if (r.ok && sel === view.selected) showTree(await r.json());
 }
 
+// SM = S(t) + M(t) of a dump, named: |S| from a leaf's model (|S| x (|S| + 2) coefficients).
+function smNames(node, regions) {
+  const sensors = node === 0 ? PROTOCELL_S : TENTACLE_S;
+  let n = sensors.length;
+  for (const r of regions) {
+    const co = (r.coefficients || []).length;
+    const s = Math.round(Math.sqrt(co + 1) - 1);
+    if (r.is_leaf && co && s * (s + 2) === co && s >= 1 && s <= sensors.length) { n = s; break; }
+  }
+  return [...sensors.slice(0, n), node === 0 ? "led_duty" : "motion"];
+}
+function leafText(r, names) {
+  const n = r.exemplar_count ?? 0;
+  // Fewer exemplars than model inputs: the model is not determined by its data.
+  return n < names.length + 1 ? "leaf, under-determined" :
+    `leaf, ${(r.coefficients || []).length} coefficients`;
+}
+
 function showTree(dump) {
   const key = `${dump.board}/${dump.node}`;
   view.shownDump = `${key}#${dump.dump_id}`;
@@ -306,6 +380,7 @@ function showTree(dump) {
   t.dataset.board = dump.board;
   t.dataset.node = dump.node;
   const NONE = 255, W = 150, H = 58, GX = 10, GY = 34;
+  const names = smNames(dump.node, dump.regions);
   const byId = new Map(dump.regions.map((r) => [r.region_id ?? 0, r]));
   const root = dump.regions.find((r) => (r.parent ?? NONE) === NONE) || dump.regions[0];
   const pos = new Map();
@@ -340,8 +415,8 @@ function showTree(dump) {
       [`region ${r.region_id ?? 0}`, "rid"],
       [`exemplars ${r.exemplar_count ?? 0}`, "exemplars"],
       [`error ${fmt(r.mean_error ?? 0)}  value ${fmt(r.action_value ?? 0)}`, "ev"],
-      [r.is_leaf ? `leaf, ${(r.coefficients || []).length} coefficients` :
-        `SM[${r.split_dim ?? 0}] ≤ ${fmt(r.split_value ?? 0)}`, "split"],
+      [r.is_leaf ? leafText(r, names) : `${names[r.split_dim ?? 0] ?? "SM[" + (r.split_dim ?? 0) + "]"} ≤ ` +
+        `${fmt(r.split_value ?? 0)}`, "split"],
     ];
     lines.forEach(([text, cls], i) => {
       const tx = svg("text", { x: 6, y: 13 + i * 12.5, class: cls });
@@ -386,7 +461,7 @@ function showConfig(reply) {
     row.insertCell().textContent = k;
     const input = el("input");
     input.name = k;
-    input.value = fmt(v);
+    input.value = typeof v === "boolean" ? String(v) : fmt(v);
     input.dataset.original = input.value;
     input.addEventListener("input", () => input.classList.toggle("changed", input.value !== input.dataset.original));
     row.insertCell().append(input);
@@ -417,6 +492,7 @@ async function applyConfig(ev) {
     res.textContent = `not sent: ${body.error}`;
     res.className = "config-result refused";
   }
+  res.scrollIntoView({ block: "nearest" });  // the answer is never left below the visible panel
 }
 
 // ------------------------------------------------------------------ start
@@ -428,11 +504,13 @@ async function start() {
   $("entry-btn").addEventListener("click", () => {
     const t = serverNow();
     view.entries.push(t);
-    $("entries").textContent = "entered at " + view.entries.map((e) => `${e.toFixed(1)} s`).join(", ");
+    $("entries").textContent = "entered at " + view.entries.map((e) => `${e.toFixed(1)} s`).join(", ") +
+      " (s since cbla web started, the charts' clock)";
     drawCharts(true);
   });
   $("panel-close").addEventListener("click", () => {
     $("panel").hidden = true;
+    document.body.classList.remove("panel-open");
     placeBoards();
     view.selected = null;
     document.querySelectorAll(".node.selected").forEach((e) => e.classList.remove("selected"));
