@@ -74,9 +74,7 @@ demo_stamp=$ROOT/.venv/.cbla-installed-demo  # host alone (make demo)
 fresh() { [[ -f $1 && ! host/pyproject.toml -nt $1 ]]; }
 if ((DEMO)); then
   if ! fresh "$stamp" && ! fresh "$demo_stamp"; then
-    # The venv's own setuptools builds the editable package (no isolated build
-    # environment to download and fill first).
-    "$ROOT/.venv/bin/pip" install -q --disable-pip-version-check --no-build-isolation -e host
+    "$ROOT/.venv/bin/pip" install -q --disable-pip-version-check -e host
     touch "$demo_stamp"
   fi
   exit 0  # no PlatformIO, no test or lint tools
