@@ -74,7 +74,9 @@ demo_stamp=$ROOT/.venv/.cbla-installed-demo  # host alone (make demo)
 fresh() { [[ -f $1 && ! host/pyproject.toml -nt $1 ]]; }
 if ((DEMO)); then
   if ! fresh "$stamp" && ! fresh "$demo_stamp"; then
-    "$ROOT/.venv/bin/pip" install -q --disable-pip-version-check -e host
+    # --no-compile: no .pyc for all of numpy and matplotlib up front (Python
+    # compiles what the demo imports when it imports it).
+    "$ROOT/.venv/bin/pip" install -q --disable-pip-version-check --no-compile -e host
     touch "$demo_stamp"
   fi
   exit 0  # no PlatformIO, no test or lint tools
