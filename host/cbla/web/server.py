@@ -59,7 +59,7 @@ from cbla.errors import (
     most_specific,
 )
 from cbla.params import PARAMS
-from cbla.requester import CONFIG_RETRIES, CONFIG_TIMEOUT_S, TREE_TIMEOUT_S, Requester
+from cbla.requester import CONFIG_RETRIES, CONFIG_TIMEOUT_S, HEARD_ALL_AFTER_S, TREE_TIMEOUT_S, Requester
 from cbla.transport import bus_alive, open_bus
 from cbla.tree import request_tree
 from cbla.web import options
@@ -177,6 +177,12 @@ class BusRequester(Requester):
     def send(self, kind, board, message) -> None:
         with self.send_lock:
             super().send(kind, board, message)
+
+    def absent(self, board: int) -> bool:
+        """This requester sees only replies to the host: whether a board is on
+        the bus is what the page's view has heard of every frame."""
+        heard = self.view.heard_boards()
+        return bool(heard) and board not in heard and self.view.now() >= HEARD_ALL_AFTER_S
 
     def next_record(self, timeout: float):
         try:
