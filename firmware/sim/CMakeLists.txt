@@ -20,3 +20,11 @@ target_link_libraries(cbla_all INTERFACE cbla_simbus)
 add_subdirectory(app)
 # Small native tools (socketcand test server).
 add_subdirectory(tools)
+
+# The native stand-in of the Teensy API (Arduino.h, FlexCAN_T4.h, Wire.h,
+# avr/eeprom.h) for the entry point's suite (test/native/test_teensy); not in
+# cbla_all: nothing else may see an Arduino.h.
+add_library(cbla_teensy_standin STATIC ${CMAKE_CURRENT_SOURCE_DIR}/teensy_standin/src/standin.cpp)
+target_include_directories(cbla_teensy_standin PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/teensy_standin/include)
+target_compile_options(cbla_teensy_standin PRIVATE ${CBLA_HOSTCODE_FLAGS} -Wdouble-promotion)
+target_link_libraries(cbla_teensy_standin PUBLIC cbla_physics cbla_simbus cbla_bus_frame)

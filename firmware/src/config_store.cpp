@@ -1,5 +1,6 @@
 #include "config_store.h"
 
+#include <Arduino.h>
 #include <avr/eeprom.h>
 #include <string.h>
 
@@ -38,16 +39,64 @@ bool plausible(const StoredConfig& c) {
   return true;
 }
 
+uint32_t timeouts = 0U;
+bool medium_failed = false;
+
+// eeprom_write_block with a bounded wait: each changed byte pair (aligned
+// 16 bits, as the core writes them) waits at most kEepromReadyTimeoutUs for
+// the controller to be ready before the core writes it. The core then waits
+// for that one word (its write time, ~0.1-1.5 ms on the MK20).
+bool write_bounded(uint32_t offset, const uint8_t* src, size_t len) {
+  if (medium_failed) return false;
+  size_t i = 0U;
+  while (i < len) {
+    const uint32_t at = offset + static_cast<uint32_t>(i);
+    const bool pair = (at & 1U) == 0U && i + 1U < len;
+    uint8_t cur[2] = {};
+    eeprom_read_block(cur, reinterpret_cast<const void*>(at), pair ? 2U : 1U);
+    const bool same = cur[0] == src[i] && (!pair || cur[1] == src[i + 1U]);
+    if (!same) {
+      const uint32_t t0 = micros();
+      while (eeprom_is_ready() == 0) {
+        if (micros() - t0 > kEepromReadyTimeoutUs) {
+          ++timeouts;
+          medium_failed = true;
+          return false;
+        }
+      }
+      if (pair) {
+        const uint16_t w = static_cast<uint16_t>(src[i] | (src[i + 1U] << 8));
+        eeprom_write_word(reinterpret_cast<uint16_t*>(at), w);
+      } else {
+        eeprom_write_byte(reinterpret_cast<uint8_t*>(at), src[i]);
+      }
+    }
+    i += pair ? 2U : 1U;
+  }
+  return true;
+}
+
 }  // namespace
+
+uint32_t eeprom_timeouts() { return timeouts; }
+
+bool config_erase_link_area() {
+  uint8_t ff[32];
+  memset(ff, 0xFF, sizeof(ff));
+  for (uint32_t at = kLinkBlobOffset; at < kEepromSize; at += sizeof(ff)) {
+    const size_t n = kEepromSize - at < sizeof(ff) ? kEepromSize - at : sizeof(ff);
+    if (!write_bounded(at, ff, n)) return false;
+  }
+  return true;
+}
 
 ConfigLoad config_load(StoredConfig* out) {
   *out = StoredConfig{};
   Header h{};
   eeprom_read_block(&h, reinterpret_cast<const void*>(kBase), sizeof(h));
   if (h.magic == 0xFFFFU) return ConfigLoad::kBlank;  // erased flash reads as ones
-  if (h.magic != kMagic || h.version != kLayoutVersion || h.size != sizeof(StoredConfig)) {
-    return ConfigLoad::kCorrupt;
-  }
+  if (h.magic != kMagic) return ConfigLoad::kForeign;  // not written by this firmware
+  if (h.version != kLayoutVersion || h.size != sizeof(StoredConfig)) return ConfigLoad::kCorrupt;
   StoredConfig c;
   eeprom_read_block(&c, reinterpret_cast<const void*>(kBase + sizeof(Header)), sizeof(c));
   uint16_t stored_crc = 0;
@@ -61,10 +110,11 @@ bool config_save(const StoredConfig& c) {
   if (!plausible(c)) return false;
   const Header h{kMagic, kLayoutVersion, static_cast<uint16_t>(sizeof(StoredConfig))};
   const uint16_t crc = crc_of(h, c);
-  // eeprom_write_block skips unchanged bytes, sparing the FlexRAM's wear.
-  eeprom_write_block(&h, reinterpret_cast<void*>(kBase), sizeof(h));
-  eeprom_write_block(&c, reinterpret_cast<void*>(kBase + sizeof(Header)), sizeof(c));
-  eeprom_write_block(&crc, reinterpret_cast<void*>(kCrcOffset), sizeof(crc));
+  // Unchanged bytes are skipped, sparing the FlexRAM's wear.
+  if (!write_bounded(kBase, reinterpret_cast<const uint8_t*>(&h), sizeof(h)) ||
+      !write_bounded(kBase + sizeof(Header), reinterpret_cast<const uint8_t*>(&c), sizeof(c)) ||
+      !write_bounded(kCrcOffset, reinterpret_cast<const uint8_t*>(&crc), sizeof(crc)))
+    return false;
   StoredConfig back;
   return config_load(&back) == ConfigLoad::kOk && memcmp(&back, &c, sizeof(c)) == 0;
 }
@@ -86,6 +136,6 @@ bool EepromMedium::read(size_t offset, uint8_t* buf, size_t len) {
 
 bool EepromMedium::write(size_t offset, const uint8_t* buf, size_t len) {
   if (buf == nullptr || offset + len > kEepromSize - kLinkBlobOffset) return false;
-  eeprom_write_block(buf, reinterpret_cast<void*>(kLinkBlobOffset + offset), len);
-  return true;  // TwoSlotStore reads the slot back after the commit
+  // TwoSlotStore reads the slot back after the commit.
+  return write_bounded(static_cast<uint32_t>(kLinkBlobOffset + offset), buf, len);
 }

@@ -12,7 +12,15 @@
 //   by BoardLink::attach().
 //
 // Anything that does not check out (blank chip, older layout, torn write)
-// gives the defaults, and FAULT_CONFIG_CORRUPT is reported.
+// gives the defaults, and FAULT_CONFIG_CORRUPT is reported -- except content
+// that is not this firmware's at all (another sketch ran before: no magic of
+// ours), which is replaced once, without a fault.
+//
+// Every write waits for the EEPROM controller a bounded time
+// (kEepromReadyTimeoutUs per written word; the core's eeprom_write_* wait
+// with no timeout): a controller that never gets ready fails the save, and
+// the medium stays failed for the rest of this run, instead of hanging
+// loop() into a watchdog reset.
 #pragma once
 #include <stddef.h>
 #include <stdint.h>
@@ -31,10 +39,16 @@ struct __attribute__((packed)) StoredConfig {
   uint32_t seed = 1U;
 };
 
-enum class ConfigLoad : uint8_t { kOk, kBlank, kCorrupt };
+enum class ConfigLoad : uint8_t { kOk, kBlank, kCorrupt, kForeign };
 
 ConfigLoad config_load(StoredConfig* out);  // defaults in *out unless kOk
-bool config_save(const StoredConfig& c);    // false if the read-back differs
+bool config_save(const StoredConfig& c);    // false if a write failed or the read-back differs
+// Erases both link blob slots (reads as "nothing stored"): foreign content.
+bool config_erase_link_area();
+// Longest wait for the EEPROM controller before one word is written.
+constexpr uint32_t kEepromReadyTimeoutUs = 20000U;
+// Words written / timeouts since boot (docs/firmware.md).
+uint32_t eeprom_timeouts();
 // Applies the stored identity onto the board application's config.
 void config_apply(const StoredConfig& s, board::BoardConfig* cfg);
 

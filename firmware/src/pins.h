@@ -22,7 +22,7 @@ constexpr uint8_t kSma[3][2] = {
 };
 
 // Analog inputs (12-bit with analogReadResolution(12)).
-constexpr uint8_t kAmbientLight = 14;  // A0: phototransistor/LDR divider next to the Protocell
+constexpr uint8_t kAmbientLight = 14;  // A0: CdS photoresistor (GL5528 class) divider next to the Protocell
 constexpr uint8_t kIr = 15;            // A1: Sharp GP2Y0A21-class IR proximity sensor (via divider to 3.3 V)
 
 // I2C0: SDA 18, SCL 19, 4.7 kΩ pull-ups to 3.3 V. The three tentacles'
@@ -41,9 +41,11 @@ constexpr uint8_t kStatusLed = 13;  // on-board LED
 // than an SMA wire's thermal time constant.
 constexpr uint8_t kPwmBits = 12;
 constexpr float kPwmFrequencyHz = 8789.062f;
-constexpr uint16_t kPwmMax = (1U << kPwmBits) - 1U;
-// An SMA wire that is "on" is driven at this fixed duty; the series current
-// is set by the supply and wire length (docs/firmware.md).
-constexpr uint16_t kSmaOnDuty = kPwmMax;
+// analogWrite at 12 bits: 0 = low, 4096 (and above) = a steady high, values
+// in between PWM at value/4096, so 4095 is not on but 4095/4096 PWM.
+constexpr uint16_t kPwmSteadyOn = 1U << kPwmBits;
+// An SMA wire that is "on" is driven steadily; the series current is set by
+// the supply and wire length (docs/firmware.md).
+constexpr uint16_t kSmaOnDuty = kPwmSteadyOn;
 
 }  // namespace pins

@@ -14,7 +14,10 @@ constexpr uint8_t kRegBwRate = 0x2C;
 constexpr uint8_t kRegPowerCtl = 0x2D;
 constexpr uint8_t kRegDataFormat = 0x31;
 constexpr uint8_t kRegDataX0 = 0x32;
-constexpr uint8_t kBwRate100Hz = 0x0A;  // 100 Hz output rate: the board samples every 0.1 s
+// 6.25 Hz output rate, 3.125 Hz bandwidth: below the 5 Hz Nyquist limit of
+// the board's 10 Hz sampling, so frond vibration (5-50 Hz) does not alias
+// into the Tentacle's means (at 100 Hz / 50 Hz bandwidth it did).
+constexpr uint8_t kBwRate6Hz25 = 0x06;
 constexpr uint8_t kMeasure = 0x08;
 constexpr uint8_t kFullRes2g = 0x08;  // FULL_RES, ±2 g: 256 LSB/g, so ±512 counts
 // A faulted accelerometer is retried this often: each failed attempt can
@@ -56,9 +59,21 @@ uint64_t TeensyHal::now_us() {
   return high_us_ | m;
 }
 
-uint16_t TeensyHal::read_ambient_light() { return clamp12(analogRead(pins::kAmbientLight)); }
+// The ADC's sample capacitor still holds the last channel's voltage after a
+// switch: the first conversion on a new channel is thrown away so a
+// high-impedance source (the CdS divider, ~10-100 kΩ) has settled. The light
+// read-out relies on the CdS cell's slow response (~20 ms rise, ~30 ms
+// decay) to average the LED's 8.8 kHz PWM (docs/firmware.md, "Light
+// read-out"), so one conversion at any PWM phase is the mean light.
+uint16_t TeensyHal::read_ambient_light() {
+  (void)analogRead(pins::kAmbientLight);
+  return clamp12(analogRead(pins::kAmbientLight));
+}
 
-uint16_t TeensyHal::read_ir() { return clamp12(analogRead(pins::kIr)); }
+uint16_t TeensyHal::read_ir() {
+  (void)analogRead(pins::kIr);
+  return clamp12(analogRead(pins::kIr));
+}
 
 void TeensyHal::set_led_duty(float duty_pct) {
   // The board already clamped to its LED cap; clamp again against NaN/range
@@ -66,7 +81,7 @@ void TeensyHal::set_led_duty(float duty_pct) {
   float d = duty_pct;
   if (!(d >= 0.0f)) d = 0.0f;
   if (d > 100.0f) d = 100.0f;
-  analogWrite(pins::kLedPwm, static_cast<int>(d * (static_cast<float>(pins::kPwmMax) / 100.0f) + 0.5f));
+  analogWrite(pins::kLedPwm, static_cast<int>(d * (static_cast<float>(pins::kPwmSteadyOn) / 100.0f) + 0.5f));
 }
 
 void TeensyHal::set_sma(uint8_t tentacle, uint8_t wire, bool on) {
@@ -135,7 +150,7 @@ void TeensyHal::set_fault(uint8_t tentacle, bool fault) {
 
 bool TeensyHal::adxl_init(uint8_t tentacle) {
   uint8_t id = 0;
-  return mux_select(tentacle) && read_regs(kRegDevId, &id, 1) && id == kDevId && write_reg(kRegBwRate, kBwRate100Hz) &&
+  return mux_select(tentacle) && read_regs(kRegDevId, &id, 1) && id == kDevId && write_reg(kRegBwRate, kBwRate6Hz25) &&
          write_reg(kRegDataFormat, kFullRes2g) && write_reg(kRegPowerCtl, kMeasure);
 }
 

@@ -10,6 +10,11 @@ foreach(suite ${suites})
     target_compile_options(${suite} PRIVATE ${CBLA_HOSTCODE_FLAGS} -Wdouble-promotion)
     target_compile_definitions(${suite} PRIVATE CBLA_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
     target_link_libraries(${suite} PRIVATE cbla_all GTest::gtest)
+    if(suite STREQUAL "test_teensy")
+      # The Teensy entry point (firmware/src, included by the suite's
+      # firmware_*.cpp) on the native stand-in of the Teensy API.
+      target_link_libraries(${suite} PRIVATE cbla_teensy_standin cbla_link)
+    endif()
     gtest_discover_tests(${suite} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
   endif()
 endforeach()

@@ -61,9 +61,10 @@ TEST(SmaGuard, CutsAnActivationAtMaxOnTime) {
   board::SafetyLimits lim;  // 4 s max on
   board::SafetyCounters c;
   board::SmaGuard g;
-  uint64_t t = 0;
+  EXPECT_FALSE(g.update(false, 0, lim, &c));  // boot: the first cool-down runs from here
+  uint64_t t = 8000000;
   uint64_t on_us = 0;
-  for (; t <= 10000000; t += 10000) {  // asks for 10 s continuously
+  for (; t <= 18000000; t += 10000) {  // asks for 10 s continuously
     if (g.update(true, t, lim, &c)) on_us += 10000;
   }
   EXPECT_LE(on_us, 4000000u + 10000u);
@@ -76,14 +77,29 @@ TEST(SmaGuard, RefusesReactivationDuringCooldown) {
   board::SafetyLimits lim;  // 8 s cool-down
   board::SafetyCounters c;
   board::SmaGuard g;
-  EXPECT_TRUE(g.update(true, 0, lim, &c));
-  EXPECT_FALSE(g.update(false, 2000000, lim, &c));
-  EXPECT_FALSE(g.update(true, 5000000, lim, &c));  // 3 s after release
+  EXPECT_FALSE(g.update(false, 0, lim, &c));
+  EXPECT_TRUE(g.update(true, 8000000, lim, &c));
+  EXPECT_FALSE(g.update(false, 10000000, lim, &c));
+  EXPECT_FALSE(g.update(true, 13000000, lim, &c));  // 3 s after release
   EXPECT_EQ(c.sma_cooldown_clips, 1u);
-  EXPECT_FALSE(g.update(true, 6000000, lim, &c));  // same request stays refused, not recounted
+  EXPECT_FALSE(g.update(true, 14000000, lim, &c));  // same request stays refused, not recounted
   EXPECT_EQ(c.sma_cooldown_clips, 1u);
-  EXPECT_FALSE(g.update(false, 6500000, lim, &c));
-  EXPECT_TRUE(g.update(true, 10000000, lim, &c));  // 8 s after release
+  EXPECT_FALSE(g.update(false, 14500000, lim, &c));
+  EXPECT_TRUE(g.update(true, 18000000, lim, &c));  // 8 s after release
+}
+
+// A guard knows nothing of its wire before it was created (a reset may have
+// cut an activation short): the first activation waits a whole cool-down.
+TEST(SmaGuard, FirstActivationAfterBootWaitsACooldown) {
+  board::SafetyLimits lim;  // 8 s cool-down
+  board::SafetyCounters c;
+  board::SmaGuard g;
+  EXPECT_FALSE(g.update(true, 300000, lim, &c));  // boot at 0.3 s, asked at once
+  EXPECT_EQ(c.sma_cooldown_clips, 1u);
+  EXPECT_FALSE(g.update(false, 5000000, lim, &c));
+  EXPECT_FALSE(g.update(true, 8000000, lim, &c));  // 7.7 s after boot
+  EXPECT_FALSE(g.update(false, 8100000, lim, &c));
+  EXPECT_TRUE(g.update(true, 8300000, lim, &c));  // 8 s after boot
 }
 
 TEST(SmaGuard, RollingDutyCapLimitsOnTime) {

@@ -27,6 +27,9 @@ void SmaGuard::account(uint64_t now_us, const SafetyLimits& lim) {
     started_ = true;
     last_us_ = now_us;
     bucket_index_ = now_us / width;
+    // Unknown history (a reset): as if the wire had just been switched off.
+    ever_off_ = true;
+    off_since_us_ = now_us;
     return;
   }
   if (now_us < last_us_) now_us = last_us_;  // time never runs backwards here

@@ -23,6 +23,8 @@ bool BoardLink::init(const LinkConfig& config, ConfigStore* store, board::BoardS
   can_tec_ = 0U;
   can_rec_ = 0U;
   ir_seq_ = 0U;
+  for (IrSource& s : ir_sources_) s = IrSource{};
+  driver_ = DriverCounters{};
   dump_ = Dump{};
   for (uint8_t n = 0U; n < kNodes; ++n) decimation_[n] = cfg_.decimation[n];
   if (!tx_.init(tx_frames_, kTxCapacity) || !sender_.init(&tx_, cfg_.node_id)) return false;
@@ -103,6 +105,7 @@ void BoardLink::handle(const bus::RxTransfer& t, uint64_t now_us) {
   }
   switch (msg.kind) {
     case bus::Kind::kIrShare:
+      note_ir_seq(from, static_cast<uint8_t>(msg.ir_share.seq & 0xFFU), now_us);
       if (board_ != nullptr) {
         ++counters_.remote_ir;
         board_->on_remote_ir(from, msg.ir_share.value, now_us);
@@ -126,6 +129,39 @@ void BoardLink::poll(uint64_t now_us) {
     if (next_heartbeat_us_ <= now_us) next_heartbeat_us_ = now_us + cfg_.heartbeat_period_us;
   }
   pump_dump();
+}
+
+void BoardLink::note_ir_seq(uint8_t source, uint8_t seq, uint64_t now_us) {
+  IrSource* e = nullptr;
+  for (IrSource& s : ir_sources_) {
+    if (s.source == source) {
+      e = &s;
+      break;
+    }
+    if (s.source == 0U && e == nullptr) e = &s;  // first free entry, if the source is new
+  }
+  if (e == nullptr) return;  // more senders than entries: not tracked
+  if (e->source == source && now_us - e->last_us < kIrRestartUs) {
+    // Shares lost between the last one and this; a seq that goes back (a
+    // duplicate, or a restart within the second) counts nothing.
+    const uint8_t gap = static_cast<uint8_t>(seq - e->last_seq - 1U);
+    if (gap < 128U) e->missed += gap;
+  }
+  e->source = source;
+  e->last_seq = seq;
+  e->last_us = now_us;
+}
+
+uint32_t BoardLink::ir_shares_missed(uint8_t source) const {
+  for (const IrSource& s : ir_sources_)
+    if (s.source == source && source != 0U) return s.missed;
+  return 0U;
+}
+
+uint32_t BoardLink::ir_shares_missed() const {
+  uint32_t n = 0U;
+  for (const IrSource& s : ir_sources_) n += s.missed;
+  return n;
 }
 
 bool BoardLink::pop_frame(bus::CanFrame* out) {

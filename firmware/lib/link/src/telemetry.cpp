@@ -78,6 +78,10 @@ void BoardLink::send_heartbeat(uint64_t now_us) {
   m.can_tx_error_count = can_tec_;
   m.can_rx_error_count = can_rec_;
   m.store_writes = store_ != nullptr ? store_->writes() : 0U;
+  m.ir_shares_missed = ir_shares_missed();
+  m.can_tx_aborted = driver_.can_tx_aborted;
+  m.can_bus_off_events = driver_.can_bus_off_events;
+  m.can_rx_lost = driver_.can_rx_lost;
   max_step_us_ = 0U;  // a maximum per heartbeat interval
   if (bus::send(sender_, bus::kBroadcastId, m)) ++counters_.heartbeats;
 }

@@ -27,7 +27,11 @@ struct SafetyCounters {
 };
 
 // One SMA wire. update() is called with the requested state at every board
-// tick; it returns the state allowed to reach the wire.
+// tick; it returns the state allowed to reach the wire. A new guard (every
+// boot: power-on, watchdog, fault reset) treats its wire as just switched
+// off at its first update(): the wire may have been on until the reset, and
+// nothing of the guard's RAM survives one, so the first activation waits a
+// full cool-down too.
 class SmaGuard {
  public:
   static constexpr uint8_t kBuckets = 16U;  // rolling window resolution
@@ -41,7 +45,7 @@ class SmaGuard {
   void account(uint64_t now_us, const SafetyLimits& lim);
 
   bool on_ = false;
-  bool ever_off_ = false;  // a first activation needs no cool-down
+  bool ever_off_ = false;  // set at the first update(): off since then
   bool blocked_ = false;   // the current request was refused or cut: wait for it to drop
   uint64_t on_since_us_ = 0U;
   uint64_t off_since_us_ = 0U;

@@ -112,6 +112,23 @@ struct LinkCounters {
   uint32_t config_unchanged = 0U;  // accepted requests that changed nothing (so nothing was written)
 };
 
+// Losses only the CAN driver sees (firmware/src/main.cpp), for the
+// heartbeat; 0 where a driver has none (the simulator).
+struct DriverCounters {
+  uint32_t can_tx_aborted = 0U;      // frames withdrawn unsent (no ACK for too long)
+  uint32_t can_bus_off_events = 0U;  // bus-off entries, the ones shorter than a loop pass included
+  uint32_t can_rx_lost = 0U;         // frames lost in the RX ring or the hardware FIFO
+};
+
+// A neighbour's IrShares: their seq (0..255, +1 per share) shows the ones
+// lost on the way. One entry per sending board seen (the first kIrSources).
+struct IrSource {
+  uint8_t source = 0U;  // 0 = free
+  uint8_t last_seq = 0U;
+  uint64_t last_us = 0U;
+  uint32_t missed = 0U;
+};
+
 enum class LoadResult : uint8_t {
   kOk = 0,   // stored config applied
   kMissing,  // nothing stored: defaults (and the defaults are written)
@@ -162,6 +179,14 @@ class BoardLink final {
     if (us > max_step_us_) max_step_us_ = us;
   }
   void note_rx_rejected() { ++counters_.rx_rejected; }
+  void note_driver_counters(const DriverCounters& c) { driver_ = c; }
+  // IrShares missed from board `source` (0 if never heard), and in total.
+  uint32_t ir_shares_missed(uint8_t source) const;
+  uint32_t ir_shares_missed() const;
+  static constexpr uint8_t kIrSources = 16U;
+  // A neighbour silent this long restarted (its seq began again) or was cut
+  // off: its next share starts a new count rather than a gap.
+  static constexpr uint64_t kIrRestartUs = 1000000U;
   // The CAN controller's transmit / receive error counters (TEC, REC), for
   // the heartbeat: a rising TEC points at wiring or termination before the
   // board goes bus-off. Clamped to the counters' 0..255 range.
@@ -215,6 +240,7 @@ class BoardLink final {
   void reply(uint8_t to, uint32_t node, uint8_t reason, uint8_t param, const char* text);
   void pump_dump();
   void send_heartbeat(uint64_t now_us);
+  void note_ir_seq(uint8_t source, uint8_t seq, uint64_t now_us);
   [[nodiscard]] bool persist();
   // Inline: the request handlers in other files (and the analyzer) see that
   // it implies board_ != nullptr.
@@ -237,6 +263,8 @@ class BoardLink final {
 
   uint16_t decimation_[kNodes] = {};
   uint8_t ir_seq_ = 0U;
+  IrSource ir_sources_[kIrSources] = {};
+  DriverCounters driver_{};
   uint64_t boot_us_ = 0U;
   uint64_t next_heartbeat_us_ = 0U;
   uint32_t fault_flags_ = 0U;
