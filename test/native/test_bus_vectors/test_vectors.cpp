@@ -212,6 +212,10 @@ bool fill(const Vector& v, bus::Message* m) {
     h.can_tx_error_count = r.u("can_tx_error_count");
     h.can_rx_error_count = r.u("can_rx_error_count");
     h.store_writes = r.u("store_writes");
+    h.ir_shares_missed = r.u("ir_shares_missed");
+    h.can_tx_aborted = r.u("can_tx_aborted");
+    h.can_bus_off_events = r.u("can_bus_off_events");
+    h.can_rx_lost = r.u("can_rx_lost");
     h.fault_flags = r.u("fault_flags");
   } else if (v.message == "StepTelemetry") {
     m->kind = bus::Kind::kStepTelemetry;

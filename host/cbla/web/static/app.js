@@ -11,10 +11,12 @@ const HB_LABELS = {          // heartbeat fields with a short label; any other f
   uptime_s: "uptime s", config_version: "config ver", fault_flags: "faults", step_overruns: "overruns",
   max_step_time_us: "max step µs", rx_dropped: "rx dropped", crc_errors: "crc errors",
   toggle_errors: "toggle errors", timeouts: "rx timeouts", tx_overflow: "tx overflow",
-  can_tx_error_count: "CAN TEC", can_rx_error_count: "CAN REC",
+  can_tx_error_count: "CAN TEC", can_rx_error_count: "CAN REC", ir_shares_missed: "IR shares missed",
+  can_tx_aborted: "CAN tx aborted", can_bus_off_events: "CAN bus-offs", can_rx_lost: "CAN rx lost",
 };
 const GOOD_ZERO = new Set(["fault_flags", "step_overruns", "rx_dropped", "crc_errors", "toggle_errors", "timeouts",
-  "tx_overflow", "can_tx_error_count", "can_rx_error_count"]);
+  "tx_overflow", "can_tx_error_count", "can_rx_error_count", "ir_shares_missed", "can_tx_aborted",
+  "can_bus_off_events", "can_rx_lost"]);
 
 const view = {
   info: null, t: 0, tPerf: 0, openedAt: null, boards: new Map(), entries: [], selected: null,
