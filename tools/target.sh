@@ -73,6 +73,15 @@ echo "ram_static_bytes=$ram_static"
 echo "flash_bytes=$flash"
 echo "$qemu_out"
 sed -n 's/^\(board_\)\{0,1\}digest=/native_&/p' <<<"$native_out"
+# Instructions as time on the MK20 (docs/firmware.md, "On-target figures"):
+# 72 MHz core, flash at 24 MHz (F_CPU / 3) behind the flash controller's
+# prefetch buffer and small cache; assumed 2 cycles per instruction on
+# average (1 if every fetch hit), so ms = instructions x 2 / 72 000.
+CPI_FLASH=2
+while IFS='=' read -r key value; do
+  [[ "$key" == *_instr_* && "$value" =~ ^[0-9]+$ ]] || continue
+  awk -v k="${key/_instr_/_ms_}" -v v="$value" -v c="$CPI_FLASH" 'BEGIN { printf "%s=%.2f ms\n", k, v * c / 72000 }'
+done <<<"$qemu_out"
 
 fail=0
 if [[ $qemu_rc -ne 0 ]]; then echo "target: FAIL: QEMU exit status $qemu_rc"; fail=1; fi

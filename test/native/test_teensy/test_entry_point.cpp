@@ -418,6 +418,18 @@ TEST(EntryPoint, SmaOnIsASteadyLevel) {
   EXPECT_GT(on, 0U);
 }
 
+// T12: the board samples each accelerometer every 0.1 s (10 Hz), so the
+// part's bandwidth must stay below 5 Hz or frond vibration aliases into the
+// Tentacle's means: ADXL345 rate code 0x06 (6.25 Hz, 3.125 Hz bandwidth) or lower.
+TEST(EntryPoint, AccelerometerBandwidthIsBelowTheSamplingNyquist) {
+  Rig rig;
+  rig.run(2U * kS);
+  for (uint8_t k = 0; k < 3U; ++k) {
+    EXPECT_GE(rig.bench().adxl_bw_rate[k], 0x01U) << "tentacle " << int{k} << " never configured";
+    EXPECT_LE(rig.bench().adxl_bw_rate[k] & 0x0FU, 0x06U) << "tentacle " << int{k};
+  }
+}
+
 // ------------------------------------------------------------ T6-T8, R12
 
 TEST(EntryPoint, AloneOnTheBusStaleFramesAreWithdrawnAndCounted) {

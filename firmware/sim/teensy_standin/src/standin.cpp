@@ -816,6 +816,7 @@ uint8_t TwoWire::endTransmission(uint8_t) {
   if (k < 0) return 2U;  // address NACK
   if (tx_len_ >= 1U) w.adxl_pointer[k] = tx_[0] & 0x3FU;
   if (tx_len_ >= 2U) w.adxl_regs[k][tx_[0] & 0x3FU] = tx_[1];
+  if (tx_len_ >= 2U && tx_[0] == 0x2CU) w.bench->adxl_bw_rate[k] = tx_[1];
   return 0U;
 }
 

@@ -104,6 +104,7 @@ struct Bench {
   uint32_t eeprom_pieces_written = 0U;
   uint64_t longest_eeprom_wait_us = 0U;
   uint32_t stale_mailbox_sends = 0U;  // frames sent more than 1 s after they were loaded
+  uint8_t adxl_bw_rate[3] = {};       // last BW_RATE (0x2C) written to each ADXL345
   char failure[160] = {};             // the child could not run (message)
 
   void add(const Action& a) {
