@@ -94,7 +94,7 @@ ConfigLoad config_load(StoredConfig* out) {
   *out = StoredConfig{};
   Header h{};
   eeprom_read_block(&h, reinterpret_cast<const void*>(kBase), sizeof(h));
-  if (h.magic == 0xFFFFU) return ConfigLoad::kBlank;  // erased flash reads as ones
+  if (h.magic == 0xFFFFU) return ConfigLoad::kBlank;   // erased flash reads as ones
   if (h.magic != kMagic) return ConfigLoad::kForeign;  // not written by this firmware
   if (h.version != kLayoutVersion || h.size != sizeof(StoredConfig)) return ConfigLoad::kCorrupt;
   StoredConfig c;

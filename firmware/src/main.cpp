@@ -62,8 +62,8 @@ EepromConfigStore link_store;
 boardlink::BoardLink bus_link;
 
 uint32_t can_tx_errors = 0U, can_rx_errors = 0U;  // FlexCAN TEC/REC, last read
-uint32_t bus_off_since_ms = 0U;                    // start of the outage (kept over re-inits)
-uint32_t bus_off_reinit_ms = 0U;                   // last re-initialisation during it
+uint32_t bus_off_since_ms = 0U;                   // start of the outage (kept over re-inits)
+uint32_t bus_off_reinit_ms = 0U;                  // last re-initialisation during it
 bool bus_off = false;
 bool watchdog_reset = false;
 bool software_reset = false;  // our fault handler's SYSRESETREQ
@@ -71,11 +71,11 @@ bool software_reset = false;  // our fault handler's SYSRESETREQ
 bool previous_setup_failed = false;
 // Driver-side losses for the heartbeat (docs/firmware.md, "Counters").
 boardlink::DriverCounters driver{};
-volatile uint32_t rx_isr_frames = 0U;   // frames FlexCAN_T4's interrupt took from the FIFO
+volatile uint32_t rx_isr_frames = 0U;  // frames FlexCAN_T4's interrupt took from the FIFO
 volatile uint32_t rx_fifo_overflows = 0U;
-uint32_t rx_delivered = 0U;             // frames events() handed to on_can_frame
+uint32_t rx_delivered = 0U;  // frames events() handed to on_can_frame
 uint32_t rx_ring_lost = 0U;
-uint32_t last_abort_ms = 0U;            // a frame was withdrawn unsent (alone on the bus)
+uint32_t last_abort_ms = 0U;  // a frame was withdrawn unsent (alone on the bus)
 bool tx_aborted_recently = false;
 void (*flexcan_library_isr)(void) = nullptr;
 // setup() could not start the bus service or the board application: the
@@ -289,7 +289,8 @@ bool esr1_bus_off(uint32_t esr1) { return ((esr1 >> 4) & 0x3U) >= 2U || (esr1 & 
 void check_bus_state() {
   bool off_in_history = false;
   CAN_error_t err;
-  for (uint8_t i = 0U; i < 16U && can0.error(err, false); ++i) off_in_history = off_in_history || esr1_bus_off(err.ESR1);
+  for (uint8_t i = 0U; i < 16U && can0.error(err, false); ++i)
+    off_in_history = off_in_history || esr1_bus_off(err.ESR1);
   const uint32_t esr1 = FLEXCANb_ESR1(CAN0);  // the register macros FlexCAN_T4 itself uses
   const uint32_t ecr = FLEXCANb_ECR(CAN0);
   can_tx_errors = ecr & 0xFFU;
@@ -334,8 +335,7 @@ void report_sensor_faults() {
 extern "C" void hard_fault_isr(void) {
   hal.park_all();
   SCB_AIRCR = 0x05FA0004U;  // VECTKEY | SYSRESETREQ
-  for (;;) {
-  }
+  for (;;) {}
 }
 extern "C" void memmanage_fault_isr(void) { hard_fault_isr(); }
 extern "C" void bus_fault_isr(void) { hard_fault_isr(); }

@@ -295,8 +295,7 @@ TEST(EntryPoint, ConfigurationSurvivesAPowerCycle) {
 // with the flash-time id, and not a fault at every boot.
 TEST(EntryPoint, ForeignEepromIsReplacedWithTheFlashTimeId) {
   Rig rig;
-  for (size_t i = 0; i < teensy_standin::kEepromBytes; ++i)
-    rig.bench().eeprom[i] = static_cast<uint8_t>(i * 7U + 3U);
+  for (size_t i = 0; i < teensy_standin::kEepromBytes; ++i) rig.bench().eeprom[i] = static_cast<uint8_t>(i * 7U + 3U);
   rig.act(ActionKind::kPowerCycle, 4U * kS, 500000U);
   rig.run(8U * kS);
   ASSERT_EQ(rig.bench().lives, 2U);

@@ -55,18 +55,13 @@ typedef struct CAN_error_t {
 
 typedef void (*_MB_ptr)(const CAN_message_t& msg);
 
-typedef enum FLEXCAN_MAILBOX {
-  MB0 = 0,
-  MB8 = 8,
-  MB15 = 15,
-  FIFO = 99
-} FLEXCAN_MAILBOX;
+typedef enum FLEXCAN_MAILBOX { MB0 = 0, MB8 = 8, MB15 = 15, FIFO = 99 } FLEXCAN_MAILBOX;
 
 typedef enum CAN_DEV_TABLE { CAN0 = (uint32_t)0x40024000 } CAN_DEV_TABLE;
 typedef enum FLEXCAN_RXQUEUE_TABLE { RX_SIZE_16 = 16, RX_SIZE_64 = 64, RX_SIZE_256 = 256 } FLEXCAN_RXQUEUE_TABLE;
 typedef enum FLEXCAN_TXQUEUE_TABLE { TX_SIZE_16 = 16 } FLEXCAN_TXQUEUE_TABLE;
 
-#define FLEXCAN_MB_CS_CODE(x) (((x) & 0x0000000FU) << 24)
+#define FLEXCAN_MB_CS_CODE(x) (((x)&0x0000000FU) << 24)
 #define FLEXCAN_MB_CS_CODE_MASK (0x0F000000U)
 #define FLEXCAN_MB_CODE_TX_INACTIVE (8)
 #define FLEXCAN_MB_CODE_TX_ABORT (9)

@@ -49,12 +49,12 @@ constexpr uint8_t kAdxlAddress = 0x53U;
 constexpr uint8_t kPins = 64U;
 
 // Time each call takes on the board (72 MHz, see docs/firmware.md).
-constexpr uint64_t kCallNs = 100U;              // a register access, millis(), digitalWrite()
-constexpr uint64_t kAnalogReadNs = 10000U;      // 12 bits, hardware averaging of 4
-constexpr uint64_t kI2cByteNs = 22500U;         // 9 bits at 400 kHz
-constexpr uint64_t kI2cFrameNs = 5000U;         // start, stop
+constexpr uint64_t kCallNs = 100U;               // a register access, millis(), digitalWrite()
+constexpr uint64_t kAnalogReadNs = 10000U;       // 12 bits, hardware averaging of 4
+constexpr uint64_t kI2cByteNs = 22500U;          // 9 bits at 400 kHz
+constexpr uint64_t kI2cFrameNs = 5000U;          // start, stop
 constexpr uint64_t kCoreStartupNs = 300000000U;  // ResetHandler's USB delays before setup()
-constexpr uint64_t kCanFrameNs = 130000U;       // an unacknowledged attempt, about a frame at 1 Mbit/s
+constexpr uint64_t kCanFrameNs = 130000U;        // an unacknowledged attempt, about a frame at 1 Mbit/s
 
 uint8_t mux_bit(uint8_t k) { return static_cast<uint8_t>(1U << k); }
 
@@ -288,8 +288,7 @@ void run_action(Action& a) {
 
 bool main_context_action(const Action& a) {
   return a.kind == ActionKind::kStall || a.kind == ActionKind::kStallIrqOff || a.kind == ActionKind::kHang ||
-         a.kind == ActionKind::kHangWhenSmaOn || a.kind == ActionKind::kFault ||
-         a.kind == ActionKind::kFaultWhenSmaOn;
+         a.kind == ActionKind::kHangWhenSmaOn || a.kind == ActionKind::kFault || a.kind == ActionKind::kFaultWhenSmaOn;
 }
 
 void spend(uint64_t ns);
@@ -499,9 +498,9 @@ void start_world(Bench* b, uint64_t until_us) {
   c.wdog_presc = Reg32(wdog_ctrl_hook);
   c.wdog_refresh = Reg32(wdog_refresh_hook);
   c.scb_aircr = Reg32(aircr_hook);
-  c.rcm_srs0.value_ = b->next_cause == ResetCause::kWatchdog ? RCM_SRS0_WDOG
+  c.rcm_srs0.value_ = b->next_cause == ResetCause::kWatchdog  ? RCM_SRS0_WDOG
                       : b->next_cause == ResetCause::kPowerOn ? RCM_SRS0_POR
-                                                               : 0U;
+                                                              : 0U;
   c.rcm_srs1.value_ = b->next_cause == ResetCause::kSoftware ? RCM_SRS1_SW : 0U;
 
   // RAM that is not initialised: .noinit keeps its content over a warm

@@ -24,18 +24,18 @@ constexpr size_t kMaxFrames = 16384U;
 constexpr size_t kNoinitBytes = 1024U;
 
 enum class ActionKind : uint8_t {
-  kPeerFrame,          // the peer sends `frame` (queued on the bus at `at_us`)
-  kStall,              // the loop pass running at at_us takes `duration_us` longer (a long tick)
-  kStallIrqOff,        // the same with interrupts disabled (the hardware FIFO fills)
-  kHang,               // the firmware stops refreshing anything from at_us on (until the watchdog)
-  kHangWhenSmaOn,      // kHang, at the first instant after at_us an SMA wire is on
-  kFault,              // a hard fault at at_us (the handler the firmware installed runs)
-  kFaultWhenSmaOn,     // kFault, at the first instant after at_us an SMA wire is on
-  kBusOff,             // the controller is bus-off for duration_us (BOFFINT latched)
-  kAlone,              // from at_us for duration_us no node acknowledges: frames stay in their mailboxes
-  kEepromHang,         // from at_us the EEPROM controller never becomes ready again
-  kPowerCycle,         // power off at at_us (cold: RAM and .noinit lost), back after duration_us
-  kAccelUnplugged,     // tentacle `arg` stops answering on I2C from at_us
+  kPeerFrame,       // the peer sends `frame` (queued on the bus at `at_us`)
+  kStall,           // the loop pass running at at_us takes `duration_us` longer (a long tick)
+  kStallIrqOff,     // the same with interrupts disabled (the hardware FIFO fills)
+  kHang,            // the firmware stops refreshing anything from at_us on (until the watchdog)
+  kHangWhenSmaOn,   // kHang, at the first instant after at_us an SMA wire is on
+  kFault,           // a hard fault at at_us (the handler the firmware installed runs)
+  kFaultWhenSmaOn,  // kFault, at the first instant after at_us an SMA wire is on
+  kBusOff,          // the controller is bus-off for duration_us (BOFFINT latched)
+  kAlone,           // from at_us for duration_us no node acknowledges: frames stay in their mailboxes
+  kEepromHang,      // from at_us the EEPROM controller never becomes ready again
+  kPowerCycle,      // power off at at_us (cold: RAM and .noinit lost), back after duration_us
+  kAccelUnplugged,  // tentacle `arg` stops answering on I2C from at_us
 };
 
 struct Action {
@@ -97,10 +97,10 @@ struct Bench {
   uint32_t n_pins = 0U;
   PeerFrame frames[kMaxFrames] = {};
   uint32_t n_frames = 0U;
-  uint32_t callbacks_in_isr = 0U;    // onReceive callbacks run inside the interrupt
-  uint32_t ring_drops = 0U;          // frames the full RX ring dropped
-  uint32_t fifo_overflows = 0U;      // frames the full hardware FIFO lost
-  uint32_t frames_to_board = 0U;     // frames the board's controller received
+  uint32_t callbacks_in_isr = 0U;  // onReceive callbacks run inside the interrupt
+  uint32_t ring_drops = 0U;        // frames the full RX ring dropped
+  uint32_t fifo_overflows = 0U;    // frames the full hardware FIFO lost
+  uint32_t frames_to_board = 0U;   // frames the board's controller received
   uint32_t eeprom_pieces_written = 0U;
   uint64_t longest_eeprom_wait_us = 0U;
   uint32_t stale_mailbox_sends = 0U;  // frames sent more than 1 s after they were loaded
