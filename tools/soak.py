@@ -381,8 +381,32 @@ def soak(sim: Path, out: Path) -> dict:
         f"hostile clients not handled: {sc}",
     )
 
+    # IR shares: a board counts the neighbours' shares it missed (gaps in their
+    # seq); the simulator counts, per sender, the shares the bus lost (dropped
+    # or corrupted). A board never power-cut must have missed what the bus
+    # lost of every other sender, less at most the corrupted shares it still
+    # took (one frame, no CRC: a flipped value bit leaves its seq intact).
+    lost_by = {int(k): int(v) for k, v in bus.get("ir_shares_lost_by_source", {}).items()}
+    check(sum(lost_by.values()) > 0, f"the bus lost no IR share: {lost_by}")
+    missed_uncut = expected_uncut = 0
+    for b in boards:
+        if sb[str(b)]["power_cuts"] or sb[str(b)]["power_cuts_mid_config_write"]:
+            continue
+        missed = int(sb[str(b)]["bus"]["ir_shares_missed"])
+        expected = sum(v for s_, v in lost_by.items() if s_ != b)
+        check(
+            expected - bus["corrupted"] <= missed <= expected,
+            f"board {b}: {missed} IR shares counted missed, the bus lost {expected} of the others'",
+        )
+        missed_uncut += missed
+        expected_uncut += expected
+    check(expected_uncut > 0, "no board ran the whole soak without a power cut")
+
     figures.update(
         {
+            "ir_shares_missed": sum(int(v["bus"]["ir_shares_missed"]) for v in sb.values()),
+            "ir_shares_missed_uncut_boards": missed_uncut,
+            "ir_shares_lost_on_bus_for_uncut_boards": expected_uncut,
             "duration_s": summary["duration_s"],
             "boards": len(boards),
             "frames_on_bus": bus["frames"],

@@ -15,6 +15,8 @@
 #include <vector>
 
 #include "board/board.h"
+#include "bus/can_id.h"
+#include "bus/messages.h"
 #include "bus_log.h"
 #include "endpoint.h"
 #include "file_config_store.h"
@@ -67,6 +69,18 @@ class Runner final : public BoardEvents {
   std::vector<NodeStats> stats_;
   std::unique_ptr<StepsWriter> steps_;
   std::unique_ptr<BusLog> bus_log_;
+  // The IrShares the bus itself lost (dropped, or delivered corrupted), seen
+  // by a listener with the boards' own rule (boardlink::BoardLink::note_ir_seq):
+  // the truth the boards' ir_shares_missed is checked against (tools/soak.py).
+  struct IrWatch {
+    bool seen = false;
+    uint8_t last_seq = 0U;
+    uint64_t last_us = 0U;
+    uint64_t lost = 0U;
+  };
+  IrWatch ir_watch_[128] = {};
+  uint64_t ir_lost_on_bus_ = 0U;
+  void watch_ir_share(const simbus::Delivery& d);
   uint64_t step_count_ = 0;
   std::unique_ptr<simbus::SimBus> bus_;
   std::unique_ptr<simbus::SocketcandServer> server_;
@@ -90,6 +104,7 @@ void Runner::setup_bus() {
     if (b.port == simbus::kInvalidPort)
       throw std::runtime_error("bus: cannot attach board " + std::to_string(b.spec.id));
   }
+  bus_->add_listener([this](const simbus::Delivery& d) { watch_ir_share(d); });
   if (opt_.bus_log) {
     bus_log_ = std::make_unique<BusLog>(opt_.out_dir + "/bus.log");
     bus_->add_listener([this](const simbus::Delivery& d) { bus_log_->write(d); });
@@ -211,10 +226,39 @@ void Runner::on_step(size_t bi, const board::StepEvent& ev) {
   if (steps_) steps_->write({ev, static_cast<unsigned>(boards_[bi].spec.id), kNodeNames[ev.node]});
 }
 
+void Runner::watch_ir_share(const simbus::Delivery& d) {
+  bus::CanId id;
+  if (bus::parse_id(d.frame.id, &id) != bus::IdError::kOk || id.kind != bus::Kind::kIrShare) return;
+  if (d.corrupted || d.frame.len < 2U || id.source >= 128U) return;  // a corrupted share counts as lost
+  cbla_IrShare m = cbla_IrShare_init_zero;
+  // One frame: the payload, then the tail byte.
+  if (bus::decode(d.frame.data, d.frame.len - 1U, &m) != bus::DecodeStatus::kOk) return;
+  IrWatch& w = ir_watch_[id.source];
+  const uint8_t seq = static_cast<uint8_t>(m.seq & 0xFFU);
+  if (w.seen) {
+    const int gap = boardlink::BoardLink::ir_seq_gap(w.last_seq, seq, d.timestamp_us - w.last_us);
+    if (gap > 0) {
+      ir_lost_on_bus_ += static_cast<uint64_t>(gap);
+      w.lost += static_cast<uint64_t>(gap);
+    }
+    if (gap < 0 && d.timestamp_us - w.last_us < boardlink::BoardLink::kIrRestartUs) return;
+  }
+  w.seen = true;
+  w.last_seq = seq;
+  w.last_us = d.timestamp_us;
+}
+
 void Runner::write_summary(const RunResult& res) const {
   const SummaryInput in{sc_,     path_,  seed_, opt_.policy, res,           static_cast<double>(clock_us_) * 1e-6,
                         boards_, stats_, room_, bus_.get(),  server_.get(), host_port_};
-  const nlohmann::json summary = summary_json(in);
+  nlohmann::json summary = summary_json(in);
+  if (bus_ != nullptr) {
+    summary["bus"]["ir_shares_lost"] = ir_lost_on_bus_;
+    nlohmann::json by = nlohmann::json::object();
+    for (size_t src = 1U; src < 128U; ++src)
+      if (ir_watch_[src].seen) by[std::to_string(src)] = ir_watch_[src].lost;
+    summary["bus"]["ir_shares_lost_by_source"] = by;
+  }
   if (opt_.progress) print_wake_order(summary);
   write_json(opt_.out_dir + "/summary.json", summary);
 }

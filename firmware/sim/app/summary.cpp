@@ -64,6 +64,7 @@ json board_json(const SimBoard& b) {
   json bus = nullptr;
   if (b.link) {
     bus = {{"ir_received", b.link->counters().remote_ir},
+           {"ir_shares_missed", b.link->ir_shares_missed()},
            {"rx_dropped", b.link->rx_counters().dropped()},
            {"tx_overflow", b.link->tx_counters().overflow},
            {"requests", b.link->counters().requests},

@@ -141,11 +141,12 @@ void BoardLink::note_ir_seq(uint8_t source, uint8_t seq, uint64_t now_us) {
     if (s.source == 0U && e == nullptr) e = &s;  // first free entry, if the source is new
   }
   if (e == nullptr) return;  // more senders than entries: not tracked
-  if (e->source == source && now_us - e->last_us < kIrRestartUs) {
-    // Shares lost between the last one and this; a seq that goes back (a
-    // duplicate, or a restart within the second) counts nothing.
-    const uint8_t gap = static_cast<uint8_t>(seq - e->last_seq - 1U);
-    if (gap < 128U) e->missed += gap;
+  if (e->source == source) {
+    const int gap = ir_seq_gap(e->last_seq, seq, now_us - e->last_us);
+    if (gap > 0) e->missed += static_cast<uint32_t>(gap);
+    // An untrusted seq does not become the reference, unless the sender has
+    // been silent long enough to have restarted.
+    if (gap < 0 && now_us - e->last_us < kIrRestartUs) return;
   }
   e->source = source;
   e->last_seq = seq;

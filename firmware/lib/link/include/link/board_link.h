@@ -187,6 +187,19 @@ class BoardLink final {
   // A neighbour silent this long restarted (its seq began again) or was cut
   // off: its next share starts a new count rather than a gap.
   static constexpr uint64_t kIrRestartUs = 1000000U;
+  // No board shares faster than its shortest Protocell period (0.01 s).
+  static constexpr uint64_t kIrMinPeriodUs = 10000U;
+  // Shares missed between one with last_seq and the next with seq,
+  // elapsed_us apart; -1 when that seq cannot be trusted: more missed than
+  // could have been sent meanwhile (an IrShare is one frame without CRC, so
+  // a bit flip on the wire can change its seq), a seq that went back, or a
+  // sender that restarted (silent for kIrRestartUs).
+  static int ir_seq_gap(uint8_t last_seq, uint8_t seq, uint64_t elapsed_us) {
+    if (elapsed_us >= kIrRestartUs) return -1;
+    const uint8_t gap = static_cast<uint8_t>(seq - last_seq - 1U);
+    if (gap >= 128U || gap > elapsed_us / kIrMinPeriodUs) return -1;
+    return gap;
+  }
   // The CAN controller's transmit / receive error counters (TEC, REC), for
   // the heartbeat: a rising TEC points at wiring or termination before the
   // board goes bus-off. Clamped to the counters' 0..255 range.
