@@ -47,7 +47,7 @@ bool config_save(const StoredConfig& c);    // false if a write failed or the re
 bool config_erase_link_area();
 // Longest wait for the EEPROM controller before one word is written.
 constexpr uint32_t kEepromReadyTimeoutUs = 20000U;
-// Words written / timeouts since boot (docs/firmware.md).
+// EEPROM writes given up since boot: the controller was not ready in time.
 uint32_t eeprom_timeouts();
 // Applies the stored identity onto the board application's config.
 void config_apply(const StoredConfig& s, board::BoardConfig* cfg);

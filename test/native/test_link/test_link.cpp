@@ -737,3 +737,15 @@ TEST(BoardLink, GarbageFramesAreCountedNeverCrash) {
 }
 
 }  // namespace
+
+// R12: the gap rule for a neighbour's IrShare seq (0..255, +1 per share).
+TEST(IrShareSeq, GapsAreCountedOnlyWhenTheTimeAllowsThem) {
+  using boardlink::BoardLink;
+  EXPECT_EQ(BoardLink::ir_seq_gap(10, 11, 50000U), 0);
+  EXPECT_EQ(BoardLink::ir_seq_gap(10, 13, 150000U), 2);
+  EXPECT_EQ(BoardLink::ir_seq_gap(254, 1, 150000U), 2);  // across the wrap
+  // A bit flip made seq jump 64 within 50 ms: not 63 missed shares.
+  EXPECT_EQ(BoardLink::ir_seq_gap(45, 110, 50000U), -1);
+  EXPECT_EQ(BoardLink::ir_seq_gap(45, 45, 50000U), -1);   // a duplicate (seq went back)
+  EXPECT_EQ(BoardLink::ir_seq_gap(200, 3, 1000000U), -1);  // silent 1 s: restarted
+}
