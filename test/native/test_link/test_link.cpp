@@ -746,6 +746,6 @@ TEST(IrShareSeq, GapsAreCountedOnlyWhenTheTimeAllowsThem) {
   EXPECT_EQ(BoardLink::ir_seq_gap(254, 1, 150000U), 2);  // across the wrap
   // A bit flip made seq jump 64 within 50 ms: not 63 missed shares.
   EXPECT_EQ(BoardLink::ir_seq_gap(45, 110, 50000U), -1);
-  EXPECT_EQ(BoardLink::ir_seq_gap(45, 45, 50000U), -1);   // a duplicate (seq went back)
+  EXPECT_EQ(BoardLink::ir_seq_gap(45, 45, 50000U), -1);    // a duplicate (seq went back)
   EXPECT_EQ(BoardLink::ir_seq_gap(200, 3, 1000000U), -1);  // silent 1 s: restarted
 }
