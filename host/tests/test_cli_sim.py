@@ -74,9 +74,13 @@ def test_boards_lists_every_simulated_board(sim):
     for b in boards.values():
         assert b["heartbeat"] is not None
         assert any(mode_name(m) in ("idle", "active") for m in b["heartbeat"]["engine_mode"])
+        # The loss counters (exp2's bus loses nothing; the soak counts real losses).
+        for key in ("ir_shares_missed", "can_tx_aborted", "can_bus_off_events", "can_rx_lost"):
+            assert b["heartbeat"][key] == 0, key
     table = cli(*sim.args(), "boards", "--wait", "1.5", check_rc=EXIT_OK).stdout
     for bid in scenario_boards():
         assert f"│ {bid} " in table
+    assert "IR" in table and "missed" in table and "abort/" in table
 
 
 def test_log_records_decodable_telemetry(sim):
