@@ -123,6 +123,8 @@ def run_boards(opts, wait: float, as_json: bool) -> None:
             "rx drop/crc/tog/tmo",
             "tx ovf",
             "TEC/REC",
+            "IR missed",
+            "CAN abort/off/lost",
             "cfg",
             "writes",
             "faults",
@@ -151,6 +153,8 @@ def run_boards(opts, wait: float, as_json: bool) -> None:
                 errs,
                 str(hb.get("tx_overflow", "?")),
                 can,
+                str(hb.get("ir_shares_missed", "?")),
+                "/".join(str(hb.get(k, "?")) for k in ("can_tx_aborted", "can_bus_off_events", "can_rx_lost")),
                 str(hb.get("config_version", "?")),
                 str(hb.get("store_writes", "?")),
                 f"0x{int(hb.get('fault_flags', 0)):x}",
@@ -161,7 +165,8 @@ def run_boards(opts, wait: float, as_json: bool) -> None:
         con.print(t)
         con.print(
             "nodes: P = protocell (node 0), T1..T3 = tentacle1..3 (nodes 1..3); a = active, i = idle; "
-            "TEC/REC = CAN error counters; writes = store writes"
+            "TEC/REC = CAN error counters; IR missed = IR shares of other boards missed; "
+            "CAN abort/off/lost = stale frames withdrawn / bus-off events / received frames lost; writes = store writes"
         )
     if not boards:
         raise NoBoardHeard(f"no board heard within {wait:g} s")

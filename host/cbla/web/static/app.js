@@ -11,7 +11,8 @@ const HB_LABELS = {          // heartbeat fields with a short label; any other f
   uptime_s: "board uptime s", config_version: "config ver", fault_flags: "faults", step_overruns: "overruns",
   max_step_time_us: "max step µs", rx_dropped: "rx dropped", crc_errors: "crc errors",
   toggle_errors: "toggle errors", timeouts: "rx timeouts", tx_overflow: "tx overflow",
-  can_tx_error_count: "CAN TEC", can_rx_error_count: "CAN REC",
+  can_tx_error_count: "CAN TEC", can_rx_error_count: "CAN REC", ir_shares_missed: "IR shares missed",
+  can_tx_aborted: "CAN tx aborted", can_bus_off_events: "CAN bus-offs", can_rx_lost: "CAN rx lost",
 };
 const TENTACLE_ACTIONS = ["rest", "left", "right", "centre"];  // M of a Tentacle (firmware/lib/board/src/nodes.cpp)
 // SM of each node type as the board names them (a board without neighbours has one input fewer).
@@ -19,7 +20,8 @@ const PROTOCELL_S = ["ambient_light", "ir", "ir_neighbours"], TENTACLE_S = ["acc
   "ir_neighbours"];
 const FEW_POINTS = 8;        // fewer points than this are drawn as dots joined by steps, not a line
 const GOOD_ZERO = new Set(["fault_flags", "step_overruns", "rx_dropped", "crc_errors", "toggle_errors", "timeouts",
-  "tx_overflow", "can_tx_error_count", "can_rx_error_count"]);
+  "tx_overflow", "can_tx_error_count", "can_rx_error_count", "ir_shares_missed", "can_tx_aborted",
+  "can_bus_off_events", "can_rx_lost"]);
 
 const view = {
   info: null, t: 0, tPerf: 0, openedAt: null, boards: new Map(), entries: [], selected: null,
