@@ -39,13 +39,17 @@ def passes(results) -> int:
     return sum(1 for ok in results if ok)
 
 
+def exp1_like_pairs(tmp_path_factory, scenario: str):
+    """(CBLA, random) metrics of an exp1 scenario on each seed."""
+    tmp = tmp_path_factory.mktemp(scenario)
+    cbla = ex.measure(SIM, scenario, SEEDS, ex.exp1_metrics, tmp, 2)
+    rnd = ex.measure(SIM, scenario, SEEDS, ex.exp1_metrics, tmp, 2, ("--policy", "random"))
+    return cbla, rnd
+
+
 @pytest.fixture(scope="module")
 def exp1_pairs(tmp_path_factory):
-    """(CBLA, random) metrics of exp1 on each seed."""
-    tmp = tmp_path_factory.mktemp("exp1")
-    cbla = ex.measure(SIM, "exp1", SEEDS, ex.exp1_metrics, tmp, 2)
-    rnd = ex.measure(SIM, "exp1", SEEDS, ex.exp1_metrics, tmp, 2, ("--policy", "random"))
-    return cbla, rnd
+    return exp1_like_pairs(tmp_path_factory, "exp1")
 
 
 @pytest.fixture(scope="module")
@@ -68,11 +72,8 @@ def test_exp1_runs_2500_steps_without_idle(tmp_path):
 
 @pytest.fixture(scope="module")
 def exp1_linear_pairs(tmp_path_factory):
-    """(CBLA, random) metrics of exp1 on the linear light path."""
-    tmp = tmp_path_factory.mktemp("exp1_linear")
-    cbla = ex.measure(SIM, "exp1_linear", SEEDS, ex.exp1_metrics, tmp, 2)
-    rnd = ex.measure(SIM, "exp1_linear", SEEDS, ex.exp1_metrics, tmp, 2, ("--policy", "random"))
-    return cbla, rnd
+    """exp1 on the linear light path."""
+    return exp1_like_pairs(tmp_path_factory, "exp1_linear")
 
 
 def test_exp1_linear_plays_in_the_dim_range_first_more_than_chance(exp1_linear_pairs):
