@@ -476,8 +476,8 @@ void RegionTree::inherit_history(uint8_t child, const EngineParams& params) {
       continue;
     }
     CBLA_INVARIANT(e < mem_.exemplar_capacity);
-    reward = kga_.update(c.kga, ring_of_child, Kga::from_fixed(Kga::unpack_error(mem_.exemplar_errors[e])), params.kga_window,
-                         params.kga_delay);
+    reward = kga_.update(c.kga, ring_of_child, Kga::from_fixed(Kga::unpack_error(mem_.exemplar_errors[e])),
+                         params.kga_window, params.kga_delay);
   }
   c.action_value = reward;
 }
