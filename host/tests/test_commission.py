@@ -56,10 +56,14 @@ class Sim:
     def __init__(self, scenario: Path, out: Path):
         self.scenario, self.out, self.port = scenario, out, free_port()
         self.proc: subprocess.Popen | None = None
+        self.started = False
 
     def start(self) -> None:
         cmd = [str(sim_binary()), str(self.scenario), "--out", str(self.out), "--realtime", "--quiet"]
         cmd += ["--socketcand", f"127.0.0.1:{self.port}"]
+        if self.started:
+            cmd.append("--force")  # a restart on the same folder: its files replaced, its stores loaded
+        self.started = True
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
         wait_port(self.port, self.proc)
 
