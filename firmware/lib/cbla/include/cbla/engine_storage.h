@@ -63,9 +63,12 @@ struct EngineStorage {
 };
 
 // Protocell: S = [ambient light, IR, neighbours' IR], M = [LED duty].
-using ProtocellStorage = EngineStorage<3, 1, 15, 384, 16, 40>;
+// KGA rings hold up to δ 12 / τ 36 (twice the defaults; the 2015 code's
+// 10 / 30), a Tentacle's up to 4 / 6 (the 2015 code's 3 / 5): a larger
+// kga_window or kga_delay is refused by Engine::set_params.
+using ProtocellStorage = EngineStorage<3, 1, 15, 384, 12, 36>;
 // Tentacle: S = [accel x, y, z, IR, neighbours' IR], M = [motion 0..3].
-using TentacleStorage = EngineStorage<5, 1, 11, 96, 8, 12>;
+using TentacleStorage = EngineStorage<5, 1, 11, 96, 4, 6>;
 
 // Split workspace for the largest engine of a board; engines of one board
 // step one at a time, so they share it.
