@@ -367,7 +367,8 @@ class WebLoad:
         served = [d for d in got_downloads if d[0] == 200]
         check(served and all(d[1] > 0 for d in served), f"cbla web: downloads {got_downloads}")
         check(
-            all(d[0] in (200, 429) for d in got_downloads) and all(t[0] in (200, 429, 504) for t in got_trees),
+            # 404: a board id not on the bus, refused at once once the heard boards are known
+            all(d[0] in (200, 429) for d in got_downloads) and all(t[0] in (200, 404, 429, 504) for t in got_trees),
             f"cbla web: unexpected statuses {[d[0] for d in got_downloads]} {[t[0] for t in got_trees]}",
         )
         rss_kb = 0
