@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 from pathlib import Path
 
 import matplotlib
@@ -198,10 +199,24 @@ def plot_run(run_dir, out=None, entries=None) -> list[Path]:
     written = []
     for name, fig in draw_run(data, keys, _summary(run_dir), entries):
         p = out / f"{name}.png"
-        fig.savefig(p, dpi=DPI, metadata={"Title": fig.get_suptitle()})
-        plt.close(fig)
+        try:
+            _save_png(fig, p)
+        finally:
+            plt.close(fig)
         written.append(p)
     return written
+
+
+def _save_png(fig: plt.Figure, path: Path) -> None:
+    """Writes beside `path` and renames over it: a reader never sees half a
+    PNG, a crash leaves the old one, and a symlink at `path` is replaced,
+    not followed (a run folder is no way to overwrite a file elsewhere)."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        fig.savefig(tmp, dpi=DPI, format="png", metadata={"Title": fig.get_suptitle()})
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def draw_run(data, keys, summary: dict, entries) -> list[tuple[str, plt.Figure]]:
@@ -242,8 +257,8 @@ def _board_figures(data, keys, board, summary, entries) -> list[tuple[str, plt.F
     save(fig, "actions")
 
     for column, name, label in (
-        ("mean_error", "mean_error", "mean error <e>"),
-        ("action_value", "action_value", "action value"),
+        ("mean_error", "mean_error", "mean error <e> (counts, RMS over S)"),
+        ("action_value", "action_value", "action value (counts)"),
     ):
         fig, axes = plt.subplots(len(keys), 1, figsize=(10, 1.9 * len(keys) + 0.9), sharex=True, squeeze=False)
         for ax, key in zip(axes[:, 0], keys, strict=True):
@@ -270,7 +285,7 @@ def _board_figures(data, keys, board, summary, entries) -> list[tuple[str, plt.F
     )
     for i, key in enumerate(keys):
         ax, strip = axes[2 * i, 0], axes[2 * i + 1, 0]
-        regions = _per_region(ax, data[key], "action_value", "action value")
+        regions = _per_region(ax, data[key], "action_value", "action value (counts)")
         _symlog(ax, 5)
         _mark_entries(ax, entries)
         _legend(ax, regions, entries, False)

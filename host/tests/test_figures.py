@@ -80,3 +80,24 @@ def test_a_multi_board_run_gets_bounded_figures_per_board(row4, tmp_path):
         with Image.open(p) as im:
             assert im.height <= 1200, (p.name, im.size)  # one board's nodes, whatever the number of boards
             assert "row4 · seed 1 · policy cbla" in im.text["Title"]
+
+
+def test_value_axes_carry_their_unit(exp2_figures):
+    figs, _ = exp2_figures
+    for name in ("mean_error", "action_value"):
+        for ax in figs[name].axes:
+            assert "(counts" in ax.get_ylabel(), (name, ax.get_ylabel())
+
+
+def test_a_symlink_in_the_figures_folder_is_replaced_not_followed(exp2, tmp_path):
+    out = tmp_path / "figures"
+    out.mkdir()
+    victim = tmp_path / "elsewhere.txt"
+    victim.write_text("keep me")
+    (out / "actions.png").symlink_to(victim)
+    written = plot_run(exp2, out)
+    assert victim.read_text() == "keep me"
+    assert not (out / "actions.png").is_symlink()
+    with Image.open(out / "actions.png") as im:
+        assert im.format == "PNG"
+    assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in written)  # no temporary left
