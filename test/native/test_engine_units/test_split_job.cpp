@@ -1,6 +1,6 @@
 // Region splits as resumable jobs (RegionTree::start_split / continue_split,
-// Engine::work): the same split however the work is sliced, the smaller
-// child's statistics from integer sums equal to a float refit, and the
+// Engine::work): the same split however the work is sliced, each child's
+// statistics from integer sums equal to a float refit, and the
 // leaves along M (RegionTree::slices) equal to find_leaf's.
 #include <gtest/gtest.h>
 
@@ -127,6 +127,44 @@ TEST(SplitJob, SmallerChildStatisticsFromIntegerSumsEqualAFloatRefit) {
   EXPECT_LT(in_small, 20);
 }
 
+TEST(SplitJob, ALargerChildFarNarrowerThanItsParentKeepsItsModel) {
+  // 210 exemplars of a resting node (light 1323 ± 1 count, LED off, the next
+  // light following the light by 0.8) and 90 of an active one (LED 60-100 %,
+  // light 1500-2600): the cut separates them, and the resting side, the
+  // larger, is a thousand times narrower in light than the parent. Its
+  // statistics taken as parent − smaller kept almost nothing of its spread.
+  auto t = std::make_unique<Tree>();
+  Prng prng(17);
+  float light = 1323.0f;
+  for (int i = 0; i < 300; ++i) {
+    const bool rest = i % 10 < 7;
+    const float m[] = {rest ? 0.0f : prng.uniform(60.0f, 100.0f)};
+    const float s[] = {prng.uniform(-2.0f, 2.0f), rest ? light : prng.uniform(1500.0f, 2600.0f)};
+    const float next_light =
+        rest ? 1323.0f + 0.8f * (light - 1323.0f) + 1.1f * prng.gaussian() : 1400.0f + 12.0f * m[0];
+    const float next[] = {s[0], next_light};
+    if (rest) light = next_light;
+    const float sm[] = {s[0], s[1], m[0]};
+    t->tree.append(t->tree.find_leaf(sm), s, m, next, 100.0f, t->p);
+  }
+  Prng cut(3);
+  ASSERT_EQ(t->tree.split(0, t->p, SplitSearch::kExactSweep, cut, 1), SplitOutcome::kSplit);
+  const float at_rest[] = {0.0f, 1326.0f, 0.0f};
+  const uint8_t leaf = t->tree.find_leaf(at_rest);
+  ASSERT_EQ(t->tree.region(leaf).exemplars.count, 210U) << "the cut separates the resting side, the larger child";
+  float from_split[2], refitted[2];
+  t->tree.predict(leaf, at_rest, 1e-3f, from_split);
+  const std::vector<float> w_split = weights_of(t->tree, leaf, 1e-3f);
+  EXPECT_NEAR(w_split[2 * 2 + 1] / 4095.0f, 0.8f, 0.2f) << "the light's slope per count from the split's statistics";
+  t->tree.refit(leaf);
+  t->tree.predict(leaf, at_rest, 1e-3f, refitted);
+  EXPECT_NEAR(from_split[1], 1323.0f + 0.8f * 3.0f, 3.0f);
+  EXPECT_NEAR(from_split[1], refitted[1], 0.5f);
+  // The light's slope (per count; row 2 of the weights: bias, tilt, light).
+  const std::vector<float> w = weights_of(t->tree, leaf, 1e-3f);
+  EXPECT_NEAR(w[2 * 2 + 1] / 4095.0f, 0.8f, 0.2f) << "the light's slope per count after a float refit";
+}
+
 TEST(SplitJob, EngineWithABudgetLearnsWhatTheWholeSplitEngineLearns) {
   // Two engines on the same stream of states: one splits inside learn(), the
   // other in slices of work() between steps; both choose the same actions.
@@ -161,7 +199,7 @@ TEST(SplitJob, EngineWithABudgetLearnsWhatTheWholeSplitEngineLearns) {
     ASSERT_TRUE(sliced.learn(s, &rec_b));
     if (rec_b.split != SplitOutcome::kNone) ++splits_reported;
     if (sliced.split_pending()) ++pending_after_learn;
-    for (int k = 0; k < 8 && sliced.split_pending(); ++k) {
+    for (int k = 0; k < 16 && sliced.split_pending(); ++k) {
       if (sliced.work() != SplitOutcome::kNone) ++work_calls_finishing;
     }
   }

@@ -85,6 +85,48 @@ TEST(LinearModel, DowndateUndoesAppend) {
   for (size_t i = 0; i < sizeof(a) / sizeof(a[0]); ++i) EXPECT_FLOAT_EQ(a[i], b[i]);
 }
 
+TEST(LinearModel, AnInputAtRestKeepsItsSpreadThroughAddsAndRemoves) {
+  // A resting Protocell's region: light at 1323 ± 1 count and IR at 355 ± 4
+  // of a 0..4095 range, LED off; the next light follows the light by 0.8.
+  // A window of 171 samples slides over 3000 steps (add one, remove the
+  // oldest), as the exemplar pool does. Raw float sums lost the inputs'
+  // spread here: slopes of 10¹⁰ and predictions of 10⁷ counts.
+  constexpr uint8_t F = 4, O = 2;
+  constexpr int kWindow = 171;
+  constexpr float kRange = 4095.0f;
+  float st[linear_model::stats_size(F, O)];
+  linear_model::clear(st, F, O);
+  Prng prng(21);
+  float xs[kWindow][F], ys[kWindow][O];
+  float light = 1323.0f, ir = 355.0f;
+  for (int t = 0; t < 3000; ++t) {
+    const float light_next = 1323.0f + 0.8f * (light - 1323.0f) + 1.1f * prng.gaussian();
+    const float ir_next = 355.0f + 0.9f * (ir - 355.0f) + 2.0f * prng.gaussian();
+    const int k = t % kWindow;
+    if (t >= kWindow) linear_model::accumulate(st, F, O, xs[k], ys[k], -1.0f);
+    xs[k][0] = 1.0f;
+    xs[k][1] = light / kRange;
+    xs[k][2] = ir / kRange;
+    xs[k][3] = 0.0f;
+    ys[k][0] = light_next;
+    ys[k][1] = ir_next;
+    linear_model::accumulate(st, F, O, xs[k], ys[k], 1.0f);
+    light = light_next;
+    ir = ir_next;
+  }
+  EXPECT_FLOAT_EQ(linear_model::count(st), static_cast<float>(kWindow));
+  float w[F * O];
+  ASSERT_TRUE(linear_model::solve(st, F, O, 1e-3f, w));
+  EXPECT_NEAR(w[1 * O + 0] / kRange, 0.8f, 0.15f);  // light(t) → light(t+1), per count
+  EXPECT_NEAR(w[2 * O + 1] / kRange, 0.9f, 0.15f);  // IR(t) → IR(t+1)
+  // A point a few counts off the mean is predicted within a few counts.
+  const float x[F] = {1.0f, 1326.0f / kRange, 362.0f / kRange, 0.0f};
+  float y[O];
+  ASSERT_TRUE(linear_model::predict_at(st, F, O, 1e-3f, x, y));
+  EXPECT_NEAR(y[0], 1323.0f + 0.8f * 3.0f, 4.0f);
+  EXPECT_NEAR(y[1], 355.0f + 0.9f * 7.0f, 8.0f);
+}
+
 TEST(LinearModel, FewSamplesPredictTheirMean) {
   // The bias is not regularised: one sample is predicted as itself.
   constexpr uint8_t F = 2, O = 1;

@@ -122,15 +122,54 @@ void clear(float* stats, uint8_t features, uint8_t outputs) {
 }
 
 void accumulate(float* stats, uint8_t features, uint8_t outputs, const float* x, const float* y, float weight) {
+  // Welford's update, forwards (add) and backwards (remove): the means move by
+  // d / n', the co-moments by ±(n / n') d dᵀ with d = sample − old mean, so no
+  // sum ever grows with the inputs' offset and nothing is subtracted from a
+  // large sum to get a small spread.
+  const uint8_t p = static_cast<uint8_t>(features - 1U);
   const uint16_t tri = static_cast<uint16_t>(features * (features + 1) / 2);
-  // ±1 (add, remove) multiplies exactly: skip those soft-float multiplies.
-  const bool add = weight == 1.0f;
-  const bool remove = weight == -1.0f;
-  for (uint8_t i = 0; i < features; ++i) {
-    const float wx = add ? x[i] : (remove ? -x[i] : weight * x[i]);
-    for (uint8_t j = i; j < features; ++j) stats[tri_index(i, j, features)] += wx * x[j];
-    float* b = stats + tri + i * outputs;
-    for (uint8_t o = 0; o < outputs; ++o) b[o] += wx * y[o];
+  const bool add = weight > 0.0f;
+  const float n = stats[0];
+  const float n_new = add ? n + 1.0f : n - 1.0f;
+  if (!(n_new >= 1.0f)) {  // the last sample left: nothing remains
+    clear(stats, features, outputs);
+    return;
+  }
+  const float inv = 1.0f / n_new;
+  const float step = add ? inv : -inv;
+  const float gain = add ? n * inv : -(n * inv);
+  float dx[kMaxInputs] = {};
+  float dy[kMaxSensors] = {};
+  for (uint8_t j = 0; j < p; ++j) dx[j] = x[j + 1U] - stats[tri_index(0, static_cast<uint8_t>(j + 1U), features)];
+  float* b = stats + tri;
+  for (uint8_t o = 0; o < outputs; ++o) dy[o] = y[o] - b[o];
+  for (uint8_t i = 0; i < p; ++i) {
+    const float gi = gain * dx[i];
+    const uint8_t row = static_cast<uint8_t>(i + 1U);
+    for (uint8_t j = i; j < p; ++j) stats[tri_index(row, static_cast<uint8_t>(j + 1U), features)] += gi * dx[j];
+    float* cross = b + row * outputs;
+    for (uint8_t o = 0; o < outputs; ++o) cross[o] += gi * dy[o];
+  }
+  for (uint8_t j = 0; j < p; ++j) stats[tri_index(0, static_cast<uint8_t>(j + 1U), features)] += step * dx[j];
+  for (uint8_t o = 0; o < outputs; ++o) b[o] += step * dy[o];
+  stats[0] = n_new;
+}
+
+void set_moments(float* stats, uint8_t features, uint8_t outputs, float n, const float* mean_x, const float* mean_y,
+                 const float* comoments, const float* cross) {
+  const uint8_t p = static_cast<uint8_t>(features - 1U);
+  const uint16_t tri = static_cast<uint16_t>(features * (features + 1) / 2);
+  stats[0] = n;
+  uint16_t k = 0;
+  for (uint8_t i = 0; i < p; ++i) {
+    const uint8_t row = static_cast<uint8_t>(i + 1U);
+    stats[tri_index(0, row, features)] = mean_x[i];
+    for (uint8_t j = i; j < p; ++j) stats[tri_index(row, static_cast<uint8_t>(j + 1U), features)] = comoments[k++];
+  }
+  float* b = stats + tri;
+  for (uint8_t o = 0; o < outputs; ++o) b[o] = mean_y[o];
+  for (uint8_t i = 0; i < p; ++i) {
+    for (uint8_t o = 0; o < outputs; ++o) b[(i + 1U) * outputs + o] = cross[i * outputs + o];
   }
 }
 
@@ -141,9 +180,7 @@ namespace {
 // by solve() (all weights) and predict_at() (one point).
 struct Centred {
   float n = 0.0f;
-  float inv_n = 0.0f;
   Vector mu;
-  Vector n_mu;
   Square c;  // L of L Lᵀ = C + ridge (lower triangle)
   Mask informative;
 };
@@ -152,7 +189,6 @@ struct Centred {
 bool centre(const float* stats, uint8_t features, float ridge, Centred& s) {
   s.n = stats[0];
   if (!(s.n >= 1.0f)) return false;  // no data: the caller decides what an empty model predicts
-  s.inv_n = 1.0f / s.n;
   // Solve in coordinates centred on the region's own mean: the bias becomes
   // the mean output, and the slopes come from the centred covariance. The
   // ridge is relative to each input's spread in this region, so a narrow
@@ -161,9 +197,8 @@ bool centre(const float* stats, uint8_t features, float ridge, Centred& s) {
   // percent wide and leave it with an error well above the noise).
   const uint8_t p = static_cast<uint8_t>(features - 1U);
   s.mu.resize(p);
-  for (uint8_t j = 0; j < p; ++j) s.mu(j) = stats[tri_index(0, static_cast<uint8_t>(j + 1U), features)] * s.inv_n;
-  s.n_mu = s.n * s.mu;
-  // C = Σ x xᵀ − n μ μᵀ over the inputs, lower triangle only.
+  for (uint8_t j = 0; j < p; ++j) s.mu(j) = stats[tri_index(0, static_cast<uint8_t>(j + 1U), features)];
+  // C, the centred co-moments of the inputs, lower triangle only.
   Square& c = s.c;
   c.resize(p, p);
   for (uint8_t i = 0; i < p; ++i) {
@@ -171,7 +206,6 @@ bool centre(const float* stats, uint8_t features, float ridge, Centred& s) {
       c(i, j) = stats[tri_index(static_cast<uint8_t>(j + 1U), static_cast<uint8_t>(i + 1U), features)];
     }
   }
-  c.triangularView<Eigen::Lower>() -= s.mu.lazyProduct(s.n_mu.transpose());
   // Below this spread (a standard deviation of ~1e-4 of the input's range,
   // under the 12-bit quantisation step) an input carries no information
   // here, only round-off: its row and column become the identity's, its
@@ -203,8 +237,8 @@ bool solve(const float* stats, uint8_t features, uint8_t outputs, float ridge, f
   bool ok = true;
   Vector z(p);
   for (uint8_t o = 0; o < outputs; ++o) {
-    const float y_mean = b[o] * s.inv_n;
-    for (uint8_t i = 0; i < p; ++i) z(i) = s.informative(i) ? b[(i + 1U) * outputs + o] - s.n_mu(i) * y_mean : 0.0f;
+    const float y_mean = b[o];
+    for (uint8_t i = 0; i < p; ++i) z(i) = s.informative(i) ? b[(i + 1U) * outputs + o] : 0.0f;
     if (!substitute(s.c, z)) ok = false;  // C w = centred Σ x y
     float bias = y_mean - z.dot(s.mu);
     if (!std::isfinite(bias)) {
@@ -230,10 +264,9 @@ bool predict_at(const float* stats, uint8_t features, uint8_t outputs, float rid
   for (uint8_t i = 0; i < p; ++i) u(i) = s.informative(i) ? x[i + 1U] - s.mu(i) : 0.0f;
   if (!substitute(s.c, u)) return false;
   for (uint8_t o = 0; o < outputs; ++o) {
-    const float y_mean = b[o] * s.inv_n;
-    float v = y_mean;
+    float v = b[o];
     for (uint8_t i = 0; i < p; ++i) {
-      if (s.informative(i)) v += u(i) * (b[(i + 1U) * outputs + o] - s.n_mu(i) * y_mean);
+      if (s.informative(i)) v += u(i) * b[(i + 1U) * outputs + o];
     }
     if (!std::isfinite(v)) return false;
     y[o] = v;

@@ -16,7 +16,7 @@ constexpr uint16_t kRefitAfterDowndates = 256;
 // Exemplars a learned leaf keeps per model feature when others need room.
 constexpr uint16_t kLearnedFloorPerFeature = 8;
 // Work units (≈ Cortex-M4 instructions) of a split's pieces after the cut
-// search: per statistics float and exemplar of the smaller child's refit,
+// search: per statistics float and exemplar of a child's refit,
 // per exemplar passed over, and per exemplar moved at the commit.
 constexpr uint32_t kCostPerRefitSum = 8;  // per statistics entry and exemplar (64-bit integer sums)
 constexpr uint32_t kCostPerExemplarVisit = 60;
@@ -31,9 +31,9 @@ inline void add_to_sum(uint32_t* sums, uint16_t k, int64_t v) {
   sums[2U * k] = static_cast<uint32_t>(cur);
   sums[2U * k + 1U] = static_cast<uint32_t>(cur >> 32U);
 }
-inline float sum_of(const uint32_t* sums, uint16_t k) {
+inline int64_t int_sum_of(const uint32_t* sums, uint16_t k) {
   const uint64_t v = static_cast<uint64_t>(sums[2U * k]) | (static_cast<uint64_t>(sums[2U * k + 1U]) << 32U);
-  return static_cast<float>(static_cast<int64_t>(v));
+  return static_cast<int64_t>(v);
 }
 
 inline void charge(uint32_t* budget, uint32_t cost) { *budget = *budget > cost ? *budget - cost : 0U; }
@@ -307,19 +307,41 @@ SplitOutcome RegionTree::continue_split(const EngineParams& params, uint32_t* bu
     if (!split_pending()) return decided;
   }
   if (job_.phase != SplitJob::Phase::kRefit) return SplitOutcome::kNone;
-  // The smaller child's statistics as exact integer sums over the
-  // fixed-point exemplars, one exemplar of the leaf at a time, in the scratch.
+  // Each child's statistics as exact integer sums over its fixed-point
+  // exemplars, one exemplar of the leaf at a time, in the scratch: first the
+  // smaller child's (into its new slot), then the larger's (into the
+  // parent's slot, which it takes over at the commit). Taking the larger as
+  // parent − smaller would cost half the visits but loses the larger child's
+  // spread whenever the cut leaves it much narrower than the parent.
+  while (true) {
+    if (!refit_pass(budget)) return SplitOutcome::kNone;
+    if (job_.refit_larger) break;
+    job_.refit_larger = true;
+    job_.cursor = mem_.regions[job_.leaf].exemplars.head;
+    clear_sums();
+  }
+  charge(budget, kCostPerExemplarMoved * mem_.regions[job_.leaf].exemplars.count);
+  return commit_split(params);
+}
+
+void RegionTree::clear_sums() {
+  const uint16_t words = 2U * linear_model::stats_size(features_, pool_.n_s());
+  for (uint16_t k = 0; k < words; ++k) mem_.scratch[k] = 0U;
+}
+
+bool RegionTree::refit_pass(uint32_t* budget) {
   uint32_t* sums = mem_.scratch;
   const uint8_t n_s = pool_.n_s();
   const uint8_t n_in = static_cast<uint8_t>(features_ - 1U);
   const uint16_t tri = static_cast<uint16_t>(features_ * (features_ + 1U) / 2U);
   const uint32_t refit_cost = kCostPerRefitSum * linear_model::stats_size(features_, n_s);
+  const bool want_left = job_.refit_larger ? !job_.small_is_left : job_.small_is_left;
   while (job_.cursor != kNoExemplar) {
-    if (*budget == 0U) return SplitOutcome::kNone;
+    if (*budget == 0U) return false;
     const uint16_t e = job_.cursor;
     job_.cursor = pool_.next(e);
     const bool left = pool_.value(e, job_.cut.dim) < job_.cut.value;
-    if (left != job_.small_is_left) {
+    if (left != want_left) {
       charge(budget, kCostPerExemplarVisit);
       continue;
     }
@@ -340,36 +362,57 @@ SplitOutcome RegionTree::continue_split(const EngineParams& params, uint32_t* bu
   }
   // To the model's units: feature i is c_i (p_i + δ_i) (c_i = resolution /
   // range, δ_i = where the range's bottom falls between two fixed-point
-  // steps, 0 for integer ranges), output o is a_o q_o.
-  float* small = mem_.model_stats + static_cast<uint32_t>(job_.small_slot) * mem_.model_stride;
-  float c[kMaxFeatures];
-  float delta[kMaxFeatures];
-  c[0] = 1.0f;
-  delta[0] = 0.0f;
+  // steps, 0 for integer ranges), output o is a_o q_o. The centred moments
+  // come from the integer sums exactly, n Σ p_i p_j − Σ p_i Σ p_j (at most
+  // 4096² · 65535² < 2⁶³), and are rounded to float only then.
+  const uint8_t slot = job_.refit_larger ? mem_.regions[job_.leaf].stats_slot : job_.small_slot;
+  CBLA_INVARIANT(slot < mem_.stats_capacity);
+  float* stats = mem_.model_stats + static_cast<uint32_t>(slot) * mem_.model_stride;
+  const int64_t n = int_sum_of(sums, 0);
+  if (n <= 0) {
+    linear_model::clear(stats, features_, n_s);
+    charge(budget, kCostPerStatsConversion * linear_model::stats_size(features_, n_s));
+    return true;
+  }
+  const float nf = static_cast<float>(n);
+  const float inv_n = 1.0f / nf;
+  float c[kMaxInputs];
+  float mean_x[kMaxInputs];
+  float mean_y[kMaxSensors];
+  float comoments[kMaxInputs * (kMaxInputs + 1) / 2];
+  float cross[kMaxInputs * kMaxSensors];
   for (uint8_t v = 0; v < n_in; ++v) {
-    c[v + 1U] = pool_.resolution(v) / (pool_.hi(v) - pool_.lo(v));
-    delta[v + 1U] = static_cast<float>(job_.raw_lo[v]) - pool_.lo(v) / pool_.resolution(v);
+    c[v] = pool_.resolution(v) / (pool_.hi(v) - pool_.lo(v));
+    const float delta = static_cast<float>(job_.raw_lo[v]) - pool_.lo(v) / pool_.resolution(v);
+    mean_x[v] = c[v] * (static_cast<float>(int_sum_of(sums, static_cast<uint16_t>(v + 1U))) * inv_n + delta);
   }
-  const float n = sum_of(sums, 0);
   uint16_t k = 0;
-  for (uint8_t i = 0; i < features_; ++i) {
-    const float sum_i = sum_of(sums, i);  // Σ p_i (row 0: p_0 = 1)
-    for (uint8_t j = i; j < features_; ++j) {
-      const float sum_j = sum_of(sums, j);
-      small[k] = c[i] * c[j] * (sum_of(sums, k) + delta[j] * sum_i + delta[i] * sum_j + n * delta[i] * delta[j]);
-      ++k;
+  for (uint8_t i = 0; i < n_in; ++i) {
+    const int64_t sum_i = int_sum_of(sums, static_cast<uint16_t>(i + 1U));
+    for (uint8_t j = i; j < n_in; ++j) {
+      const int64_t sum_j = int_sum_of(sums, static_cast<uint16_t>(j + 1U));
+      const uint16_t at = tri_position(static_cast<uint8_t>(i + 1U), static_cast<uint8_t>(j + 1U));
+      const int64_t centred = n * int_sum_of(sums, at) - sum_i * sum_j;
+      comoments[k++] = c[i] * c[j] * static_cast<float>(centred) * inv_n;
     }
   }
-  for (uint8_t i = 0; i < features_; ++i) {
-    for (uint8_t o = 0; o < n_s; ++o) {
-      const uint16_t at = static_cast<uint16_t>(tri + i * n_s + o);
-      const float q_sum = sum_of(sums, static_cast<uint16_t>(tri + o));  // Σ q_o (row 0)
-      small[at] = c[i] * pool_.resolution(static_cast<uint8_t>(n_in + o)) * (sum_of(sums, at) + delta[i] * q_sum);
+  for (uint8_t o = 0; o < n_s; ++o) {
+    const float a = pool_.resolution(static_cast<uint8_t>(n_in + o));
+    const int64_t q_sum = int_sum_of(sums, static_cast<uint16_t>(tri + o));  // Σ q_o (row 0)
+    mean_y[o] = a * static_cast<float>(q_sum) * inv_n;
+    for (uint8_t i = 0; i < n_in; ++i) {
+      const int64_t sum_i = int_sum_of(sums, static_cast<uint16_t>(i + 1U));
+      const int64_t pq = int_sum_of(sums, static_cast<uint16_t>(tri + (i + 1U) * n_s + o));
+      cross[i * n_s + o] = c[i] * a * static_cast<float>(n * pq - sum_i * q_sum) * inv_n;
     }
   }
+  linear_model::set_moments(stats, features_, n_s, nf, mean_x, mean_y, comoments, cross);
   charge(budget, kCostPerStatsConversion * linear_model::stats_size(features_, n_s));
-  charge(budget, kCostPerExemplarMoved * mem_.regions[job_.leaf].exemplars.count);
-  return commit_split(params);
+  return true;
+}
+
+uint16_t RegionTree::tri_position(uint8_t i, uint8_t j) const {
+  return static_cast<uint16_t>(i * features_ - i * (i - 1U) / 2U + (j - i));
 }
 
 SplitOutcome RegionTree::decide_split(const EngineParams& params) {
@@ -385,15 +428,14 @@ SplitOutcome RegionTree::decide_split(const EngineParams& params) {
     job_.phase = SplitJob::Phase::kNone;
     return SplitOutcome::kRetracted;
   }
-  // The parent's statistics slot will pass to the larger child, which gets
-  // parent − smaller: one pass over the smaller child's exemplars instead of
-  // a refit of both (the split is the engine's most expensive work on the
-  // board). The larger side keeps the parent's slot on a tie, as the left.
+  // The parent's statistics slot will pass to the larger child (the left on
+  // a tie), the smaller takes a new one; both are refitted from their
+  // exemplars before the commit.
   job_.small_is_left = cut.left_count < cut.right_count;
+  job_.refit_larger = false;
   job_.small_slot = take_stats_slot();
   CBLA_INVARIANT(job_.small_slot != kNoRegion);  // a tree of R regions has at most (R + 1) / 2 leaves
-  const uint16_t sums = 2U * linear_model::stats_size(features_, pool_.n_s());
-  for (uint16_t k = 0; k < sums; ++k) mem_.scratch[k] = 0U;
+  clear_sums();
   const uint8_t n_in = static_cast<uint8_t>(features_ - 1U);
   for (uint8_t v = 0; v < n_in; ++v) {
     // What storing the range's bottom gives (exemplars are clamped to it).
@@ -435,15 +477,11 @@ SplitOutcome RegionTree::commit_split(const EngineParams& params) {
   Region& bigger = mem_.regions[big_id];
   CBLA_INVARIANT(smaller.exemplars.count <= bigger.exemplars.count);
   bigger.stats_slot = parent.stats_slot;
-  bigger.downdates = parent.downdates;
+  bigger.downdates = 0;
   parent.stats_slot = kNoRegion;
   smaller.stats_slot = job_.small_slot;
   smaller.downdates = 0;
-  ++counters_.refits;
-  float* big_stats = stats(big_id);
-  const float* small_stats = stats(small_id);
-  const uint16_t size = linear_model::stats_size(features_, pool_.n_s());
-  for (uint16_t k = 0; k < size; ++k) big_stats[k] -= small_stats[k];
+  counters_.refits += 2U;
   parent.split_dim = cut.dim;
   parent.split_value = cut.value;
   parent.left = l;

@@ -53,8 +53,8 @@ struct Region {
 };
 
 // Split scratch entries a tree needs: the cut search sorts one entry per
-// exemplar; the refit of the smaller child keeps one 64-bit sum (two entries)
-// per model statistic.
+// exemplar; the refit of a child keeps one 64-bit sum (two entries) per model
+// statistic.
 constexpr uint16_t split_scratch_entries(uint16_t exemplars, uint8_t features, uint8_t outputs) {
   return exemplars > 2U * linear_model::stats_size(features, outputs)
              ? exemplars
@@ -91,7 +91,7 @@ enum class SplitOutcome : uint8_t { kNone = 0, kSplit = 1, kRetracted = 2 };
 constexpr float kSplitQualityDecay = 0.5f;
 
 // A split in progress (RegionTree::start_split): the cut search, then the
-// model statistics of the smaller child, then the commit. All its state is
+// model statistics of each child, then the commit. All its state is
 // here (fixed size) and in the tree's scratch, which it holds until done.
 struct SplitJob {
   enum class Phase : uint8_t { kNone = 0, kSearch = 1, kRefit = 2 };
@@ -99,6 +99,7 @@ struct SplitJob {
   uint8_t leaf = kNoRegion;
   uint8_t small_slot = kNoRegion;  // statistics slot the smaller child will take
   bool small_is_left = false;
+  bool refit_larger = false;        // the refit's second pass: the larger child
   uint16_t cursor = kNoExemplar;    // next exemplar of the leaf the refit visits
   int16_t raw_lo[kMaxInputs] = {};  // each input's range bottom in fixed point
   uint32_t step = 0;                // step the split was asked at
@@ -202,6 +203,11 @@ class RegionTree {
   void inherit_history(uint8_t child, const EngineParams& params);
   SplitOutcome decide_split(const EngineParams& params);
   SplitOutcome commit_split(const EngineParams& params);
+  // One child's exact refit (SplitJob::refit_larger says which); false while
+  // the budget ran out before its last exemplar.
+  bool refit_pass(uint32_t* budget);
+  void clear_sums();
+  uint16_t tri_position(uint8_t i, uint8_t j) const;
 
   TreeMemory mem_;
   ExemplarPool pool_;
