@@ -1,4 +1,4 @@
-// cbla-sim SCENARIO --out DIR [--force] [--seed N] [--policy cbla|random] [--duration S]
+// cbla-sim SCENARIO --out DIR [--force] [--seed N] [--policy cbla|random] [--virtual-inputs on|off] [--duration S]
 //          [--realtime] [--socketcand HOST:PORT] [--steps-every N] [--no-bus-log] [--quiet]
 // Exit codes: 0 ok, 1 runtime error, 2 bad arguments or scenario, 130 interrupted.
 #include <cerrno>
@@ -22,7 +22,7 @@ void on_signal(int) { g_stop.store(true); }
 
 constexpr const char* kUsage =
     "usage: cbla-sim SCENARIO --out DIR [--force] [--seed N] [--policy cbla|random] [--duration S]\n"
-    "                [--realtime] [--socketcand HOST:PORT] [--steps-every N] [--no-bus-log] [--quiet]\n";
+    "                [--virtual-inputs on|off] [--realtime] [--socketcand HOST:PORT] [--steps-every N] [--no-bus-log] [--quiet]\n";
 
 int usage(const char* msg) {
   std::fprintf(stderr, "cbla-sim: %s\n%srun cbla-sim --help for the options\n", msg, kUsage);
@@ -42,6 +42,8 @@ void help() {
       "                       its config/ (the boards' stored configuration) is loaded and kept\n"
       "  --seed N             0..4294967295 (default: the scenario's)\n"
       "  --policy P           cbla (default) or random, the baseline\n"
+      "  --virtual-inputs V   on or off: every board's virtual inputs (default: the scenario's\n"
+      "                       \"virtual_inputs\", itself off by default; docs/engine.md)\n"
       "  --duration S         virtual seconds, 0.1..604800 (default: the scenario's)\n"
       "  --realtime           pace virtual time to the wall clock (to watch or attach live)\n"
       "  --socketcand H:P     serve the simulated bus to python-can's socketcand client\n"
@@ -109,6 +111,14 @@ int main(int argc, char** argv) {
         opt.policy = cbla::Policy::kRandom;
       else
         return usage("--policy must be cbla or random");
+    } else if (a == "--virtual-inputs") {
+      const char* v = value("--virtual-inputs");
+      if (v && std::strcmp(v, "on") == 0)
+        opt.virtual_inputs = 1;
+      else if (v && std::strcmp(v, "off") == 0)
+        opt.virtual_inputs = 0;
+      else
+        return usage("--virtual-inputs must be on or off");
     } else if (a == "--duration") {
       const char* v = value("--duration");
       double d;

@@ -195,7 +195,7 @@ Scenario parse_scenario(const std::string& text, const std::string& origin) {
   check_keys(j, w,
              {"name", "description", "duration_s", "seed", "tick_s", "tree_snapshot_every_s", "idle", "boards",
               "params", "physics", "safety", "occupants", "bus", "sma_activation_s", "neighbour_timeout_s",
-              "telemetry_every", "protocell_candidate_span", "protocell_inputs", "power_cycles"});
+              "telemetry_every", "protocell_candidate_span", "protocell_inputs", "power_cycles", "virtual_inputs"});
   if (j.contains("name")) {
     if (!j["name"].is_string()) fail(w + ".name", "must be a string");
     s.name = j["name"].get<std::string>();
@@ -220,6 +220,7 @@ Scenario parse_scenario(const std::string& text, const std::string& origin) {
   if (j.contains("protocell_inputs")) {
     s.protocell_inputs = static_cast<uint8_t>(integer(j["protocell_inputs"], w + ".protocell_inputs", 1, 3));
   }
+  if (j.contains("virtual_inputs")) s.virtual_inputs = boolean(j["virtual_inputs"], w + ".virtual_inputs");
   if (j.contains("protocell_candidate_span"))
     s.protocell_candidate_span = numf(j["protocell_candidate_span"], w + ".protocell_candidate_span", 0, 100);
   if (j.contains("params")) {

@@ -58,6 +58,7 @@ struct Scenario {
   float neighbour_timeout_s = 0.5f;
   float protocell_candidate_span = 0.0f;
   uint8_t protocell_inputs = 3;  // 1 = light only (experiment 1), 2 = + IR, 3 = + neighbours' IR
+  bool virtual_inputs = false;   // board::BoardConfig::virtual_inputs (docs/engine.md)
   physics::ProtocellParams protocell_physics;
   physics::TentacleParams tentacle_physics;
   physics::IrParams ir_physics;

@@ -56,6 +56,7 @@ class Kind(enum.IntEnum):
     INSTALLATION_GET = 10
     INSTALLATION_SET = 11
     INSTALLATION_REPLY = 12
+    ACTIVITY_SHARE = 13
 
 
 class Addressing(enum.Enum):
@@ -79,6 +80,7 @@ MESSAGE_NAME: dict[Kind, str] = {
     Kind.INSTALLATION_GET: "InstallationGet",
     Kind.INSTALLATION_SET: "InstallationSet",
     Kind.INSTALLATION_REPLY: "InstallationReply",
+    Kind.ACTIVITY_SHARE: "ActivityShare",
 }
 
 DEFAULT_PRIORITY: dict[Kind, int] = {
@@ -95,6 +97,7 @@ DEFAULT_PRIORITY: dict[Kind, int] = {
     Kind.INSTALLATION_GET: 2,
     Kind.INSTALLATION_SET: 2,
     Kind.INSTALLATION_REPLY: 2,
+    Kind.ACTIVITY_SHARE: 3,
 }
 
 ADDRESSING: dict[Kind, Addressing] = {
@@ -111,6 +114,7 @@ ADDRESSING: dict[Kind, Addressing] = {
     Kind.INSTALLATION_GET: Addressing.REQUEST,
     Kind.INSTALLATION_SET: Addressing.REQUEST,
     Kind.INSTALLATION_REPLY: Addressing.REPLY,
+    Kind.ACTIVITY_SHARE: Addressing.BROADCAST,
 }
 
 

@@ -32,6 +32,7 @@ const char* BoardConfig::validate() const {
   if (protocell_inputs < 1U || protocell_inputs > ProtocellNode::kMaxInputs)
     return "protocell_inputs must be 1, 2 or 3";
   if (!in_range(neighbour_timeout_s, 0.01f, 60.0f)) return "neighbour_timeout_s must be in [0.01, 60]";
+  if (!in_range(activity_timeout_s, 0.1f, 60.0f)) return "activity_timeout_s must be in [0.1, 60]";
   if (neighbour_count > kMaxNeighbours) return "too many neighbours";
   for (uint8_t i = 0U; i < neighbour_count && i < kMaxNeighbours; ++i) {
     if (neighbours[i] == board_id || neighbours[i] == kNoNeighbour) return "bad neighbour id";
@@ -57,8 +58,13 @@ bool Board::init(Hal* hal, BoardSink* sink, const BoardConfig& config, const cha
   // double in every error and every cut (the paper's inputs are [light, IR]
   // and [accel x, y, z, IR]).
   const bool has_neighbours = cfg_.neighbour_count > 0U;
-  protocell_node_.set_input_count(has_neighbours || cfg_.protocell_inputs < 3U ? cfg_.protocell_inputs : 2U);
-  for (TentacleNode& t : tentacle_nodes_) t.set_input_count(has_neighbours ? 5U : 4U);
+  // Virtual inputs: the neighbours' activity only where there are
+  // neighbours, the cluster's only where a Tentacle has another node beside it.
+  const bool vi = cfg_.virtual_inputs;
+  const bool has_other_nodes = cfg_.protocell || cfg_.tentacles >= 2U;
+  protocell_node_.set_inputs(has_neighbours || cfg_.protocell_inputs < 3U ? cfg_.protocell_inputs : 2U,
+                             vi && has_neighbours);
+  for (TentacleNode& t : tentacle_nodes_) t.set_inputs(has_neighbours ? 5U : 4U, vi && has_other_nodes);
   for (uint8_t n = 0U; n < kNodesPerBoard; ++n) {
     if (!has_node(n)) continue;
     cbla::EngineOptions opt;
@@ -71,11 +77,14 @@ bool Board::init(Hal* hal, BoardSink* sink, const BoardConfig& config, const cha
     if (n == 0U) {
       ok =
           engines_[0].init(protocell_node_.spec(), cfg_.protocell_params,
-                           protocell_mem_.memory(protocell_scratch_.indices, protocell_scratch_.kCapacity), opt, &ewhy);
+                           protocell_mem_.memory(protocell_scratch_.indices, protocell_scratch_.kCapacity,
+                                                 protocell_node_.spec().n_s),
+                           opt, &ewhy);
     } else {
       cbla::SplitScratch<TentacleMem::kScratchEntries>& scratch = tentacle_scratch_[n - 1U];
-      ok = engines_[n].init(tentacle_nodes_[n - 1U].spec(), cfg_.tentacle_params,
-                            tentacle_mem_[n - 1U].memory(scratch.indices, scratch.kCapacity), opt, &ewhy);
+      const cbla::NodeSpec& spec = tentacle_nodes_[n - 1U].spec();
+      ok = engines_[n].init(spec, cfg_.tentacle_params,
+                            tentacle_mem_[n - 1U].memory(scratch.indices, scratch.kCapacity, spec.n_s), opt, &ewhy);
     }
     if (!ok) {
       if (why != nullptr) *why = ewhy != nullptr ? ewhy : "engine init failed";
@@ -93,6 +102,8 @@ bool Board::init(Hal* hal, BoardSink* sink, const BoardConfig& config, const cha
   next_sample_us_ = now;
   protocell_started_ = tentacle_started_ = false;
   for (RemoteIr& r : remote_) r = RemoteIr{};
+  for (RemoteActivity& r : remote_activity_) r = RemoteActivity{};
+  led_sum_ = 0.0f;
   ready_ = true;
   return true;
 }
@@ -142,6 +153,70 @@ float Board::neighbours_ir(uint64_t now_us, float own_ir, bool* stale) const {
   return sum / static_cast<float>(n);
 }
 
+void Board::on_remote_activity(uint8_t source, uint8_t value, uint64_t rx_us) {
+  for (uint8_t i = 0U; i < cfg_.neighbour_count && i < kMaxNeighbours; ++i) {
+    if (cfg_.neighbours[i] == source) {
+      remote_activity_[i].value = value;
+      remote_activity_[i].rx_us = rx_us;
+      remote_activity_[i].valid = true;
+      return;
+    }
+  }
+  ++counters_.remote_activity_ignored;
+}
+
+uint8_t Board::activity() const {
+  float sum = 0.0f;
+  uint8_t n = 0U;
+  if (cfg_.protocell) {
+    sum += led_applied_ / protocell_node_.spec().m[0].hi;
+    ++n;
+  }
+  for (uint8_t k = 0U; k < cfg_.tentacles && k < kTentacles; ++k) {
+    sum += static_cast<float>(motion_[k]) / tentacle_nodes_[k].spec().m[0].hi;
+    ++n;
+  }
+  if (n == 0U) return 0U;
+  const float v = sum / static_cast<float>(n) * static_cast<float>(kActivityMax) + 0.5f;
+  if (!(v > 0.0f)) return 0U;
+  return v >= static_cast<float>(kActivityMax) ? kActivityMax : static_cast<uint8_t>(v);
+}
+
+float Board::neighbours_activity(uint64_t now_us, bool* stale) const {
+  *stale = false;
+  const uint64_t timeout = to_us(cfg_.activity_timeout_s);
+  float sum = 0.0f;
+  uint8_t n = 0U;
+  for (uint8_t i = 0U; i < cfg_.neighbour_count && i < kMaxNeighbours; ++i) {
+    const RemoteActivity& r = remote_activity_[i];
+    if (r.valid && now_us >= r.rx_us && now_us - r.rx_us <= timeout) {
+      sum += static_cast<float>(r.value);
+      ++n;
+    }
+  }
+  if (n == 0U) {
+    *stale = true;  // as the IR: the board's own stands in, never an old value
+    return static_cast<float>(activity());
+  }
+  return sum / static_cast<float>(n);
+}
+
+float Board::cluster_activity(uint8_t tentacle) const {
+  float sum = 0.0f;
+  uint8_t n = 0U;
+  if (cfg_.protocell) {
+    const float led_hi = protocell_node_.spec().m[0].hi;
+    sum += ir_n_ > 0U ? led_sum_ / static_cast<float>(ir_n_) : led_applied_ / led_hi;
+    ++n;
+  }
+  for (uint8_t j = 0U; j < cfg_.tentacles && j < kTentacles; ++j) {
+    if (j == tentacle) continue;
+    sum += static_cast<float>(motion_[j]) / tentacle_nodes_[j].spec().m[0].hi;
+    ++n;
+  }
+  return n == 0U ? 0.0f : sum / static_cast<float>(n);
+}
+
 void Board::emit(uint8_t node, NodeKind kind, uint64_t t, uint64_t t_select, const cbla::StepRecord& rec, bool stale,
                  float applied) {
   if (sink_ == nullptr) return;
@@ -164,7 +239,13 @@ void Board::protocell_boundary(uint64_t now) {
   const float irn = neighbours_ir(now, static_cast<float>(ir), &stale);
   if (stale) ++counters_.stale_neighbour_samples;
   protocell_node_.set_state(light, static_cast<float>(ir), irn);
-  float s[3];
+  if (protocell_node_.has_neighbours_activity()) {
+    bool activity_stale = false;
+    const float a = neighbours_activity(now, &activity_stale);
+    if (activity_stale) ++counters_.stale_activity_samples;
+    protocell_node_.set_neighbours_activity(a / static_cast<float>(kActivityMax) * kVirtualInputFullScale);
+  }
+  float s[ProtocellNode::kMaxAllInputs];
   protocell_node_.report(s);
   cbla::Engine& e = engines_[0];
   if (!protocell_started_) {
@@ -209,6 +290,7 @@ void Board::tentacle_sample(uint64_t now) {
   }
   ir_sum_ += static_cast<float>(ir);
   irn_sum_ += irn;
+  led_sum_ += led_applied_ / protocell_node_.spec().m[0].hi;
   ++ir_n_;
   for (uint8_t k = 0U; k < cfg_.tentacles && k < kTentacles; ++k) {
     AccelCounts a;
@@ -228,15 +310,19 @@ void Board::tentacle_boundary(uint64_t now) {
   if (ir_n_ == 0U) tentacle_sample(now);
   const float ir_mean = ir_sum_ / static_cast<float>(ir_n_);
   const float irn_mean = irn_sum_ / static_cast<float>(ir_n_);
+  // Before any Tentacle chooses its next motion: the period that ended.
+  float cluster[kTentacles] = {};
+  for (uint8_t k = 0U; k < cfg_.tentacles && k < kTentacles; ++k) cluster[k] = cluster_activity(k);
   for (uint8_t k = 0U; k < cfg_.tentacles && k < kTentacles; ++k) {
     TentacleNode& node = tentacle_nodes_[k];
+    node.set_cluster_activity(cluster[k] * kVirtualInputFullScale);
     float s5[5] = {0.0f, 0.0f, 256.0f, ir_mean, irn_mean};
     if (acc_n_[k] > 0U) {
       for (uint8_t j = 0U; j < 3U; ++j) s5[j] = acc_sum_[k][j] / static_cast<float>(acc_n_[k]);
     }
     node.set_state(s5);
     cbla::Engine& e = engines_[k + 1U];
-    float s[5];
+    float s[TentacleNode::kMaxAllInputs];
     node.report(s);
     if (!tentacle_started_) {
       e.start(s);
@@ -259,7 +345,7 @@ void Board::tentacle_boundary(uint64_t now) {
     acc_sum_[k][0] = acc_sum_[k][1] = acc_sum_[k][2] = 0.0f;
     acc_n_[k] = 0U;
   }
-  ir_sum_ = irn_sum_ = 0.0f;
+  ir_sum_ = irn_sum_ = led_sum_ = 0.0f;
   ir_n_ = 0U;
   period_stale_ = false;
 }

@@ -18,8 +18,20 @@ uint16_t ProtocellNode::possible_actions(const float*, float* out, uint16_t max_
   return cbla::grid_candidates(lo, hi, kCandidates, out, max_candidates);
 }
 
+void ProtocellNode::set_inputs(uint8_t n, bool neighbours_activity) {
+  physical_ = n < 1U ? 1U : (n > kMaxInputs ? kMaxInputs : n);
+  has_activity_ = neighbours_activity;
+  static const cbla::VarSpec kPhysical[kMaxInputs] = {
+      {"ambient_light", 0.0f, 4095.0f}, {"ir", 0.0f, 4095.0f}, {"ir_neighbours", 0.0f, 4095.0f}};
+  for (uint8_t i = 0U; i < physical_; ++i) spec_.s[i] = kPhysical[i];
+  if (has_activity_) spec_.s[physical_] = cbla::VarSpec{"neighbours_activity", 0.0f, kVirtualInputFullScale};
+  spec_.n_s = static_cast<uint8_t>(physical_ + (has_activity_ ? 1U : 0U));
+  static_assert(kMaxAllInputs <= cbla::kMaxSensors, "Protocell inputs fit the engine");
+}
+
 void ProtocellNode::report(float* s) {
-  for (uint8_t i = 0U; i < spec_.n_s && i < kMaxInputs; ++i) s[i] = s_[i];
+  for (uint8_t i = 0U; i < physical_ && i < kMaxInputs; ++i) s[i] = s_[i];
+  if (has_activity_) s[physical_] = activity_;
 }
 
 void ProtocellNode::set_state(float ambient, float ir, float ir_neighbours) {
@@ -54,8 +66,18 @@ void TentacleNode::actuate(const float* m) {
   if (motion_ > 3U) motion_ = 0U;
 }
 
+void TentacleNode::set_inputs(uint8_t n, bool cluster_activity) {
+  physical_ = n < 4U ? 4U : (n > kMaxInputs ? kMaxInputs : n);
+  has_activity_ = cluster_activity;
+  spec_.s[4] = cbla::VarSpec{"ir_neighbours", 0.0f, 4095.0f};
+  if (has_activity_) spec_.s[physical_] = cbla::VarSpec{"cluster_activity", 0.0f, kVirtualInputFullScale};
+  spec_.n_s = static_cast<uint8_t>(physical_ + (has_activity_ ? 1U : 0U));
+  static_assert(kMaxAllInputs <= cbla::kMaxSensors, "Tentacle inputs fit the engine");
+}
+
 void TentacleNode::report(float* s) {
-  for (uint8_t i = 0U; i < spec_.n_s && i < 5U; ++i) s[i] = s_[i];
+  for (uint8_t i = 0U; i < physical_ && i < kMaxInputs; ++i) s[i] = s_[i];
+  if (has_activity_) s[physical_] = activity_;
 }
 
 void TentacleNode::set_state(const float* s5) {

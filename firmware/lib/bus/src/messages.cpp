@@ -27,6 +27,7 @@ static_assert(sizeof(cbla_Heartbeat{}.engine_mode) == kMaxNodesPerBoard, "one ui
 
 // --- Every message fits one transfer, IrShare fits one frame.
 static_assert(cbla_IrShare_size <= kFramePayload, "IrShare must be a single-frame transfer");
+static_assert(cbla_ActivityShare_size <= kFramePayload, "ActivityShare must be a single-frame transfer");
 static_assert(cbla_Heartbeat_size <= kMaxTransferPayload, "size");
 static_assert(cbla_StepTelemetry_size <= kMaxTransferPayload, "size");
 static_assert(cbla_ConfigGet_size <= kMaxTransferPayload, "size");
@@ -92,6 +93,9 @@ DecodeStatus decode_with(const pb_msgdesc_t* fields, const uint8_t* buf, size_t 
 // ------------------------------------------------------------- validation
 
 bool valid(const cbla_IrShare& m) { return m.value <= kIrMaxValue; }
+
+// value and seq are uint8_t (cbla.options): nanopb refuses anything above 255.
+bool valid(const cbla_ActivityShare&) { return true; }
 
 bool valid(const cbla_Heartbeat& m) {
   if (m.engine_mode_count > capacity_of(m.engine_mode)) {
@@ -198,6 +202,7 @@ bool valid(const cbla_FaultReport& m) {
     return decode_with(cbla_##T##_fields, buf, len, m);                   \
   }
 CBLA_BUS_CODEC(IrShare)
+CBLA_BUS_CODEC(ActivityShare)
 CBLA_BUS_CODEC(Heartbeat)
 CBLA_BUS_CODEC(StepTelemetry)
 CBLA_BUS_CODEC(ConfigGet)
@@ -231,6 +236,7 @@ R with_member(Kind kind, M& m, F&& f, R unknown) {
     case Kind::kInstallationGet: return f(m.installation_get);
     case Kind::kInstallationSet: return f(m.installation_set);
     case Kind::kInstallationReply: return f(m.installation_reply);
+    case Kind::kActivityShare: return f(m.activity_share);
   }
   return unknown;
 }

@@ -12,7 +12,8 @@ namespace boardlink {
 
 bool BoardLink::init(const LinkConfig& config, ConfigStore* store, board::BoardSink* forward) {
   ready_ = false;
-  if (config.node_id < bus::kMinNodeId || config.node_id > bus::kMaxNodeId || config.heartbeat_period_us == 0U) {
+  if (config.node_id < bus::kMinNodeId || config.node_id > bus::kMaxNodeId || config.heartbeat_period_us == 0U ||
+      config.activity_period_us == 0U) {
     return false;
   }
   cfg_ = config;
@@ -48,6 +49,7 @@ LoadResult BoardLink::attach(board::Board* b, uint64_t now_us) {
   board_ = b;
   boot_us_ = now_us;
   next_heartbeat_us_ = now_us;  // first heartbeat at once: announces the (re)start
+  next_activity_us_ = now_us;
   heard_window_start_us_ = now_us;
   // Until a host commissions the board, what it runs is what the next start uses.
   running_ = b != nullptr ? installation_of(b->config()) : Installation{};
@@ -109,6 +111,7 @@ void BoardLink::on_frame(const bus::CanFrame& frame, uint64_t now_us) {
     // requests only, so other boards' telemetry never occupies a slot.
     switch (id.kind) {
       case bus::Kind::kIrShare:
+      case bus::Kind::kActivityShare:
       case bus::Kind::kConfigSet:
       case bus::Kind::kConfigGet:
       case bus::Kind::kTelemetryRate:
@@ -128,7 +131,7 @@ void BoardLink::handle(const bus::RxTransfer& t, uint64_t now_us) {
   if (!bus::decode_transfer(t, &msg, &rx_)) {
     if (t.id.kind == bus::Kind::kInstallationGet || t.id.kind == bus::Kind::kInstallationSet) {
       installation_reply(from, kMalformed, "undecodable request", 0U);
-    } else if (t.id.kind != bus::Kind::kIrShare) {
+    } else if (t.id.kind != bus::Kind::kIrShare && t.id.kind != bus::Kind::kActivityShare) {
       reply(from, 0U, kMalformed, 0U, "undecodable request");
     }
     return;
@@ -139,6 +142,12 @@ void BoardLink::handle(const bus::RxTransfer& t, uint64_t now_us) {
       if (board_ != nullptr) {
         ++counters_.remote_ir;
         board_->on_remote_ir(from, msg.ir_share.value, now_us);
+      }
+      break;
+    case bus::Kind::kActivityShare:
+      if (board_ != nullptr) {
+        ++counters_.remote_activity;
+        board_->on_remote_activity(from, msg.activity_share.value, now_us);
       }
       break;
     case bus::Kind::kConfigGet: config_get(from, msg.config_get.node); break;
@@ -161,6 +170,13 @@ void BoardLink::poll(uint64_t now_us) {
     next_heartbeat_us_ += cfg_.heartbeat_period_us;
     // After a stall, resume the 1 Hz rhythm instead of sending a burst.
     if (next_heartbeat_us_ <= now_us) next_heartbeat_us_ = now_us + cfg_.heartbeat_period_us;
+  }
+  // Only a board with virtual inputs shares its activity: without them the
+  // bus carries what it always did.
+  if (board_ != nullptr && board_->ready() && board_->config().virtual_inputs && now_us >= next_activity_us_) {
+    send_activity();
+    next_activity_us_ += cfg_.activity_period_us;
+    if (next_activity_us_ <= now_us) next_activity_us_ = now_us + cfg_.activity_period_us;
   }
   pump_dump();
 }

@@ -55,6 +55,16 @@ void BoardLink::on_ir_sample(uint16_t ir, uint64_t t_us) {
   if (!bus::send(sender_, bus::kBroadcastId, m)) ++counters_.ir_lost;
 }
 
+void BoardLink::send_activity() {
+  cbla_ActivityShare m = cbla_ActivityShare_init_zero;
+  m.value = board_->activity();
+  m.seq = activity_seq_++;
+  if (bus::send(sender_, bus::kBroadcastId, m))
+    ++counters_.activity_sent;
+  else
+    ++counters_.activity_lost;
+}
+
 void BoardLink::send_heartbeat(uint64_t now_us) {
   const bus::RxCounters& rx = rx_.counters();
   cbla_Heartbeat m = cbla_Heartbeat_init_zero;

@@ -49,6 +49,12 @@ struct BoardConfig {
   uint8_t protocell_inputs = 3U;
   uint8_t neighbours[kMaxNeighbours] = {};  // board ids whose IR is ir_neighbours
   uint8_t neighbour_count = 0U;
+  // Virtual inputs (paper §III-C; docs/engine.md): each Tentacle also gets
+  // cluster_activity (the other nodes' last actions), the Protocell of a
+  // board with neighbours neighbours_activity (their shared activity), and
+  // the board shares its own activity on the bus. Off: the paper's inputs.
+  bool virtual_inputs = false;
+  float activity_timeout_s = 3.5f;  // older neighbours' activity is stale (shared every 1 s)
 
   const char* validate() const;  // nullptr when valid
 };
@@ -98,7 +104,12 @@ struct BoardCounters {
   uint32_t step_overruns = 0U;            // boundaries handled more than one period late
   uint32_t engine_errors = 0U;            // select/learn refused
   uint32_t config_rejected = 0U;
+  uint32_t stale_activity_samples = 0U;  // neighbours_activity fell back to the board's own
+  uint32_t remote_activity_ignored = 0U;  // activity from boards not in the neighbour list
 };
+
+// Activity on the bus: 0..255 (one byte, ActivityShare.value).
+constexpr uint8_t kActivityMax = 255U;
 
 class Board {
  public:
@@ -125,6 +136,18 @@ class Board {
   // Mean of the fresh neighbour readings; *stale is set (and own_ir
   // returned) when neighbours are configured but none is fresh.
   float neighbours_ir(uint64_t now_us, float own_ir, bool* stale) const;
+  // A neighbour's shared activity (0..255) arrived at rx_us.
+  void on_remote_activity(uint8_t source, uint8_t value, uint64_t rx_us);
+  // This board's activity: the mean of its nodes' last applied actions, each
+  // in units of its own range, as 0..255 (what it shares on the bus).
+  uint8_t activity() const;
+  // Mean of the fresh neighbours' activity (0..255); *stale is set (and the
+  // board's own activity returned) when none is fresh.
+  float neighbours_activity(uint64_t now_us, bool* stale) const;
+  // Cluster activity for Tentacle k over the period that just ended: the
+  // mean of the other nodes' applied actions in their ranges, 0..1 (the
+  // Protocell's LED as its mean over the period's samples).
+  float cluster_activity(uint8_t tentacle) const;
 
   // Runtime configuration, validated atomically: on any error nothing changes.
   ConfigResult set_param(uint8_t node, cbla::ParamId id, float value);
@@ -150,6 +173,11 @@ class Board {
     uint8_t source = kNoNeighbour;
     uint16_t value = 0U;
     uint64_t rx_us = 0U;
+    bool valid = false;
+  };
+  struct RemoteActivity {
+    uint64_t rx_us = 0U;
+    uint8_t value = 0U;
     bool valid = false;
   };
   void protocell_boundary(uint64_t now);
@@ -197,6 +225,8 @@ class Board {
   SafetyCounters safety_counters_{};
   BoardCounters counters_{};
   RemoteIr remote_[kMaxNeighbours];
+  RemoteActivity remote_activity_[kMaxNeighbours];
+  float led_sum_ = 0.0f;  // the LED's applied duty (0..1) summed over the Tentacle period's samples
   float led_applied_ = 0.0f;
   uint32_t config_version_ = 0U;
 };

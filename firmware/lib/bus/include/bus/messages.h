@@ -36,6 +36,7 @@ enum class DecodeStatus : uint8_t {
 // Wire-contract checks; also guard every loop against counts above the
 // array sizes, so they are safe on any struct contents.
 [[nodiscard]] bool valid(const cbla_IrShare& m);
+[[nodiscard]] bool valid(const cbla_ActivityShare& m);
 [[nodiscard]] bool valid(const cbla_Heartbeat& m);
 [[nodiscard]] bool valid(const cbla_StepTelemetry& m);
 [[nodiscard]] bool valid(const cbla_ConfigGet& m);
@@ -52,6 +53,7 @@ enum class DecodeStatus : uint8_t {
 // Encodes `m` into buf[0..cap); *len = bytes written. False when `m` is not
 // valid() or does not fit (then *len is 0).
 [[nodiscard]] bool encode(const cbla_IrShare& m, uint8_t* buf, size_t cap, size_t* len);
+[[nodiscard]] bool encode(const cbla_ActivityShare& m, uint8_t* buf, size_t cap, size_t* len);
 [[nodiscard]] bool encode(const cbla_Heartbeat& m, uint8_t* buf, size_t cap, size_t* len);
 [[nodiscard]] bool encode(const cbla_StepTelemetry& m, uint8_t* buf, size_t cap, size_t* len);
 [[nodiscard]] bool encode(const cbla_ConfigGet& m, uint8_t* buf, size_t cap, size_t* len);
@@ -67,6 +69,7 @@ enum class DecodeStatus : uint8_t {
 
 // Decodes buf[0..len) into *m (fully overwritten) and validates it.
 DecodeStatus decode(const uint8_t* buf, size_t len, cbla_IrShare* m);
+DecodeStatus decode(const uint8_t* buf, size_t len, cbla_ActivityShare* m);
 DecodeStatus decode(const uint8_t* buf, size_t len, cbla_Heartbeat* m);
 DecodeStatus decode(const uint8_t* buf, size_t len, cbla_StepTelemetry* m);
 DecodeStatus decode(const uint8_t* buf, size_t len, cbla_ConfigGet* m);
@@ -99,6 +102,7 @@ struct Message {
     cbla_InstallationGet installation_get;
     cbla_InstallationSet installation_set;
     cbla_InstallationReply installation_reply;
+    cbla_ActivityShare activity_share;
   };
 };
 

@@ -23,8 +23,9 @@ enum class Kind : uint8_t {
   kInstallationGet = 10,
   kInstallationSet = 11,
   kInstallationReply = 12,
+  kActivityShare = 13,
 };
-constexpr uint8_t kKindCount = 13U;
+constexpr uint8_t kKindCount = 14U;
 
 // How a kind uses the destination field.
 enum class Addressing : uint8_t {
@@ -53,6 +54,7 @@ constexpr KindRow kKindRows[kKindCount] = {
     {2U, Addressing::kRequest},  // kInstallationGet
     {2U, Addressing::kRequest},  // kInstallationSet
     {2U, Addressing::kReply},  // kInstallationReply
+    {3U, Addressing::kBroadcast},  // kActivityShare
 };
 
 // The kind a message travels as.
@@ -69,5 +71,6 @@ constexpr Kind kind_of(const cbla_TreeRegion&) { return Kind::kTreeRegion; }
 constexpr Kind kind_of(const cbla_InstallationGet&) { return Kind::kInstallationGet; }
 constexpr Kind kind_of(const cbla_InstallationSet&) { return Kind::kInstallationSet; }
 constexpr Kind kind_of(const cbla_InstallationReply&) { return Kind::kInstallationReply; }
+constexpr Kind kind_of(const cbla_ActivityShare&) { return Kind::kActivityShare; }
 
 }  // namespace bus

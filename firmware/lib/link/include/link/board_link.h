@@ -133,6 +133,9 @@ struct LinkConfig {
   uint16_t decimation[kNodes] = {10U, 1U, 1U, 1U};
   uint32_t transfer_timeout_ms = bus::kDefaultTransferTimeoutMs;
   uint64_t heartbeat_period_us = 1000000U;
+  // ActivityShare period of a board whose virtual inputs are on (the
+  // neighbours' board::BoardConfig::activity_timeout_s allows 3 lost).
+  uint64_t activity_period_us = 1000000U;
   // Nothing stored at attach(): write the running config so the next boot
   // finds a valid blob (the Teensy's first boot). The simulator turns this
   // off so a run folder only holds a config someone set over the bus.
@@ -145,6 +148,9 @@ struct LinkCounters {
   uint32_t rx_rejected = 0U;  // frames the driver could not even hand over (note_rx_rejected)
   uint32_t own_echoes = 0U;   // frames carrying our own source id (self-reception, id clash)
   uint32_t remote_ir = 0U;    // IrShares passed to the board
+  uint32_t remote_activity = 0U;  // ActivityShares passed to the board
+  uint32_t activity_sent = 0U;
+  uint32_t activity_lost = 0U;  // refused by a full TX queue
   uint32_t requests = 0U;     // requests answered
   uint32_t config_accepted = 0U;
   uint32_t config_rejected = 0U;
@@ -312,6 +318,7 @@ class BoardLink final {
   void reply(uint8_t to, uint32_t node, uint8_t reason, uint8_t param, const char* text);
   void pump_dump();
   void send_heartbeat(uint64_t now_us);
+  void send_activity();
   void note_ir_seq(uint8_t source, uint8_t seq, uint64_t now_us);
   [[nodiscard]] bool persist();
   // Inline: the request handlers in other files (and the analyzer) see that
@@ -335,6 +342,8 @@ class BoardLink final {
 
   uint16_t decimation_[kNodes] = {};
   uint8_t ir_seq_ = 0U;
+  uint8_t activity_seq_ = 0U;
+  uint64_t next_activity_us_ = 0U;
   IrSource ir_sources_[kIrSources] = {};
   DriverCounters driver_{};
   uint64_t boot_us_ = 0U;
