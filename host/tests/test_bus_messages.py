@@ -48,6 +48,7 @@ def full_leaf(**kw):
 
 EXAMPLES = [
     pb.IrShare(value=4095, seq=255),
+    pb.ActivityShare(value=255, seq=255),
     pb.Heartbeat(
         uptime_s=2**32 - 1,
         engine_mode=[2, 1, 0, 2],
@@ -108,6 +109,7 @@ def test_every_message_round_trips_within_one_transfer(msg):
 
 def test_ir_share_always_fits_one_frame():
     assert len(encode(pb.IrShare(value=4095, seq=255))) <= 7
+    assert len(encode(pb.ActivityShare(value=255, seq=255))) <= 7
 
 
 def test_biggest_leaf_fits_with_room():
@@ -171,6 +173,7 @@ def test_out_of_contract_values_are_refused(msg):
     [
         (Kind.IR_SHARE, bytes.fromhex("08f0a204")),  # 70000 overflows uint16 (IS_16)
         (Kind.IR_SHARE, bytes.fromhex("0888")),  # truncated varint
+        (Kind.ACTIVITY_SHARE, bytes.fromhex("088002")),  # activity 256 overflows uint8 (IS_8)
         (Kind.HEARTBEAT, bytes.fromhex("12050101010101")),  # 5 modes > max_count 4
         (Kind.CONFIG_REPLY, bytes([0x2A, 49]) + b"a" * 49),  # 49 > max_length 48
         (Kind.CONFIG_REPLY, bytes.fromhex("2a02c328")),  # invalid UTF-8

@@ -25,6 +25,7 @@ from cbla.bus import (
     transfer_key,
 )
 from cbla.bus.transfer import TAIL_END, TAIL_START, TAIL_TOGGLE
+from cbla.bus.wire_tables import ADDRESSING, Addressing
 
 
 def pattern(n, seed):
@@ -48,7 +49,7 @@ def test_id_layout_and_rules():
     assert make_id(Kind.STEP_TELEMETRY, 12) == (5 << 26) | (8 << 20) | (12 << 6)
     assert make_id(Kind.CONFIG_SET, 127, 3) == (2 << 26) | (2 << 20) | (3 << 13) | (127 << 6)
     for kind in Kind:
-        dst = 0 if kind in (Kind.IR_SHARE, Kind.FAULT_REPORT, Kind.HEARTBEAT, Kind.STEP_TELEMETRY) else 1
+        dst = 0 if ADDRESSING[kind] is Addressing.BROADCAST else 1
         raw = make_id(kind, 1, dst)
         assert parse_id(raw).kind == kind
         if kind != Kind.IR_SHARE:

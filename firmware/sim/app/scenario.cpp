@@ -195,7 +195,8 @@ Scenario parse_scenario(const std::string& text, const std::string& origin) {
   check_keys(j, w,
              {"name", "description", "duration_s", "seed", "tick_s", "tree_snapshot_every_s", "idle", "boards",
               "params", "physics", "safety", "occupants", "bus", "sma_activation_s", "neighbour_timeout_s",
-              "telemetry_every", "protocell_candidate_span", "protocell_inputs", "power_cycles", "virtual_inputs"});
+              "telemetry_every", "protocell_candidate_span", "protocell_inputs", "power_cycles", "virtual_inputs",
+              "light_events"});
   if (j.contains("name")) {
     if (!j["name"].is_string()) fail(w + ".name", "must be a string");
     s.name = j["name"].get<std::string>();
@@ -388,6 +389,22 @@ Scenario parse_scenario(const std::string& text, const std::string& origin) {
         s.bitflip_probability = numf(f["bitflip_probability"], w + ".bus.faults.bitflip_probability", 0, 1);
       if (f.contains("error_frame_probability"))
         s.error_frame_probability = numf(f["error_frame_probability"], w + ".bus.faults.error_frame_probability", 0, 1);
+    }
+  }
+  if (j.contains("light_events")) {
+    if (!j["light_events"].is_array()) fail(w + ".light_events", "must be an array");
+    if (s.protocell_physics.linear_response)
+      fail(w + ".light_events", "needs the default (lux) light path, not physics.protocell.linear_response");
+    size_t i = 0;
+    for (const json& ev : j["light_events"]) {
+      const std::string ew = w + ".light_events[" + std::to_string(i++) + "]";
+      check_keys(ev, ew, {"at_s", "room_lux"});
+      if (!ev.contains("at_s") || !ev.contains("room_lux")) fail(ew, "needs at_s and room_lux");
+      LightEvent e;
+      e.at_s = numf(ev["at_s"], ew + ".at_s", 0, s.duration_s);
+      e.room_lux = numf(ev["room_lux"], ew + ".room_lux", 0, 100000);
+      if (!s.light_events.empty() && e.at_s < s.light_events.back().at_s) fail(ew + ".at_s", "events must be in time order");
+      s.light_events.push_back(e);
     }
   }
   if (j.contains("power_cycles")) {

@@ -41,6 +41,13 @@ struct PowerCycle {
   uint32_t cut_after_bytes = 0;
 };
 
+// The room's light switched at a stated time (scenario "light_events"):
+// every board's Protocell sees room_lux from at_s on.
+struct LightEvent {
+  float at_s = 0.0f;
+  float room_lux = 0.0f;
+};
+
 struct Scenario {
   std::string name;
   std::string description;
@@ -67,6 +74,7 @@ struct Scenario {
   uint32_t bitrate = 1000000;
   float drop_probability = 0.0f, bitflip_probability = 0.0f, error_frame_probability = 0.0f;
   std::vector<PowerCycle> power_cycles;
+  std::vector<LightEvent> light_events;  // in time order
 };
 
 // Resolves "exp2" to <scenarios_dir>/exp2.json when `arg` is not a file.

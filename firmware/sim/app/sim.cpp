@@ -99,6 +99,7 @@ class Runner final : public BoardEvents {
   std::unique_ptr<simbus::SimBus> bus_;
   std::unique_ptr<simbus::SocketcandServer> server_;
   int host_port_ = simbus::kInvalidPort;
+  size_t next_light_event_ = 0;    // scenario light_events applied so far
   std::vector<bool> cycle_done_;   // per scenario power cycle
   std::vector<bool> cycle_armed_;  // during_config_write cycles waiting for the write
 };
@@ -396,6 +397,10 @@ RunResult Runner::run() {
       break;
     }
     const float t = static_cast<float>(static_cast<double>(clock_us_) * 1e-6);
+    while (next_light_event_ < sc_.light_events.size() && sc_.light_events[next_light_event_].at_s <= t) {
+      for (SimBoard& b : boards_) b.hal->set_room_lux(sc_.light_events[next_light_event_].room_lux);
+      ++next_light_event_;
+    }
     if (tick > 0) {
       for (SimBoard& b : boards_) b.hal->advance(t, dt, &room_, b.spec.tentacles);
     }

@@ -47,6 +47,7 @@ class SimHal final : public board::Hal {
     ir_.update(t, dt, room);
     protocell_.update(t, dt, room);
   }
+  void set_room_lux(float lux) { protocell_.set_room_lux(lux); }
   uint64_t now_us() override { return *clock_; }
   uint16_t read_ambient_light() override { return protocell_.read_counts(); }
   uint16_t read_ir() override { return ir_.read_counts(); }

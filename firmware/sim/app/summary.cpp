@@ -111,7 +111,7 @@ json socketcand_json(const simbus::SocketcandServer& server, const simbus::PortS
 
 // Experiment 2 metrics, relative to the first occupant's entry: which nodes
 // were idle then, when they left idle, which are idle at the end.
-json entry_json(const json& nodes, double enter, double simulated_s) {
+json entry_json(const json& nodes, double enter, double simulated_s, const char* time_key = "first_entry_s") {
   json per = json::object();
   for (auto it = nodes.begin(); it != nodes.end(); ++it) {
     bool idle_before = false, idle_end = false;
@@ -126,7 +126,7 @@ json entry_json(const json& nodes, double enter, double simulated_s) {
     }
     per[it.key()] = {{"idle_at_entry", idle_before}, {"left_idle_at_s", exit_s}, {"idle_at_end", idle_end}};
   }
-  return {{"first_entry_s", enter}, {"nodes", per}};
+  return {{time_key, enter}, {"nodes", per}};
 }
 
 int board_of(const std::string& node_key) { return std::stoi(node_key.substr(0, node_key.find('/'))); }
@@ -203,6 +203,7 @@ json summary_json(const SummaryInput& in) {
             {"interrupted", res.interrupted},
             {"steps", res.steps},
             {"idle_enabled", in.scenario.idle},
+            {"virtual_inputs", !in.boards.empty() && in.boards[0].board->config().virtual_inputs},
             {"occupants", occupants},
             {"boards", boards},
             {"bus", bus},
@@ -210,6 +211,13 @@ json summary_json(const SummaryInput& in) {
   if (in.server != nullptr && in.bus != nullptr)
     s["socketcand"] = socketcand_json(*in.server, in.bus->port_stats(in.host_port));
   if (in.room.size() > 0) s["entry"] = entry_json(nodes, in.room.path(0).enter_s, res.simulated_s);
+  if (!in.scenario.light_events.empty()) {
+    json events = json::array();
+    for (const LightEvent& e : in.scenario.light_events) events.push_back({{"at_s", e.at_s}, {"room_lux", e.room_lux}});
+    s["light_events"] = events;
+    // As for an entry: who was idle when the light changed, when they left idle.
+    s["light_event"] = entry_json(nodes, in.scenario.light_events.front().at_s, res.simulated_s, "at_s");
+  }
   s["wake_order"] = wake_order_json(nodes, in.room, res.simulated_s);
   return s;
 }

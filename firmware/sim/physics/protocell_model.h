@@ -103,6 +103,9 @@ class ProtocellModel {
   float cell_lux() const { return cell_lux_; }
   bool in_unlearnable_band() const;
   const ProtocellParams& params() const { return params_; }
+  // A scenario event: the room's light is switched to `lux` (the drift and
+  // the sensor's response go on as before). Default light path only.
+  void set_room_lux(float lux) { params_.room_lux = lux; }
 
  private:
   ProtocellParams params_;

@@ -387,6 +387,7 @@ TEST(BusMessages, RandomBytesNeverBreakDecode) {
         case Kind::kInstallationGet: ok = bus::encode(m.installation_get, out, sizeof(out), &len); break;
         case Kind::kInstallationSet: ok = bus::encode(m.installation_set, out, sizeof(out), &len); break;
         case Kind::kInstallationReply: ok = bus::encode(m.installation_reply, out, sizeof(out), &len); break;
+        case Kind::kActivityShare: ok = bus::encode(m.activity_share, out, sizeof(out), &len); break;
       }
       EXPECT_TRUE(ok) << int(kind);
     }

@@ -66,6 +66,7 @@ constexpr KindName kKindNames[] = {
     {"InstallationGet", bus::Kind::kInstallationGet},
     {"InstallationSet", bus::Kind::kInstallationSet},
     {"InstallationReply", bus::Kind::kInstallationReply},
+    {"ActivityShare", bus::Kind::kActivityShare},
 };
 static_assert(sizeof(kKindNames) / sizeof(kKindNames[0]) == bus::kKindCount, "one name per kind");
 

@@ -196,6 +196,10 @@ bool fill(const Vector& v, bus::Message* m) {
     m->kind = bus::Kind::kIrShare;
     m->ir_share.value = r.u16("value");
     m->ir_share.seq = r.u8("seq");
+  } else if (v.message == "ActivityShare") {
+    m->kind = bus::Kind::kActivityShare;
+    m->activity_share.value = r.u8("value");
+    m->activity_share.seq = r.u8("seq");
   } else if (v.message == "Heartbeat") {
     m->kind = bus::Kind::kHeartbeat;
     auto& h = m->heartbeat;

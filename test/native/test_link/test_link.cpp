@@ -44,8 +44,9 @@ struct Received {
 // host-side transfer layer, and a third port for another board's frames.
 class Rig {
  public:
-  explicit Rig(boardlink::ConfigStore* store, uint8_t tentacles = board::kTentacles, bool restart_only = false)
-      : store_(store), tentacles_(tentacles) {
+  explicit Rig(boardlink::ConfigStore* store, uint8_t tentacles = board::kTentacles, bool restart_only = false,
+               bool virtual_inputs = false)
+      : store_(store), tentacles_(tentacles), virtual_inputs_(virtual_inputs) {
     (void)restart_only;
     bus_ = std::make_unique<cbla::simbus::SimBus>();
     host_port = bus_->attach("host");
@@ -74,6 +75,7 @@ class Rig {
     cfg.tentacles = tentacles_;
     cfg.neighbours[0] = 9U;
     cfg.neighbour_count = 1U;
+    cfg.virtual_inputs = virtual_inputs_;
     const char* why = nullptr;
     ASSERT_TRUE(board->init(hal.get(), link->sink(), cfg, &why)) << (why ? why : "");
     load = link->attach(board.get(), hal->t_us);
@@ -186,6 +188,7 @@ class Rig {
 
   boardlink::ConfigStore* store_;
   uint8_t tentacles_;
+  bool virtual_inputs_;
   std::unique_ptr<cbla::simbus::SimBus> bus_;
   int host_port = -1, board_port = -1, other_port = -1;
   std::vector<bus::CanFrame> host_tx = std::vector<bus::CanFrame>(256);
@@ -715,6 +718,67 @@ TEST(BoardLink, RemoteIrReachesTheBoardAndOwnEchoesAreIgnored) {
   EXPECT_EQ(rig.link->counters().remote_ir, 1U);
   EXPECT_EQ(rig.board->counters().remote_ir_ignored, ignored0);
   EXPECT_FLOAT_EQ(rig.board->neighbours_ir(rig.hal->t_us, 100.0f, &stale), 3000.0f);
+}
+
+TEST(BoardLink, ActivityIsSharedOncePerSecondOnlyWithVirtualInputs) {
+  for (const bool vi : {false, true}) {
+    MemoryConfigStore store;
+    Rig rig(&store, board::kTentacles, false, vi);
+    rig.run(30000000);  // the engines act
+    // Board frozen: its activity stands still, so every share must carry it.
+    const size_t from = rig.rx.size();
+    rig.run(5000000, false);
+    size_t shares = 0;
+    for (size_t i = from; i < rig.rx.size(); ++i) {
+      if (rig.rx[i].msg.kind != bus::Kind::kActivityShare) continue;
+      EXPECT_EQ(rig.rx[i].msg.activity_share.value, rig.board->activity());
+      EXPECT_EQ(rig.rx[i].destination, 0U);
+      ++shares;
+    }
+    EXPECT_EQ(shares, vi ? 5U : 0U) << "virtual inputs " << vi;
+    EXPECT_EQ(rig.link->counters().activity_sent, vi ? 36U : 0U);  // at once on attach, then 1 Hz
+    EXPECT_EQ(rig.host_decode_failures, 0U);
+  }
+}
+
+TEST(BoardLink, NeighboursActivityReachesTheBoardAndAgesOut) {
+  MemoryConfigStore store;
+  Rig rig(&store, board::kTentacles, false, true);
+  rig.run(200000);
+  bus::CanFrame storage[4];
+  bus::TxQueue q;
+  ASSERT_TRUE(q.init(storage, 4));
+  bus::Sender other;
+  ASSERT_TRUE(other.init(&q, 9U));
+  cbla_ActivityShare a = cbla_ActivityShare_init_zero;
+  a.value = 77;
+  ASSERT_TRUE(bus::send(other, 0U, a));
+  rig.inject(*q.peek());
+  q.pop();
+  rig.run(20000, false);
+  bool stale = true;
+  EXPECT_FLOAT_EQ(rig.board->neighbours_activity(rig.hal->t_us, &stale), 77.0f);
+  EXPECT_FALSE(stale);
+  EXPECT_EQ(rig.link->counters().remote_activity, 1U);
+  // After the timeout (3.5 s) the board's own activity stands in.
+  rig.run(3600000, false);
+  EXPECT_FLOAT_EQ(rig.board->neighbours_activity(rig.hal->t_us, &stale),
+                  static_cast<float>(rig.board->activity()));
+  EXPECT_TRUE(stale);
+  // A payload above one byte is refused by the decoder, never clamped: the
+  // board's value stays what it was.
+  const uint8_t over[] = {0x08, 0x80, 0x02};  // value 256
+  bus::CanFrame f;
+  f.id = (3U << bus::kPriorityShift) | (static_cast<uint32_t>(bus::Kind::kActivityShare) << bus::kKindShift) |
+         (9U << bus::kSourceShift);
+  f.len = 4U;
+  std::memcpy(f.data, over, 3U);
+  f.data[3] = static_cast<uint8_t>(bus::kTailStart | bus::kTailEnd | bus::kTailToggle | 1U);
+  rig.inject(f);
+  rig.run(20000, false);
+  EXPECT_EQ(rig.link->counters().remote_activity, 1U);
+  (void)rig.board->neighbours_activity(rig.hal->t_us, &stale);
+  EXPECT_TRUE(stale);
 }
 
 TEST(BoardLink, GarbageFramesAreCountedNeverCrash) {
