@@ -77,7 +77,7 @@ set -e
 echo "ram_static_bytes=$ram_static B"
 echo "flash_bytes=$flash B"
 echo "$qemu_out"
-sed -n 's/^\(board_\|worst_\)\{0,1\}digest=/native_&/p' <<<"$native_out"
+sed -n 's/^\(board_\|worst_\|vi_board_\)\{0,1\}digest=/native_&/p' <<<"$native_out"
 # Instructions as time on the MK20 (docs/firmware.md, "On-target figures"):
 # 72 MHz core, flash at 24 MHz (F_CPU / 3) behind the flash controller's
 # prefetch buffer and small cache; assumed 2 cycles per instruction on
@@ -90,7 +90,7 @@ done <<<"$qemu_out"
 
 fail=0
 if [[ $qemu_rc -ne 0 ]]; then echo "target: FAIL: QEMU exit status $qemu_rc"; fail=1; fi
-for key in digest board_digest worst_digest; do
+for key in digest board_digest worst_digest vi_board_digest; do
   q=$(sed -n "s/^$key=//p" <<<"$qemu_out")
   n=$(sed -n "s/^$key=//p" <<<"$native_out")
   if [[ -z "$q" || "$q" != "$n" ]]; then
@@ -105,7 +105,8 @@ for key in protocell_step_instr_max tentacle_step_instr_max split_step_instr_max
   if [[ -z "$v" ]]; then echo "target: FAIL: $key missing"; fail=1; continue; fi
   if (( v > STEP_BUDGET )); then echo "target: FAIL: $key $v > $STEP_BUDGET instructions"; fail=1; fi
 done
-for key in board_protocell_tick_instr_max board_tentacle_tick_instr_max worst_tick_instr worst_tick_after_instr_max; do
+for key in board_protocell_tick_instr_max board_tentacle_tick_instr_max worst_tick_instr worst_tick_after_instr_max \
+  vi_board_protocell_tick_instr_max vi_board_tentacle_tick_instr_max; do
   v=$(sed -n "s/^$key=\([^ ]*\).*/\1/p" <<<"$qemu_out")
   if [[ -z "$v" ]]; then echo "target: FAIL: $key missing"; fail=1; continue; fi
   if (( v > TICK_BUDGET )); then echo "target: FAIL: $key $v > $TICK_BUDGET instructions"; fail=1; fi

@@ -108,6 +108,24 @@ bool ir_share_frame(uint8_t source, uint16_t value, uint8_t seq, bus::CanFrame* 
   return true;
 }
 
+// The neighbour's ActivityShare (virtual inputs, once a second), with a
+// value that walks through the byte's range.
+bool activity_share_frame(uint8_t source, uint8_t value, uint8_t seq, bus::CanFrame* f) {
+  cbla_ActivityShare msg = cbla_ActivityShare_init_zero;
+  msg.value = value;
+  msg.seq = seq;
+  size_t len = 0U;
+  bus::CanId id;
+  id.priority = bus::default_priority(bus::Kind::kActivityShare);
+  id.kind = bus::Kind::kActivityShare;
+  id.source = source;
+  if (!bus::encode(msg, f->data, bus::kMaxFrameData - 1U, &len) || !bus::make_id(id, &f->id)) return false;
+  f->data[len] = bus::make_tail(true, true, true, static_cast<uint8_t>(seq & 0x1FU));
+  f->len = static_cast<uint8_t>(len + 1U);
+  return true;
+}
+bool neighbour_shares_activity = false;
+
 board::Board the_board;
 boardlink::BoardLink the_link;
 cbla_test::MemoryConfigStore store;
@@ -176,8 +194,14 @@ uint32_t timed_tick(const StepProbe& probe, uint32_t i, BoardResult* r) {
   const bool share = i % 5U == 0U &&  // the neighbour shares its IR every 50 ms
                      ir_share_frame(2U, to_adc(triangle(hal.t_us / 1000U + 7000U, 45000U, 200.0f, 1800.0f)),
                                     static_cast<uint8_t>(i / 5U), &f);
+  bus::CanFrame activity;
+  const uint32_t second = i / 100U;
+  const bool activity_share =
+      neighbour_shares_activity && i % 100U == 50U &&
+      activity_share_frame(2U, static_cast<uint8_t>((second * 37U) & 0xFFU), static_cast<uint8_t>(second), &activity);
   const uint32_t t0 = probe.now != nullptr ? probe.now() : 0U;
   if (share) the_link.on_frame(f, hal.t_us);
+  if (activity_share) the_link.on_frame(activity, hal.t_us);
   deliver_host_frames(hal.t_us);
   the_board.tick();
   the_link.poll(hal.t_us);
@@ -193,7 +217,7 @@ uint32_t timed_tick(const StepProbe& probe, uint32_t i, BoardResult* r) {
 
 }  // namespace
 
-BoardResult run_board(const StepProbe& probe) {
+BoardResult run_board(const StepProbe& probe, bool virtual_inputs) {
   BoardResult r;
   r.digest = 2166136261U;
   r.board_bytes = static_cast<uint32_t>(sizeof(board::Board));
@@ -203,6 +227,13 @@ BoardResult run_board(const StepProbe& probe) {
   cfg.seed = 7U;
   cfg.neighbours[0] = 2U;  // the emulated neighbour board
   cfg.neighbour_count = 1U;
+  // Virtual inputs on every node: the Protocell gets the neighbour's
+  // activity, the Tentacles the cluster's (the longest input vectors).
+  cfg.protocell_params.virtual_inputs = virtual_inputs;
+  cfg.tentacle_params.virtual_inputs = virtual_inputs;
+  neighbour_shares_activity = virtual_inputs;
+  store.erase();  // a fresh board (a previous run's stored configuration would apply)
+  hal.t_us = 0U;
   boardlink::LinkConfig lc;
   lc.node_id = cfg.board_id;
   if (!the_link.init(lc, &store, &sink) || !the_board.init(&hal, the_link.sink(), cfg)) return r;

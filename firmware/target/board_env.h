@@ -33,7 +33,9 @@ constexpr uint32_t kBoardTicks = 20U * 1250U + 1U;
 // kind kTentacle when the tick ran the Tentacle group's boundary (3 engine
 // steps, usually with a Protocell step), else kProtocell; `split` when any
 // engine split or retracted in that tick.
-BoardResult run_board(const StepProbe& probe);
+// With `virtual_inputs` every node has its virtual inputs on and the
+// neighbour also shares its activity once a second.
+BoardResult run_board(const StepProbe& probe, bool virtual_inputs = false);
 
 // The worst tick a board can meet: every engine of a full cluster splitting
 // a full pool in one region in the same tick (a Tentacle period starting with

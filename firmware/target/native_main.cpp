@@ -20,5 +20,9 @@ int main() {
               w.splitting_engines, w.config_writes);
   std::printf("worst_run_splits=%u\nworst_digest=0x%08x\n", w.splits, w.digest);
   ok = ok && w.ok;
+  const target::BoardResult v = target::run_board(target::StepProbe{}, true);
+  std::printf("vi_board_protocell_steps=%u\nvi_board_tentacle_steps=%u\nvi_board_digest=0x%08x\n", v.protocell_steps,
+              v.tentacle_steps, v.digest);
+  ok = ok && v.ok;
   return ok ? 0 : 1;
 }

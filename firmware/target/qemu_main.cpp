@@ -164,6 +164,24 @@ int main() {
     semihost::write("FAIL: the worst-tick run reported engine errors or could not send its requests\n");
     return 1;
   }
+  // The board again with virtual inputs on (docs/engine.md): the longer
+  // input vectors' step cost.
+  n_protocell = n_tentacle = split_max = split_steps = 0U;
+  const target::BoardResult v = target::run_board(probe, true);
+  semihost::line("vi_board_protocell_steps", v.protocell_steps);
+  semihost::line("vi_board_tentacle_steps", v.tentacle_steps);
+  semihost::line("vi_board_splits", v.splits);
+  print_spread("vi_board_protocell_tick_instr_median", "vi_board_protocell_tick_instr_max", protocell_ticks,
+               n_protocell);
+  print_spread("vi_board_tentacle_tick_instr_median", "vi_board_tentacle_tick_instr_max", tentacle_ticks, n_tentacle);
+  semihost::line("vi_board_split_tick_instr_max", to_instr(split_max), "instructions");
+  semihost::write("vi_board_digest=");
+  semihost::write_hex(v.digest);
+  semihost::write("\n");
+  if (!v.ok) {
+    semihost::write("FAIL: the board with virtual inputs reported engine errors\n");
+    return 1;
+  }
   // Deepest stack use over all runs.
   semihost::line("stack_high_water_bytes", stack_paint::high_water_bytes(), "B");
   return 0;

@@ -20,6 +20,15 @@ Observations (paper Figures 9-13):
   within its budget (Protocell 2 s, Tentacles 3 of their 12.5 s periods) and
   is idle again at the end, for entries at four phases of the Tentacle
   period and for a person standing on the IR axis from 0.4 to 1.0 m.
+- exp3 (one cluster, the room's light switched up; docs/simulator.md):
+  paired with and without virtual inputs on the same seeds (not against
+  random): whether the Tentacles idle when the Protocell leaves idle follow
+  it within 3 of their periods (with) or stay idle (without), and the cost,
+  the time until every node rests after a cold start.
+- row4_stand (four clusters in a row, a person in front of board 1 only):
+  paired with and without virtual inputs, per board, whether its Protocell
+  idle at the entry leaves idle within 60 s and how long it takes, and the
+  farthest board (from board 1) that does.
 """
 
 from __future__ import annotations
@@ -263,6 +272,64 @@ def exp2_metrics(summary: dict, run_dir: Path | None = None) -> dict[str, float]
     return out
 
 
+# exp3: the light switched at the scenario's first light event.
+EXP3_TENTACLES = ("tentacle1", "tentacle2", "tentacle3")
+
+
+def _idle_interval_at(intervals: Sequence[Sequence[float]], t: float) -> tuple[float, float] | None:
+    """The idle interval [a, b) holding time t, if any."""
+    for a, b in intervals:
+        if a <= t < b:
+            return a, b
+    return None
+
+
+def first_rest_s(nodes: dict, until_s: float) -> float:
+    """First time every node is idle at once (inf when not before `until_s`)."""
+    starts = sorted(a for v in nodes.values() for a, _ in v["idle_intervals"] if a < until_s)
+    for t in starts:
+        if all(any(a <= t <= b for a, b in v["idle_intervals"]) for v in nodes.values()):
+            return t
+    return math.inf
+
+
+def exp3_metrics(summary: dict, run_dir: Path | None = None) -> dict[str, float]:
+    """The Protocell's wake after the light switch and what the Tentacles idle then do within 3 periods."""
+    event = summary["light_events"][0]["at_s"]
+    end = summary["duration_s"]
+    nodes = summary["nodes"]
+    p = _idle_interval_at(nodes[PROTOCELL]["idle_intervals"], event)
+    p_wake = p[1] if p is not None and p[1] < end - 1e-6 else None
+    out: dict[str, float] = {
+        "protocell_idle_at_event": float(p is not None),
+        "protocell_wake": float(p_wake is not None and p_wake - event <= PROTOCELL_WAKE_BUDGET_S + 1e-9),
+    }
+    idle = woke = 0
+    budget = TENTACLE_WAKE_BUDGET_PERIODS * TENTACLE_PERIOD_S
+    for t in EXP3_TENTACLES:
+        key = f"1/{t}"
+        if p_wake is None or key not in nodes:
+            continue
+        q = _idle_interval_at(nodes[key]["idle_intervals"], p_wake)
+        if q is None:
+            continue
+        idle += 1
+        if q[1] <= p_wake + budget + 1e-9 and q[1] < end - 1e-6:
+            woke += 1
+    out["tentacles_idle_at_wake"] = float(idle)
+    out["tentacles_followed"] = float(woke)
+    # A run counts as followed when the Protocell woke within its budget, at
+    # least one Tentacle was idle then, and every idle one left idle within
+    # the budget; as stayed when none of them did.
+    ok = out["protocell_wake"] == 1.0 and idle > 0
+    out["followed"] = float(ok and woke == idle)
+    out["stayed"] = float(ok and woke == 0)
+    rest = first_rest_s(nodes, event)
+    out["rest_censored"] = float(not math.isfinite(rest))
+    out["rest_s"] = rest if math.isfinite(rest) else event  # censored at the event
+    return out
+
+
 # --------------------------------------------------------------- statistics
 
 # Two-sided 95 % quantiles of Student's t for 1..30 degrees of freedom.
@@ -488,6 +555,85 @@ def exp2_report(
             rep.value(f"{variant}_{node}_wake_latency_max", max(finite), "periods (of runs that woke)")
 
 
+EXP3_SHARE_TARGET = 0.90
+ROW_WAKE_WINDOW_S = 60.0
+
+
+def row_metrics(summary: dict, run_dir: Path | None = None) -> dict[str, float]:
+    """Per board of the row: its Protocell idle at the entry, woke within the window, and the latency."""
+    entry = summary["entry"]["first_entry_s"]
+    end = summary["duration_s"]
+    out: dict[str, float] = {}
+    farthest = 0
+    boards = sorted(int(k) for k in summary["boards"])
+    for b in boards:
+        iv = summary["nodes"][f"{b}/protocell"]["idle_intervals"]
+        q = _idle_interval_at(iv, entry)
+        woke = q is not None and q[1] <= entry + ROW_WAKE_WINDOW_S and q[1] < end - 1e-6
+        out[f"board{b}_idle_at_entry"] = float(q is not None)
+        out[f"board{b}_woke"] = float(woke)
+        out[f"board{b}_latency_s"] = (q[1] - entry) if woke and q is not None else math.inf
+        if woke:
+            farthest = max(farthest, b - boards[0] + 1)
+    out["farthest_woken"] = float(farthest)  # 1 = board 1 only, 0 = none
+    return out
+
+
+def row_report(rep: Report, with_vi: list[dict[str, float]], without: list[dict[str, float]]) -> None:
+    """row4_stand paired: how far and how fast the wake spreads with and without virtual inputs."""
+    n = len(with_vi)
+    boards = sorted(int(k[5:].split("_")[0]) for k in with_vi[0] if k.endswith("_woke"))
+    for arm, runs in (("with", with_vi), ("without", without)):
+        for b in boards:
+            rep.share(f"row_{arm}_board{b}_idle_at_entry", int(sum(r[f"board{b}_idle_at_entry"] for r in runs)), n)
+            rep.share(f"row_{arm}_board{b}_woke_within_60s", int(sum(r[f"board{b}_woke"] for r in runs)), n)
+            lat = sorted(r[f"board{b}_latency_s"] for r in runs if math.isfinite(r[f"board{b}_latency_s"]))
+            if lat:
+                rep.value(f"row_{arm}_board{b}_wake_latency_median", lat[len(lat) // 2], "s (of runs that woke)")
+    far = paired([r["farthest_woken"] for r in with_vi], [r["farthest_woken"] for r in without])
+    rep.emit(
+        f"row_farthest_board_woken_with={far.cbla:.4g}, without={far.random:.4g}, "
+        f"diff={far.diff:+.4g} boards (95% CI {far.lo:+.4g} .. {far.hi:+.4g}, n={far.n})"
+    )
+
+
+def exp3_report(rep: Report, with_vi: list[dict[str, float]], without: list[dict[str, float]]) -> None:
+    """exp3 paired: the same seeds with and without virtual inputs."""
+    n = len(with_vi)
+    for arm, runs in (("with", with_vi), ("without", without)):
+        rep.share(f"exp3_{arm}_protocell_idle_at_event", int(sum(r["protocell_idle_at_event"] for r in runs)), n)
+        rep.share(f"exp3_{arm}_protocell_wake", int(sum(r["protocell_wake"] for r in runs)), n)
+        rep.share(
+            f"exp3_{arm}_runs_with_tentacles_idle_at_wake", sum(1 for r in runs if r["tentacles_idle_at_wake"] > 0), n
+        )
+        rep.value(
+            f"exp3_{arm}_tentacles_idle_at_wake_mean", sum(r["tentacles_idle_at_wake"] for r in runs) / n, "tentacles"
+        )
+    followed = int(sum(r["followed"] for r in with_vi))
+    rep.share("exp3_with_tentacles_follow", followed, n)
+    rep.share("exp3_without_tentacles_follow", int(sum(r["followed"] for r in without)), n)
+    rep.check(
+        "exp3_with_follow",
+        followed >= EXP3_SHARE_TARGET * n,
+        "with virtual inputs the idle Tentacles leave idle within 3 periods of the Protocell on >= 90 % of runs",
+    )
+    stayed = int(sum(r["stayed"] for r in without))
+    rep.share("exp3_without_tentacles_stay_idle", stayed, n)
+    rep.share("exp3_with_tentacles_stay_idle", int(sum(r["stayed"] for r in with_vi)), n)
+    rep.check(
+        "exp3_without_stay",
+        stayed >= EXP3_SHARE_TARGET * n,
+        "without virtual inputs the idle Tentacles stay idle for 3 periods after the Protocell wakes on >= 90 % of runs",
+    )
+    rest = paired([r["rest_s"] for r in with_vi], [r["rest_s"] for r in without])
+    rep.emit(
+        f"exp3_rest_after_cold_start_with={rest.cbla:.4g} s, without={rest.random:.4g} s, "
+        f"diff={rest.diff:+.4g} s (95% CI {rest.lo:+.4g} .. {rest.hi:+.4g}, n={rest.n})"
+    )
+    rep.share("exp3_with_never_rested_before_event", int(sum(r["rest_censored"] for r in with_vi)), n)
+    rep.share("exp3_without_never_rested_before_event", int(sum(r["rest_censored"] for r in without)), n)
+
+
 def seed_range(text: str) -> range:
     try:
         lo, _, hi = text.partition("-")
@@ -499,7 +645,7 @@ def seed_range(text: str) -> range:
     return r
 
 
-EXPERIMENTS = ("exp1", "exp1_linear", "exp1_band", "exp2")
+EXPERIMENTS = ("exp1", "exp1_linear", "exp1_band", "exp2", "exp3", "row4_stand")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -507,7 +653,8 @@ def main(argv: list[str] | None = None) -> int:
         prog="python -m cbla.experiments",
         description="Runs the paper's experiments with CBLA and with the random policy on the same seeds and "
         "prints, per observation, both values and the paired difference with its 95 % interval, "
-        "then whether each target is met. One `name=value unit` per line.",
+        "then whether each target is met (exp3: with and without virtual inputs on the same seeds). "
+        "One `name=value unit` per line.",
     )
     ap.add_argument("--seeds", type=seed_range, default=seed_range("101-200"), help="N or N-M (default 101-200)")
     ap.add_argument(
@@ -563,6 +710,16 @@ def main(argv: list[str] | None = None) -> int:
                 if v.name == "exp2":  # the random policy never idles: one baseline is enough
                     baseline = measure(sim, path, seeds, exp2_metrics, tmp, a.jobs, (*fast, "--policy", "random"))
                 exp2_report(rep, v.name, c, baseline)
+        if "exp3" in only:
+            fast = ("--no-bus-log", "--steps-every", "100000")
+            on = measure(sim, "exp3", seeds, exp3_metrics, tmp, a.jobs, (*fast, "--virtual-inputs", "on"))
+            off = measure(sim, "exp3", seeds, exp3_metrics, tmp, a.jobs, (*fast, "--virtual-inputs", "off"))
+            exp3_report(rep, on, off)
+        if "row4_stand" in only:
+            fast = ("--no-bus-log", "--steps-every", "100000")
+            on = measure(sim, "row4_stand", seeds, row_metrics, tmp, a.jobs, (*fast, "--virtual-inputs", "on"))
+            off = measure(sim, "row4_stand", seeds, row_metrics, tmp, a.jobs, (*fast, "--virtual-inputs", "off"))
+            row_report(rep, on, off)
     missed = [ch for ch in rep.checks if not ch.passed]
     print(f"targets_met={len(rep.checks) - len(missed)}/{len(rep.checks)} checks")
     return 1 if (a.strict and missed) else 0

@@ -16,7 +16,7 @@ from cbla.bus import (
     options_bounds,
     pb,
 )
-from cbla.bus.messages import _is_repeated
+from cbla.bus.messages import PARAM_ID_MAX, _is_repeated
 from cbla.bus.proto import GEN_DIR, PROTO_DIR, generate
 from cbla.bus.vectors import VECTOR_DIR
 
@@ -144,7 +144,7 @@ def test_every_repeated_and_string_field_is_bounded_in_the_options():
         pb.StepTelemetry(s=[1, 2], s_pred=[1]),
         pb.StepTelemetry(region=31),
         pb.ConfigReply(accepted=False),
-        pb.ConfigReply(accepted=True, values=[pb.ParamValue(id=21, value=1)]),
+        pb.ConfigReply(accepted=True, values=[pb.ParamValue(id=PARAM_ID_MAX + 1, value=1)]),
         pb.ConfigReply(accepted=False, reason=max(pb.ReasonCode.values()) + 1),
         full_leaf(left=3),
         full_leaf(is_leaf=False, left=1, right=2),

@@ -56,7 +56,7 @@ def test_types_and_ranges():
         "idle_window",
         "idle_min_active_steps",
     }
-    assert params.BOOL_PARAMS == {"idle_enabled"}
+    assert params.BOOL_PARAMS == {"idle_enabled", "virtual_inputs"}
     row = params.ROWS["kga_window"]
     assert (row.min, row.max, row.range_text) == (1.0, 16.0, "must be an integer in [1, 16]")
     assert params.ROWS["value_smoothing"].range_text == "must be in (0, 1]"

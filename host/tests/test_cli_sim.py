@@ -95,7 +95,7 @@ def test_log_records_decodable_telemetry(sim):
 def test_config_set_changes_the_engine(sim):
     board = scenario_boards()[0]
     before = config_get(sim, board, 0)
-    assert len(before["values"]) == 20
+    assert len(before["values"]) == 21  # every ParamId
     p = cli(*sim.args(), "config", "set", board, 0, "epsilon_min=0.05", "epsilon_max=0.05", "--json", check_rc=EXIT_OK)
     reply = json.loads(p.stdout)
     assert reply["accepted"] and math.isclose(reply["values"]["epsilon_max"], 0.05, rel_tol=1e-6)

@@ -230,7 +230,7 @@ def test_a_56_frame_transfer_and_back_to_back_config_sets_get_through(tmp_path):
             msg = cbus.pb.ConfigSet(
                 node=node, values=[cbus.pb.ParamValue(id=BY_NAME[k], value=v) for k, v in values[node].items()]
             )
-            assert len(msg.values) == 20
+            assert len(msg.values) == 21  # every ParamId
             for f in cbus.message_frames(msg, source=126, destination=board, transfer_id=node):
                 bus.send(f.to_can())
         dec = cbus.Reassembler(local_node_id=126)

@@ -242,7 +242,7 @@ def test_web_refused_config_shows_the_boards_reason(live):
     lv = live
     By = lv.By
     lv.driver.find_element(By.CSS_SELECTOR, '.node[data-board="2"][data-node="1"]').click()
-    shown = wait_for(lambda: len(v := config_inputs(lv, 2, 1)) == 20 and v, 10, message="20 parameters on the page")
+    shown = wait_for(lambda: len(v := config_inputs(lv, 2, 1)) == 21 and v, 10, message="21 parameters on the page")
     before = cli_json(lv, "config", "get", "2", "1", "--json")
     for k, v in before["values"].items():
         if isinstance(v, bool):  # booleans as true/false on the page and in the CLI's JSON

@@ -291,16 +291,21 @@ void Runner::boot_board(size_t i, bool with_bus) {
   cfg.tentacles = b.spec.tentacles;
   cfg.policy = opt_.policy;
   cfg.seed = seed_;
-  cfg.protocell_params = build_params(cbla::EngineParams::protocell_defaults(), sc_.idle, sc_.protocell_params,
-                                      b.spec.protocell_params, "params.protocell");
-  cfg.tentacle_params = build_params(cbla::EngineParams::tentacle_defaults(), sc_.idle, sc_.tentacle_params,
-                                     b.spec.tentacle_params, "params.tentacle");
+  // The scenario's "virtual_inputs" is every node's default; a node's own
+  // "virtual_inputs" in "params" overrides it, --virtual-inputs overrides both.
+  cbla::EngineParams protocell_base = cbla::EngineParams::protocell_defaults();
+  cbla::EngineParams tentacle_base = cbla::EngineParams::tentacle_defaults();
+  protocell_base.virtual_inputs = tentacle_base.virtual_inputs = sc_.virtual_inputs;
+  cfg.protocell_params =
+      build_params(protocell_base, sc_.idle, sc_.protocell_params, b.spec.protocell_params, "params.protocell");
+  cfg.tentacle_params =
+      build_params(tentacle_base, sc_.idle, sc_.tentacle_params, b.spec.tentacle_params, "params.tentacle");
   cfg.safety = sc_.safety;
   cfg.sma_activation_s = sc_.sma_activation_s;
   cfg.neighbour_timeout_s = sc_.neighbour_timeout_s;
   cfg.protocell_candidate_span = sc_.protocell_candidate_span;
   cfg.protocell_inputs = sc_.protocell_inputs;
-  cfg.virtual_inputs = opt_.virtual_inputs >= 0 ? opt_.virtual_inputs == 1 : sc_.virtual_inputs;
+  if (opt_.virtual_inputs >= 0) cfg.protocell_params.virtual_inputs = cfg.tentacle_params.virtual_inputs = opt_.virtual_inputs == 1;
   cfg.neighbour_count = static_cast<uint8_t>(b.spec.neighbours.size());
   for (size_t k = 0; k < b.spec.neighbours.size() && k < board::kMaxNeighbours; ++k)
     cfg.neighbours[k] = b.spec.neighbours[k];

@@ -203,7 +203,7 @@ json summary_json(const SummaryInput& in) {
             {"interrupted", res.interrupted},
             {"steps", res.steps},
             {"idle_enabled", in.scenario.idle},
-            {"virtual_inputs", !in.boards.empty() && in.boards[0].board->config().virtual_inputs},
+            {"virtual_inputs", !in.boards.empty() && in.boards[0].board->shares_activity()},
             {"occupants", occupants},
             {"boards", boards},
             {"bus", bus},

@@ -158,4 +158,5 @@ PARAM_ROWS: tuple[ParamRow, ...] = (
     ParamRow(18, "idle_min_active_steps", ParamType.INTEGER, 0.0, 60000.0, False, False, "must be an integer in [0, 60000]"),
     ParamRow(19, "idle_action_probability", ParamType.REAL, 0.0, 1.0, False, False, "must be in [0, 1]"),
     ParamRow(20, "ridge", ParamType.REAL, 0.0, 1000.0, False, False, "must be in [0, 1000]"),
+    ParamRow(21, "virtual_inputs", ParamType.BOOL, 0.0, 1.0, False, False, "must be 0 or 1"),
 )

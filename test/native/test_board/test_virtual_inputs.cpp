@@ -53,7 +53,8 @@ board::BoardConfig vi_config() {
   cfg.board_id = 1;
   cfg.seed = 5;
   cfg.policy = cbla::Policy::kRandom;  // a varied actuator history
-  cfg.virtual_inputs = true;
+  cfg.protocell_params.virtual_inputs = true;
+  cfg.tentacle_params.virtual_inputs = true;
   return cfg;
 }
 
@@ -68,7 +69,8 @@ TEST(VirtualInputs, OffKeepsThePapersInputsAndMemory) {
   auto b = std::make_unique<board::Board>();
   ScriptHal hal;
   board::BoardConfig cfg = vi_config();
-  cfg.virtual_inputs = false;
+  cfg.protocell_params.virtual_inputs = false;
+  cfg.tentacle_params.virtual_inputs = false;
   cfg.neighbours[0] = 2;
   cfg.neighbour_count = 1;
   ASSERT_TRUE(b->init(&hal, nullptr, cfg));
@@ -225,6 +227,52 @@ TEST(VirtualInputs, ConfigValidatesTheActivityTimeout) {
   EXPECT_NE(cfg.validate(), nullptr);
   cfg.activity_timeout_s = 3.5f;
   EXPECT_EQ(cfg.validate(), nullptr);
+}
+
+}  // namespace
+
+namespace {
+
+TEST(VirtualInputs, AParameterChangeRestartsOnlyThatNodeWithItsNewInputs) {
+  auto b = std::make_unique<board::Board>();
+  ScriptHal hal;
+  Steps sink;
+  board::BoardConfig cfg = vi_config();
+  cfg.protocell_params.virtual_inputs = false;
+  cfg.tentacle_params.virtual_inputs = false;
+  ASSERT_TRUE(b->init(&hal, &sink, cfg));
+  EXPECT_FALSE(b->shares_activity());
+  run(*b, hal, 50000000);
+  const uint32_t protocell_steps = b->engine(0)->steps();
+  const uint32_t t2_steps = b->engine(2)->steps();
+  const uint32_t version = b->config_version();
+  // Out of its range (a bool) is refused and changes nothing.
+  EXPECT_EQ(b->set_param(1, cbla::ParamId::kVirtualInputs, 2.0f).status, board::ConfigStatus::kRejected);
+  EXPECT_EQ(b->engine(1)->spec().n_s, 4);
+  ASSERT_TRUE(b->set_param(1, cbla::ParamId::kVirtualInputs, 1.0f).ok());
+  float v = 0.0f;
+  ASSERT_TRUE(b->get_param(1, cbla::ParamId::kVirtualInputs, &v));
+  EXPECT_EQ(v, 1.0f);
+  EXPECT_EQ(b->config_version(), version + 1U);
+  EXPECT_TRUE(b->shares_activity());
+  // Tentacle 1 learns a new sensory space from scratch; the others go on.
+  EXPECT_EQ(b->engine(1)->spec().n_s, 5);
+  EXPECT_EQ(b->engine(1)->steps(), 0u);
+  EXPECT_EQ(b->engine(2)->spec().n_s, 4);
+  EXPECT_EQ(b->engine(2)->steps(), t2_steps);
+  EXPECT_EQ(b->engine(0)->steps(), protocell_steps);
+  const size_t before = sink.steps.size();
+  run(*b, hal, 100000000);
+  int t1 = 0;
+  for (size_t i = before; i < sink.steps.size(); ++i) {
+    if (sink.steps[i].ev.node == 1) ++t1;
+  }
+  EXPECT_EQ(t1, 3);  // 4 boundaries in 50 s: the first starts it with S(0)
+  EXPECT_EQ(b->counters().engine_errors, 0u);
+  // Off again: back to the paper's inputs, again from scratch.
+  ASSERT_TRUE(b->set_param(1, cbla::ParamId::kVirtualInputs, 0.0f).ok());
+  EXPECT_EQ(b->engine(1)->spec().n_s, 4);
+  EXPECT_FALSE(b->shares_activity());
 }
 
 }  // namespace

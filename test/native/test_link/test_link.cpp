@@ -75,7 +75,8 @@ class Rig {
     cfg.tentacles = tentacles_;
     cfg.neighbours[0] = 9U;
     cfg.neighbour_count = 1U;
-    cfg.virtual_inputs = virtual_inputs_;
+    cfg.protocell_params.virtual_inputs = virtual_inputs_;
+    cfg.tentacle_params.virtual_inputs = virtual_inputs_;
     const char* why = nullptr;
     ASSERT_TRUE(board->init(hal.get(), link->sink(), cfg, &why)) << (why ? why : "");
     load = link->attach(board.get(), hal->t_us);
@@ -321,10 +322,11 @@ TEST(BoardLink, UnknownNodeAndUnknownParamAreRejected) {
     EXPECT_EQ(s.reason, cbla_ReasonCode_REASON_UNKNOWN_NODE);
   }
   const cbla::EngineParams before = rig.board->engine(0)->params();
-  const cbla_ConfigReply p = rig.set(0, {{pid(cbla::ParamId::kRidge), 0.01f}, {21, 1.0f}});
+  const uint8_t unknown = static_cast<uint8_t>(cbla::kParamCount + 1U);
+  const cbla_ConfigReply p = rig.set(0, {{pid(cbla::ParamId::kRidge), 0.01f}, {unknown, 1.0f}});
   EXPECT_FALSE(p.accepted);
   EXPECT_EQ(p.reason, cbla_ReasonCode_REASON_UNKNOWN_PARAM);
-  EXPECT_EQ(p.param, 21U);
+  EXPECT_EQ(p.param, unknown);
   const cbla_ConfigReply z = rig.set(0, {{0, 1.0f}});
   EXPECT_EQ(z.reason, cbla_ReasonCode_REASON_UNKNOWN_PARAM);
   EXPECT_EQ(rig.board->engine(0)->params().ridge, before.ridge);
@@ -352,6 +354,33 @@ TEST(BoardLink, BroadcastRequestIsAnswered) {
   // A request for another board is not answered.
   rig.request(g, 9U);
   EXPECT_FALSE(rig.await_reply(&r, true, 300000));
+}
+
+TEST(BoardLink, VirtualInputsAreSetOverTheBusStoredAndKeptAcrossARestart) {
+  MemoryConfigStore store;
+  Rig rig(&store);
+  rig.run(1000000);
+  EXPECT_EQ(rig.board->engine(0)->spec().n_s, 3);
+  EXPECT_EQ(rig.count(bus::Kind::kActivityShare), 0U);
+  const cbla_ConfigReply r = rig.set(0, {{pid(cbla::ParamId::kVirtualInputs), 1.0f}});
+  ASSERT_TRUE(r.accepted) << r.reason_text;
+  EXPECT_EQ(value_of(r, cbla::ParamId::kVirtualInputs), 1.0f);
+  EXPECT_EQ(rig.board->engine(0)->spec().n_s, 4);  // + neighbours_activity (board 9 is a neighbour)
+  EXPECT_EQ(rig.board->engine(1)->spec().n_s, 5);  // the Tentacles keep theirs
+  const cbla_ConfigReply bad = rig.set(0, {{pid(cbla::ParamId::kVirtualInputs), 0.5f}});
+  EXPECT_FALSE(bad.accepted);
+  EXPECT_EQ(bad.reason, cbla_ReasonCode_REASON_OUT_OF_RANGE);
+  const size_t from = rig.rx.size();
+  rig.run(3000000);
+  EXPECT_GE(rig.count(bus::Kind::kActivityShare, from), 2U);  // the board now shares its activity
+
+  rig.boot();  // power cycle
+  EXPECT_EQ(rig.load, LoadResult::kOk);
+  EXPECT_TRUE(rig.board->engine(0)->params().virtual_inputs);
+  EXPECT_EQ(rig.board->engine(0)->spec().n_s, 4);
+  EXPECT_FALSE(rig.board->engine(1)->params().virtual_inputs);
+  rig.run(1000000);
+  EXPECT_EQ(rig.board->counters().engine_errors, 0U);
 }
 
 TEST(BoardLink, ConfigSurvivesARestart) {

@@ -58,38 +58,11 @@ bool Board::init(Hal* hal, BoardSink* sink, const BoardConfig& config, const cha
   // double in every error and every cut (the paper's inputs are [light, IR]
   // and [accel x, y, z, IR]).
   const bool has_neighbours = cfg_.neighbour_count > 0U;
-  // Virtual inputs: the neighbours' activity only where there are
-  // neighbours, the cluster's only where a Tentacle has another node beside it.
-  const bool vi = cfg_.virtual_inputs;
-  const bool has_other_nodes = cfg_.protocell || cfg_.tentacles >= 2U;
-  protocell_node_.set_inputs(has_neighbours || cfg_.protocell_inputs < 3U ? cfg_.protocell_inputs : 2U,
-                             vi && has_neighbours);
-  for (TentacleNode& t : tentacle_nodes_) t.set_inputs(has_neighbours ? 5U : 4U, vi && has_other_nodes);
+  (void)has_neighbours;
   for (uint8_t n = 0U; n < kNodesPerBoard; ++n) {
+    restart_[n] = false;
     if (!has_node(n)) continue;
-    cbla::EngineOptions opt;
-    opt.policy = cfg_.policy;
-    // Independent, reproducible stream per board and node.
-    opt.seed = cfg_.seed * 1000003ULL + static_cast<uint64_t>(cfg_.board_id) * 16ULL + n;
-    opt.split_budget = n == 0U ? kProtocellSplitBudget : kTentacleSplitBudget;
-    bool ok = false;
-    const char* ewhy = nullptr;
-    if (n == 0U) {
-      ok =
-          engines_[0].init(protocell_node_.spec(), cfg_.protocell_params,
-                           protocell_mem_.memory(protocell_scratch_.indices, protocell_scratch_.kCapacity,
-                                                 protocell_node_.spec().n_s),
-                           opt, &ewhy);
-    } else {
-      cbla::SplitScratch<TentacleMem::kScratchEntries>& scratch = tentacle_scratch_[n - 1U];
-      const cbla::NodeSpec& spec = tentacle_nodes_[n - 1U].spec();
-      ok = engines_[n].init(spec, cfg_.tentacle_params,
-                            tentacle_mem_[n - 1U].memory(scratch.indices, scratch.kCapacity, spec.n_s), opt, &ewhy);
-    }
-    if (!ok) {
-      if (why != nullptr) *why = ewhy != nullptr ? ewhy : "engine init failed";
-      return false;
-    }
+    if (!init_engine(n, n == 0U ? cfg_.protocell_params : cfg_.tentacle_params, why)) return false;
   }
   protocell_node_.set_candidate_span(cfg_.protocell_candidate_span);
   protocell_node_.set_duty_limit(cfg_.safety.led_duty_cap_pct);
@@ -106,6 +79,44 @@ bool Board::init(Hal* hal, BoardSink* sink, const BoardConfig& config, const cha
   led_sum_ = 0.0f;
   ready_ = true;
   return true;
+}
+
+bool Board::init_engine(uint8_t n, const cbla::EngineParams& params, const char** why) {
+  // The neighbours' activity only where there are neighbours, the cluster's
+  // only where a Tentacle has another node beside it.
+  const bool has_neighbours = cfg_.neighbour_count > 0U;
+  const bool has_other_nodes = cfg_.protocell || cfg_.tentacles >= 2U;
+  cbla::EngineOptions opt;
+  opt.policy = cfg_.policy;
+  // Independent, reproducible stream per board and node.
+  opt.seed = cfg_.seed * 1000003ULL + static_cast<uint64_t>(cfg_.board_id) * 16ULL + n;
+  opt.split_budget = n == 0U ? kProtocellSplitBudget : kTentacleSplitBudget;
+  bool ok = false;
+  const char* ewhy = nullptr;
+  if (n == 0U) {
+    protocell_node_.set_inputs(has_neighbours || cfg_.protocell_inputs < 3U ? cfg_.protocell_inputs : 2U,
+                               params.virtual_inputs && has_neighbours);
+    ok = engines_[0].init(protocell_node_.spec(), params,
+                          protocell_mem_.memory(protocell_scratch_.indices, protocell_scratch_.kCapacity,
+                                                protocell_node_.spec().n_s),
+                          opt, &ewhy);
+  } else if (n < kNodesPerBoard) {
+    TentacleNode& node = tentacle_nodes_[n - 1U];
+    node.set_inputs(has_neighbours ? 5U : 4U, params.virtual_inputs && has_other_nodes);
+    cbla::SplitScratch<TentacleMem::kScratchEntries>& scratch = tentacle_scratch_[n - 1U];
+    ok = engines_[n].init(node.spec(), params,
+                          tentacle_mem_[n - 1U].memory(scratch.indices, scratch.kCapacity, node.spec().n_s), opt,
+                          &ewhy);
+  }
+  if (!ok && why != nullptr) *why = ewhy != nullptr ? ewhy : "engine init failed";
+  return ok;
+}
+
+bool Board::shares_activity() const {
+  for (uint8_t n = 0U; n < kNodesPerBoard; ++n) {
+    if (ready_ && has_node(n) && engines_[n].params().virtual_inputs) return true;
+  }
+  return false;
 }
 
 bool Board::has_node(uint8_t node) const {
@@ -248,9 +259,10 @@ void Board::protocell_boundary(uint64_t now) {
   float s[ProtocellNode::kMaxAllInputs];
   protocell_node_.report(s);
   cbla::Engine& e = engines_[0];
-  if (!protocell_started_) {
+  if (!protocell_started_ || restart_[0]) {
     e.start(s);
     protocell_started_ = true;
+    restart_[0] = false;
   } else {
     cbla::StepRecord rec;
     // The engine learns from the duty the LED really had (after the limit).
@@ -324,8 +336,9 @@ void Board::tentacle_boundary(uint64_t now) {
     cbla::Engine& e = engines_[k + 1U];
     float s[TentacleNode::kMaxAllInputs];
     node.report(s);
-    if (!tentacle_started_) {
+    if (!tentacle_started_ || restart_[k + 1U]) {
       e.start(s);
+      restart_[k + 1U] = false;
     } else {
       cbla::StepRecord rec;
       if (e.learn(s, &rec)) {
@@ -421,10 +434,24 @@ ConfigResult Board::set_params(uint8_t node, const cbla::EngineParams& params) {
     ++counters_.config_rejected;
     return {ConfigStatus::kNoSuchNode, cbla::ParamError::kOk};
   }
-  const cbla::ParamError applied = engines_[node].set_params(params);  // validates + ring capacity
+  const bool inputs_change = params.virtual_inputs != engines_[node].params().virtual_inputs;
+  const cbla::ParamError applied = engines_[node].check(params);  // validates + ring capacity
   if (applied != cbla::ParamError::kOk) {
     ++counters_.config_rejected;
     return {ConfigStatus::kRejected, applied};
+  }
+  if (inputs_change) {
+    // Other inputs are another sensory space: the node learns it afresh (its
+    // engine is re-initialised in its own memory; nothing is allocated).
+    if (!init_engine(node, params, nullptr)) {
+      ++counters_.config_rejected;
+      (void)init_engine(node, engines_[node].params(), nullptr);  // back to what it ran
+      return {ConfigStatus::kRejected, cbla::ParamError::kVirtualInputs};
+    }
+    restart_[node] = true;
+  } else if (engines_[node].set_params(params) != cbla::ParamError::kOk) {
+    ++counters_.config_rejected;  // check() passed, so this is not expected
+    return {ConfigStatus::kRejected, cbla::ParamError::kOk};
   }
   if (node == 0U)
     cfg_.protocell_params = params;

@@ -1,6 +1,7 @@
 #include "cbla/params.h"
 
 #include <cmath>
+#include <cstddef>
 #include <cstring>
 
 namespace cbla {
@@ -138,7 +139,14 @@ constexpr ParamError kRangeError[kParamCount] = {
     ParamError::kIdleMinActive,
     ParamError::kIdleActionProbability,
     ParamError::kRidge,
+    ParamError::kVirtualInputs,
 };
+
+// virtual_inputs took the padding byte after idle_enabled: configurations
+// stored before it read as "off" (their padding was zero-initialised).
+static_assert(sizeof(EngineParams) == 68U && offsetof(EngineParams, virtual_inputs) == 41U &&
+                  offsetof(EngineParams, idle_window) == 42U,
+              "the stored layout of EngineParams");
 
 ParamError range_error(ParamId id) { return kRangeError[static_cast<uint8_t>(id) - 1U]; }
 
@@ -221,6 +229,7 @@ bool param_get(const EngineParams& p, ParamId id, float* value) {
     case ParamId::kIdleMinActiveSteps: *value = static_cast<float>(p.idle_min_active_steps); return true;
     case ParamId::kIdleActionProbability: *value = p.idle_action_probability; return true;
     case ParamId::kRidge: *value = p.ridge; return true;
+    case ParamId::kVirtualInputs: *value = p.virtual_inputs ? 1.0f : 0.0f; return true;
   }
   return false;
 }
@@ -254,6 +263,7 @@ ParamError param_write(EngineParams& p, ParamId id, float value, bool* known) {
     case ParamId::kIdleMinActiveSteps: p.idle_min_active_steps = static_cast<uint16_t>(value); break;
     case ParamId::kIdleActionProbability: p.idle_action_probability = value; break;
     case ParamId::kRidge: p.ridge = value; break;
+    case ParamId::kVirtualInputs: p.virtual_inputs = value != 0.0f; break;
   }
   return ParamError::kOk;
 }

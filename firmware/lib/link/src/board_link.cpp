@@ -173,7 +173,7 @@ void BoardLink::poll(uint64_t now_us) {
   }
   // Only a board with virtual inputs shares its activity: without them the
   // bus carries what it always did.
-  if (board_ != nullptr && board_->ready() && board_->config().virtual_inputs && now_us >= next_activity_us_) {
+  if (board_ != nullptr && board_->shares_activity() && now_us >= next_activity_us_) {
     send_activity();
     next_activity_us_ += cfg_.activity_period_us;
     if (next_activity_us_ <= now_us) next_activity_us_ = now_us + cfg_.activity_period_us;

@@ -79,9 +79,10 @@ BlobError decode_blob(const uint8_t* buf, size_t len, StoredLinkConfig* out) {
     at += sizeof(p);
     if (c.present[n]) {
       // bool fields must hold 0/1 before they are read as bool.
-      uint8_t raw_idle = 0U;
+      uint8_t raw_idle = 0U, raw_vi = 0U;
       std::memcpy(&raw_idle, &buf[at - sizeof(p) + offsetof(cbla::EngineParams, idle_enabled)], 1U);
-      if (raw_idle > 1U || cbla::validate(p) != cbla::ParamError::kOk) return BlobError::kCorrupt;
+      std::memcpy(&raw_vi, &buf[at - sizeof(p) + offsetof(cbla::EngineParams, virtual_inputs)], 1U);
+      if (raw_idle > 1U || raw_vi > 1U || cbla::validate(p) != cbla::ParamError::kOk) return BlobError::kCorrupt;
       c.params[n] = p;
     }
   }

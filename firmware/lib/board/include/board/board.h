@@ -49,11 +49,11 @@ struct BoardConfig {
   uint8_t protocell_inputs = 3U;
   uint8_t neighbours[kMaxNeighbours] = {};  // board ids whose IR is ir_neighbours
   uint8_t neighbour_count = 0U;
-  // Virtual inputs (paper §III-C; docs/engine.md): each Tentacle also gets
-  // cluster_activity (the other nodes' last actions), the Protocell of a
-  // board with neighbours neighbours_activity (their shared activity), and
-  // the board shares its own activity on the bus. Off: the paper's inputs.
-  bool virtual_inputs = false;
+  // Virtual inputs (paper §III-C; docs/engine.md) are a parameter of each
+  // node (EngineParams::virtual_inputs, off by default): a Tentacle then also
+  // gets cluster_activity (the other nodes' last actions), the Protocell of a
+  // board with neighbours neighbours_activity (their shared activity); a
+  // board with any node's virtual inputs on shares its own activity.
   float activity_timeout_s = 3.5f;  // older neighbours' activity is stale (shared every 1 s)
 
   const char* validate() const;  // nullptr when valid
@@ -141,6 +141,8 @@ class Board {
   // This board's activity: the mean of its nodes' last applied actions, each
   // in units of its own range, as 0..255 (what it shares on the bus).
   uint8_t activity() const;
+  // Some node's virtual inputs are on: the board shares its activity.
+  bool shares_activity() const;
   // Mean of the fresh neighbours' activity (0..255); *stale is set (and the
   // board's own activity returned) when none is fresh.
   float neighbours_activity(uint64_t now_us, bool* stale) const;
@@ -187,6 +189,9 @@ class Board {
   // The engine picks M among the node's candidates for state s (the idle
   // action if it refuses, counted as an engine error); the node takes it.
   // `cand` holds `cap` candidates of one motor dimension each.
+  // (Re)initialises node n's engine for its parameters (its inputs follow
+  // their virtual_inputs); its next boundary starts it with S(0).
+  [[nodiscard]] bool init_engine(uint8_t n, const cbla::EngineParams& params, const char** why);
   void select_and_actuate(cbla::Engine& e, cbla::Node& node, const float* s, float* cand, uint16_t cap);
   void emit(uint8_t node, NodeKind kind, uint64_t t, uint64_t t_select, const cbla::StepRecord& rec, bool stale,
             float applied);
@@ -210,6 +215,7 @@ class Board {
   uint64_t next_protocell_us_ = 0U, next_tentacle_us_ = 0U, next_sample_us_ = 0U;
   bool protocell_started_ = false, tentacle_started_ = false;
   bool protocell_stale_ = false;
+  bool restart_[kNodesPerBoard] = {};  // engine re-initialised: start it at its next boundary
 
   // Tentacle period accumulators.
   float acc_sum_[kTentacles][3] = {};

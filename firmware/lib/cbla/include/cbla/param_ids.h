@@ -29,8 +29,9 @@ enum class ParamId : uint8_t {
   kIdleMinActiveSteps = 18,
   kIdleActionProbability = 19,
   kRidge = 20,
+  kVirtualInputs = 21,
 };
-constexpr uint8_t kParamCount = 20U;
+constexpr uint8_t kParamCount = 21U;
 
 enum class ParamType : uint8_t {
   kReal,
@@ -70,6 +71,7 @@ constexpr ParamRow kParamRows[kParamCount] = {
     {ParamId::kIdleMinActiveSteps, "idle_min_active_steps", ParamType::kInteger, true, true, 0.0f, 60000.0f, false, false, "idle_min_active_steps must be an integer in [0, 60000]"},
     {ParamId::kIdleActionProbability, "idle_action_probability", ParamType::kReal, true, true, 0.0f, 1.0f, false, false, "idle_action_probability must be in [0, 1]"},
     {ParamId::kRidge, "ridge", ParamType::kReal, true, true, 0.0f, 1000.0f, false, false, "ridge must be in [0, 1000]"},
+    {ParamId::kVirtualInputs, "virtual_inputs", ParamType::kBool, true, true, 0.0f, 1.0f, false, false, "virtual_inputs must be 0 or 1"},
 };
 
 }  // namespace cbla

@@ -31,6 +31,10 @@ struct EngineParams {
   float epsilon_value_high;
   // Idle mode (paper §III-B.4).
   bool idle_enabled;
+  // Virtual inputs (paper §III-C) for this node: the board application adds
+  // them to S; the engine only keeps the value (board/board.h). It sits in
+  // what was padding, so stored configurations keep their layout (0 = off).
+  bool virtual_inputs;
   uint16_t idle_window;              // steps averaged for the windowed best action value
   float idle_enter_threshold;        // enter when windowed value < this
   float idle_exit_threshold;         // exit when windowed value > this ...
@@ -64,6 +68,7 @@ enum class ParamError : uint8_t {
   kIdleActionProbability,
   kRidge,
   kNotFinite,
+  kVirtualInputs,  // appended: the numbers above are what the bus reports
 };
 
 // Returns kOk when every field is in range; otherwise the first bad field.
