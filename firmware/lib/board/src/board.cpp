@@ -168,7 +168,7 @@ void Board::on_remote_activity(uint8_t source, uint8_t value, uint64_t rx_us) {
   for (uint8_t i = 0U; i < cfg_.neighbour_count && i < kMaxNeighbours; ++i) {
     if (cfg_.neighbours[i] == source) {
       remote_activity_[i].value = value;
-      remote_activity_[i].rx_us = rx_us;
+      remote_activity_[i].rx_ms = static_cast<uint32_t>(rx_us / 1000U);
       remote_activity_[i].valid = true;
       return;
     }
@@ -195,12 +195,13 @@ uint8_t Board::activity() const {
 
 float Board::neighbours_activity(uint64_t now_us, bool* stale) const {
   *stale = false;
-  const uint64_t timeout = to_us(cfg_.activity_timeout_s);
+  const uint32_t timeout_ms = static_cast<uint32_t>(to_us(cfg_.activity_timeout_s) / 1000U);
+  const uint32_t now_ms = static_cast<uint32_t>(now_us / 1000U);
   float sum = 0.0f;
   uint8_t n = 0U;
   for (uint8_t i = 0U; i < cfg_.neighbour_count && i < kMaxNeighbours; ++i) {
     const RemoteActivity& r = remote_activity_[i];
-    if (r.valid && now_us >= r.rx_us && now_us - r.rx_us <= timeout) {
+    if (r.valid && now_ms - r.rx_ms <= timeout_ms) {
       sum += static_cast<float>(r.value);
       ++n;
     }
@@ -251,6 +252,13 @@ void Board::protocell_boundary(uint64_t now) {
   if (stale) ++counters_.stale_neighbour_samples;
   protocell_node_.set_state(light, static_cast<float>(ir), irn);
   if (protocell_node_.has_neighbours_activity()) {
+    // A stale entry is dropped, so a silent neighbour's old value can never
+    // look fresh again when the 32-bit ms clock wraps (49.7 days).
+    const uint32_t timeout_ms = static_cast<uint32_t>(to_us(cfg_.activity_timeout_s) / 1000U);
+    const uint32_t now_ms = static_cast<uint32_t>(now / 1000U);
+    for (RemoteActivity& r : remote_activity_) {
+      if (r.valid && now_ms - r.rx_ms > timeout_ms) r.valid = false;
+    }
     bool activity_stale = false;
     const float a = neighbours_activity(now, &activity_stale);
     if (activity_stale) ++counters_.stale_activity_samples;

@@ -171,17 +171,21 @@ class Board {
   float led_duty() const { return led_applied_; }
 
  private:
+  // Widest member first: 16 bytes, no padding inside.
   struct RemoteIr {
-    uint8_t source = kNoNeighbour;
-    uint16_t value = 0U;
     uint64_t rx_us = 0U;
+    uint16_t value = 0U;
+    uint8_t source = kNoNeighbour;
     bool valid = false;
   };
+  // Received at rx_ms (board time in ms, wrapping every 49 days; ages are
+  // differences, so the wrap does no harm): 8 bytes.
   struct RemoteActivity {
-    uint64_t rx_us = 0U;
+    uint32_t rx_ms = 0U;
     uint8_t value = 0U;
     bool valid = false;
   };
+  static_assert(sizeof(RemoteIr) == 16U && sizeof(RemoteActivity) == 8U, "neighbour tables are RAM");
   void protocell_boundary(uint64_t now);
   void tentacle_sample(uint64_t now);
   void tentacle_boundary(uint64_t now);

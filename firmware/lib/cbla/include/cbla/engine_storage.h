@@ -109,19 +109,25 @@ struct EngineStorage {
 };
 
 // Protocell: S = [ambient light, IR, neighbours' IR], M = [LED duty]; with
-// virtual inputs + neighbours' activity (4 inputs: 298 exemplars, 15 regions).
+// virtual inputs + neighbours' activity (4 inputs: 298 exemplars, 9 regions,
+// so the leaves' statistics fit the plain configuration's bytes).
 // KGA rings hold up to δ 12 / τ 36 (twice the defaults; the 2015 code's
 // 10 / 30), a Tentacle's up to 4 / 6 (the 2015 code's 3 / 5): a larger
 // kga_window or kga_delay is refused by Engine::set_params.
-using ProtocellStorage = EngineStorage<3, 1, 15, 384, 12, 36, 4, 15>;
+using ProtocellStorage = EngineStorage<3, 1, 15, 384, 12, 36, 4, 9>;
 // Tentacle: S = [accel x, y, z, IR, neighbours' IR], M = [motion 0..3]; with
 // virtual inputs + cluster activity (6 inputs: 81 exemplars, 7 regions, so
 // the leaves' statistics fit the plain configuration's bytes).
 using TentacleStorage = EngineStorage<5, 1, 11, 96, 4, 6, 6, 7>;
 static_assert(ProtocellStorage::kExemplarsVirtual == 298U, "documented in docs/firmware.md");
 static_assert(TentacleStorage::kExemplarsVirtual == 81U, "documented in docs/firmware.md");
-static_assert(TentacleStorage::kStatsFloats == TentacleStorage::kStatsFloatsPlain,
-              "a Tentacle's virtual configuration costs no statistics RAM");
+// The virtual configurations cost no statistics RAM (the MK20 link has about
+// 600 B to spare: docs/firmware.md, "Memory budget"); a Tentacle's split
+// scratch grows (2 x its larger statistics), a Protocell's does not.
+static_assert(ProtocellStorage::kStatsFloats == ProtocellStorage::kStatsFloatsPlain &&
+                  TentacleStorage::kStatsFloats == TentacleStorage::kStatsFloatsPlain,
+              "virtual inputs cost no statistics RAM");
+static_assert(ProtocellStorage::kScratchEntries == ProtocellStorage::kScratchEntriesPlain, "Protocell scratch");
 
 // Split workspace for the largest engine of a board; engines of one board
 // step one at a time, so they share it.
