@@ -557,6 +557,9 @@ def exp2_report(
 
 EXP3_SHARE_TARGET = 0.90
 ROW_WAKE_WINDOW_S = 60.0
+# The control: the same question asked 90 s before the entry, when nobody is
+# there, gives each arm's rate of waking by itself within the window.
+ROW_CONTROL_BEFORE_S = 90.0
 
 
 def row_metrics(summary: dict, run_dir: Path | None = None) -> dict[str, float]:
@@ -564,37 +567,40 @@ def row_metrics(summary: dict, run_dir: Path | None = None) -> dict[str, float]:
     entry = summary["entry"]["first_entry_s"]
     end = summary["duration_s"]
     out: dict[str, float] = {}
-    farthest = 0
     boards = sorted(int(k) for k in summary["boards"])
-    for b in boards:
-        iv = summary["nodes"][f"{b}/protocell"]["idle_intervals"]
-        q = _idle_interval_at(iv, entry)
-        woke = q is not None and q[1] <= entry + ROW_WAKE_WINDOW_S and q[1] < end - 1e-6
-        out[f"board{b}_idle_at_entry"] = float(q is not None)
-        out[f"board{b}_woke"] = float(woke)
-        out[f"board{b}_latency_s"] = (q[1] - entry) if woke and q is not None else math.inf
-        if woke:
-            farthest = max(farthest, b - boards[0] + 1)
-    out["farthest_woken"] = float(farthest)  # 1 = board 1 only, 0 = none
+    for tag, t in (("", entry), ("control_", entry - ROW_CONTROL_BEFORE_S)):
+        farthest = 0
+        for b in boards:
+            iv = summary["nodes"][f"{b}/protocell"]["idle_intervals"]
+            q = _idle_interval_at(iv, t)
+            woke = q is not None and q[1] <= t + ROW_WAKE_WINDOW_S and q[1] < end - 1e-6
+            out[f"{tag}board{b}_idle_at_entry"] = float(q is not None)
+            out[f"{tag}board{b}_woke"] = float(woke)
+            out[f"{tag}board{b}_latency_s"] = (q[1] - t) if woke and q is not None else math.inf
+            if woke:
+                farthest = max(farthest, b - boards[0] + 1)
+        out[f"{tag}farthest_woken"] = float(farthest)  # 1 = board 1 only, 0 = none
     return out
 
 
 def row_report(rep: Report, with_vi: list[dict[str, float]], without: list[dict[str, float]]) -> None:
     """row4_stand paired: how far and how fast the wake spreads with and without virtual inputs."""
     n = len(with_vi)
-    boards = sorted(int(k[5:].split("_")[0]) for k in with_vi[0] if k.endswith("_woke"))
-    for arm, runs in (("with", with_vi), ("without", without)):
-        for b in boards:
-            rep.share(f"row_{arm}_board{b}_idle_at_entry", int(sum(r[f"board{b}_idle_at_entry"] for r in runs)), n)
-            rep.share(f"row_{arm}_board{b}_woke_within_60s", int(sum(r[f"board{b}_woke"] for r in runs)), n)
-            lat = sorted(r[f"board{b}_latency_s"] for r in runs if math.isfinite(r[f"board{b}_latency_s"]))
-            if lat:
-                rep.value(f"row_{arm}_board{b}_wake_latency_median", lat[len(lat) // 2], "s (of runs that woke)")
-    far = paired([r["farthest_woken"] for r in with_vi], [r["farthest_woken"] for r in without])
-    rep.emit(
-        f"row_farthest_board_woken_with={far.cbla:.4g}, without={far.random:.4g}, "
-        f"diff={far.diff:+.4g} boards (95% CI {far.lo:+.4g} .. {far.hi:+.4g}, n={far.n})"
-    )
+    boards = sorted(int(k[5:].split("_")[0]) for k in with_vi[0] if k.startswith("board") and k.endswith("_woke"))
+    for tag, what in (("", "entry"), ("control_", "control")):
+        for arm, runs in (("with", with_vi), ("without", without)):
+            for b in boards:
+                k = f"{tag}board{b}"
+                rep.share(f"row_{arm}_{k}_idle_at_{what}", int(sum(r[f"{k}_idle_at_entry"] for r in runs)), n)
+                rep.share(f"row_{arm}_{k}_woke_within_60s", int(sum(r[f"{k}_woke"] for r in runs)), n)
+                lat = sorted(r[f"{k}_latency_s"] for r in runs if math.isfinite(r[f"{k}_latency_s"]))
+                if lat:
+                    rep.value(f"row_{arm}_{k}_wake_latency_median", lat[len(lat) // 2], "s (of runs that woke)")
+        far = paired([r[f"{tag}farthest_woken"] for r in with_vi], [r[f"{tag}farthest_woken"] for r in without])
+        rep.emit(
+            f"row_{tag}farthest_board_woken_with={far.cbla:.4g}, without={far.random:.4g}, "
+            f"diff={far.diff:+.4g} boards (95% CI {far.lo:+.4g} .. {far.hi:+.4g}, n={far.n})"
+        )
 
 
 def exp3_report(rep: Report, with_vi: list[dict[str, float]], without: list[dict[str, float]]) -> None:
@@ -623,7 +629,7 @@ def exp3_report(rep: Report, with_vi: list[dict[str, float]], without: list[dict
     rep.check(
         "exp3_without_stay",
         stayed >= EXP3_SHARE_TARGET * n,
-        "without virtual inputs the idle Tentacles stay idle for 3 periods after the Protocell wakes on >= 90 % of runs",
+        "without virtual inputs the idle Tentacles stay idle 3 periods after the Protocell wakes on >= 90 % of runs",
     )
     rest = paired([r["rest_s"] for r in with_vi], [r["rest_s"] for r in without])
     rep.emit(

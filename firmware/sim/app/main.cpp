@@ -22,7 +22,8 @@ void on_signal(int) { g_stop.store(true); }
 
 constexpr const char* kUsage =
     "usage: cbla-sim SCENARIO --out DIR [--force] [--seed N] [--policy cbla|random] [--duration S]\n"
-    "                [--virtual-inputs on|off] [--realtime] [--socketcand HOST:PORT] [--steps-every N] [--no-bus-log] [--quiet]\n";
+    "                [--virtual-inputs on|off] [--realtime] [--socketcand HOST:PORT] [--steps-every N] [--no-bus-log] "
+    "[--quiet]\n";
 
 int usage(const char* msg) {
   std::fprintf(stderr, "cbla-sim: %s\n%srun cbla-sim --help for the options\n", msg, kUsage);

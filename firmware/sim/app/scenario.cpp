@@ -193,9 +193,26 @@ Scenario parse_scenario(const std::string& text, const std::string& origin) {
   Scenario s;
   const std::string& w = origin;
   check_keys(j, w,
-             {"name", "description", "duration_s", "seed", "tick_s", "tree_snapshot_every_s", "idle", "boards",
-              "params", "physics", "safety", "occupants", "bus", "sma_activation_s", "neighbour_timeout_s",
-              "telemetry_every", "protocell_candidate_span", "protocell_inputs", "power_cycles", "virtual_inputs",
+             {"name",
+              "description",
+              "duration_s",
+              "seed",
+              "tick_s",
+              "tree_snapshot_every_s",
+              "idle",
+              "boards",
+              "params",
+              "physics",
+              "safety",
+              "occupants",
+              "bus",
+              "sma_activation_s",
+              "neighbour_timeout_s",
+              "telemetry_every",
+              "protocell_candidate_span",
+              "protocell_inputs",
+              "power_cycles",
+              "virtual_inputs",
               "light_events"});
   if (j.contains("name")) {
     if (!j["name"].is_string()) fail(w + ".name", "must be a string");
@@ -403,7 +420,8 @@ Scenario parse_scenario(const std::string& text, const std::string& origin) {
       LightEvent e;
       e.at_s = numf(ev["at_s"], ew + ".at_s", 0, s.duration_s);
       e.room_lux = numf(ev["room_lux"], ew + ".room_lux", 0, 100000);
-      if (!s.light_events.empty() && e.at_s < s.light_events.back().at_s) fail(ew + ".at_s", "events must be in time order");
+      if (!s.light_events.empty() && e.at_s < s.light_events.back().at_s)
+        fail(ew + ".at_s", "events must be in time order");
       s.light_events.push_back(e);
     }
   }

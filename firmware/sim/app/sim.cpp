@@ -305,7 +305,8 @@ void Runner::boot_board(size_t i, bool with_bus) {
   cfg.neighbour_timeout_s = sc_.neighbour_timeout_s;
   cfg.protocell_candidate_span = sc_.protocell_candidate_span;
   cfg.protocell_inputs = sc_.protocell_inputs;
-  if (opt_.virtual_inputs >= 0) cfg.protocell_params.virtual_inputs = cfg.tentacle_params.virtual_inputs = opt_.virtual_inputs == 1;
+  if (opt_.virtual_inputs >= 0)
+    cfg.protocell_params.virtual_inputs = cfg.tentacle_params.virtual_inputs = opt_.virtual_inputs == 1;
   cfg.neighbour_count = static_cast<uint8_t>(b.spec.neighbours.size());
   for (size_t k = 0; k < b.spec.neighbours.size() && k < board::kMaxNeighbours; ++k)
     cfg.neighbours[k] = b.spec.neighbours[k];

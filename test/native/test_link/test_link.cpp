@@ -791,8 +791,7 @@ TEST(BoardLink, NeighboursActivityReachesTheBoardAndAgesOut) {
   EXPECT_EQ(rig.link->counters().remote_activity, 1U);
   // After the timeout (3.5 s) the board's own activity stands in.
   rig.run(3600000, false);
-  EXPECT_FLOAT_EQ(rig.board->neighbours_activity(rig.hal->t_us, &stale),
-                  static_cast<float>(rig.board->activity()));
+  EXPECT_FLOAT_EQ(rig.board->neighbours_activity(rig.hal->t_us, &stale), static_cast<float>(rig.board->activity()));
   EXPECT_TRUE(stale);
   // A payload above one byte is refused by the decoder, never clamped: the
   // board's value stays what it was.

@@ -96,17 +96,17 @@ bool Board::init_engine(uint8_t n, const cbla::EngineParams& params, const char*
   if (n == 0U) {
     protocell_node_.set_inputs(has_neighbours || cfg_.protocell_inputs < 3U ? cfg_.protocell_inputs : 2U,
                                params.virtual_inputs && has_neighbours);
-    ok = engines_[0].init(protocell_node_.spec(), params,
-                          protocell_mem_.memory(protocell_scratch_.indices, protocell_scratch_.kCapacity,
-                                                protocell_node_.spec().n_s),
-                          opt, &ewhy);
+    ok = engines_[0].init(
+        protocell_node_.spec(), params,
+        protocell_mem_.memory(protocell_scratch_.indices, protocell_scratch_.kCapacity, protocell_node_.spec().n_s),
+        opt, &ewhy);
   } else if (n < kNodesPerBoard) {
     TentacleNode& node = tentacle_nodes_[n - 1U];
     node.set_inputs(has_neighbours ? 5U : 4U, params.virtual_inputs && has_other_nodes);
     cbla::SplitScratch<TentacleMem::kScratchEntries>& scratch = tentacle_scratch_[n - 1U];
-    ok = engines_[n].init(node.spec(), params,
-                          tentacle_mem_[n - 1U].memory(scratch.indices, scratch.kCapacity, node.spec().n_s), opt,
-                          &ewhy);
+    ok =
+        engines_[n].init(node.spec(), params,
+                         tentacle_mem_[n - 1U].memory(scratch.indices, scratch.kCapacity, node.spec().n_s), opt, &ewhy);
   }
   if (!ok && why != nullptr) *why = ewhy != nullptr ? ewhy : "engine init failed";
   return ok;

@@ -104,7 +104,7 @@ struct BoardCounters {
   uint32_t step_overruns = 0U;            // boundaries handled more than one period late
   uint32_t engine_errors = 0U;            // select/learn refused
   uint32_t config_rejected = 0U;
-  uint32_t stale_activity_samples = 0U;  // neighbours_activity fell back to the board's own
+  uint32_t stale_activity_samples = 0U;   // neighbours_activity fell back to the board's own
   uint32_t remote_activity_ignored = 0U;  // activity from boards not in the neighbour list
 };
 

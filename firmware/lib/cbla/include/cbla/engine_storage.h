@@ -46,9 +46,7 @@ struct EngineStorage {
 
   // Exemplars the arena holds for a node of n_s inputs (0 beyond NSVirtual).
   static constexpr uint16_t exemplars_for(uint8_t n_s) {
-    return n_s <= NS           ? Exemplars
-           : n_s <= NSVirtual ? static_cast<uint16_t>(kExemplarValues / (2U * n_s + NM))
-                              : 0U;
+    return n_s <= NS ? Exemplars : n_s <= NSVirtual ? static_cast<uint16_t>(kExemplarValues / (2U * n_s + NM)) : 0U;
   }
   static constexpr uint8_t regions_for(uint8_t n_s) {
     return n_s <= NS ? Regions : (n_s <= NSVirtual ? RegionsVirtual : 0U);
@@ -59,7 +57,8 @@ struct EngineStorage {
   static constexpr uint16_t kExemplarsVirtual = exemplars_for(NSVirtual);
   static constexpr uint8_t kStatsSlotsVirtual = (RegionsVirtual + 1) / 2;
   static constexpr uint32_t kStatsFloatsPlain = static_cast<uint32_t>(kStatsSlots) * kStatsStride;
-  static constexpr uint32_t kStatsFloatsVirtual = static_cast<uint32_t>(kStatsSlotsVirtual) * stats_stride_for(NSVirtual);
+  static constexpr uint32_t kStatsFloatsVirtual =
+      static_cast<uint32_t>(kStatsSlotsVirtual) * stats_stride_for(NSVirtual);
   static constexpr uint32_t kStatsFloats =
       kStatsFloatsPlain > kStatsFloatsVirtual ? kStatsFloatsPlain : kStatsFloatsVirtual;
   // Split scratch entries this engine needs (RegionTree::init checks): the

@@ -143,15 +143,15 @@ struct LinkConfig {
 };
 
 struct LinkCounters {
-  uint32_t rx_frames = 0U;    // frames given to on_frame()
-  uint32_t rx_filtered = 0U;  // kinds a board does not consume (other boards' telemetry...)
-  uint32_t rx_rejected = 0U;  // frames the driver could not even hand over (note_rx_rejected)
-  uint32_t own_echoes = 0U;   // frames carrying our own source id (self-reception, id clash)
-  uint32_t remote_ir = 0U;    // IrShares passed to the board
+  uint32_t rx_frames = 0U;        // frames given to on_frame()
+  uint32_t rx_filtered = 0U;      // kinds a board does not consume (other boards' telemetry...)
+  uint32_t rx_rejected = 0U;      // frames the driver could not even hand over (note_rx_rejected)
+  uint32_t own_echoes = 0U;       // frames carrying our own source id (self-reception, id clash)
+  uint32_t remote_ir = 0U;        // IrShares passed to the board
   uint32_t remote_activity = 0U;  // ActivityShares passed to the board
   uint32_t activity_sent = 0U;
   uint32_t activity_lost = 0U;  // refused by a full TX queue
-  uint32_t requests = 0U;     // requests answered
+  uint32_t requests = 0U;       // requests answered
   uint32_t config_accepted = 0U;
   uint32_t config_rejected = 0U;
   uint32_t replies_lost = 0U;  // replies / dumps refused by the TX queue
