@@ -6,6 +6,7 @@
 
 #include "bus/messages.h"
 #include "bus_test_util.h"
+#include "cbla/param_ids.h"
 #include "cbla/prng.h"
 
 using bus::DecodeStatus;
@@ -201,7 +202,7 @@ TEST(BusMessages, EncodeRefusesOutOfContractValues) {
   EXPECT_FALSE(bus::encode(cr, buf, sizeof(buf), &len));
   cr.accepted = true;
   cr.values_count = 1;
-  cr.values[0].id = 21;
+  cr.values[0].id = static_cast<uint8_t>(cbla::kParamCount + 1U);  // no such ParamId
   EXPECT_FALSE(bus::encode(cr, buf, sizeof(buf), &len));
   cr.values[0].id = cbla_ParamId_PARAM_RIDGE;
   std::memset(cr.reason_text, 'y', sizeof(cr.reason_text));  // unterminated

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstddef>
 #include <cstring>
 #include <memory>
 #include <vector>
@@ -438,6 +439,36 @@ TEST(BoardLink, CorruptStoreGivesDefaultsAndAFault) {
   EXPECT_EQ(boardlink::decode_blob(buf, 0, &c), boardlink::BlobError::kMissing);
   buf[2] = boardlink::kBlobVersion + 1U;
   EXPECT_EQ(boardlink::decode_blob(buf, len, &c), boardlink::BlobError::kCorrupt);
+}
+
+TEST(BoardLink, TheVirtualInputsByteOfAStoredConfigMustBeABool) {
+  // virtual_inputs took the padding byte after idle_enabled: a stored
+  // configuration from before it reads as off (zero-initialised padding), a
+  // byte other than 0 / 1 is corrupt, never read as a bool.
+  boardlink::StoredLinkConfig c;
+  c.present[0] = true;
+  c.params[0] = cbla::EngineParams::protocell_defaults();
+  uint8_t good[boardlink::kBlobSize];
+  size_t len = 0;
+  ASSERT_TRUE(boardlink::encode_blob(c, good, sizeof(good), &len));
+  // Node 0's params follow the 6-byte header and its 3-byte presence/decimation.
+  const size_t at = boardlink::kBlobHeader + 3U + offsetof(cbla::EngineParams, virtual_inputs);
+  for (const uint8_t raw : {uint8_t{0}, uint8_t{1}, uint8_t{2}, uint8_t{0xA5}}) {
+    uint8_t buf[boardlink::kBlobSize];
+    std::memcpy(buf, good, len);
+    buf[at] = raw;
+    const uint16_t crc = bus::crc16_add(bus::kCrcInitial, buf, len - 2U);  // a consistent blob
+    buf[len - 2U] = static_cast<uint8_t>(crc >> 8);
+    buf[len - 1U] = static_cast<uint8_t>(crc & 0xFFU);
+    boardlink::StoredLinkConfig out;
+    const boardlink::BlobError e = boardlink::decode_blob(buf, len, &out);
+    if (raw <= 1U) {
+      ASSERT_EQ(e, boardlink::BlobError::kOk) << int(raw);
+      EXPECT_EQ(out.params[0].virtual_inputs, raw == 1U);
+    } else {
+      EXPECT_EQ(e, boardlink::BlobError::kCorrupt) << int(raw);
+    }
+  }
 }
 
 TEST(BoardLink, StoreWriteFailureRejectsAndKeepsTheOldConfig) {

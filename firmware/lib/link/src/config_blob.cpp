@@ -30,6 +30,8 @@ bool encode_blob(const StoredLinkConfig& c, uint8_t* buf, size_t cap, size_t* le
     buf[at++] = static_cast<uint8_t>(c.decimation[n] >> 8);
     // Absent nodes stay zero. Padding bytes inside EngineParams are whatever
     // the copy holds: the CRC covers the bytes as written, so that is harmless.
+    // (The byte after idle_enabled was padding before virtual_inputs took it:
+    // decode refuses it unless 0 or 1.)
     if (c.present[n]) std::memcpy(&buf[at], &c.params[n], sizeof(cbla::EngineParams));
     at += sizeof(cbla::EngineParams);
   }
