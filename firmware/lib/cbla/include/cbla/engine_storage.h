@@ -46,10 +46,14 @@ struct EngineStorage {
 
   // Exemplars the arena holds for a node of n_s inputs (0 beyond NSVirtual).
   static constexpr uint16_t exemplars_for(uint8_t n_s) {
-    return n_s <= NS ? Exemplars : n_s <= NSVirtual ? static_cast<uint16_t>(kExemplarValues / (2U * n_s + NM)) : 0U;
+    if (n_s <= NS) return Exemplars;
+    if (n_s <= NSVirtual) return static_cast<uint16_t>(kExemplarValues / (2U * n_s + NM));
+    return 0U;
   }
   static constexpr uint8_t regions_for(uint8_t n_s) {
-    return n_s <= NS ? Regions : (n_s <= NSVirtual ? RegionsVirtual : 0U);
+    if (n_s <= NS) return Regions;
+    if (n_s <= NSVirtual) return RegionsVirtual;
+    return 0U;
   }
   static constexpr uint16_t stats_stride_for(uint8_t n_s) {
     return n_s <= NS ? kStatsStride : linear_model::stats_size(static_cast<uint8_t>(n_s + NM + 1), n_s);
