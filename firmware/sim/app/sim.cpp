@@ -99,6 +99,7 @@ class Runner final : public BoardEvents {
   std::unique_ptr<simbus::SimBus> bus_;
   std::unique_ptr<simbus::SocketcandServer> server_;
   int host_port_ = simbus::kInvalidPort;
+  size_t next_light_event_ = 0;    // scenario light_events applied so far
   std::vector<bool> cycle_done_;   // per scenario power cycle
   std::vector<bool> cycle_armed_;  // during_config_write cycles waiting for the write
 };
@@ -290,15 +291,22 @@ void Runner::boot_board(size_t i, bool with_bus) {
   cfg.tentacles = b.spec.tentacles;
   cfg.policy = opt_.policy;
   cfg.seed = seed_;
-  cfg.protocell_params = build_params(cbla::EngineParams::protocell_defaults(), sc_.idle, sc_.protocell_params,
-                                      b.spec.protocell_params, "params.protocell");
-  cfg.tentacle_params = build_params(cbla::EngineParams::tentacle_defaults(), sc_.idle, sc_.tentacle_params,
-                                     b.spec.tentacle_params, "params.tentacle");
+  // The scenario's "virtual_inputs" is every node's default; a node's own
+  // "virtual_inputs" in "params" overrides it, --virtual-inputs overrides both.
+  cbla::EngineParams protocell_base = cbla::EngineParams::protocell_defaults();
+  cbla::EngineParams tentacle_base = cbla::EngineParams::tentacle_defaults();
+  protocell_base.virtual_inputs = tentacle_base.virtual_inputs = sc_.virtual_inputs;
+  cfg.protocell_params =
+      build_params(protocell_base, sc_.idle, sc_.protocell_params, b.spec.protocell_params, "params.protocell");
+  cfg.tentacle_params =
+      build_params(tentacle_base, sc_.idle, sc_.tentacle_params, b.spec.tentacle_params, "params.tentacle");
   cfg.safety = sc_.safety;
   cfg.sma_activation_s = sc_.sma_activation_s;
   cfg.neighbour_timeout_s = sc_.neighbour_timeout_s;
   cfg.protocell_candidate_span = sc_.protocell_candidate_span;
   cfg.protocell_inputs = sc_.protocell_inputs;
+  if (opt_.virtual_inputs >= 0)
+    cfg.protocell_params.virtual_inputs = cfg.tentacle_params.virtual_inputs = opt_.virtual_inputs == 1;
   cfg.neighbour_count = static_cast<uint8_t>(b.spec.neighbours.size());
   for (size_t k = 0; k < b.spec.neighbours.size() && k < board::kMaxNeighbours; ++k)
     cfg.neighbours[k] = b.spec.neighbours[k];
@@ -395,6 +403,10 @@ RunResult Runner::run() {
       break;
     }
     const float t = static_cast<float>(static_cast<double>(clock_us_) * 1e-6);
+    while (next_light_event_ < sc_.light_events.size() && sc_.light_events[next_light_event_].at_s <= t) {
+      for (SimBoard& b : boards_) b.hal->set_room_lux(sc_.light_events[next_light_event_].room_lux);
+      ++next_light_event_;
+    }
     if (tick > 0) {
       for (SimBoard& b : boards_) b.hal->advance(t, dt, &room_, b.spec.tentacles);
     }

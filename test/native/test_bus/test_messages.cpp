@@ -6,6 +6,7 @@
 
 #include "bus/messages.h"
 #include "bus_test_util.h"
+#include "cbla/param_ids.h"
 #include "cbla/prng.h"
 
 using bus::DecodeStatus;
@@ -201,7 +202,7 @@ TEST(BusMessages, EncodeRefusesOutOfContractValues) {
   EXPECT_FALSE(bus::encode(cr, buf, sizeof(buf), &len));
   cr.accepted = true;
   cr.values_count = 1;
-  cr.values[0].id = 21;
+  cr.values[0].id = static_cast<uint8_t>(cbla::kParamCount + 1U);  // no such ParamId
   EXPECT_FALSE(bus::encode(cr, buf, sizeof(buf), &len));
   cr.values[0].id = cbla_ParamId_PARAM_RIDGE;
   std::memset(cr.reason_text, 'y', sizeof(cr.reason_text));  // unterminated
@@ -387,6 +388,7 @@ TEST(BusMessages, RandomBytesNeverBreakDecode) {
         case Kind::kInstallationGet: ok = bus::encode(m.installation_get, out, sizeof(out), &len); break;
         case Kind::kInstallationSet: ok = bus::encode(m.installation_set, out, sizeof(out), &len); break;
         case Kind::kInstallationReply: ok = bus::encode(m.installation_reply, out, sizeof(out), &len); break;
+        case Kind::kActivityShare: ok = bus::encode(m.activity_share, out, sizeof(out), &len); break;
       }
       EXPECT_TRUE(ok) << int(kind);
     }

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstddef>
 #include <cstring>
 #include <memory>
 #include <vector>
@@ -44,8 +45,9 @@ struct Received {
 // host-side transfer layer, and a third port for another board's frames.
 class Rig {
  public:
-  explicit Rig(boardlink::ConfigStore* store, uint8_t tentacles = board::kTentacles, bool restart_only = false)
-      : store_(store), tentacles_(tentacles) {
+  explicit Rig(boardlink::ConfigStore* store, uint8_t tentacles = board::kTentacles, bool restart_only = false,
+               bool virtual_inputs = false)
+      : store_(store), tentacles_(tentacles), virtual_inputs_(virtual_inputs) {
     (void)restart_only;
     bus_ = std::make_unique<cbla::simbus::SimBus>();
     host_port = bus_->attach("host");
@@ -74,6 +76,8 @@ class Rig {
     cfg.tentacles = tentacles_;
     cfg.neighbours[0] = 9U;
     cfg.neighbour_count = 1U;
+    cfg.protocell_params.virtual_inputs = virtual_inputs_;
+    cfg.tentacle_params.virtual_inputs = virtual_inputs_;
     const char* why = nullptr;
     ASSERT_TRUE(board->init(hal.get(), link->sink(), cfg, &why)) << (why ? why : "");
     load = link->attach(board.get(), hal->t_us);
@@ -186,6 +190,7 @@ class Rig {
 
   boardlink::ConfigStore* store_;
   uint8_t tentacles_;
+  bool virtual_inputs_;
   std::unique_ptr<cbla::simbus::SimBus> bus_;
   int host_port = -1, board_port = -1, other_port = -1;
   std::vector<bus::CanFrame> host_tx = std::vector<bus::CanFrame>(256);
@@ -318,10 +323,11 @@ TEST(BoardLink, UnknownNodeAndUnknownParamAreRejected) {
     EXPECT_EQ(s.reason, cbla_ReasonCode_REASON_UNKNOWN_NODE);
   }
   const cbla::EngineParams before = rig.board->engine(0)->params();
-  const cbla_ConfigReply p = rig.set(0, {{pid(cbla::ParamId::kRidge), 0.01f}, {21, 1.0f}});
+  const uint8_t unknown = static_cast<uint8_t>(cbla::kParamCount + 1U);
+  const cbla_ConfigReply p = rig.set(0, {{pid(cbla::ParamId::kRidge), 0.01f}, {unknown, 1.0f}});
   EXPECT_FALSE(p.accepted);
   EXPECT_EQ(p.reason, cbla_ReasonCode_REASON_UNKNOWN_PARAM);
-  EXPECT_EQ(p.param, 21U);
+  EXPECT_EQ(p.param, unknown);
   const cbla_ConfigReply z = rig.set(0, {{0, 1.0f}});
   EXPECT_EQ(z.reason, cbla_ReasonCode_REASON_UNKNOWN_PARAM);
   EXPECT_EQ(rig.board->engine(0)->params().ridge, before.ridge);
@@ -349,6 +355,33 @@ TEST(BoardLink, BroadcastRequestIsAnswered) {
   // A request for another board is not answered.
   rig.request(g, 9U);
   EXPECT_FALSE(rig.await_reply(&r, true, 300000));
+}
+
+TEST(BoardLink, VirtualInputsAreSetOverTheBusStoredAndKeptAcrossARestart) {
+  MemoryConfigStore store;
+  Rig rig(&store);
+  rig.run(1000000);
+  EXPECT_EQ(rig.board->engine(0)->spec().n_s, 3);
+  EXPECT_EQ(rig.count(bus::Kind::kActivityShare), 0U);
+  const cbla_ConfigReply r = rig.set(0, {{pid(cbla::ParamId::kVirtualInputs), 1.0f}});
+  ASSERT_TRUE(r.accepted) << r.reason_text;
+  EXPECT_EQ(value_of(r, cbla::ParamId::kVirtualInputs), 1.0f);
+  EXPECT_EQ(rig.board->engine(0)->spec().n_s, 4);  // + neighbours_activity (board 9 is a neighbour)
+  EXPECT_EQ(rig.board->engine(1)->spec().n_s, 5);  // the Tentacles keep theirs
+  const cbla_ConfigReply bad = rig.set(0, {{pid(cbla::ParamId::kVirtualInputs), 0.5f}});
+  EXPECT_FALSE(bad.accepted);
+  EXPECT_EQ(bad.reason, cbla_ReasonCode_REASON_OUT_OF_RANGE);
+  const size_t from = rig.rx.size();
+  rig.run(3000000);
+  EXPECT_GE(rig.count(bus::Kind::kActivityShare, from), 2U);  // the board now shares its activity
+
+  rig.boot();  // power cycle
+  EXPECT_EQ(rig.load, LoadResult::kOk);
+  EXPECT_TRUE(rig.board->engine(0)->params().virtual_inputs);
+  EXPECT_EQ(rig.board->engine(0)->spec().n_s, 4);
+  EXPECT_FALSE(rig.board->engine(1)->params().virtual_inputs);
+  rig.run(1000000);
+  EXPECT_EQ(rig.board->counters().engine_errors, 0U);
 }
 
 TEST(BoardLink, ConfigSurvivesARestart) {
@@ -406,6 +439,36 @@ TEST(BoardLink, CorruptStoreGivesDefaultsAndAFault) {
   EXPECT_EQ(boardlink::decode_blob(buf, 0, &c), boardlink::BlobError::kMissing);
   buf[2] = boardlink::kBlobVersion + 1U;
   EXPECT_EQ(boardlink::decode_blob(buf, len, &c), boardlink::BlobError::kCorrupt);
+}
+
+TEST(BoardLink, TheVirtualInputsByteOfAStoredConfigMustBeABool) {
+  // virtual_inputs took the padding byte after idle_enabled: a stored
+  // configuration from before it reads as off (zero-initialised padding), a
+  // byte other than 0 / 1 is corrupt, never read as a bool.
+  boardlink::StoredLinkConfig c;
+  c.present[0] = true;
+  c.params[0] = cbla::EngineParams::protocell_defaults();
+  uint8_t good[boardlink::kBlobSize];
+  size_t len = 0;
+  ASSERT_TRUE(boardlink::encode_blob(c, good, sizeof(good), &len));
+  // Node 0's params follow the 6-byte header and its 3-byte presence/decimation.
+  const size_t at = boardlink::kBlobHeader + 3U + offsetof(cbla::EngineParams, virtual_inputs);
+  for (const uint8_t raw : {uint8_t{0}, uint8_t{1}, uint8_t{2}, uint8_t{0xA5}}) {
+    uint8_t buf[boardlink::kBlobSize];
+    std::memcpy(buf, good, len);
+    buf[at] = raw;
+    const uint16_t crc = bus::crc16_add(bus::kCrcInitial, buf, len - 2U);  // a consistent blob
+    buf[len - 2U] = static_cast<uint8_t>(crc >> 8);
+    buf[len - 1U] = static_cast<uint8_t>(crc & 0xFFU);
+    boardlink::StoredLinkConfig out;
+    const boardlink::BlobError e = boardlink::decode_blob(buf, len, &out);
+    if (raw <= 1U) {
+      ASSERT_EQ(e, boardlink::BlobError::kOk) << int(raw);
+      EXPECT_EQ(out.params[0].virtual_inputs, raw == 1U);
+    } else {
+      EXPECT_EQ(e, boardlink::BlobError::kCorrupt) << int(raw);
+    }
+  }
 }
 
 TEST(BoardLink, StoreWriteFailureRejectsAndKeepsTheOldConfig) {
@@ -715,6 +778,66 @@ TEST(BoardLink, RemoteIrReachesTheBoardAndOwnEchoesAreIgnored) {
   EXPECT_EQ(rig.link->counters().remote_ir, 1U);
   EXPECT_EQ(rig.board->counters().remote_ir_ignored, ignored0);
   EXPECT_FLOAT_EQ(rig.board->neighbours_ir(rig.hal->t_us, 100.0f, &stale), 3000.0f);
+}
+
+TEST(BoardLink, ActivityIsSharedOncePerSecondOnlyWithVirtualInputs) {
+  for (const bool vi : {false, true}) {
+    MemoryConfigStore store;
+    Rig rig(&store, board::kTentacles, false, vi);
+    rig.run(30000000);  // the engines act
+    // Board frozen: its activity stands still, so every share must carry it.
+    const size_t from = rig.rx.size();
+    rig.run(5000000, false);
+    size_t shares = 0;
+    for (size_t i = from; i < rig.rx.size(); ++i) {
+      if (rig.rx[i].msg.kind != bus::Kind::kActivityShare) continue;
+      EXPECT_EQ(rig.rx[i].msg.activity_share.value, rig.board->activity());
+      EXPECT_EQ(rig.rx[i].destination, 0U);
+      ++shares;
+    }
+    EXPECT_EQ(shares, vi ? 5U : 0U) << "virtual inputs " << vi;
+    EXPECT_EQ(rig.link->counters().activity_sent, vi ? 36U : 0U);  // at once on attach, then 1 Hz
+    EXPECT_EQ(rig.host_decode_failures, 0U);
+  }
+}
+
+TEST(BoardLink, NeighboursActivityReachesTheBoardAndAgesOut) {
+  MemoryConfigStore store;
+  Rig rig(&store, board::kTentacles, false, true);
+  rig.run(200000);
+  bus::CanFrame storage[4];
+  bus::TxQueue q;
+  ASSERT_TRUE(q.init(storage, 4));
+  bus::Sender other;
+  ASSERT_TRUE(other.init(&q, 9U));
+  cbla_ActivityShare a = cbla_ActivityShare_init_zero;
+  a.value = 77;
+  ASSERT_TRUE(bus::send(other, 0U, a));
+  rig.inject(*q.peek());
+  q.pop();
+  rig.run(20000, false);
+  bool stale = true;
+  EXPECT_FLOAT_EQ(rig.board->neighbours_activity(rig.hal->t_us, &stale), 77.0f);
+  EXPECT_FALSE(stale);
+  EXPECT_EQ(rig.link->counters().remote_activity, 1U);
+  // After the timeout (3.5 s) the board's own activity stands in.
+  rig.run(3600000, false);
+  EXPECT_FLOAT_EQ(rig.board->neighbours_activity(rig.hal->t_us, &stale), static_cast<float>(rig.board->activity()));
+  EXPECT_TRUE(stale);
+  // A payload above one byte is refused by the decoder, never clamped: the
+  // board's value stays what it was.
+  const uint8_t over[] = {0x08, 0x80, 0x02};  // value 256
+  bus::CanFrame f;
+  f.id = (3U << bus::kPriorityShift) | (static_cast<uint32_t>(bus::Kind::kActivityShare) << bus::kKindShift) |
+         (9U << bus::kSourceShift);
+  f.len = 4U;
+  std::memcpy(f.data, over, 3U);
+  f.data[3] = static_cast<uint8_t>(bus::kTailStart | bus::kTailEnd | bus::kTailToggle | 1U);
+  rig.inject(f);
+  rig.run(20000, false);
+  EXPECT_EQ(rig.link->counters().remote_activity, 1U);
+  (void)rig.board->neighbours_activity(rig.hal->t_us, &stale);
+  EXPECT_TRUE(stale);
 }
 
 TEST(BoardLink, GarbageFramesAreCountedNeverCrash) {

@@ -32,6 +32,7 @@ const char* BoardConfig::validate() const {
   if (protocell_inputs < 1U || protocell_inputs > ProtocellNode::kMaxInputs)
     return "protocell_inputs must be 1, 2 or 3";
   if (!in_range(neighbour_timeout_s, 0.01f, 60.0f)) return "neighbour_timeout_s must be in [0.01, 60]";
+  if (!in_range(activity_timeout_s, 0.1f, 60.0f)) return "activity_timeout_s must be in [0.1, 60]";
   if (neighbour_count > kMaxNeighbours) return "too many neighbours";
   for (uint8_t i = 0U; i < neighbour_count && i < kMaxNeighbours; ++i) {
     if (neighbours[i] == board_id || neighbours[i] == kNoNeighbour) return "bad neighbour id";
@@ -57,30 +58,11 @@ bool Board::init(Hal* hal, BoardSink* sink, const BoardConfig& config, const cha
   // double in every error and every cut (the paper's inputs are [light, IR]
   // and [accel x, y, z, IR]).
   const bool has_neighbours = cfg_.neighbour_count > 0U;
-  protocell_node_.set_input_count(has_neighbours || cfg_.protocell_inputs < 3U ? cfg_.protocell_inputs : 2U);
-  for (TentacleNode& t : tentacle_nodes_) t.set_input_count(has_neighbours ? 5U : 4U);
+  (void)has_neighbours;
   for (uint8_t n = 0U; n < kNodesPerBoard; ++n) {
+    restart_[n] = false;
     if (!has_node(n)) continue;
-    cbla::EngineOptions opt;
-    opt.policy = cfg_.policy;
-    // Independent, reproducible stream per board and node.
-    opt.seed = cfg_.seed * 1000003ULL + static_cast<uint64_t>(cfg_.board_id) * 16ULL + n;
-    opt.split_budget = n == 0U ? kProtocellSplitBudget : kTentacleSplitBudget;
-    bool ok = false;
-    const char* ewhy = nullptr;
-    if (n == 0U) {
-      ok =
-          engines_[0].init(protocell_node_.spec(), cfg_.protocell_params,
-                           protocell_mem_.memory(protocell_scratch_.indices, protocell_scratch_.kCapacity), opt, &ewhy);
-    } else {
-      cbla::SplitScratch<TentacleMem::kScratchEntries>& scratch = tentacle_scratch_[n - 1U];
-      ok = engines_[n].init(tentacle_nodes_[n - 1U].spec(), cfg_.tentacle_params,
-                            tentacle_mem_[n - 1U].memory(scratch.indices, scratch.kCapacity), opt, &ewhy);
-    }
-    if (!ok) {
-      if (why != nullptr) *why = ewhy != nullptr ? ewhy : "engine init failed";
-      return false;
-    }
+    if (!init_engine(n, n == 0U ? cfg_.protocell_params : cfg_.tentacle_params, why)) return false;
   }
   protocell_node_.set_candidate_span(cfg_.protocell_candidate_span);
   protocell_node_.set_duty_limit(cfg_.safety.led_duty_cap_pct);
@@ -93,8 +75,48 @@ bool Board::init(Hal* hal, BoardSink* sink, const BoardConfig& config, const cha
   next_sample_us_ = now;
   protocell_started_ = tentacle_started_ = false;
   for (RemoteIr& r : remote_) r = RemoteIr{};
+  for (RemoteActivity& r : remote_activity_) r = RemoteActivity{};
+  led_sum_ = 0.0f;
   ready_ = true;
   return true;
+}
+
+bool Board::init_engine(uint8_t n, const cbla::EngineParams& params, const char** why) {
+  // The neighbours' activity only where there are neighbours, the cluster's
+  // only where a Tentacle has another node beside it.
+  const bool has_neighbours = cfg_.neighbour_count > 0U;
+  const bool has_other_nodes = cfg_.protocell || cfg_.tentacles >= 2U;
+  cbla::EngineOptions opt;
+  opt.policy = cfg_.policy;
+  // Independent, reproducible stream per board and node.
+  opt.seed = cfg_.seed * 1000003ULL + static_cast<uint64_t>(cfg_.board_id) * 16ULL + n;
+  opt.split_budget = n == 0U ? kProtocellSplitBudget : kTentacleSplitBudget;
+  bool ok = false;
+  const char* ewhy = nullptr;
+  if (n == 0U) {
+    protocell_node_.set_inputs(has_neighbours || cfg_.protocell_inputs < 3U ? cfg_.protocell_inputs : 2U,
+                               params.virtual_inputs && has_neighbours);
+    ok = engines_[0].init(
+        protocell_node_.spec(), params,
+        protocell_mem_.memory(protocell_scratch_.indices, protocell_scratch_.kCapacity, protocell_node_.spec().n_s),
+        opt, &ewhy);
+  } else if (n < kNodesPerBoard) {
+    TentacleNode& node = tentacle_nodes_[n - 1U];
+    node.set_inputs(has_neighbours ? 5U : 4U, params.virtual_inputs && has_other_nodes);
+    cbla::SplitScratch<TentacleMem::kScratchEntries>& scratch = tentacle_scratch_[n - 1U];
+    ok =
+        engines_[n].init(node.spec(), params,
+                         tentacle_mem_[n - 1U].memory(scratch.indices, scratch.kCapacity, node.spec().n_s), opt, &ewhy);
+  }
+  if (!ok && why != nullptr) *why = ewhy != nullptr ? ewhy : "engine init failed";
+  return ok;
+}
+
+bool Board::shares_activity() const {
+  for (uint8_t n = 0U; n < kNodesPerBoard; ++n) {
+    if (ready_ && has_node(n) && engines_[n].params().virtual_inputs) return true;
+  }
+  return false;
 }
 
 bool Board::has_node(uint8_t node) const {
@@ -142,6 +164,71 @@ float Board::neighbours_ir(uint64_t now_us, float own_ir, bool* stale) const {
   return sum / static_cast<float>(n);
 }
 
+void Board::on_remote_activity(uint8_t source, uint8_t value, uint64_t rx_us) {
+  for (uint8_t i = 0U; i < cfg_.neighbour_count && i < kMaxNeighbours; ++i) {
+    if (cfg_.neighbours[i] == source) {
+      remote_activity_[i].value = value;
+      remote_activity_[i].rx_ms = static_cast<uint32_t>(rx_us / 1000U);
+      remote_activity_[i].valid = true;
+      return;
+    }
+  }
+  ++counters_.remote_activity_ignored;
+}
+
+uint8_t Board::activity() const {
+  float sum = 0.0f;
+  uint8_t n = 0U;
+  if (cfg_.protocell) {
+    sum += led_applied_ / protocell_node_.spec().m[0].hi;
+    ++n;
+  }
+  for (uint8_t k = 0U; k < cfg_.tentacles && k < kTentacles; ++k) {
+    sum += static_cast<float>(motion_[k]) / tentacle_nodes_[k].spec().m[0].hi;
+    ++n;
+  }
+  if (n == 0U) return 0U;
+  const float v = sum / static_cast<float>(n) * static_cast<float>(kActivityMax) + 0.5f;
+  if (!(v > 0.0f)) return 0U;
+  return v >= static_cast<float>(kActivityMax) ? kActivityMax : static_cast<uint8_t>(v);
+}
+
+float Board::neighbours_activity(uint64_t now_us, bool* stale) const {
+  *stale = false;
+  const uint32_t timeout_ms = static_cast<uint32_t>(to_us(cfg_.activity_timeout_s) / 1000U);
+  const uint32_t now_ms = static_cast<uint32_t>(now_us / 1000U);
+  float sum = 0.0f;
+  uint8_t n = 0U;
+  for (uint8_t i = 0U; i < cfg_.neighbour_count && i < kMaxNeighbours; ++i) {
+    const RemoteActivity& r = remote_activity_[i];
+    if (r.valid && now_ms - r.rx_ms <= timeout_ms) {
+      sum += static_cast<float>(r.value);
+      ++n;
+    }
+  }
+  if (n == 0U) {
+    *stale = true;  // as the IR: the board's own stands in, never an old value
+    return static_cast<float>(activity());
+  }
+  return sum / static_cast<float>(n);
+}
+
+float Board::cluster_activity(uint8_t tentacle) const {
+  float sum = 0.0f;
+  uint8_t n = 0U;
+  if (cfg_.protocell) {
+    const float led_hi = protocell_node_.spec().m[0].hi;
+    sum += ir_n_ > 0U ? led_sum_ / static_cast<float>(ir_n_) : led_applied_ / led_hi;
+    ++n;
+  }
+  for (uint8_t j = 0U; j < cfg_.tentacles && j < kTentacles; ++j) {
+    if (j == tentacle) continue;
+    sum += static_cast<float>(motion_[j]) / tentacle_nodes_[j].spec().m[0].hi;
+    ++n;
+  }
+  return n == 0U ? 0.0f : sum / static_cast<float>(n);
+}
+
 void Board::emit(uint8_t node, NodeKind kind, uint64_t t, uint64_t t_select, const cbla::StepRecord& rec, bool stale,
                  float applied) {
   if (sink_ == nullptr) return;
@@ -164,12 +251,26 @@ void Board::protocell_boundary(uint64_t now) {
   const float irn = neighbours_ir(now, static_cast<float>(ir), &stale);
   if (stale) ++counters_.stale_neighbour_samples;
   protocell_node_.set_state(light, static_cast<float>(ir), irn);
-  float s[3];
+  if (protocell_node_.has_neighbours_activity()) {
+    // A stale entry is dropped, so a silent neighbour's old value can never
+    // look fresh again when the 32-bit ms clock wraps (49.7 days).
+    const uint32_t timeout_ms = static_cast<uint32_t>(to_us(cfg_.activity_timeout_s) / 1000U);
+    const uint32_t now_ms = static_cast<uint32_t>(now / 1000U);
+    for (RemoteActivity& r : remote_activity_) {
+      if (r.valid && now_ms - r.rx_ms > timeout_ms) r.valid = false;
+    }
+    bool activity_stale = false;
+    const float a = neighbours_activity(now, &activity_stale);
+    if (activity_stale) ++counters_.stale_activity_samples;
+    protocell_node_.set_neighbours_activity(a / static_cast<float>(kActivityMax) * kVirtualInputFullScale);
+  }
+  float s[ProtocellNode::kMaxAllInputs];
   protocell_node_.report(s);
   cbla::Engine& e = engines_[0];
-  if (!protocell_started_) {
+  if (!protocell_started_ || restart_[0]) {
     e.start(s);
     protocell_started_ = true;
+    restart_[0] = false;
   } else {
     cbla::StepRecord rec;
     // The engine learns from the duty the LED really had (after the limit).
@@ -209,6 +310,7 @@ void Board::tentacle_sample(uint64_t now) {
   }
   ir_sum_ += static_cast<float>(ir);
   irn_sum_ += irn;
+  led_sum_ += led_applied_ / protocell_node_.spec().m[0].hi;
   ++ir_n_;
   for (uint8_t k = 0U; k < cfg_.tentacles && k < kTentacles; ++k) {
     AccelCounts a;
@@ -228,18 +330,23 @@ void Board::tentacle_boundary(uint64_t now) {
   if (ir_n_ == 0U) tentacle_sample(now);
   const float ir_mean = ir_sum_ / static_cast<float>(ir_n_);
   const float irn_mean = irn_sum_ / static_cast<float>(ir_n_);
+  // Before any Tentacle chooses its next motion: the period that ended.
+  float cluster[kTentacles] = {};
+  for (uint8_t k = 0U; k < cfg_.tentacles && k < kTentacles; ++k) cluster[k] = cluster_activity(k);
   for (uint8_t k = 0U; k < cfg_.tentacles && k < kTentacles; ++k) {
     TentacleNode& node = tentacle_nodes_[k];
+    node.set_cluster_activity(cluster[k] * kVirtualInputFullScale);
     float s5[5] = {0.0f, 0.0f, 256.0f, ir_mean, irn_mean};
     if (acc_n_[k] > 0U) {
       for (uint8_t j = 0U; j < 3U; ++j) s5[j] = acc_sum_[k][j] / static_cast<float>(acc_n_[k]);
     }
     node.set_state(s5);
     cbla::Engine& e = engines_[k + 1U];
-    float s[5];
+    float s[TentacleNode::kMaxAllInputs];
     node.report(s);
-    if (!tentacle_started_) {
+    if (!tentacle_started_ || restart_[k + 1U]) {
       e.start(s);
+      restart_[k + 1U] = false;
     } else {
       cbla::StepRecord rec;
       if (e.learn(s, &rec)) {
@@ -259,7 +366,7 @@ void Board::tentacle_boundary(uint64_t now) {
     acc_sum_[k][0] = acc_sum_[k][1] = acc_sum_[k][2] = 0.0f;
     acc_n_[k] = 0U;
   }
-  ir_sum_ = irn_sum_ = 0.0f;
+  ir_sum_ = irn_sum_ = led_sum_ = 0.0f;
   ir_n_ = 0U;
   period_stale_ = false;
 }
@@ -335,10 +442,24 @@ ConfigResult Board::set_params(uint8_t node, const cbla::EngineParams& params) {
     ++counters_.config_rejected;
     return {ConfigStatus::kNoSuchNode, cbla::ParamError::kOk};
   }
-  const cbla::ParamError applied = engines_[node].set_params(params);  // validates + ring capacity
+  const bool inputs_change = params.virtual_inputs != engines_[node].params().virtual_inputs;
+  const cbla::ParamError applied = engines_[node].check(params);  // validates + ring capacity
   if (applied != cbla::ParamError::kOk) {
     ++counters_.config_rejected;
     return {ConfigStatus::kRejected, applied};
+  }
+  if (inputs_change) {
+    // Other inputs are another sensory space: the node learns it afresh (its
+    // engine is re-initialised in its own memory; nothing is allocated).
+    if (!init_engine(node, params, nullptr)) {
+      ++counters_.config_rejected;
+      (void)init_engine(node, engines_[node].params(), nullptr);  // back to what it ran
+      return {ConfigStatus::kRejected, cbla::ParamError::kVirtualInputs};
+    }
+    restart_[node] = true;
+  } else if (engines_[node].set_params(params) != cbla::ParamError::kOk) {
+    ++counters_.config_rejected;  // check() passed, so this is not expected
+    return {ConfigStatus::kRejected, cbla::ParamError::kOk};
   }
   if (node == 0U)
     cfg_.protocell_params = params;

@@ -30,6 +30,8 @@ bool encode_blob(const StoredLinkConfig& c, uint8_t* buf, size_t cap, size_t* le
     buf[at++] = static_cast<uint8_t>(c.decimation[n] >> 8);
     // Absent nodes stay zero. Padding bytes inside EngineParams are whatever
     // the copy holds: the CRC covers the bytes as written, so that is harmless.
+    // (The byte after idle_enabled was padding before virtual_inputs took it:
+    // decode refuses it unless 0 or 1.)
     if (c.present[n]) std::memcpy(&buf[at], &c.params[n], sizeof(cbla::EngineParams));
     at += sizeof(cbla::EngineParams);
   }
@@ -79,9 +81,10 @@ BlobError decode_blob(const uint8_t* buf, size_t len, StoredLinkConfig* out) {
     at += sizeof(p);
     if (c.present[n]) {
       // bool fields must hold 0/1 before they are read as bool.
-      uint8_t raw_idle = 0U;
+      uint8_t raw_idle = 0U, raw_vi = 0U;
       std::memcpy(&raw_idle, &buf[at - sizeof(p) + offsetof(cbla::EngineParams, idle_enabled)], 1U);
-      if (raw_idle > 1U || cbla::validate(p) != cbla::ParamError::kOk) return BlobError::kCorrupt;
+      std::memcpy(&raw_vi, &buf[at - sizeof(p) + offsetof(cbla::EngineParams, virtual_inputs)], 1U);
+      if (raw_idle > 1U || raw_vi > 1U || cbla::validate(p) != cbla::ParamError::kOk) return BlobError::kCorrupt;
       c.params[n] = p;
     }
   }
