@@ -12,9 +12,13 @@ void IdleMode::reset(uint32_t step) {
 }
 
 float IdleMode::mean_of_window(uint16_t window, uint16_t offset) const {
+  // Newest first, as the history was written: the same additions in the
+  // same order whatever the ring's position (the float sum is order
+  // dependent), stepping back without a division per entry.
   float sum = 0.0f;
-  for (uint16_t k = 1; k <= window; ++k) {
-    const uint16_t idx = static_cast<uint16_t>((head_ + kHistory * 2U - offset - k) % kHistory);
+  uint16_t idx = static_cast<uint16_t>((head_ + kHistory * 2U - offset) % kHistory);
+  for (uint16_t k = 0; k < window; ++k) {
+    idx = idx == 0U ? static_cast<uint16_t>(kHistory - 1U) : static_cast<uint16_t>(idx - 1U);
     sum += history_[idx];
   }
   return sum / static_cast<float>(window);

@@ -38,6 +38,17 @@ uint16_t Kga::unpack_error(uint8_t q) {
   return v > 65535U ? static_cast<uint16_t>(65535U) : static_cast<uint16_t>(v);
 }
 
+namespace {
+// Entries a mean sums at most (the window is a uint8_t) times the largest
+// entry stays below 2^24, the float mantissa's exact-integer range.
+constexpr uint32_t kMaxErrorsSummed = 255U;
+static_assert(kMaxErrorsSummed * 65535U < (1UL << 24U), "an integer sum of errors must convert to float exactly");
+
+// A sum of 1/16 steps as the float it stands for: exact (an integer below
+// 2^24, then a power-of-two scale).
+float from_fixed_sum(uint32_t steps) { return static_cast<float>(steps) * (1.0f / Kga::kFixedScale); }
+}  // namespace
+
 float Kga::update(KgaState& st, uint16_t* ring, float error, uint8_t window, uint8_t delay) const {
   if (window_cap_ == 0U || delay_cap_ == 0U) return 0.0f;
   if (window < 1U) window = 1U;
@@ -54,12 +65,17 @@ float Kga::update(KgaState& st, uint16_t* ring, float error, uint8_t window, uin
   if (st.errors < window_cap_) ++st.errors;
 
   const uint8_t n = st.errors < window ? st.errors : window;
-  float sum = 0.0f;
-  for (uint8_t k = 1; k <= n; ++k) {
-    const uint8_t idx = static_cast<uint8_t>((st.error_head + window_cap_ - k) % window_cap_);
-    sum += from_fixed(errors[idx]);
+  // The errors are whole 1/16 steps, so their sum in integers is exact and,
+  // below 2^24 steps, so is the float sum the mean once was (each partial sum
+  // of at most kMaxErrorsSummed entries of < 2^16 steps fits a float's
+  // mantissa): the same mean, without a soft-float addition per entry.
+  uint32_t sum = 0U;
+  uint8_t at = st.error_head;
+  for (uint8_t k = 0; k < n; ++k) {
+    at = at == 0U ? static_cast<uint8_t>(window_cap_ - 1U) : static_cast<uint8_t>(at - 1U);
+    sum += errors[at];
   }
-  st.mean_error = sum / static_cast<float>(n);
+  st.mean_error = from_fixed_sum(sum) / static_cast<float>(n);
 
   // metaM: the mean recorded `delay` appends ago (ring holds past means, newest last).
   float meta = st.mean_error;

@@ -1,6 +1,7 @@
 #include "cbla/linear_model.h"
 
 #include <cmath>
+#include <cstring>
 
 // Eigen's configuration. This is the only file of the firmware that includes
 // Eigen, so every build (CMake's native, fuzz and QEMU builds, PlatformIO's
@@ -66,6 +67,14 @@ using Features = Eigen::Matrix<float, Eigen::Dynamic, 1, Eigen::ColMajor, kMaxFe
 
 static_assert(kMaxFeatures == kMaxInputs + 1, "the centred system drops the bias row");
 
+constexpr uint32_t kPlusOneBits = 0x3F800000U;   // 1.0f
+constexpr uint32_t kMinusOneBits = 0xBF800000U;  // -1.0f
+inline uint32_t float_bits(float v) {
+  uint32_t bits = 0;
+  std::memcpy(&bits, &v, sizeof(bits));
+  return bits;
+}
+
 inline uint16_t tri_index(uint8_t i, uint8_t j, uint8_t n) {
   // Row-major upper triangle, i <= j.
   return static_cast<uint16_t>(i * n - i * (i - 1) / 2 + (j - i));
@@ -128,9 +137,22 @@ void accumulate(float* stats, uint8_t features, uint8_t outputs, const float* x,
   const bool remove = weight == -1.0f;
   for (uint8_t i = 0; i < features; ++i) {
     const float wx = add ? x[i] : (remove ? -x[i] : weight * x[i]);
-    for (uint8_t j = i; j < features; ++j) stats[tri_index(i, j, features)] += wx * x[j];
+    float* a = stats + tri_index(i, i, features);
     float* b = stats + tri + i * outputs;
-    for (uint8_t o = 0; o < outputs; ++o) b[o] += wx * y[o];
+    // The bias feature is 1, so its row is ±x and ±y: ±1 × v is exactly ±v
+    // (and a − v exactly a + (−v)), so those multiplies are skipped too. The
+    // test is on the bits, not a soft-float compare.
+    const uint32_t bits = float_bits(wx);
+    if (bits == kPlusOneBits) {
+      for (uint8_t j = i; j < features; ++j) a[j - i] += x[j];
+      for (uint8_t o = 0; o < outputs; ++o) b[o] += y[o];
+    } else if (bits == kMinusOneBits) {
+      for (uint8_t j = i; j < features; ++j) a[j - i] -= x[j];
+      for (uint8_t o = 0; o < outputs; ++o) b[o] -= y[o];
+    } else {
+      for (uint8_t j = i; j < features; ++j) a[j - i] += wx * x[j];
+      for (uint8_t o = 0; o < outputs; ++o) b[o] += wx * y[o];
+    }
   }
 }
 
