@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "cbla/action_selector.h"
+#include "cbla/exact_divide.h"
 #include "cbla/idle_mode.h"
 #include "cbla/kga.h"
 #include "cbla/linear_model.h"
@@ -190,4 +191,49 @@ TEST(ExactSteps, IdleWindowMeansAreTheFloatSumsInWriteOrder) {
       ASSERT_EQ(bits_of(idle.windowed_change()), bits_of(mean - older / static_cast<float>(w))) << "step " << step;
     }
   }
+}
+
+TEST(ExactSteps, DivideIsTheFloatDivision) {
+  // Random bit patterns (every exponent, so zeros, subnormals, infinities,
+  // NaN, overflowing and underflowing quotients too), random values of the
+  // engine's magnitudes, and mantissas at their ends.
+  Prng g(1234);
+  auto from_bits = [](uint32_t b) {
+    float v = 0.0f;
+    std::memcpy(&v, &b, sizeof(v));
+    return v;
+  };
+  uint64_t normal_quotients = 0;
+  for (int i = 0; i < 3000000; ++i) {
+    float a = 0.0f, b = 0.0f;
+    switch (i % 4) {
+      case 0:
+        a = from_bits(g.next_u32());
+        b = from_bits(g.next_u32());
+        break;
+      case 1:
+        a = g.uniform(-5000.0f, 5000.0f);
+        b = g.uniform(-100.0f, 100.0f);
+        break;
+      case 2: {  // mantissas all ones or all zeros, exponents near each other
+        const uint32_t ends[] = {0x000000U, 0x7FFFFFU, 0x000001U, 0x7FFFFEU};
+        a = from_bits((g.below(256U) << 23U) | ends[g.below(4U)] | (g.below(2U) << 31U));
+        b = from_bits(((100U + g.below(56U)) << 23U) | ends[g.below(4U)]);
+        break;
+      }
+      default:  // quotients near the smallest and largest normals
+        a = from_bits((g.below(2U) != 0U ? 1U + g.below(24U) : 230U + g.below(25U)) << 23U | (g.next_u32() & 0x7FFFFFU));
+        b = from_bits((100U + g.below(54U)) << 23U | (g.next_u32() & 0x7FFFFFU));
+        break;
+    }
+    const float want = a / b;
+    const float got = exact_divide(a, b);
+    if (std::isnan(want)) {
+      ASSERT_TRUE(std::isnan(got)) << a << " / " << b;
+      continue;
+    }
+    if (std::isnormal(want)) ++normal_quotients;
+    ASSERT_EQ(bits_of(got), bits_of(want)) << std::hexfloat << a << " / " << b;
+  }
+  EXPECT_GT(normal_quotients, 2000000U);
 }

@@ -2,6 +2,8 @@
 
 #include <cstring>
 
+#include "cbla/exact_divide.h"
+
 namespace cbla {
 
 namespace {
@@ -28,7 +30,7 @@ int32_t order_key(float v) {
 float ActionSelector::epsilon(const EngineParams& p, float best_value) {
   if (best_value <= p.epsilon_value_low) return p.epsilon_max;
   if (best_value >= p.epsilon_value_high) return p.epsilon_min;
-  const float f = (best_value - p.epsilon_value_low) / (p.epsilon_value_high - p.epsilon_value_low);
+  const float f = exact_divide(best_value - p.epsilon_value_low, p.epsilon_value_high - p.epsilon_value_low);
   return p.epsilon_max + f * (p.epsilon_min - p.epsilon_max);
 }
 

@@ -1,5 +1,7 @@
 #include "cbla/idle_mode.h"
 
+#include "cbla/exact_divide.h"
+
 namespace cbla {
 
 namespace {
@@ -21,7 +23,7 @@ float IdleMode::mean_of_window(uint16_t window, uint16_t offset) const {
     idx = idx == 0U ? static_cast<uint16_t>(kHistory - 1U) : static_cast<uint16_t>(idx - 1U);
     sum += history_[idx];
   }
-  return sum / static_cast<float>(window);
+  return exact_divide(sum, static_cast<float>(window));
 }
 
 IdleEvent IdleMode::update(const EngineParams& p, float best_value, uint32_t step) {

@@ -2,6 +2,8 @@
 
 #include <cmath>
 
+#include "cbla/exact_divide.h"
+
 namespace cbla {
 
 uint16_t Kga::to_fixed(float v) {
@@ -17,7 +19,7 @@ float Kga::rms(const float* actual, const float* predicted, uint8_t n) {
     const float d = actual[i] - predicted[i];
     sum += d * d;
   }
-  return std::sqrt(sum / static_cast<float>(n));
+  return std::sqrt(exact_divide(sum, static_cast<float>(n)));
 }
 
 uint8_t Kga::pack_error(uint16_t v) {
@@ -75,7 +77,7 @@ float Kga::update(KgaState& st, uint16_t* ring, float error, uint8_t window, uin
     at = at == 0U ? static_cast<uint8_t>(window_cap_ - 1U) : static_cast<uint8_t>(at - 1U);
     sum += errors[at];
   }
-  st.mean_error = from_fixed_sum(sum) / static_cast<float>(n);
+  st.mean_error = exact_divide(from_fixed_sum(sum), static_cast<float>(n));
 
   // metaM: the mean recorded `delay` appends ago (ring holds past means, newest last).
   float meta = st.mean_error;

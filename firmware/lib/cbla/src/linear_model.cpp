@@ -3,6 +3,8 @@
 #include <cmath>
 #include <cstring>
 
+#include "cbla/exact_divide.h"
+
 // Eigen's configuration. This is the only file of the firmware that includes
 // Eigen, so every build (CMake's native, fuzz and QEMU builds, PlatformIO's
 // native and teensy31 envs) compiles Eigen with exactly these settings.
@@ -95,7 +97,7 @@ void factor_with_floor(Square& c) {
     const Index below = p - j - 1;
     if (below == 0) continue;
     if (j > 0) c.col(j).tail(below).noalias() -= c.bottomLeftCorner(below, j).lazyProduct(c.row(j).head(j).transpose());
-    c.col(j).tail(below) /= ljj;
+    for (Index i = j + 1; i < p; ++i) c(i, j) = exact_divide(c(i, j), ljj);  // = tail(below) /= ljj
   }
 }
 
@@ -110,13 +112,13 @@ bool substitute(const Square& l, Vector& z) {
   const Index p = l.rows();
   for (Index i = 0; i < p; ++i) {  // L y = r
     if (i > 0) z(i) -= l.row(i).head(i).dot(z.head(i));
-    z(i) /= l(i, i);
+    z(i) = exact_divide(z(i), l(i, i));
   }
   bool finite = true;
   for (Index i = p - 1; i >= 0; --i) {  // Lᵀ x = y
     const Index after = p - i - 1;
     if (after > 0) z(i) -= l.col(i).tail(after).dot(z.tail(after));
-    z(i) /= l(i, i);
+    z(i) = exact_divide(z(i), l(i, i));
     if (!std::isfinite(z(i))) {
       z(i) = 0.0f;
       finite = false;
@@ -174,7 +176,7 @@ struct Centred {
 bool centre(const float* stats, uint8_t features, float ridge, Centred& s) {
   s.n = stats[0];
   if (!(s.n >= 1.0f)) return false;  // no data: the caller decides what an empty model predicts
-  s.inv_n = 1.0f / s.n;
+  s.inv_n = exact_divide(1.0f, s.n);
   // Solve in coordinates centred on the region's own mean: the bias becomes
   // the mean output, and the slopes come from the centred covariance. The
   // ridge is relative to each input's spread in this region, so a narrow
