@@ -260,8 +260,9 @@ WorstTickResult run_worst_tick(const StepProbe& probe) {
   for (uint32_t i = 0; i < kWorstTickAt - 1U; ++i) (void)timed_tick(probe, i, &r);
   // The tick before: every node's split criteria are lowered to their
   // minimum over the bus (applied at once), so each engine splits its whole
-  // pool at its next step: all four at tick kWorstTickAt, where a Tentacle
-  // period starts with a Protocell step.
+  // pool at its next step: all four in the round from tick kWorstTickAt,
+  // where a Tentacle period starts with a Protocell step (the Tentacles
+  // step in the three ticks after it).
   const cbla::ParamId ids[] = {cbla::ParamId::kSplitThreshold, cbla::ParamId::kSplitErrorThreshold,
                                cbla::ParamId::kSplitLockSteps, cbla::ParamId::kSplitQualityThreshold};
   const float lowest[] = {2.0f, 0.0f, 0.0f, 0.0f};
@@ -282,7 +283,10 @@ WorstTickResult run_worst_tick(const StepProbe& probe) {
   for (uint8_t node = 0U; node < board::kNodesPerBoard; ++node) {
     pending_before[node] = the_board.engine(node)->tree().counters().splits;
   }
-  w.tick_instr = timed_tick(probe, kWorstTickAt, &r);
+  for (uint32_t i = kWorstTickAt; i < kWorstTickAt + kWorstRoundTicks; ++i) {
+    const uint32_t dt = timed_tick(probe, i, &r);
+    if (dt > w.tick_instr) w.tick_instr = dt;
+  }
   w.config_writes = store.writes() - writes;
   for (uint8_t node = 0U; node < board::kNodesPerBoard; ++node) {
     const cbla::Engine* e = the_board.engine(node);
@@ -291,7 +295,7 @@ WorstTickResult run_worst_tick(const StepProbe& probe) {
   // Every tick after it, until two Tentacle periods later (the children
   // split again, the Protocell's every few steps).
   w.max_instr = w.tick_instr;
-  for (uint32_t i = kWorstTickAt + 1U; i <= kWorstTickAt + 2U * kTicksPerTentacle; ++i) {
+  for (uint32_t i = kWorstTickAt + kWorstRoundTicks; i <= kWorstTickAt + 2U * kTicksPerTentacle; ++i) {
     const uint32_t dt = timed_tick(probe, i, &r);
     if (dt > w.max_instr) w.max_instr = dt;
   }

@@ -35,17 +35,19 @@ constexpr uint32_t kBoardTicks = 20U * 1250U + 1U;
 // engine split or retracted in that tick.
 BoardResult run_board(const StepProbe& probe);
 
-// The worst tick a board can meet: every engine of a full cluster splitting
-// a full pool in one region in the same tick (a Tentacle period starting with
-// a Protocell step), with a configuration write (ConfigSet, stored) arriving
-// in it; then the ticks that follow, while the split jobs run and the
-// children split again. Times are probe ticks (the caller converts).
+// The worst ticks a board can meet: every engine of a full cluster splitting
+// a full pool in one region at its next step (a Tentacle period starting
+// with a Protocell step; the three Tentacles step in the three ticks after
+// it, one per tick, so the four split jobs overlap there), with a
+// configuration write (ConfigSet, stored) arriving in the first; then the
+// ticks that follow, while the split jobs run and the children split again.
+// Times are probe ticks (the caller converts).
 struct WorstTickResult {
-  uint32_t tick_instr = 0;        // the tick in which all engines split
+  uint32_t tick_instr = 0;        // the longest tick of the round in which all engines split
   uint32_t max_instr = 0;         // the longest tick from there on
   uint8_t full_pools = 0;         // engines whose pool was full in one region just before
-  uint8_t splitting_engines = 0;  // engines that started (or finished) a split in the tick
-  uint32_t config_writes = 0;     // store writes in the tick
+  uint8_t splitting_engines = 0;  // engines that started (or finished) a split in the round
+  uint32_t config_writes = 0;     // store writes in the round
   uint32_t splits = 0;            // over the run, every engine
   uint32_t digest = 0;
   bool ok = false;
@@ -53,6 +55,7 @@ struct WorstTickResult {
 // Tentacle period (1 s) boundaries are every 100 ticks; by this one the
 // Tentacles' pools of 96 are full.
 constexpr uint32_t kWorstTickAt = 11000U;
+constexpr uint32_t kWorstRoundTicks = 4U;  // the boundary and the Tentacles' three ticks
 WorstTickResult run_worst_tick(const StepProbe& probe);
 
 }  // namespace target

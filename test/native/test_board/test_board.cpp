@@ -198,7 +198,9 @@ TEST(Board, SyncGroupsRunAtTheirPeriods) {
   TestHal hal;
   RecordingSink sink;
   ASSERT_TRUE(b->init(&hal, &sink, config()));
-  run_until(*b, hal, 100000000);  // 100 s
+  // 100 s, and the three ticks after it in which the Tentacles of the
+  // period ending at 100 s step (one per tick, none with the Protocell).
+  run_until(*b, hal, 100040000);
   int protocell = 0, tentacle[3] = {};
   for (const auto& s : sink.steps) {
     if (s.kind == board::NodeKind::kProtocell) {
@@ -218,6 +220,40 @@ TEST(Board, SyncGroupsRunAtTheirPeriods) {
   // The accelerometers were sampled every 0.1 s during the tentacle periods.
   EXPECT_NEAR(static_cast<double>(hal.accel_reads) / 3.0, 1000.0, 15.0);
   EXPECT_EQ(b->counters().step_overruns, 0u);
+}
+
+TEST(Board, TentaclesStepOnePerTickAwayFromTheProtocellAndMoveTogether) {
+  // A Tentacle period's three engine steps are spread over the three ticks
+  // after its boundary (which steps the Protocell), one each; the wires of
+  // the new motions switch on only when the round is complete.
+  auto b = std::make_unique<board::Board>();
+  TestHal hal;
+  RecordingSink sink;
+  ASSERT_TRUE(b->init(&hal, &sink, config()));
+  b->tick();  // the first tick, at 0
+  int tentacle_steps = 0, wires_on_at_round_end = 0;
+  while (hal.t_us < 100040000u) {
+    hal.t_us += 10000u;
+    const size_t before = sink.steps.size();
+    b->tick();
+    ASSERT_LE(sink.steps.size() - before, 1u) << "at " << hal.t_us << " us: more than one engine step in a tick";
+    const uint64_t since_boundary = hal.t_us % 12500000u;
+    bool any_wire = false;
+    for (const auto& t : hal.wire) any_wire = any_wire || t[0] || t[1];
+    if (since_boundary <= 20000u) {
+      EXPECT_FALSE(any_wire) << "a wire on before its round completed, at " << hal.t_us;
+    }
+    if (since_boundary == 30000u && any_wire) ++wires_on_at_round_end;
+    if (sink.steps.size() == before || sink.steps.back().kind != board::NodeKind::kTentacle) continue;
+    const board::StepEvent& ev = sink.steps.back();
+    ++tentacle_steps;
+    // Tentacle k steps k ticks after the boundary; its record is its period's.
+    EXPECT_EQ(hal.t_us - ev.t_us, 10000u * ev.node) << "tentacle " << int{ev.node};
+    EXPECT_EQ(ev.t_us % 12500000u, 0u);
+    EXPECT_EQ(ev.t_us - ev.t_select_us, 12500000u);
+  }
+  EXPECT_EQ(tentacle_steps, 24);  // 8 periods of 3 Tentacles
+  EXPECT_GT(wires_on_at_round_end, 0);
 }
 
 TEST(Board, LateTickCountsAnOverrun) {

@@ -92,6 +92,8 @@ bool Board::init(Hal* hal, BoardSink* sink, const BoardConfig& config, const cha
   next_tentacle_us_ = now;
   next_sample_us_ = now;
   protocell_started_ = tentacle_started_ = false;
+  round_next_ = kNoRound;
+  period_start_us_ = period_end_us_ = now;
   for (RemoteIr& r : remote_) r = RemoteIr{};
   ready_ = true;
   return true;
@@ -224,7 +226,8 @@ void Board::tentacle_sample(uint64_t now) {
 }
 
 void Board::tentacle_boundary(uint64_t now) {
-  // Means over the period that just ended (one instant sample at start-up).
+  // Means over the period that just ended (one instant sample at start-up),
+  // held by each node until its engine steps (tentacle_step).
   if (ir_n_ == 0U) tentacle_sample(now);
   const float ir_mean = ir_sum_ / static_cast<float>(ir_n_);
   const float irn_mean = irn_sum_ / static_cast<float>(ir_n_);
@@ -235,26 +238,11 @@ void Board::tentacle_boundary(uint64_t now) {
       for (uint8_t j = 0U; j < 3U; ++j) s5[j] = acc_sum_[k][j] / static_cast<float>(acc_n_[k]);
     }
     node.set_state(s5);
-    cbla::Engine& e = engines_[k + 1U];
-    float s[5];
-    node.report(s);
-    if (!tentacle_started_) {
-      e.start(s);
-    } else {
-      cbla::StepRecord rec;
-      if (e.learn(s, &rec)) {
-        emit(static_cast<uint8_t>(k + 1U), NodeKind::kTentacle, now, motion_start_us_, rec, period_stale_,
-             static_cast<float>(node.motion()));
-      } else {
-        ++counters_.engine_errors;
-      }
-    }
-    float cand[4];
-    select_and_actuate(e, node, s, cand, 4U);
-    motion_[k] = node.motion();
   }
-  tentacle_started_ = true;
-  motion_start_us_ = now;
+  round_stale_ = period_stale_;
+  round_next_ = 0U;
+  period_start_us_ = period_end_us_;
+  period_end_us_ = now;
   for (uint8_t k = 0U; k < kTentacles; ++k) {
     acc_sum_[k][0] = acc_sum_[k][1] = acc_sum_[k][2] = 0.0f;
     acc_n_[k] = 0U;
@@ -262,6 +250,41 @@ void Board::tentacle_boundary(uint64_t now) {
   ir_sum_ = irn_sum_ = 0.0f;
   ir_n_ = 0U;
   period_stale_ = false;
+}
+
+void Board::tentacle_step(uint64_t now) {
+  const uint8_t k = round_next_;
+  if (k >= cfg_.tentacles || k >= kTentacles) {
+    round_next_ = kNoRound;
+    return;
+  }
+  TentacleNode& node = tentacle_nodes_[k];
+  cbla::Engine& e = engines_[k + 1U];
+  float s[5];
+  node.report(s);
+  if (!tentacle_started_) {
+    e.start(s);
+  } else {
+    cbla::StepRecord rec;
+    if (e.learn(s, &rec)) {
+      // Reported over its period (S(t+1) was taken at its end), as if
+      // stepped at the boundary.
+      emit(static_cast<uint8_t>(k + 1U), NodeKind::kTentacle, period_end_us_, period_start_us_, rec, round_stale_,
+           static_cast<float>(node.motion()));
+    } else {
+      ++counters_.engine_errors;
+    }
+  }
+  float cand[4];
+  select_and_actuate(e, node, s, cand, 4U);
+  motion_[k] = node.motion();
+  ++round_next_;
+  if (round_next_ >= cfg_.tentacles) {
+    // The round is complete: every Tentacle's new motion starts now, together.
+    round_next_ = kNoRound;
+    tentacle_started_ = true;
+    motion_start_us_ = now;
+  }
 }
 
 void Board::drive_smas(uint64_t now) {
@@ -280,9 +303,11 @@ void Board::drive_smas(uint64_t now) {
 void Board::tick() {
   if (!ready_) return;
   const uint64_t now = hal_->now_us();
+  bool protocell_stepped = false;
   if (cfg_.protocell && now >= next_protocell_us_) {
     if (now - next_protocell_us_ >= protocell_period_us_) ++counters_.step_overruns;
     protocell_boundary(now);
+    protocell_stepped = true;
     // Keep the grid (no drift); skip missed periods rather than bunching them.
     do {
       next_protocell_us_ += protocell_period_us_;
@@ -291,6 +316,7 @@ void Board::tick() {
   if (cfg_.tentacles > 0U) {
     if (now >= next_tentacle_us_) {
       if (now - next_tentacle_us_ >= tentacle_period_us_) ++counters_.step_overruns;
+      while (round_next_ != kNoRound) tentacle_step(now);  // a round the ticks did not finish
       tentacle_boundary(now);
       do {
         next_tentacle_us_ += tentacle_period_us_;
@@ -301,6 +327,15 @@ void Board::tick() {
       do {
         next_sample_us_ += sample_period_us_;
       } while (next_sample_us_ <= now);
+    }
+    // The Tentacles step one per tick, in ticks that do not step the
+    // Protocell (unless the round has waited a whole Protocell period), so
+    // no tick carries more than one engine step: a few ticks' offset (30 ms
+    // at 10 ms ticks) on a 12.5 s period. The sensor means are the period's
+    // as it ended; the motions start together when the round is complete.
+    const uint64_t round_start = next_tentacle_us_ - tentacle_period_us_;
+    if (round_next_ != kNoRound && (!protocell_stepped || now - round_start >= protocell_period_us_)) {
+      tentacle_step(now);
     }
     drive_smas(now);
   }

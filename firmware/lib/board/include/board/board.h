@@ -154,7 +154,10 @@ class Board {
   };
   void protocell_boundary(uint64_t now);
   void tentacle_sample(uint64_t now);
+  // The end of a Tentacle period: each node takes the period's means and a
+  // round of steps opens; tentacle_step() steps the round's next Tentacle.
   void tentacle_boundary(uint64_t now);
+  void tentacle_step(uint64_t now);
   void drive_smas(uint64_t now);
   // The engine picks M among the node's candidates for state s (the idle
   // action if it refuses, counted as an engine error); the node takes it.
@@ -189,9 +192,14 @@ class Board {
   float ir_sum_ = 0.0f, irn_sum_ = 0.0f;
   uint16_t ir_n_ = 0U;
   bool period_stale_ = false;
-  uint64_t motion_start_us_ = 0U;
+  uint64_t motion_start_us_ = 0U;  // the Tentacles' motions started (their round completed)
+  uint64_t period_start_us_ = 0U, period_end_us_ = 0U;  // the last completed Tentacle period
   uint64_t protocell_select_us_ = 0U;
   uint8_t motion_[kTentacles] = {};
+  // The Tentacle to step next in the open round, kNoRound when none is open.
+  static constexpr uint8_t kNoRound = 0xFFU;
+  uint8_t round_next_ = kNoRound;
+  bool round_stale_ = false;  // the ended period's neighbour IR was stale
 
   SmaGuard guards_[kTentacles][kWiresPerTentacle];
   SafetyCounters safety_counters_{};

@@ -139,9 +139,9 @@ class Engine {
   EngineCounters counters_;
   uint8_t window_capacity_ = 0;
   uint8_t delay_capacity_ = 0;
-  uint32_t step_ = 0;
-  bool started_ = false;
+  bool started_ = false;  // (the small members side by side: no padding between them)
   bool selected_ = false;
+  uint32_t step_ = 0;
   float s_[kMaxSensors] = {};
   float m_[kMaxMotors] = {};
   float best_value_ = 0.0f;
