@@ -9,7 +9,9 @@
 #
 # Fails if: a build or link fails, QEMU's exit status is non-zero, the
 # digests differ, ram_static_bytes > 40960, a bare engine step > 3 600 000
-# instructions, any board tick > 900 000 instructions (25 % of the 50 ms
+# instructions, the steady steps above their targets (median Protocell step
+# > 40 000 instructions, median board Tentacle tick > 150 000), any board
+# tick > 900 000 instructions (25 % of the 50 ms
 # Protocell period at 72 MHz) -- the forced worst tick (every engine of the
 # cluster splitting a full pool at once, with a configuration write) and
 # every tick after it included --, the forced case not forced (4 engines
@@ -26,6 +28,8 @@ QEMU_TIMEOUT=${QEMU_TIMEOUT:-300}
 RAM_BUDGET=40960
 STEP_BUDGET=3600000
 TICK_BUDGET=900000
+STEADY_PROTOCELL_STEP=40000   # median bare Protocell step (issue 20 item 2)
+STEADY_TENTACLE_TICK=150000   # median board tick that steps a Tentacle
 mkdir -p "$ARM_BUILD"
 LOG=$ARM_BUILD/target-build.log
 quiet() {  # quiet <command>...: its output only if it fails
@@ -111,6 +115,13 @@ for key in board_protocell_tick_instr_max board_tentacle_tick_instr_max worst_ti
   if (( v > TICK_BUDGET )); then echo "target: FAIL: $key $v > $TICK_BUDGET instructions"; fail=1; fi
 done
 value() { sed -n "s/^$1=\([^ ]*\).*/\1/p" <<<"$qemu_out"; }  # a figure without its unit
+# The steady step: what a board spends on most steps, far below the worst.
+for check in "protocell_step_instr_median $STEADY_PROTOCELL_STEP" "board_tentacle_tick_instr_median $STEADY_TENTACLE_TICK"; do
+  read -r key limit <<<"$check"
+  v=$(value "$key")
+  if [[ -z "$v" ]]; then echo "target: FAIL: $key missing"; fail=1; continue; fi
+  if (( v > limit )); then echo "target: FAIL: $key $v > $limit instructions (steady-step target)"; fail=1; fi
+done
 forced_engines=$(value worst_tick_splitting_engines)
 forced_pools=$(value worst_tick_full_pools)
 forced_writes=$(value worst_tick_config_writes)

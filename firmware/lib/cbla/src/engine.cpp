@@ -91,14 +91,22 @@ bool Engine::select(const float* candidates, uint16_t n, const float* idle_actio
     sm[n_s] = candidates[0];
     RegionTree::Slice slices[kMaxRegions];
     const uint8_t k = tree_.slices(sm, n_s, slices, kMaxRegions);
+    // The slices' bounds and values in flat arrays for the candidate loop
+    // (no 24-byte stride per look-up).
+    int64_t slice_lo[kMaxRegions];
+    int64_t slice_hi[kMaxRegions];
     float slice_value[kMaxRegions];
-    for (uint8_t i = 0; i < k; ++i) slice_value[i] = tree_.region(slices[i].leaf).action_value;
+    for (uint8_t i = 0; i < k; ++i) {
+      slice_lo[i] = slices[i].lo;
+      slice_hi[i] = slices[i].hi;
+      slice_value[i] = tree_.region(slices[i].leaf).action_value;
+    }
     uint8_t at = 0;
     for (uint16_t c = 0; c < n; ++c) {
       const int64_t key = RegionTree::key(candidates[c]);
-      if (at >= k || key < slices[at].lo) at = 0;
-      while (at < k && key >= slices[at].hi) ++at;
-      if (at < k && key >= slices[at].lo) {
+      if (at >= k || key < slice_lo[at]) at = 0;
+      while (at < k && key >= slice_hi[at]) ++at;
+      if (at < k && key >= slice_lo[at]) {
         values[c] = slice_value[at];
       } else {  // not covered (a corrupt tree): the walk itself
         sm[n_s] = candidates[c];
