@@ -117,13 +117,15 @@ TEST(ExactSteps, KgaIntegerMeanIsTheFloatSumsMean) {
     for (int step = 0; step < 3000; ++step) {
       const uint32_t r = g.below(10U);
       // Small errors, large ones, the saturated top (4095.94 and above) and 0.
-      const float error = r == 0U ? 0.0f : (r == 1U ? 5000.0f : (r < 5U ? g.uniform(0.0f, 4.0f) : g.uniform(0.0f, 900.0f)));
+      const float error =
+          r == 0U ? 0.0f : (r == 1U ? 5000.0f : (r < 5U ? g.uniform(0.0f, 4.0f) : g.uniform(0.0f, 900.0f)));
       (void)kga.update(st, ring, error, window, delay);
       history.push_back(Kga::to_fixed(error));
       const size_t n = history.size() < window ? history.size() : window;
       float sum = 0.0f;
       for (size_t k = 1; k <= n; ++k) sum += Kga::from_fixed(history[history.size() - k]);
-      ASSERT_EQ(bits_of(st.mean_error), bits_of(sum / static_cast<float>(n))) << "window " << int{window} << " step " << step;
+      ASSERT_EQ(bits_of(st.mean_error), bits_of(sum / static_cast<float>(n)))
+          << "window " << int{window} << " step " << step;
     }
   }
 }
@@ -160,7 +162,8 @@ TEST(ExactSteps, AccumulateSkipsOnlyExactMultipliesByOne) {
       const float wx = w * x[i];
       for (uint8_t o = 0; o < kOutputs; ++o) slow[kFeatures * (kFeatures + 1) / 2 + i * kOutputs + o] += wx * y[o];
     }
-    for (uint16_t k = 0; k < kSize; ++k) ASSERT_EQ(bits_of(fast[k]), bits_of(slow[k])) << "entry " << k << " step " << step;
+    for (uint16_t k = 0; k < kSize; ++k)
+      ASSERT_EQ(bits_of(fast[k]), bits_of(slow[k])) << "entry " << k << " step " << step;
   }
   EXPECT_GT(unit_inputs, 1000U);
 }
@@ -222,7 +225,8 @@ TEST(ExactSteps, DivideIsTheFloatDivision) {
         break;
       }
       default:  // quotients near the smallest and largest normals
-        a = from_bits((g.below(2U) != 0U ? 1U + g.below(24U) : 230U + g.below(25U)) << 23U | (g.next_u32() & 0x7FFFFFU));
+        a = from_bits((g.below(2U) != 0U ? 1U + g.below(24U) : 230U + g.below(25U)) << 23U |
+                      (g.next_u32() & 0x7FFFFFU));
         b = from_bits((100U + g.below(54U)) << 23U | (g.next_u32() & 0x7FFFFFU));
         break;
     }

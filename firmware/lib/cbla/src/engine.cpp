@@ -104,7 +104,10 @@ bool Engine::select(const float* candidates, uint16_t n, const float* idle_actio
     uint8_t at = 0;
     for (uint16_t c = 0; c < n; ++c) {
       const int64_t key = RegionTree::key(candidates[c]);
+      // Every read is behind `at < k`: only the k entries written are read.
+      // cppcheck-suppress uninitvar
       if (at >= k || key < slice_lo[at]) at = 0;
+      // cppcheck-suppress uninitvar
       while (at < k && key >= slice_hi[at]) ++at;
       if (at < k && key >= slice_lo[at]) {
         values[c] = slice_value[at];

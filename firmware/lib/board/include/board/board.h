@@ -192,7 +192,7 @@ class Board {
   float ir_sum_ = 0.0f, irn_sum_ = 0.0f;
   uint16_t ir_n_ = 0U;
   bool period_stale_ = false;
-  uint64_t motion_start_us_ = 0U;  // the Tentacles' motions started (their round completed)
+  uint64_t motion_start_us_ = 0U;                       // the Tentacles' motions started (their round completed)
   uint64_t period_start_us_ = 0U, period_end_us_ = 0U;  // the last completed Tentacle period
   uint64_t protocell_select_us_ = 0U;
   uint8_t motion_[kTentacles] = {};
