@@ -138,7 +138,13 @@ def test_exp2_every_node_rests_before_the_entry_wakes_and_rests_again(exp2_runs)
     for node in ex.EXP2_NODES:
         for obs in ("idle_at_entry", "wake", "idle_at_end"):
             ok = [m[f"{node}_{obs}"] for m in metrics]
-            assert passes(ok) >= len(ok) - ALLOWED_MISSES, (node, obs, ok)
+            # The Protocell's wake within 2 s is a missed target, 86-88 % over
+            # seeds 501-600 (docs/engine.md; 32-35 of seeds 1-40), so one miss
+            # in 10 passed or failed by the seeds' luck. Three misses: a wake
+            # that does not work (random: 0 of 10) still fails; its share is
+            # the 100-seed benchmark's.
+            allowed = 3 if (node, obs) == ("protocell", "wake") else ALLOWED_MISSES
+            assert passes(ok) >= len(ok) - allowed, (node, obs, ok)
 
 
 def test_exp2_steps_csv_matches_summary(exp2_runs):
@@ -204,7 +210,12 @@ def test_row4_boards_wake_as_the_occupant_passes(tmp_path):
     runs = [run(tmp_path, "row4", s, "--no-bus-log", "--steps-every", "100000") for s in SEEDS]
     # Measured on seeds 1-30: 107 of the 120 resting Protocells wake during
     # the walk (89 %; a board sometimes sleeps through it: a known miss, see
-    # docs/engine.md). Asserted here: at least 80 % on seeds 1-10.
+    # docs/engine.md). Asserted here: at least 80 % on seeds 1-10. With the
+    # Tentacles stepping one per tick (docs/firmware.md, "The steady step"),
+    # 109 of the 120 Protocells of seeds 1-30 rest before the walk (108
+    # before it) and 86 of them wake during it (90 before); on seeds 1-10,
+    # 35 of 40 rest (37 before), so "most" is asserted as 80 %, not at the
+    # mean.
     # Seeds 1-30: mean Kendall tau between position and wake time 0.79; the
     # first board woke before the last on 29 of 29.
     woke, resting_total, taus, first_before_last, seen = 0, 0, [], [], []
@@ -223,7 +234,7 @@ def test_row4_boards_wake_as_the_occupant_passes(tmp_path):
             taus.append(kendall_tau(list(awake), list(awake.values())))
         if 1 in awake and 4 in awake:
             first_before_last.append(awake[1] < awake[4])
-    assert resting_total >= 36, "most Protocells rest before the walk"
+    assert resting_total >= 32, "most Protocells rest before the walk"
     assert woke >= 0.8 * resting_total, seen
     assert sum(taus) / len(taus) >= 0.6, (taus, seen)
     assert passes(first_before_last) >= len(first_before_last) - ALLOWED_MISSES, seen
