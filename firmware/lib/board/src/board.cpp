@@ -289,7 +289,9 @@ void Board::tentacle_step(uint64_t now) {
 
 void Board::drive_smas(uint64_t now) {
   const uint64_t activation = to_us(cfg_.sma_activation_s);
-  const bool in_window = tentacle_started_ && now - motion_start_us_ < activation;
+  // No wire is driven while a round is replacing the motions (a window that
+  // reaches the next boundary ends there).
+  const bool in_window = tentacle_started_ && round_next_ == kNoRound && now - motion_start_us_ < activation;
   for (uint8_t k = 0U; k < cfg_.tentacles && k < kTentacles; ++k) {
     for (uint8_t w = 0U; w < kWiresPerTentacle; ++w) {
       const bool want = in_window && wire_used(motion_[k], w);
