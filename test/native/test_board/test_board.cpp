@@ -256,6 +256,35 @@ TEST(Board, TentaclesStepOnePerTickAwayFromTheProtocellAndMoveTogether) {
   EXPECT_GT(wires_on_at_round_end, 0);
 }
 
+TEST(Board, NoWireIsDrivenWhileATentacleRoundIsOpen) {
+  // An activation window as long as the period would reach into the next
+  // round; it ends at the boundary, and the new motions start when the
+  // round completes, 30 ms later.
+  auto b = std::make_unique<board::Board>();
+  TestHal hal;
+  RecordingSink sink;
+  board::BoardConfig cfg = config();
+  cfg.policy = cbla::Policy::kRandom;
+  cfg.tentacle_period_s = 4.0f;
+  cfg.sma_activation_s = 3.99f;
+  ASSERT_TRUE(b->init(&hal, &sink, cfg));
+  b->tick();
+  int on_in_window = 0;
+  while (hal.t_us < 100000000u) {
+    hal.t_us += 10000u;
+    b->tick();
+    bool any_wire = false;
+    for (const auto& t : hal.wire) any_wire = any_wire || t[0] || t[1];
+    const uint64_t since_boundary = hal.t_us % 4000000u;
+    if (since_boundary <= 20000u) {
+      EXPECT_FALSE(any_wire) << "a wire on while the round is open, at " << hal.t_us;
+    } else if (any_wire) {
+      ++on_in_window;
+    }
+  }
+  EXPECT_GT(on_in_window, 0);
+}
+
 TEST(Board, LateTickCountsAnOverrun) {
   auto b = std::make_unique<board::Board>();
   TestHal hal;
