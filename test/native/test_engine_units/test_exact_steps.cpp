@@ -241,3 +241,30 @@ TEST(ExactSteps, DivideIsTheFloatDivision) {
   }
   EXPECT_GT(normal_quotients, 2000000U);
 }
+
+TEST(ExactSteps, BelowDrawsAsWithItsThresholdAlwaysComputed) {
+  // below() computes the rejection threshold only for a draw under the
+  // bound (the threshold is smaller than the bound): the same results and
+  // the same number of draws as the plain rejection loop.
+  Prng g(99);
+  for (int i = 0; i < 200000; ++i) {
+    const uint32_t r = g.below(4U);
+    const uint32_t bound =
+        r == 0U ? 2U + g.below(200U) : (r == 1U ? 0x80000001U + g.below(0x7FFFFFFEU) : 1U + g.next_u32());
+    const uint64_t seed = g.next_u32();
+    Prng a(seed), b(seed);
+    uint32_t want = 0U;
+    if (bound > 1U) {
+      const uint32_t threshold = (0U - bound) % bound;
+      for (;;) {
+        const uint32_t v = b.next_u32();
+        if (v >= threshold) {
+          want = v % bound;
+          break;
+        }
+      }
+    }
+    ASSERT_EQ(a.below(bound), want) << "bound " << bound;
+    ASSERT_EQ(a.next_u32(), b.next_u32()) << "bound " << bound;
+  }
+}

@@ -39,10 +39,10 @@ class Prng {
   // Uniform integer in [0, bound), bound > 0; rejection keeps it unbiased.
   uint32_t below(uint32_t bound) {
     if (bound <= 1U) return 0U;
-    const uint32_t threshold = (0U - bound) % bound;
     for (;;) {
       const uint32_t r = next_u32();
-      if (r >= threshold) return r % bound;
+      // The threshold is below `bound`: only a draw below `bound` needs it.
+      if (r >= bound || r >= (0U - bound) % bound) return r % bound;
     }
   }
 
