@@ -2,6 +2,8 @@
 
 #include <cmath>
 
+#include "cbla/exact_divide.h"
+
 // Eigen's configuration. This is the only file of the firmware that includes
 // Eigen, so every build (CMake's native, fuzz and QEMU builds, PlatformIO's
 // native and teensy31 envs) compiles Eigen with exactly these settings.
@@ -86,7 +88,7 @@ void factor_with_floor(Square& c) {
     const Index below = p - j - 1;
     if (below == 0) continue;
     if (j > 0) c.col(j).tail(below).noalias() -= c.bottomLeftCorner(below, j).lazyProduct(c.row(j).head(j).transpose());
-    c.col(j).tail(below) /= ljj;
+    for (Index i = j + 1; i < p; ++i) c(i, j) = exact_divide(c(i, j), ljj);  // = tail(below) /= ljj
   }
 }
 
@@ -101,13 +103,13 @@ bool substitute(const Square& l, Vector& z) {
   const Index p = l.rows();
   for (Index i = 0; i < p; ++i) {  // L y = r
     if (i > 0) z(i) -= l.row(i).head(i).dot(z.head(i));
-    z(i) /= l(i, i);
+    z(i) = exact_divide(z(i), l(i, i));
   }
   bool finite = true;
   for (Index i = p - 1; i >= 0; --i) {  // Lᵀ x = y
     const Index after = p - i - 1;
     if (after > 0) z(i) -= l.col(i).tail(after).dot(z.tail(after));
-    z(i) /= l(i, i);
+    z(i) = exact_divide(z(i), l(i, i));
     if (!std::isfinite(z(i))) {
       z(i) = 0.0f;
       finite = false;
@@ -135,7 +137,7 @@ void accumulate(float* stats, uint8_t features, uint8_t outputs, const float* x,
     clear(stats, features, outputs);
     return;
   }
-  const float inv = 1.0f / n_new;
+  const float inv = exact_divide(1.0f, n_new);
   const float step = add ? inv : -inv;
   const float gain = add ? n * inv : -(n * inv);
   float dx[kMaxInputs] = {};
