@@ -310,7 +310,11 @@ def test_silent_connections_do_not_lock_clients_out(tmp_path):
         for s in silent:
             s.close()
         summary = summary_after(out, ctx)
-    assert summary["socketcand"]["clients_reaped_handshake"] >= 8, json.dumps(summary["socketcand"])
+    # Every silent connection was let go by the server: reaped at its
+    # handshake timeout, or (on a loaded machine, when a new client came
+    # first) evicted to make room.
+    sc = summary["socketcand"]
+    assert sc["clients_reaped_handshake"] + sc["clients_evicted"] >= 8, json.dumps(sc)
 
 
 # ------------------------------------------------------------------ host tool
