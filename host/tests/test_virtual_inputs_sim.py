@@ -63,11 +63,13 @@ def _rows(run: Path, node: str) -> list[dict[str, str]]:
 
 
 def test_the_light_event_is_seen_by_the_protocells_light_sensor_only(tmp_path):
-    # Idle mode off and a fixed seed: the same actions before the switch at
-    # 60 s; after it the Protocell reads the brighter room.
+    # Idle mode on and a fixed seed: the same actions before the switch at
+    # 60 s; after it the Protocell reads the brighter room. Compared where
+    # the LED has been off for two steps (the cell is slow): a resting
+    # Protocell mostly chooses its idle action, LED off.
     runs = {}
     for name, events in (("switched", [{"at_s": 60, "room_lux": 200}]), ("dim", [])):
-        sc = exp3_with(tmp_path, duration_s=100, idle=False, light_events=events)
+        sc = exp3_with(tmp_path, duration_s=100, idle=True, light_events=events)
         if not events:
             d = json.loads(sc.read_text())
             del d["light_events"]
@@ -79,8 +81,13 @@ def test_the_light_event_is_seen_by_the_protocells_light_sensor_only(tmp_path):
     on, off = _rows(runs["switched"], "protocell"), _rows(runs["dim"], "protocell")
     assert [r["m0"] for r in on if float(r["t"]) <= 60.0] == [r["m0"] for r in off if float(r["t"]) <= 60.0]
 
-    def dark_light(rows, t0, t1):  # readings with the LED (nearly) off
-        xs = [float(r["s0"]) for r in rows if t0 < float(r["t"]) <= t1 and float(r["applied_m"]) < 5.0]
+    def dark_light(rows, t0, t1):  # readings with the LED off for this step and the one before
+        xs = [
+            float(r["s0"])
+            for prev, r in zip(rows, rows[1:], strict=False)
+            if t0 < float(r["t"]) <= t1 and float(r["applied_m"]) < 5.0 and float(prev["applied_m"]) < 5.0
+        ]
+        assert len(xs) > 20, len(xs)
         return sum(xs) / len(xs)
 
     assert dark_light(on, 61.0, 100.0) - dark_light(off, 61.0, 100.0) > 500.0  # 50 -> 200 lux: ~800 counts

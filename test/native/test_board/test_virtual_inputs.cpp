@@ -123,7 +123,7 @@ TEST(VirtualInputs, ClusterActivityIsTheOtherNodesMeanActionInItsRange) {
   ScriptHal hal;
   Steps sink;
   ASSERT_TRUE(b->init(&hal, &sink, vi_config()));
-  run(*b, hal, 200000000);  // 16 Tentacle periods
+  run(*b, hal, 200100000);  // 16 Tentacle periods, and the last round's ticks (one Tentacle per tick)
   // The motion of every Tentacle per period (keyed by the period's start).
   int checked = 0;
   for (const Steps::Step& s : sink.steps) {
@@ -160,7 +160,7 @@ TEST(VirtualInputs, BoardActivityIsTheMeanOfItsNodesActions) {
   run(*b, hal, 30000000);  // inside the Tentacle period 25 .. 37.5 s
   const float led = b->led_duty() / 100.0f;
   const uint8_t act = b->activity();
-  run(*b, hal, 37500000);  // its end: the steps report the period's motions
+  run(*b, hal, 37600000);  // its end and the round after it: the steps report the period's motions
   float sum = led;
   int seen = 0;
   for (const Steps::Step& s : sink.steps) {

@@ -1,5 +1,5 @@
 // The step's cheaper arithmetic against the float arithmetic it replaced:
-// integer compares, integer sums and skipped multiplies by ±1 must give the
+// integer compares, integer sums and the integer divider must give the
 // same bits (and the same random draws) on every value, ties, ±0, NaN and
 // infinities included, so the engine's trajectories stay bit-identical.
 #include <gtest/gtest.h>
@@ -128,44 +128,6 @@ TEST(ExactSteps, KgaIntegerMeanIsTheFloatSumsMean) {
           << "window " << int{window} << " step " << step;
     }
   }
-}
-
-TEST(ExactSteps, AccumulateSkipsOnlyExactMultipliesByOne) {
-  // Statistics for 1 + 5 inputs and 3 outputs; the reference multiplies
-  // every term, as accumulate() did.
-  constexpr uint8_t kFeatures = 6, kOutputs = 3;
-  constexpr uint16_t kSize = linear_model::stats_size(kFeatures, kOutputs);
-  float fast[kSize], slow[kSize];
-  linear_model::clear(fast, kFeatures, kOutputs);
-  linear_model::clear(slow, kFeatures, kOutputs);
-  Prng g(77);
-  uint32_t unit_inputs = 0;
-  for (int step = 0; step < 20000; ++step) {
-    float x[kFeatures] = {1.0f};
-    for (uint8_t i = 1; i < kFeatures; ++i) {
-      const uint32_t r = g.below(8U);
-      x[i] = r == 0U ? 1.0f : (r == 1U ? 0.0f : g.uniform());  // the range's ends are common
-      unit_inputs += r == 0U ? 1U : 0U;
-    }
-    float y[kOutputs];
-    for (float& v : y) v = g.uniform(-2000.0f, 4000.0f);
-    const float weights[] = {1.0f, -1.0f, 0.5f};
-    const float w = weights[step % 5 == 4 ? 2 : (step % 3 == 2 ? 1 : 0)];
-    linear_model::accumulate(fast, kFeatures, kOutputs, x, y, w);
-    // The reference: every product computed.
-    uint16_t at = 0;
-    for (uint8_t i = 0; i < kFeatures; ++i) {
-      const float wx = w * x[i];
-      for (uint8_t j = i; j < kFeatures; ++j) slow[at++] += wx * x[j];
-    }
-    for (uint8_t i = 0; i < kFeatures; ++i) {
-      const float wx = w * x[i];
-      for (uint8_t o = 0; o < kOutputs; ++o) slow[kFeatures * (kFeatures + 1) / 2 + i * kOutputs + o] += wx * y[o];
-    }
-    for (uint16_t k = 0; k < kSize; ++k)
-      ASSERT_EQ(bits_of(fast[k]), bits_of(slow[k])) << "entry " << k << " step " << step;
-  }
-  EXPECT_GT(unit_inputs, 1000U);
 }
 
 TEST(ExactSteps, IdleWindowMeansAreTheFloatSumsInWriteOrder) {

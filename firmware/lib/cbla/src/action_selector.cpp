@@ -1,31 +1,9 @@
 #include "cbla/action_selector.h"
 
-#include <cstring>
-
 #include "cbla/exact_divide.h"
+#include "cbla/float_order.h"
 
 namespace cbla {
-
-namespace {
-
-// A float's order as an integer's, for the candidate scan: `a > b` and
-// `a == b` of two non-NaN floats are exactly `key(a) > key(b)` and
-// `key(a) == key(b)` (sign and magnitude to a signed integer, so −0 and +0
-// share the key 0). A handful of integer instructions instead of two
-// soft-float compares (~25 instructions each on the FPU-less board) per
-// candidate. NaN gets kNanKey, which the scan treats as comparing false.
-constexpr int32_t kNanKey = INT32_MAX;
-
-int32_t order_key(float v) {
-  uint32_t bits = 0;
-  std::memcpy(&bits, &v, sizeof(bits));
-  const uint32_t magnitude = bits & 0x7FFFFFFFU;
-  if (magnitude > 0x7F800000U) return kNanKey;
-  const int32_t m = static_cast<int32_t>(magnitude);
-  return (bits >> 31U) != 0U ? -m : m;
-}
-
-}  // namespace
 
 float ActionSelector::epsilon(const EngineParams& p, float best_value) {
   if (best_value <= p.epsilon_value_low) return p.epsilon_max;
@@ -38,14 +16,14 @@ Selection ActionSelector::select(const EngineParams& p, const float* values, uin
   Selection s;
   if (n == 0U) return s;
   float best = values[0];
-  int32_t best_key = order_key(best);
+  int32_t best_key = float_order_key(best);
   uint16_t ties = 1;
   uint16_t best_index = 0;
   // Nothing compares greater than or equal to a NaN first value: it stays
   // the best, as with float compares.
-  for (uint16_t i = 1; i < n && best_key != kNanKey; ++i) {
-    const int32_t k = order_key(values[i]);
-    if (k == kNanKey) continue;  // a NaN value is neither above nor equal to the best
+  for (uint16_t i = 1; i < n && best_key != kNanOrderKey; ++i) {
+    const int32_t k = float_order_key(values[i]);
+    if (k == kNanOrderKey) continue;  // a NaN value is neither above nor equal to the best
     if (k > best_key) {
       best = values[i];
       best_key = k;

@@ -16,6 +16,7 @@
 #include <cstring>
 
 #include "cbla/exemplar_pool.h"
+#include "cbla/float_order.h"
 #include "cbla/kga.h"
 #include "cbla/limits.h"
 #include "cbla/linear_model.h"
@@ -131,18 +132,10 @@ class RegionTree {
     uint8_t leaf;
   };
   uint8_t slices(const float* sm, uint8_t dim, Slice* out, uint8_t capacity) const;
-  // A float's order as an integer's (sign and magnitude to a signed integer,
-  // −0 = +0, NaN above everything as `NaN < v` is false): find_leaf compares
-  // integers, not soft floats (~4 instructions instead of ~25 on the board),
-  // with exactly the decisions of `sm[d] < split_value`.
-  static int32_t key(float v) {
-    uint32_t bits = 0;
-    std::memcpy(&bits, &v, sizeof(bits));
-    const uint32_t magnitude = bits & 0x7FFFFFFFU;
-    if (magnitude > 0x7F800000U) return INT32_MAX;
-    const int32_t m = static_cast<int32_t>(magnitude);
-    return (bits >> 31U) != 0U ? -m : m;
-  }
+  // A float's order as an integer's (cbla/float_order.h; NaN above
+  // everything, as `NaN < v` is false): find_leaf compares integers, not soft
+  // floats, with exactly the decisions of `sm[d] < split_value`.
+  static int32_t key(float v) { return float_order_key(v); }
   // Model prediction S'(t+1) of the leaf for sm.
   void predict(uint8_t leaf, const float* sm, float ridge, float* s_pred) const;
   // Stores [S, M, S'] in the leaf (evicting as documented), updates its model
