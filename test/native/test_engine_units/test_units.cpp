@@ -785,7 +785,30 @@ TEST(Params, SchemaRangesAreTheEnginesRanges) {
   EXPECT_GE(bounds_checked, 28);
   EXPECT_STREQ(describe(ParamError::kKgaWindow), "kga_window must be an integer in [1, 16]");
   EXPECT_EQ(param_of(ParamError::kKgaWindow), ParamId::kKgaWindow);
+  EXPECT_EQ(param_of(ParamError::kKgaWindowCapacity), ParamId::kKgaWindow);
+  EXPECT_EQ(param_of(ParamError::kKgaDelayCapacity), ParamId::kKgaDelay);
   EXPECT_EQ(param_of(ParamError::kEpsilonRange), ParamId::kEpsilonMax);
   EXPECT_EQ(param_row(static_cast<ParamId>(0)), nullptr);
   EXPECT_EQ(param_row(static_cast<ParamId>(kParamCount + 1U)), nullptr);
+}
+
+TEST(Params, AWindowWithinTheSchemaButAboveTheRingsIsRefusedNamingTheCapacity) {
+  // kga_window 5 is inside the schema's [1, 16] but a Tentacle's rings hold 4:
+  // the refusal must not answer with the schema's range, which 5 is in.
+  auto mem = std::make_unique<cbla_test::Memory<TentacleStorage>>();
+  Engine e;
+  EngineParams p = EngineParams::tentacle_defaults();
+  ASSERT_TRUE(e.init(cbla_test::led_spec(), p, mem->get(), EngineOptions{}));
+  p.kga_window = TentacleStorage::kKgaWindow + 1U;
+  EXPECT_EQ(validate(p), ParamError::kOk);
+  EXPECT_EQ(e.check(p), ParamError::kKgaWindowCapacity);
+  EXPECT_EQ(e.set_params(p), ParamError::kKgaWindowCapacity);
+  EXPECT_NE(std::strstr(describe(e.check(p)), "4 (Tentacle)"), nullptr) << describe(e.check(p));
+  p = EngineParams::tentacle_defaults();
+  p.kga_delay = TentacleStorage::kKgaDelay + 1U;
+  EXPECT_EQ(e.check(p), ParamError::kKgaDelayCapacity);
+  EXPECT_NE(std::strstr(describe(e.check(p)), "6 (Tentacle)"), nullptr) << describe(e.check(p));
+  // Both reasons fit the ConfigReply's reason_text (48 bytes, proto/cbla.options).
+  EXPECT_LE(std::strlen(describe(ParamError::kKgaWindowCapacity)), 48U);
+  EXPECT_LE(std::strlen(describe(ParamError::kKgaDelayCapacity)), 48U);
 }

@@ -37,8 +37,8 @@ bool Engine::init(const NodeSpec& spec, const EngineParams& params, const TreeMe
 ParamError Engine::check(const EngineParams& params) const {
   const ParamError e = validate(params);
   if (e != ParamError::kOk) return e;
-  if (params.kga_window > window_capacity_) return ParamError::kKgaWindow;
-  if (params.kga_delay > delay_capacity_) return ParamError::kKgaDelay;
+  if (params.kga_window > window_capacity_) return ParamError::kKgaWindowCapacity;
+  if (params.kga_delay > delay_capacity_) return ParamError::kKgaDelayCapacity;
   return ParamError::kOk;
 }
 

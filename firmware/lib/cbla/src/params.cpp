@@ -4,6 +4,8 @@
 #include <cstddef>
 #include <cstring>
 
+#include "cbla/engine_storage.h"
+
 namespace cbla {
 
 namespace {
@@ -164,6 +166,8 @@ const ParamRow* param_row(ParamId id) {
 }
 
 ParamId param_of(ParamError e) {
+  if (e == ParamError::kKgaWindowCapacity) return ParamId::kKgaWindow;
+  if (e == ParamError::kKgaDelayCapacity) return ParamId::kKgaDelay;
   for (uint8_t i = 0U; i < kParamCount; ++i) {
     if (kRangeError[i] == e) return kParamRows[i].id;
   }
@@ -183,6 +187,11 @@ ParamError validate(const EngineParams& p) {
   return ParamError::kOk;
 }
 
+// The capacities describe() names are those engine_storage.h gives each node type.
+static_assert(ProtocellStorage::kKgaWindow == 12U && TentacleStorage::kKgaWindow == 4U &&
+                  ProtocellStorage::kKgaDelay == 36U && TentacleStorage::kKgaDelay == 6U,
+              "describe()'s capacity texts");
+
 const char* describe(ParamError e) {
   switch (e) {
     case ParamError::kOk: return "ok";
@@ -190,6 +199,8 @@ const char* describe(ParamError e) {
     case ParamError::kEpsilonRange: return "need 0 <= epsilon_min <= epsilon_max <= 1";
     case ParamError::kEpsilonValueRange: return "need epsilon_value_low < epsilon_value_high";
     case ParamError::kIdleThresholds: return "need idle_enter_threshold <= idle_exit_threshold";
+    case ParamError::kKgaWindowCapacity: return "kga_window: at most 12 (Protocell), 4 (Tentacle)";
+    case ParamError::kKgaDelayCapacity: return "kga_delay: at most 36 (Protocell), 6 (Tentacle)";
     default: break;
   }
   const ParamRow* row = param_row(param_of(e));

@@ -34,6 +34,8 @@ struct EngineStorage {
   static_assert(Delay >= 1 && Delay <= kMaxKgaDelay, "KGA delay");
 
   static constexpr uint8_t kSensors = NS;
+  static constexpr uint8_t kKgaWindow = Window;  // the largest kga_window its rings hold
+  static constexpr uint8_t kKgaDelay = Delay;    // the largest kga_delay
   static constexpr uint8_t kSensorsVirtual = NSVirtual;
   static constexpr uint8_t kMotors = NM;
   static constexpr uint8_t kFeatures = NS + NM + 1;

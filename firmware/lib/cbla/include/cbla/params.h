@@ -69,6 +69,10 @@ enum class ParamError : uint8_t {
   kRidge,
   kNotFinite,
   kVirtualInputs,  // appended: the numbers above are what the bus reports
+  // Within the schema's range but above what this engine's KGA rings hold
+  // (Engine::check; engine_storage.h sizes them per node type).
+  kKgaWindowCapacity,
+  kKgaDelayCapacity,
 };
 
 // Returns kOk when every field is in range; otherwise the first bad field.
