@@ -53,12 +53,6 @@ bool Board::init(Hal* hal, BoardSink* sink, const BoardConfig& config, const cha
   hal_ = hal;
   sink_ = sink;
   cfg_ = config;
-  // The neighbours' IR is an input only where there are neighbours: a lone
-  // board would otherwise feed its own IR in twice, and the IR would count
-  // double in every error and every cut (the paper's inputs are [light, IR]
-  // and [accel x, y, z, IR]).
-  const bool has_neighbours = cfg_.neighbour_count > 0U;
-  (void)has_neighbours;
   for (uint8_t n = 0U; n < kNodesPerBoard; ++n) {
     restart_[n] = false;
     if (!has_node(n)) continue;
@@ -84,8 +78,12 @@ bool Board::init(Hal* hal, BoardSink* sink, const BoardConfig& config, const cha
 }
 
 bool Board::init_engine(uint8_t n, const cbla::EngineParams& params, const char** why) {
-  // The neighbours' activity only where there are neighbours, the cluster's
-  // only where a Tentacle has another node beside it.
+  // The neighbours' IR is an input only where there are neighbours: a lone
+  // board would otherwise feed its own IR in twice, and the IR would count
+  // double in every error and every cut (the paper's inputs are [light, IR]
+  // and [accel x, y, z, IR]). Likewise the neighbours' activity only where
+  // there are neighbours, the cluster's only where a Tentacle has another
+  // node beside it.
   const bool has_neighbours = cfg_.neighbour_count > 0U;
   const bool has_other_nodes = cfg_.protocell || cfg_.tentacles >= 2U;
   cbla::EngineOptions opt;

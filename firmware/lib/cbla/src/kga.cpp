@@ -45,10 +45,6 @@ namespace {
 // entry stays below 2^24, the float mantissa's exact-integer range.
 constexpr uint32_t kMaxErrorsSummed = 255U;
 static_assert(kMaxErrorsSummed * 65535U < (1UL << 24U), "an integer sum of errors must convert to float exactly");
-
-// A sum of 1/16 steps as the float it stands for: exact (an integer below
-// 2^24, then a power-of-two scale).
-float from_fixed_sum(uint32_t steps) { return static_cast<float>(steps) * (1.0f / Kga::kFixedScale); }
 }  // namespace
 
 float Kga::update(KgaState& st, uint16_t* ring, float error, uint8_t window, uint8_t delay) const {
@@ -77,7 +73,7 @@ float Kga::update(KgaState& st, uint16_t* ring, float error, uint8_t window, uin
     at = at == 0U ? static_cast<uint8_t>(window_cap_ - 1U) : static_cast<uint8_t>(at - 1U);
     sum += errors[at];
   }
-  st.mean_error = exact_divide(from_fixed_sum(sum), static_cast<float>(n));
+  st.mean_error = exact_divide(from_fixed(sum), static_cast<float>(n));
 
   // metaM: the mean recorded `delay` appends ago (ring holds past means, newest last).
   float meta = st.mean_error;

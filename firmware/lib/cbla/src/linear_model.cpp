@@ -68,11 +68,6 @@ using Features = Eigen::Matrix<float, Eigen::Dynamic, 1, Eigen::ColMajor, kMaxFe
 
 static_assert(kMaxFeatures == kMaxInputs + 1, "the centred system drops the bias row");
 
-inline uint16_t tri_index(uint8_t i, uint8_t j, uint8_t n) {
-  // Row-major upper triangle, i <= j.
-  return static_cast<uint16_t>(i * n - i * (i - 1) / 2 + (j - i));
-}
-
 // L Lᵀ = C in the lower triangle of `c`, in place (the strictly upper
 // triangle is neither read nor written). Eigen's unblocked LLT, except that a
 // pivot at or below the floor is raised to it where LLT would stop.

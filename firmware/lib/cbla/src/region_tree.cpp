@@ -391,7 +391,8 @@ bool RegionTree::refit_pass(uint32_t* budget) {
     const int64_t sum_i = int_sum_of(sums, static_cast<uint16_t>(i + 1U));
     for (uint8_t j = i; j < n_in; ++j) {
       const int64_t sum_j = int_sum_of(sums, static_cast<uint16_t>(j + 1U));
-      const uint16_t at = tri_position(static_cast<uint8_t>(i + 1U), static_cast<uint8_t>(j + 1U));
+      const uint16_t at =
+          linear_model::tri_index(static_cast<uint8_t>(i + 1U), static_cast<uint8_t>(j + 1U), features_);
       const int64_t centred = n * int_sum_of(sums, at) - sum_i * sum_j;
       comoments[k++] = c[i] * c[j] * static_cast<float>(centred) * inv_n;
     }
@@ -409,10 +410,6 @@ bool RegionTree::refit_pass(uint32_t* budget) {
   linear_model::set_moments(stats, features_, n_s, nf, mean_x, mean_y, comoments, cross);
   charge(budget, kCostPerStatsConversion * linear_model::stats_size(features_, n_s));
   return true;
-}
-
-uint16_t RegionTree::tri_position(uint8_t i, uint8_t j) const {
-  return static_cast<uint16_t>(i * features_ - i * (i - 1U) / 2U + (j - i));
 }
 
 SplitOutcome RegionTree::decide_split(const EngineParams& params) {

@@ -37,7 +37,6 @@ class ProtocellNode final : public cbla::Node {
   // Uses the first n of [ambient_light, ir, ir_neighbours] as S (1..3), then
   // neighbours_activity when `neighbours_activity` (a virtual input).
   void set_inputs(uint8_t n, bool neighbours_activity);
-  void set_input_count(uint8_t n) { set_inputs(n, false); }
   void set_neighbours_activity(float v) { activity_ = v; }
   bool has_neighbours_activity() const { return has_activity_; }
 
@@ -70,7 +69,6 @@ class TentacleNode final : public cbla::Node {
   // 4: [accel x, y, z, ir] (the paper's inputs); 5: + ir_neighbours; then
   // cluster_activity when `cluster_activity` (a virtual input).
   void set_inputs(uint8_t n, bool cluster_activity);
-  void set_input_count(uint8_t n) { set_inputs(n, false); }
   void set_cluster_activity(float v) { activity_ = v; }
   bool has_cluster_activity() const { return has_activity_; }
 

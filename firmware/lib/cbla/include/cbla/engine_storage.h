@@ -126,8 +126,8 @@ using ProtocellStorage = EngineStorage<3, 1, 15, 384, 12, 36, 4, 9>;
 using TentacleStorage = EngineStorage<5, 1, 11, 96, 4, 6, 6, 7>;
 static_assert(ProtocellStorage::kExemplarsVirtual == 298U, "documented in docs/firmware.md");
 static_assert(TentacleStorage::kExemplarsVirtual == 81U, "documented in docs/firmware.md");
-// The virtual configurations cost no statistics RAM (the MK20 link has about
-// 600 B to spare: docs/firmware.md, "Memory budget"); a Tentacle's split
+// The virtual configurations cost no statistics RAM (the MK20 link has only
+// a few bytes to spare: docs/firmware.md, "Memory budget"); a Tentacle's split
 // scratch grows (2 x its larger statistics), a Protocell's does not.
 static_assert(ProtocellStorage::kStatsFloats == ProtocellStorage::kStatsFloatsPlain &&
                   TentacleStorage::kStatsFloats == TentacleStorage::kStatsFloatsPlain,

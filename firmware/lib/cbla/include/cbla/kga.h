@@ -27,7 +27,8 @@ class Kga {
   static constexpr float kFixedScale = 16.0f;
   // An error as the rings keep it: 1/16 count steps, saturating, NaN as 0.
   static uint16_t to_fixed(float error);
-  static float from_fixed(uint16_t q) { return static_cast<float>(q) * (1.0f / kFixedScale); }
+  // Also a sum of steps: exact while below 2^24 (a float's integer range).
+  static float from_fixed(uint32_t q) { return static_cast<float>(q) * (1.0f / kFixedScale); }
   // A fixed-point error in one byte, for the per-exemplar errors a split
   // replays: exact below 2 counts (32 steps of 1/16), then 16 steps per
   // octave, so at most 3.1 % off; saturates at 65535. Integer arithmetic

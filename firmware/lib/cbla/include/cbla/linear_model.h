@@ -8,9 +8,10 @@
 // range and moves by one count (a light sensor at rest) has a spread of
 // 6·10⁻⁷ of its sum of squares, a few float roundings; after some hundred
 // additions and removals nothing of it is left, and the slopes solved from
-// what is (exp2's resting Protocell) reached 10¹⁰. W is solved on demand by Cholesky with
-// a ridge relative to each input's spread in the region (so narrow regions
-// are not flattened). Memory is independent of the number of exemplars.
+// what is (exp2's resting Protocell) reached 10¹⁰. W is solved on demand by
+// Cholesky with a ridge relative to each input's spread in the region (so
+// narrow regions are not flattened). Memory is independent of the number of
+// exemplars.
 //
 // Layout, p = features − 1 inputs, O = outputs, t = features (features + 1) / 2:
 //   [0]                        n
@@ -31,6 +32,13 @@ namespace linear_model {
 // Floats of statistics for `features` inputs (bias included) and `outputs`.
 constexpr uint16_t stats_size(uint8_t features, uint8_t outputs) {
   return static_cast<uint16_t>(features * (features + 1) / 2 + features * outputs);
+}
+
+// Position of entry (i, j), i <= j, of the row-major upper triangle of an
+// n × n matrix: the statistics' layout (above), and the order of the split's
+// integer sums.
+constexpr uint16_t tri_index(uint8_t i, uint8_t j, uint8_t n) {
+  return static_cast<uint16_t>(i * n - i * (i - 1) / 2 + (j - i));
 }
 
 void clear(float* stats, uint8_t features, uint8_t outputs);

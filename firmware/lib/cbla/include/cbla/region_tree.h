@@ -200,7 +200,6 @@ class RegionTree {
   // the budget ran out before its last exemplar.
   bool refit_pass(uint32_t* budget);
   void clear_sums();
-  uint16_t tri_position(uint8_t i, uint8_t j) const;
 
   TreeMemory mem_;
   ExemplarPool pool_;
