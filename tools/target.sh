@@ -13,7 +13,7 @@
 # > 40 000 instructions, median board Tentacle tick > 150 000), any board
 # tick > 900 000 instructions (25 % of the 50 ms
 # Protocell period at 72 MHz) -- the forced worst tick (every engine of the
-# cluster splitting a full pool at once, with a configuration write) and
+# cluster splitting a full pool at once, with a configuration write, without and with virtual inputs) and
 # every tick after it included --, the forced case not forced (4 engines
 # splitting, a store write), or the image links malloc / operator new.
 #
@@ -81,7 +81,7 @@ set -e
 echo "ram_static_bytes=$ram_static B"
 echo "flash_bytes=$flash B"
 echo "$qemu_out"
-sed -n 's/^\(board_\|worst_\|vi_board_\)\{0,1\}digest=/native_&/p' <<<"$native_out"
+sed -n 's/^\(board_\|worst_\|vi_board_\|vi_worst_\)\{0,1\}digest=/native_&/p' <<<"$native_out"
 # Instructions as time on the MK20 (docs/firmware.md, "On-target figures"):
 # 72 MHz core, flash at 24 MHz (F_CPU / 3) behind the flash controller's
 # prefetch buffer and small cache; assumed 2 cycles per instruction on
@@ -94,7 +94,7 @@ done <<<"$qemu_out"
 
 fail=0
 if [[ $qemu_rc -ne 0 ]]; then echo "target: FAIL: QEMU exit status $qemu_rc"; fail=1; fi
-for key in digest board_digest worst_digest vi_board_digest; do
+for key in digest board_digest worst_digest vi_board_digest vi_worst_digest; do
   q=$(sed -n "s/^$key=//p" <<<"$qemu_out")
   n=$(sed -n "s/^$key=//p" <<<"$native_out")
   if [[ -z "$q" || "$q" != "$n" ]]; then
@@ -110,7 +110,7 @@ for key in protocell_step_instr_max tentacle_step_instr_max split_step_instr_max
   if (( v > STEP_BUDGET )); then echo "target: FAIL: $key $v > $STEP_BUDGET instructions"; fail=1; fi
 done
 for key in board_protocell_tick_instr_max board_tentacle_tick_instr_max worst_tick_instr worst_tick_after_instr_max \
-  vi_board_protocell_tick_instr_max vi_board_tentacle_tick_instr_max; do
+  vi_board_protocell_tick_instr_max vi_board_tentacle_tick_instr_max vi_worst_tick_instr vi_worst_tick_after_instr_max; do
   v=$(sed -n "s/^$key=\([^ ]*\).*/\1/p" <<<"$qemu_out")
   if [[ -z "$v" ]]; then echo "target: FAIL: $key missing"; fail=1; continue; fi
   if (( v > TICK_BUDGET )); then echo "target: FAIL: $key $v > $TICK_BUDGET instructions"; fail=1; fi
@@ -123,12 +123,14 @@ for check in "protocell_step_instr_median $STEADY_PROTOCELL_STEP" "board_tentacl
   if [[ -z "$v" ]]; then echo "target: FAIL: $key missing"; fail=1; continue; fi
   if (( v > limit )); then echo "target: FAIL: $key $v > $limit instructions (steady-step target)"; fail=1; fi
 done
-forced_engines=$(value worst_tick_splitting_engines)
-forced_pools=$(value worst_tick_full_pools)
-forced_writes=$(value worst_tick_config_writes)
-if [[ "${forced_engines:-0}" != 4 || "${forced_pools:-0}" != 4 || "${forced_writes:-0}" -lt 1 ]]; then
-  echo "target: FAIL: the worst tick was not forced (engines splitting ${forced_engines:-?} of 4, full pools" \
-    "${forced_pools:-?} of 4, store writes ${forced_writes:-?})"
-  fail=1
-fi
+for run in worst vi_worst; do  # without and with virtual inputs
+  forced_engines=$(value ${run}_tick_splitting_engines)
+  forced_pools=$(value ${run}_tick_full_pools)
+  forced_writes=$(value ${run}_tick_config_writes)
+  if [[ "${forced_engines:-0}" != 4 || "${forced_pools:-0}" != 4 || "${forced_writes:-0}" -lt 1 ]]; then
+    echo "target: FAIL: the $run tick was not forced (engines splitting ${forced_engines:-?} of 4, full pools" \
+      "${forced_pools:-?} of 4, store writes ${forced_writes:-?})"
+    fail=1
+  fi
+done
 exit $fail

@@ -262,7 +262,7 @@ BoardResult run_board(const StepProbe& probe, bool virtual_inputs) {
 
 namespace target {
 
-WorstTickResult run_worst_tick(const StepProbe& probe) {
+WorstTickResult run_worst_tick(const StepProbe& probe, bool virtual_inputs) {
   WorstTickResult w;
   BoardResult r;
   r.digest = 2166136261U;
@@ -280,6 +280,11 @@ WorstTickResult run_worst_tick(const StepProbe& probe) {
   cfg.sma_activation_s = 0.5f;
   cfg.protocell_params.split_threshold = 4096.0f;
   cfg.tentacle_params.split_threshold = 4096.0f;
+  // With virtual inputs: the longer exemplars (and smaller pools) of every
+  // node, and the neighbour's activity arriving once a second.
+  cfg.protocell_params.virtual_inputs = virtual_inputs;
+  cfg.tentacle_params.virtual_inputs = virtual_inputs;
+  neighbour_shares_activity = virtual_inputs;
   boardlink::LinkConfig lc;
   lc.node_id = cfg.board_id;
   store.erase();

@@ -43,7 +43,8 @@ BoardResult run_board(const StepProbe& probe, bool virtual_inputs = false);
 // it, one per tick, so the four split jobs overlap there), with a
 // configuration write (ConfigSet, stored) arriving in the first; then the
 // ticks that follow, while the split jobs run and the children split again.
-// Times are probe ticks (the caller converts).
+// Times are probe ticks (the caller converts). With `virtual_inputs` every
+// node has its virtual inputs on (longer exemplars, smaller pools).
 struct WorstTickResult {
   uint32_t tick_instr = 0;        // the longest tick of the round in which all engines split
   uint32_t max_instr = 0;         // the longest tick from there on
@@ -58,6 +59,6 @@ struct WorstTickResult {
 // Tentacles' pools of 96 are full.
 constexpr uint32_t kWorstTickAt = 11000U;
 constexpr uint32_t kWorstRoundTicks = 4U;  // the boundary and the Tentacles' three ticks
-WorstTickResult run_worst_tick(const StepProbe& probe);
+WorstTickResult run_worst_tick(const StepProbe& probe, bool virtual_inputs = false);
 
 }  // namespace target

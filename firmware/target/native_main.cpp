@@ -24,5 +24,10 @@ int main() {
   std::printf("vi_board_protocell_steps=%u\nvi_board_tentacle_steps=%u\nvi_board_digest=0x%08x\n", v.protocell_steps,
               v.tentacle_steps, v.digest);
   ok = ok && v.ok;
+  const target::WorstTickResult vw = target::run_worst_tick(target::StepProbe{}, true);
+  std::printf("vi_worst_tick_full_pools=%u\nvi_worst_tick_splitting_engines=%u\nvi_worst_tick_config_writes=%u\n",
+              vw.full_pools, vw.splitting_engines, vw.config_writes);
+  std::printf("vi_worst_run_splits=%u\nvi_worst_digest=0x%08x\n", vw.splits, vw.digest);
+  ok = ok && vw.ok;
   return ok ? 0 : 1;
 }

@@ -182,6 +182,22 @@ int main() {
     semihost::write("FAIL: the board with virtual inputs reported engine errors\n");
     return 1;
   }
+  // The worst coincidence again with virtual inputs on: every engine
+  // splitting its (smaller) pool of longer exemplars in one round.
+  const target::WorstTickResult vw = target::run_worst_tick(probe, true);
+  semihost::line("vi_worst_tick_full_pools", vw.full_pools, "engines");
+  semihost::line("vi_worst_tick_splitting_engines", vw.splitting_engines, "engines");
+  semihost::line("vi_worst_tick_config_writes", vw.config_writes, "writes");
+  semihost::line("vi_worst_tick_instr", to_instr(vw.tick_instr), "instructions");
+  semihost::line("vi_worst_tick_after_instr_max", to_instr(vw.max_instr), "instructions");
+  semihost::line("vi_worst_run_splits", vw.splits);
+  semihost::write("vi_worst_digest=");
+  semihost::write_hex(vw.digest);
+  semihost::write("\n");
+  if (!vw.ok) {
+    semihost::write("FAIL: the worst-tick run with virtual inputs reported engine errors or could not send its requests\n");
+    return 1;
+  }
   // Deepest stack use over all runs.
   semihost::line("stack_high_water_bytes", stack_paint::high_water_bytes(), "B");
   return 0;
