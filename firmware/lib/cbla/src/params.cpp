@@ -46,7 +46,7 @@ EngineParams EngineParams::protocell_defaults() {
   // times at the paper's 0.05 s loop.
   p.kga_window = 6;
   p.kga_delay = 18;
-  p.idle_window = 20;                    // [20]
+  p.idle_window = 12;                    // 0.6 s [20 steps of 0.03 s = 0.6 s]
   p.idle_enter_threshold = 5.0f;         // [5]
   p.idle_exit_change_threshold = 60.0f;  // [60]
   p.idle_min_active_steps = 200;         // 10 s [300 steps of 0.03 s = 9 s]
