@@ -476,6 +476,34 @@ TEST(IdleMode, DisabledNeverIdles) {
   EXPECT_FALSE(f.idle.idle());
 }
 
+TEST(IdleMode, AProtocellWakesOnARewardTransientAsLongAsItsKgaWindow) {
+  // An entry is a short burst of prediction errors, which the KGA returns
+  // τ steps later as a reward of its size for δ steps. With the defaults'
+  // idle window (0.6 s, the 2015 code's: 2δ steps) a transient of 2.5 times
+  // the exit threshold (the +87..+90 of exp2 `step25`, seed 9), δ steps
+  // long, must wake a resting Protocell; over the 1.0 s window used before
+  // it weighed only δ / 20 of itself and did not.
+  const EngineParams p = EngineParams::protocell_defaults();
+  IdleMode idle;
+  idle.reset(0);
+  uint32_t t = 0;
+  // Rest: small values, well inside the entry threshold, alternating sign.
+  for (; t < p.idle_min_active_steps + 4U * p.idle_window; ++t) {
+    const float v = (t % 2U == 0U ? 1.0f : -1.0f) * 0.5f * p.idle_enter_threshold;
+    (void)idle.update(p, v, t);
+  }
+  ASSERT_TRUE(idle.idle());
+  for (uint32_t k = 0; k < 500U; ++k, ++t) {  // 25 s more of rest never wakes it
+    const float v = (t % 2U == 0U ? 1.0f : -1.0f) * 0.5f * p.idle_enter_threshold;
+    ASSERT_NE(idle.update(p, v, t), IdleEvent::kExited) << "woke at rest, step " << t;
+  }
+  bool woke = false;
+  for (uint8_t k = 0; k < p.kga_window && !woke; ++k, ++t) {
+    woke = idle.update(p, 2.5f * p.idle_exit_threshold, t) == IdleEvent::kExited;
+  }
+  EXPECT_TRUE(woke) << "windowed " << idle.windowed_value() << " change " << idle.windowed_change();
+}
+
 // ---------------------------------------------------------------- params
 TEST(Params, DefaultsValidateAndBadValuesAreRejectedWithReason) {
   EXPECT_EQ(validate(EngineParams::protocell_defaults()), ParamError::kOk);
