@@ -90,6 +90,34 @@ void print_spread(const char* median_key, const char* max_key, uint32_t* ticks, 
   semihost::line(max_key, to_instr(ticks[n - 1U]), "instructions");
 }
 
+// The worst-tick figures, each key after `prefix` ("" or "vi_"); false when
+// the run failed.
+bool report_worst(const char* prefix, const target::WorstTickResult& w) {
+  const auto line = [prefix](const char* key, uint32_t value, const char* unit) {
+    semihost::write(prefix);
+    if (unit == nullptr) {
+      semihost::line(key, value);
+    } else {
+      semihost::line(key, value, unit);
+    }
+  };
+  line("worst_tick_full_pools", w.full_pools, "engines");
+  line("worst_tick_splitting_engines", w.splitting_engines, "engines");
+  line("worst_tick_config_writes", w.config_writes, "writes");
+  line("worst_tick_instr", to_instr(w.tick_instr), "instructions");
+  line("worst_tick_after_instr_max", to_instr(w.max_instr), "instructions");
+  line("worst_run_splits", w.splits, nullptr);
+  semihost::write(prefix);
+  semihost::write("worst_digest=");
+  semihost::write_hex(w.digest);
+  semihost::write("\n");
+  if (!w.ok) {
+    semihost::write("FAIL: the ");
+    semihost::write(prefix);
+    semihost::write("worst-tick run reported engine errors or could not send its requests\n");
+  }
+  return w.ok;
+}
 }  // namespace
 
 int main() {
@@ -150,20 +178,7 @@ int main() {
   }
   // The worst coincidence: every engine splitting a full pool in one tick,
   // with a configuration write in it.
-  const target::WorstTickResult w = target::run_worst_tick(probe);
-  semihost::line("worst_tick_full_pools", w.full_pools, "engines");
-  semihost::line("worst_tick_splitting_engines", w.splitting_engines, "engines");
-  semihost::line("worst_tick_config_writes", w.config_writes, "writes");
-  semihost::line("worst_tick_instr", to_instr(w.tick_instr), "instructions");
-  semihost::line("worst_tick_after_instr_max", to_instr(w.max_instr), "instructions");
-  semihost::line("worst_run_splits", w.splits);
-  semihost::write("worst_digest=");
-  semihost::write_hex(w.digest);
-  semihost::write("\n");
-  if (!w.ok) {
-    semihost::write("FAIL: the worst-tick run reported engine errors or could not send its requests\n");
-    return 1;
-  }
+  if (!report_worst("", target::run_worst_tick(probe))) return 1;
   // The board again with virtual inputs on (docs/engine.md): the longer
   // input vectors' step cost.
   n_protocell = n_tentacle = split_max = split_steps = 0U;
@@ -184,20 +199,7 @@ int main() {
   }
   // The worst coincidence again with virtual inputs on: every engine
   // splitting its (smaller) pool of longer exemplars in one round.
-  const target::WorstTickResult vw = target::run_worst_tick(probe, true);
-  semihost::line("vi_worst_tick_full_pools", vw.full_pools, "engines");
-  semihost::line("vi_worst_tick_splitting_engines", vw.splitting_engines, "engines");
-  semihost::line("vi_worst_tick_config_writes", vw.config_writes, "writes");
-  semihost::line("vi_worst_tick_instr", to_instr(vw.tick_instr), "instructions");
-  semihost::line("vi_worst_tick_after_instr_max", to_instr(vw.max_instr), "instructions");
-  semihost::line("vi_worst_run_splits", vw.splits);
-  semihost::write("vi_worst_digest=");
-  semihost::write_hex(vw.digest);
-  semihost::write("\n");
-  if (!vw.ok) {
-    semihost::write("FAIL: the worst-tick run with virtual inputs reported engine errors or could not send its requests\n");
-    return 1;
-  }
+  if (!report_worst("vi_", target::run_worst_tick(probe, true))) return 1;
   // Deepest stack use over all runs.
   semihost::line("stack_high_water_bytes", stack_paint::high_water_bytes(), "B");
   return 0;
