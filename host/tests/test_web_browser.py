@@ -104,6 +104,22 @@ def cli_json(lv, *args):
     return json.loads(p.stdout)
 
 
+def bus_log_rates(path, at_s: float, before_s: float = 3.0, after_s: float = 1.0) -> list[float]:
+    """Frames per second in bus.log (candump -L: "(t) can0 ID#DATA", t in
+    simulated seconds) over every 1 s window ending between `at_s - before_s`
+    and `at_s + after_s`, in 0.1 s steps: the page's reading, taken at about
+    `at_s` on the wall clock, falls among them."""
+    times = []
+    with open(path) as f:
+        for line in f:
+            if line.startswith("("):
+                t = float(line[1 : line.index(")")])
+                if at_s - before_s - 1.0 <= t <= at_s + after_s:
+                    times.append(t)
+    ends = [at_s - before_s + 0.1 * k for k in range(int(round((before_s + after_s) / 0.1)) + 1)]
+    return [sum(1 for t in times if end - 1.0 < t <= end) / 1.0 for end in ends]
+
+
 def test_web_board_list_matches_the_scenario(live):
     lv = live
     wait_for(lambda: [t for t in tiles(lv) if "not-heard" not in t["cls"]], 15, message="a heard board")
@@ -151,6 +167,7 @@ def test_web_node_rests_then_wakes_after_the_entry(live):
     wait_for(lambda: all(node_mode(lv, b, 0) == "active" for b in lv.board_ids), 8, message="all Protocells awake")
     lv.seen["bus_fps"] = float(lv.driver.find_element(By.ID, "bus-fps").text)
     lv.seen["bus_load"] = float(lv.driver.find_element(By.ID, "bus-load").text)
+    lv.seen["bus_read_at"] = sim_time(lv)
     # the charts carry what the page has heard: action value and mean error lines
     # one action-value line per chart: a polyline, or held dots for a node with few steps yet
     lines = "svg.chart polyline.line-av, svg.chart path.line-av.held"
@@ -344,10 +361,15 @@ def test_web_boards_turn_stale_when_the_bus_falls_silent(live):
     # the page showed board 1 awake at most a couple of seconds after the simulator says it woke
     # (the board tells within 1 s: telemetry every 20th step, heartbeat 1 Hz)
     assert woke - 1.0 < lv.seen["board1_active_at"] < woke + 2.5, (woke, lv.seen)
-    # frames/s and load on the page agree with the simulated bus's own figures
-    fps = summary["bus"]["frames"] / summary["duration_s"]
-    assert 0.7 * fps < lv.seen["bus_fps"] < 1.3 * fps, (fps, lv.seen)
-    assert 0.7 * summary["bus"]["load_pct"] < lv.seen["bus_load"] < 1.3 * summary["bus"]["load_pct"], lv.seen
+    # frames/s on the page agree with the simulated bus's own log around the
+    # moment it was read (the page counts the last second; the rate changes
+    # as boards wake, so the run's average is no reference)
+    rates = bus_log_rates(lv.run / "bus.log", lv.seen["bus_read_at"])
+    assert 0.7 * min(rates) < lv.seen["bus_fps"] < 1.3 * max(rates), (min(rates), max(rates), lv.seen)
+    # and the load is those frames' bits: per frame as the simulator charged them over the run
+    bits_per_frame_run = summary["bus"]["load_pct"] / (summary["bus"]["frames"] / summary["duration_s"])
+    bits_per_frame_page = lv.seen["bus_load"] / lv.seen["bus_fps"]
+    assert 0.8 * bits_per_frame_run < bits_per_frame_page < 1.2 * bits_per_frame_run, lv.seen
 
 
 def test_web_ctrl_c_and_sigterm_stop_the_server_with_a_page_open(live):
