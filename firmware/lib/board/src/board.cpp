@@ -63,6 +63,8 @@ bool Board::init(Hal* hal, BoardSink* sink, const BoardConfig& config, const cha
   protocell_period_us_ = to_us(cfg_.protocell_period_s);
   tentacle_period_us_ = to_us(cfg_.tentacle_period_s);
   sample_period_us_ = to_us(cfg_.sample_period_s);
+  sma_activation_us_ = to_us(cfg_.sma_activation_s);
+  sma_limits_ = SmaLimitsUs::from(cfg_.safety);
   const uint64_t now = hal_->now_us();
   next_protocell_us_ = now;
   next_tentacle_us_ = now;
@@ -393,7 +395,7 @@ void Board::tentacle_step(uint64_t now) {
 }
 
 void Board::drive_smas(uint64_t now) {
-  const uint64_t activation = to_us(cfg_.sma_activation_s);
+  const uint64_t activation = sma_activation_us_;
   // No wire is driven while a round is replacing the motions (a window that
   // reaches the next boundary ends there).
   const bool in_window = tentacle_started_ && round_next_ == kNoRound && now - motion_start_us_ < activation;
@@ -401,7 +403,7 @@ void Board::drive_smas(uint64_t now) {
     for (uint8_t w = 0U; w < kWiresPerTentacle; ++w) {
       const bool want = in_window && wire_used(motion_[k], w);
       const bool was = guards_[k][w].on();
-      const bool on = guards_[k][w].update(want, now, cfg_.safety, &safety_counters_);
+      const bool on = guards_[k][w].update(want, now, sma_limits_, &safety_counters_);
       if (on != was) hal_->set_sma(k, w, on);
     }
   }
@@ -515,6 +517,7 @@ bool Board::set_safety(const SafetyLimits& limits) {
     return false;
   }
   cfg_.safety = limits;
+  sma_limits_ = SmaLimitsUs::from(limits);
   protocell_node_.set_duty_limit(limits.led_duty_cap_pct);
   ++config_version_;
   return true;

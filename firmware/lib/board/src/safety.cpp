@@ -17,49 +17,88 @@ const char* SafetyLimits::validate() const {
 }
 
 namespace {
+// Truncates, as the guard always has: a limit never grows in the conversion.
 uint64_t s_to_us(float s) { return static_cast<uint64_t>(s * 1.0e6f); }
-uint64_t bucket_us(const SafetyLimits& lim) { return s_to_us(lim.sma_duty_window_s) / SmaGuard::kBuckets; }
+
+// The float rule the duty cap was written as (window_on_s() >= budget).
+bool at_duty_cap(uint64_t on_us, float budget_s) { return static_cast<float>(on_us) * 1.0e-6f >= budget_s; }
 }  // namespace
 
-void SmaGuard::account(uint64_t now_us, const SafetyLimits& lim) {
-  const uint64_t width = bucket_us(lim);
+SmaLimitsUs SmaLimitsUs::from(const SafetyLimits& lim) {
+  SmaLimitsUs us;  // never on
+  if (lim.validate() != nullptr) return us;
+  us.max_on_us = s_to_us(lim.sma_max_on_s);
+  us.cooldown_us = s_to_us(lim.sma_min_cooldown_s);
+  us.bucket_us = s_to_us(lim.sma_duty_window_s) / SmaGuard::kBuckets;  // >= 625 000 (window >= 10 s)
+  // at_duty_cap is monotonic in the on-time (an integer's float never falls
+  // as the integer grows; a positive factor keeps the order), so the rule is
+  // one threshold: the smallest on-time where it holds, found by bisection.
+  // Valid limits: budget <= 0.5 x 3600 s, so 2^32 µs (4 295 s) is past it.
+  const float budget_s = lim.sma_duty_cap * lim.sma_duty_window_s;
+  uint64_t below = 0U;               // budget > 0: not at the cap with no on-time
+  uint64_t at = uint64_t{1} << 32U;  // at the cap
+  while (at - below > 1U) {
+    const uint64_t mid = below + (at - below) / 2U;
+    if (at_duty_cap(mid, budget_s))
+      at = mid;
+    else
+      below = mid;
+  }
+  us.duty_budget_us = at;
+  return us;
+}
+
+void SmaGuard::next_bucket() {
+  newest_ = static_cast<uint8_t>((newest_ + 1U) & (kBuckets - 1U));
+  window_on_us_ -= bucket_on_us_[newest_];  // the oldest bucket leaves the window
+  bucket_on_us_[newest_] = 0U;
+  newest_end_us_ += bucket_us_;
+}
+
+void SmaGuard::account(uint64_t now_us, const SmaLimitsUs& lim) {
+  const uint64_t width = lim.bucket_us > 0U ? lim.bucket_us : 1U;
   if (!started_) {
     started_ = true;
     last_us_ = now_us;
-    bucket_index_ = now_us / width;
+    bucket_us_ = width;
+    newest_end_us_ = (now_us / width + 1U) * width;  // once: buckets on multiples of the width
     // Unknown history (a reset): as if the wire had just been switched off.
     ever_off_ = true;
     off_since_us_ = now_us;
     return;
   }
-  if (now_us < last_us_) now_us = last_us_;  // time never runs backwards here
-  // Distribute [last_us_, now_us) over the buckets it spans.
+  if (width != bucket_us_) {
+    // Another duty window: every on-time counted so far stays counted; the
+    // buckets age at the new width from the one holding last_us_.
+    bucket_us_ = width;
+    newest_end_us_ = (last_us_ / width + 1U) * width;
+  }
+  if (now_us <= last_us_) return;  // time never runs backwards here
   uint64_t t = last_us_;
+  if (now_us >= newest_end_us_ && now_us - newest_end_us_ >= kBuckets * width) {
+    // A gap of a whole window or more (a stalled clock, a long pause): all
+    // kBuckets buckets are rewritten below, so start where the last
+    // kBuckets of them begin (the one division, only on such a gap).
+    const uint64_t skipped = (now_us - newest_end_us_) / width - (kBuckets - 1U);
+    newest_end_us_ += skipped * width;
+    t = newest_end_us_;
+  }
+  // Distribute [t, now_us) over the buckets it spans (at most kBuckets + 1;
+  // a 10 ms tick: one, or two across a boundary). Invariant: t <= newest_end_us_.
   while (t < now_us) {
-    const uint64_t b = t / width;
-    if (b > bucket_index_) {
-      // Clear the buckets that fall out of the window (at most all of them).
-      const uint64_t gap = b - bucket_index_;
-      for (uint64_t k = 1U; k <= gap && k <= kBuckets; ++k) {
-        bucket_on_us_[(bucket_index_ + k) % kBuckets] = 0U;
-      }
-      bucket_index_ = b;
+    if (t >= newest_end_us_) next_bucket();
+    const uint64_t seg_end = now_us < newest_end_us_ ? now_us : newest_end_us_;
+    if (on_) {
+      const uint32_t d = static_cast<uint32_t>(seg_end - t);  // <= one bucket
+      bucket_on_us_[newest_] += d;
+      window_on_us_ += d;
     }
-    const uint64_t end_of_bucket = (b + 1U) * width;
-    const uint64_t seg_end = now_us < end_of_bucket ? now_us : end_of_bucket;
-    if (on_) bucket_on_us_[b % kBuckets] += static_cast<uint32_t>(seg_end - t);
     t = seg_end;
   }
   last_us_ = now_us;
 }
 
-float SmaGuard::window_on_s() const {
-  uint64_t sum = 0U;
-  for (uint8_t i = 0U; i < kBuckets; ++i) sum += bucket_on_us_[i];
-  return static_cast<float>(sum) * 1.0e-6f;
-}
-
-bool SmaGuard::update(bool requested, uint64_t now_us, const SafetyLimits& lim, SafetyCounters* c) {
+bool SmaGuard::update(bool requested, uint64_t now_us, const SmaLimitsUs& lim, SafetyCounters* c) {
   account(now_us, lim);
   if (!requested) {
     blocked_ = false;
@@ -71,10 +110,10 @@ bool SmaGuard::update(bool requested, uint64_t now_us, const SafetyLimits& lim, 
     return false;
   }
   if (blocked_) return false;  // this request was already refused or cut once
-  const float duty_budget_s = lim.sma_duty_cap * lim.sma_duty_window_s;
   if (on_) {
-    const bool too_long = now_us - on_since_us_ >= s_to_us(lim.sma_max_on_s);
-    const bool over_duty = window_on_s() >= duty_budget_s;
+    // A time before the activation (a clock that ran backwards) counts as too long.
+    const bool too_long = now_us < on_since_us_ || now_us - on_since_us_ >= lim.max_on_us;
+    const bool over_duty = window_on_us_ >= lim.duty_budget_us;
     if (too_long || over_duty) {
       if (c != nullptr) {
         if (too_long)
@@ -89,13 +128,14 @@ bool SmaGuard::update(bool requested, uint64_t now_us, const SafetyLimits& lim, 
     }
     return on_;
   }
-  // Off and asked to switch on.
-  if (ever_off_ && now_us - off_since_us_ < s_to_us(lim.sma_min_cooldown_s)) {
+  // Off and asked to switch on. A time before the switch-off (a clock that
+  // ran backwards) counts as still cooling.
+  if (ever_off_ && (now_us < off_since_us_ || now_us - off_since_us_ < lim.cooldown_us)) {
     if (c != nullptr) ++c->sma_cooldown_clips;
     blocked_ = true;
     return false;
   }
-  if (window_on_s() >= duty_budget_s) {
+  if (window_on_us_ >= lim.duty_budget_us) {
     if (c != nullptr) ++c->sma_duty_clips;
     blocked_ = true;
     return false;

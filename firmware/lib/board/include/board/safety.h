@@ -18,6 +18,24 @@ struct SafetyLimits {
   const char* validate() const;
 };
 
+// The SMA limits in whole microseconds, converted once when the limits are
+// set (SmaLimitsUs::from), so the guard's per-tick path on the FPU-less
+// Cortex-M4 is integer compares and additions only: no float arithmetic, no
+// float -> 64-bit conversion and no 64-bit division per tick.
+struct SmaLimitsUs {
+  uint64_t max_on_us = 0U;            // an activation this long is cut
+  uint64_t cooldown_us = UINT64_MAX;  // off this long before the next activation
+  uint64_t bucket_us = 1000000U;      // one of SmaGuard::kBuckets slices of the duty window
+  // The smallest on-time in the window (µs) that is at the duty cap: exactly
+  // where the float rule "on_s >= sma_duty_cap * sma_duty_window_s" starts to
+  // hold, so the integer compare refuses at the same microsecond.
+  uint64_t duty_budget_us = 0U;
+
+  // Limits that validate() refuses convert to "never on" (the default
+  // members: no on-time allowed, no duty budget); a board never holds such.
+  static SmaLimitsUs from(const SafetyLimits& lim);
+};
+
 struct SafetyCounters {
   uint32_t sma_on_time_clips = 0U;   // activations cut at sma_max_on_s
   uint32_t sma_cooldown_clips = 0U;  // activations refused: wire still cooling
@@ -35,24 +53,37 @@ struct SafetyCounters {
 class SmaGuard {
  public:
   static constexpr uint8_t kBuckets = 16U;  // rolling window resolution
+  static_assert((kBuckets & (kBuckets - 1U)) == 0U, "the bucket ring wraps with a mask");
 
-  bool update(bool requested, uint64_t now_us, const SafetyLimits& lim, SafetyCounters* c);
+  // The board's path: limits converted once (Board keeps them with its config).
+  bool update(bool requested, uint64_t now_us, const SmaLimitsUs& lim, SafetyCounters* c);
+  // Converts `lim` at every call (tests and tools; the same decisions).
+  bool update(bool requested, uint64_t now_us, const SafetyLimits& lim, SafetyCounters* c) {
+    return update(requested, now_us, SmaLimitsUs::from(lim), c);
+  }
   bool on() const { return on_; }
   // On-time inside the rolling window, seconds (for tests and heartbeat).
-  float window_on_s() const;
+  float window_on_s() const { return static_cast<float>(window_on_us_) * 1.0e-6f; }
+  uint64_t window_on_us() const { return window_on_us_; }
 
  private:
-  void account(uint64_t now_us, const SafetyLimits& lim);
+  void account(uint64_t now_us, const SmaLimitsUs& lim);
+  void next_bucket();
 
   bool on_ = false;
   bool ever_off_ = false;  // set at the first update(): off since then
   bool blocked_ = false;   // the current request was refused or cut: wait for it to drop
+  bool started_ = false;
+  uint8_t newest_ = 0U;  // ring slot of the newest bucket
   uint64_t on_since_us_ = 0U;
   uint64_t off_since_us_ = 0U;
   uint64_t last_us_ = 0U;
-  bool started_ = false;
+  // The newest bucket ends here (an absolute multiple of bucket_us_, as when
+  // the bucket was the time divided by the width); last_us_ <= newest_end_us_.
+  uint64_t newest_end_us_ = 0U;
+  uint64_t bucket_us_ = 0U;     // the width the ring was laid out with
+  uint64_t window_on_us_ = 0U;  // sum of bucket_on_us_, kept as buckets fill and clear
   uint32_t bucket_on_us_[kBuckets] = {};
-  uint64_t bucket_index_ = 0U;  // absolute bucket number of the newest bucket
 };
 
 // LED: clamps to [0, cap]; counts commands above the cap.
