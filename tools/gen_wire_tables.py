@@ -179,19 +179,44 @@ def number(v: float) -> str:
 
 
 def range_text(p: ParamRow) -> str:
-    """What the engine says when the value is out of range: 'must be in [1, 16]'."""
-    what = "an integer " if p.type == "INTEGER" else ""
+    """What the engine says when the value is out of range, as the board sends it:
+    'split_threshold must be in [2, 4096]', 'kga_window: an integer in [1, 16]'.
+    Integers are worded shorter ("must be an integer in" made
+    idle_min_active_steps' text 54 bytes): every text fits a reply's reason_text."""
     if p.type == "BOOL":
-        return "must be 0 or 1"
+        return f"{p.name} must be 0 or 1"
+    if p.type == "INTEGER":
+        if p.min is None or p.max is None:
+            raise SchemaError(f"{p.name}: an integer parameter needs both bounds")
+        return f"{p.name}: an integer in [{number(p.min)}, {number(p.max)}]"
     if p.min is not None and p.max is not None:
         lo = "(" if p.min_exclusive else "["
         hi = ")" if p.max_exclusive else "]"
-        return f"must be {what}in {lo}{number(p.min)}, {number(p.max)}{hi}"
+        return f"{p.name} must be in {lo}{number(p.min)}, {number(p.max)}{hi}"
     if p.min is not None:
-        return f"must be {what}{'>' if p.min_exclusive else '>='} {number(p.min)}"
+        return f"{p.name} must be {'>' if p.min_exclusive else '>='} {number(p.min)}"
     if p.max is not None:
-        return f"must be {what}{'<' if p.max_exclusive else '<='} {number(p.max)}"
-    return "must be a finite number"
+        return f"{p.name} must be {'<' if p.max_exclusive else '<='} {number(p.max)}"
+    return f"{p.name} must be a finite number"
+
+
+def reason_text_bytes(proto_dir: Path) -> int:
+    """The max_length cbla.options gives ConfigReply.reason_text (nanopb's bound)."""
+    for line in (proto_dir / "cbla.options").read_text().splitlines():
+        fields = line.split("#", 1)[0].split()
+        if fields and fields[0] == "cbla.ConfigReply.reason_text":
+            for opt in fields[1:]:
+                if opt.startswith("max_length:"):
+                    return int(opt.removeprefix("max_length:"))
+    raise SchemaError("cbla.options gives cbla.ConfigReply.reason_text no max_length")
+
+
+def check_range_texts(params: list[ParamRow], limit: int) -> None:
+    """A refusal names its parameter and range whole: a longer text would arrive cut."""
+    for p in params:
+        text = range_text(p)
+        if len(text.encode()) > limit:
+            raise SchemaError(f"{p.name}: '{text}' is {len(text.encode())} bytes, ConfigReply.reason_text holds {limit}")
 
 
 def cpp_float(v: float | None) -> str:
@@ -295,7 +320,7 @@ def cpp_params(params: list[ParamRow]) -> str:
         "  bool has_min, has_max;   // false: no bound on that side",
         "  float min, max;",
         "  bool min_exclusive, max_exclusive;",
-        '  const char* range_text;  // "<name> must be in [min, max]"',
+        '  const char* range_text;  // "<name> must be in [min, max]", fits a reply\'s reason_text',
         "};",
         "",
         "// In id order: kParamRows[i].id == i + 1.",
@@ -306,7 +331,7 @@ def cpp_params(params: list[ParamRow]) -> str:
             f'    {{ParamId::k{camel(p.name.upper())}, "{p.name}", ParamType::k{p.type.capitalize()}, '
             f"{str(p.min is not None).lower()}, {str(p.max is not None).lower()}, "
             f"{cpp_float(p.min)}, {cpp_float(p.max)}, {str(p.min_exclusive).lower()}, "
-            f'{str(p.max_exclusive).lower()}, "{p.name} {range_text(p)}"}},'
+            f'{str(p.max_exclusive).lower()}, "{range_text(p)}"}},'
         )
     lines += ["};", "", "}  // namespace cbla", ""]
     return "\n".join(lines)
@@ -370,7 +395,7 @@ def py_tables(constants: list[ConstantRow], kinds: list[KindRow], params: list[P
         "    max: float | None",
         "    min_exclusive: bool",
         "    max_exclusive: bool",
-        "    range_text: str  # as the board words it: 'must be in [1, 16]'",
+        "    range_text: str  # as the board words it: 'value_smoothing must be in (0, 1]'",
         "",
         "",
         "# In id order.",
@@ -392,6 +417,7 @@ def render(proto_dir: Path) -> dict[str, str]:
         pb, tables = compile_schema(proto_dir, Path(tmp))
         constants = read_constants(pb, tables)
         kinds, params = read_tables(pb, tables, next(c.value for c in constants if c.name == "MAX_PRIORITY"))
+    check_range_texts(params, reason_text_bytes(proto_dir))
     return {
         "cpp_constants": cpp_constants(constants),
         "cpp_kinds": cpp_kinds(kinds),

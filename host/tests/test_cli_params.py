@@ -7,7 +7,7 @@ import pytest
 from test_cli_support import REPO
 
 from cbla import params
-from cbla.bus import ids, wire_tables
+from cbla.bus import ids, messages, wire_tables
 from cbla.bus.proto import pb
 
 GENERATOR = REPO / "tools" / "gen_wire_tables.py"
@@ -22,7 +22,7 @@ def test_a_changed_option_makes_the_check_fail(tmp_path):
     """The check reads the schema: a priority changed in cbla.proto alone fails it."""
     proto = tmp_path / "proto"
     proto.mkdir()
-    for f in (REPO / "proto").glob("*.proto"):
+    for f in [*(REPO / "proto").glob("*.proto"), REPO / "proto" / "cbla.options"]:
         (proto / f.name).write_text(f.read_text())
     text = (proto / "cbla.proto").read_text()
     heartbeat = "KIND_HEARTBEAT = 6 [(wire_kind) = {priority: "
@@ -58,8 +58,34 @@ def test_types_and_ranges():
     }
     assert params.BOOL_PARAMS == {"idle_enabled", "virtual_inputs"}
     row = params.ROWS["kga_window"]
-    assert (row.min, row.max, row.range_text) == (1.0, 16.0, "must be an integer in [1, 16]")
-    assert params.ROWS["value_smoothing"].range_text == "must be in (0, 1]"
+    assert (row.min, row.max, row.range_text) == (1.0, 16.0, "kga_window: an integer in [1, 16]")
+    assert params.ROWS["value_smoothing"].range_text == "value_smoothing must be in (0, 1]"
+
+
+def test_every_range_text_fits_a_config_reply():
+    """The boards send these texts as ConfigReply.reason_text: none may arrive cut."""
+    limit = messages.options_bounds()["cbla.ConfigReply.reason_text"]["max_length"]
+    assert limit == 48
+    for row in wire_tables.PARAM_ROWS:
+        assert len(row.range_text.encode()) <= limit, row.range_text
+        assert row.range_text.startswith(row.name), row.range_text
+
+
+def test_the_generator_refuses_a_range_text_that_would_arrive_cut(tmp_path):
+    proto = tmp_path / "proto"
+    proto.mkdir()
+    for f in [*(REPO / "proto").glob("*.proto"), REPO / "proto" / "cbla.options"]:
+        (proto / f.name).write_text(f.read_text())
+    text = (proto / "cbla.proto").read_text()
+    row = "PARAM_IDLE_MIN_ACTIVE_STEPS = 18 [(wire_param) = {type: PARAM_TYPE_INTEGER min: 0 max: "
+    changed = text.replace(row + "60000", row + "6000000")  # 'idle_min_active_steps: an integer in [0, 6000000]'
+    assert changed != text
+    (proto / "cbla.proto").write_text(changed)
+    r = subprocess.run(
+        [sys.executable, str(GENERATOR), "--check", "--proto-dir", str(proto)], capture_output=True, text=True
+    )
+    assert r.returncode != 0
+    assert "idle_min_active_steps" in r.stderr and "49 bytes" in r.stderr and "holds 48" in r.stderr
 
 
 def test_lookup_and_values():

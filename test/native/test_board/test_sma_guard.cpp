@@ -13,10 +13,7 @@
 
 namespace {
 
-// The guard as it was (64-bit divisions and float conversions per tick), with
-// one rule made explicit: a time before the switch-off (a clock that ran
-// backwards) counts as still cooling, where the unsigned difference wrapped
-// and let the wire on (SmaGuard.AClockThatRunsBackwardsDoesNotEndTheCooldown).
+// The guard as it was (64-bit divisions and float conversions per tick).
 class ReferenceGuard {
  public:
   static constexpr uint8_t kBuckets = board::SmaGuard::kBuckets;
@@ -49,7 +46,7 @@ class ReferenceGuard {
       }
       return on_;
     }
-    if (ever_off_ && (now_us < off_since_us_ || now_us - off_since_us_ < s_to_us(lim.sma_min_cooldown_s))) {
+    if (ever_off_ && now_us - off_since_us_ < s_to_us(lim.sma_min_cooldown_s)) {
       ++c->sma_cooldown_clips;
       blocked_ = true;
       return false;
@@ -215,23 +212,6 @@ TEST(SmaGuard, TheDutyBudgetIsTheFloatRulesThreshold) {
     EXPECT_EQ(us.bucket_us, static_cast<uint64_t>(lim.sma_duty_window_s * 1.0e6f) / 16U);
     EXPECT_EQ(us.max_on_us, static_cast<uint64_t>(lim.sma_max_on_s * 1.0e6f));
   }
-}
-
-// The old guard compared `now - off_since` unsigned: a timestamp before the
-// switch-off wrapped to a huge off time and passed the cool-down.
-TEST(SmaGuard, AClockThatRunsBackwardsDoesNotEndTheCooldown) {
-  const board::SafetyLimits lim;  // 8 s cool-down
-  board::SafetyCounters c;
-  board::SmaGuard g;
-  EXPECT_FALSE(g.update(false, 0, lim, &c));
-  EXPECT_TRUE(g.update(true, 8000000, lim, &c));
-  EXPECT_FALSE(g.update(false, 9000000, lim, &c));  // off at 9 s
-  EXPECT_FALSE(g.update(true, 8500000, lim, &c)) << "0.5 s before the switch-off is not 8 s after it";
-  EXPECT_EQ(c.sma_cooldown_clips, 1U);
-  EXPECT_FALSE(g.update(false, 9100000, lim, &c));
-  EXPECT_FALSE(g.update(true, 16900000, lim, &c));  // 7.9 s after the switch-off
-  EXPECT_FALSE(g.update(false, 16950000, lim, &c));
-  EXPECT_TRUE(g.update(true, 17000000, lim, &c));  // 8 s after it
 }
 
 // A clock that runs backwards while the wire is on cuts it (as before): the

@@ -783,7 +783,7 @@ TEST(Params, SchemaRangesAreTheEnginesRanges) {
     }
   }
   EXPECT_GE(bounds_checked, 28);
-  EXPECT_STREQ(describe(ParamError::kKgaWindow), "kga_window must be an integer in [1, 16]");
+  EXPECT_STREQ(describe(ParamError::kKgaWindow), "kga_window: an integer in [1, 16]");
   EXPECT_EQ(param_of(ParamError::kKgaWindow), ParamId::kKgaWindow);
   EXPECT_EQ(param_of(ParamError::kKgaWindowCapacity), ParamId::kKgaWindow);
   EXPECT_EQ(param_of(ParamError::kKgaDelayCapacity), ParamId::kKgaDelay);

@@ -310,6 +310,70 @@ TEST(BoardLink, ASetInvalidAsAWholeIsRejectedWhateverTheOrder) {
   for (uint8_t n = 0; n < 4; ++n) EXPECT_EQ(rig.link->decimation(n), n == 0 ? 10U : 1U);
 }
 
+// Every refusal the engine can give arrives whole: for every parameter a
+// value outside its own range, and every rule between parameters and every
+// capacity, on a Protocell and a Tentacle; each reply's reason_text is the
+// engine's text to the last byte (it was cut at 48 bytes:
+// "split_lock_steps must be an integer in [0, 60000" lost its bracket).
+TEST(BoardLink, EveryRefusalTextArrivesWhole) {
+  MemoryConfigStore store;
+  Rig rig(&store);
+  bool seen[static_cast<uint8_t>(cbla::kLastParamError) + 1U] = {};
+  const auto refused = [&](uint8_t node, std::vector<std::pair<uint8_t, float>> values) {
+    const cbla::Engine* e = rig.board->engine(node);
+    ASSERT_NE(e, nullptr);
+    cbla::EngineParams trial = e->params();
+    cbla::ParamError want = cbla::ParamError::kOk;
+    for (const auto& [id, v] : values) {
+      bool known = false;
+      want = cbla::param_write(trial, static_cast<cbla::ParamId>(id), v, &known);
+      ASSERT_TRUE(known);
+      if (want != cbla::ParamError::kOk) break;
+    }
+    if (want == cbla::ParamError::kOk) want = e->check(trial);
+    ASSERT_NE(want, cbla::ParamError::kOk) << "node " << int(node) << " param " << int(values[0].first);
+    const cbla_ConfigReply r = rig.set(node, values);
+    const char* text = cbla::describe(want);
+    EXPECT_FALSE(r.accepted);
+    EXPECT_EQ(r.reason, cbla_ReasonCode_REASON_OUT_OF_RANGE);
+    EXPECT_STREQ(r.reason_text, text) << std::strlen(text) << " bytes sent into a field of " << sizeof(r.reason_text);
+    EXPECT_LE(std::strlen(text), cbla::kMaxReasonLength);
+    seen[static_cast<uint8_t>(want)] = true;
+  };
+  for (uint8_t node : {uint8_t{0}, uint8_t{1}}) {
+    for (const cbla::ParamRow& row : cbla::kParamRows) {
+      // Outside its own range, or not a number where it has none.
+      const float bad = row.has_max   ? row.max + (row.type == cbla::ParamType::kReal ? 1.0f + row.max : 1.0f)
+                        : row.has_min ? row.min - 1.0f
+                                      : NAN;
+      refused(node, {{pid(row.id), bad}});
+      if (row.type == cbla::ParamType::kInteger) refused(node, {{pid(row.id), row.min + 0.5f}});  // not whole
+    }
+    refused(node, {{pid(cbla::ParamId::kEpsilonMin), 0.6f}, {pid(cbla::ParamId::kEpsilonMax), 0.5f}});
+    refused(node, {{pid(cbla::ParamId::kEpsilonValueLow), 5.0f}, {pid(cbla::ParamId::kEpsilonValueHigh), 5.0f}});
+    refused(node, {{pid(cbla::ParamId::kIdleEnterThreshold), 50.0f}, {pid(cbla::ParamId::kIdleExitThreshold), 40.0f}});
+    refused(node, {{pid(cbla::ParamId::kKgaWindow), 16.0f}});  // in the schema, above the rings
+    refused(node, {{pid(cbla::ParamId::kKgaDelay), 48.0f}});
+  }
+  for (uint8_t e = 1U; e <= static_cast<uint8_t>(cbla::kLastParamError); ++e) {
+    EXPECT_TRUE(seen[e]) << "refusal " << int(e) << " (" << cbla::describe(static_cast<cbla::ParamError>(e))
+                         << ") was not produced";
+  }
+  // The service's own refusals.
+  EXPECT_STREQ(rig.set(0, {{99U, 1.0f}}).reason_text, "unknown parameter");
+  EXPECT_STREQ(rig.set(7, {}).reason_text, "no such node");
+}
+
+// Every text describe() has, the ones no request reaches included, fits.
+TEST(BoardLink, EveryEngineReasonFitsTheReplyField) {
+  for (uint16_t e = 0U; e <= 255U; ++e) {
+    const char* text = cbla::describe(static_cast<cbla::ParamError>(e));
+    ASSERT_NE(text, nullptr);
+    EXPECT_LT(std::strlen(text), sizeof(cbla_ConfigReply{}.reason_text)) << text;
+    EXPECT_LT(std::strlen(text), sizeof(cbla_InstallationReply{}.reason_text)) << text;
+  }
+}
+
 TEST(BoardLink, UnknownNodeAndUnknownParamAreRejected) {
   MemoryConfigStore store;
   Rig rig(&store, /*tentacles=*/2);

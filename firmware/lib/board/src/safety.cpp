@@ -19,6 +19,8 @@ const char* SafetyLimits::validate() const {
 namespace {
 // Truncates, as the guard always has: a limit never grows in the conversion.
 uint64_t s_to_us(float s) { return static_cast<uint64_t>(s * 1.0e6f); }
+// A validated limit in µs (at most 600 s): fits 32 bits.
+uint32_t limit_us(float s) { return static_cast<uint32_t>(s_to_us(s)); }
 
 // The float rule the duty cap was written as (window_on_s() >= budget).
 bool at_duty_cap(uint64_t on_us, float budget_s) { return static_cast<float>(on_us) * 1.0e-6f >= budget_s; }
@@ -27,18 +29,18 @@ bool at_duty_cap(uint64_t on_us, float budget_s) { return static_cast<float>(on_
 SmaLimitsUs SmaLimitsUs::from(const SafetyLimits& lim) {
   SmaLimitsUs us;  // never on
   if (lim.validate() != nullptr) return us;
-  us.max_on_us = s_to_us(lim.sma_max_on_s);
-  us.cooldown_us = s_to_us(lim.sma_min_cooldown_s);
-  us.bucket_us = s_to_us(lim.sma_duty_window_s) / SmaGuard::kBuckets;  // >= 625 000 (window >= 10 s)
+  us.max_on_us = limit_us(lim.sma_max_on_s);
+  us.cooldown_us = limit_us(lim.sma_min_cooldown_s);
+  us.bucket_us = static_cast<uint32_t>(s_to_us(lim.sma_duty_window_s) / SmaGuard::kBuckets);  // 625 000 .. 225 000 000
   // at_duty_cap is monotonic in the on-time (an integer's float never falls
   // as the integer grows; a positive factor keeps the order), so the rule is
   // one threshold: the smallest on-time where it holds, found by bisection.
-  // Valid limits: budget <= 0.5 x 3600 s, so 2^32 µs (4 295 s) is past it.
+  // Valid limits: budget <= 0.5 x 3600 s, so 2^32 - 1 µs (4 295 s) is past it.
   const float budget_s = lim.sma_duty_cap * lim.sma_duty_window_s;
-  uint64_t below = 0U;               // budget > 0: not at the cap with no on-time
-  uint64_t at = uint64_t{1} << 32U;  // at the cap
+  uint32_t below = 0U;       // budget > 0: not at the cap with no on-time
+  uint32_t at = UINT32_MAX;  // at the cap
   while (at - below > 1U) {
-    const uint64_t mid = below + (at - below) / 2U;
+    const uint32_t mid = below + (at - below) / 2U;
     if (at_duty_cap(mid, budget_s))
       at = mid;
     else
@@ -48,15 +50,20 @@ SmaLimitsUs SmaLimitsUs::from(const SafetyLimits& lim) {
   return us;
 }
 
+uint64_t SmaGuard::window_on_us() const {
+  uint64_t sum = 0U;
+  for (uint32_t on_us : bucket_on_us_) sum += on_us;
+  return sum;
+}
+
 void SmaGuard::next_bucket() {
   newest_ = static_cast<uint8_t>((newest_ + 1U) & (kBuckets - 1U));
-  window_on_us_ -= bucket_on_us_[newest_];  // the oldest bucket leaves the window
-  bucket_on_us_[newest_] = 0U;
+  bucket_on_us_[newest_] = 0U;  // the oldest bucket leaves the window
   newest_end_us_ += bucket_us_;
 }
 
 void SmaGuard::account(uint64_t now_us, const SmaLimitsUs& lim) {
-  const uint64_t width = lim.bucket_us > 0U ? lim.bucket_us : 1U;
+  const uint32_t width = lim.bucket_us > 0U ? lim.bucket_us : 1U;
   if (!started_) {
     started_ = true;
     last_us_ = now_us;
@@ -75,7 +82,7 @@ void SmaGuard::account(uint64_t now_us, const SmaLimitsUs& lim) {
   }
   if (now_us <= last_us_) return;  // time never runs backwards here
   uint64_t t = last_us_;
-  if (now_us >= newest_end_us_ && now_us - newest_end_us_ >= kBuckets * width) {
+  if (now_us >= newest_end_us_ && now_us - newest_end_us_ >= uint64_t{kBuckets} * width) {
     // A gap of a whole window or more (a stalled clock, a long pause): all
     // kBuckets buckets are rewritten below, so start where the last
     // kBuckets of them begin (the one division, only on such a gap).
@@ -88,11 +95,7 @@ void SmaGuard::account(uint64_t now_us, const SmaLimitsUs& lim) {
   while (t < now_us) {
     if (t >= newest_end_us_) next_bucket();
     const uint64_t seg_end = now_us < newest_end_us_ ? now_us : newest_end_us_;
-    if (on_) {
-      const uint32_t d = static_cast<uint32_t>(seg_end - t);  // <= one bucket
-      bucket_on_us_[newest_] += d;
-      window_on_us_ += d;
-    }
+    if (on_) bucket_on_us_[newest_] += static_cast<uint32_t>(seg_end - t);  // <= one bucket
     t = seg_end;
   }
   last_us_ = now_us;
@@ -113,7 +116,7 @@ bool SmaGuard::update(bool requested, uint64_t now_us, const SmaLimitsUs& lim, S
   if (on_) {
     // A time before the activation (a clock that ran backwards) counts as too long.
     const bool too_long = now_us < on_since_us_ || now_us - on_since_us_ >= lim.max_on_us;
-    const bool over_duty = window_on_us_ >= lim.duty_budget_us;
+    const bool over_duty = window_on_us() >= lim.duty_budget_us;
     if (too_long || over_duty) {
       if (c != nullptr) {
         if (too_long)
@@ -128,14 +131,14 @@ bool SmaGuard::update(bool requested, uint64_t now_us, const SmaLimitsUs& lim, S
     }
     return on_;
   }
-  // Off and asked to switch on. A time before the switch-off (a clock that
-  // ran backwards) counts as still cooling.
-  if (ever_off_ && (now_us < off_since_us_ || now_us - off_since_us_ < lim.cooldown_us)) {
+  // Off and asked to switch on. (A time before the switch-off wraps to a huge
+  // off time and passes: as it always did; docs/firmware.md, "SMA guard".)
+  if (ever_off_ && now_us - off_since_us_ < lim.cooldown_us) {
     if (c != nullptr) ++c->sma_cooldown_clips;
     blocked_ = true;
     return false;
   }
-  if (window_on_us_ >= lim.duty_budget_us) {
+  if (window_on_us() >= lim.duty_budget_us) {
     if (c != nullptr) ++c->sma_duty_clips;
     blocked_ = true;
     return false;

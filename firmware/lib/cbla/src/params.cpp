@@ -192,7 +192,11 @@ static_assert(ProtocellStorage::kKgaWindow == 12U && TentacleStorage::kKgaWindow
                   ProtocellStorage::kKgaDelay == 36U && TentacleStorage::kKgaDelay == 6U,
               "describe()'s capacity texts");
 
-const char* describe(ParamError e) {
+namespace {
+
+// The reasons that are not one parameter's own range (those are kParamRows'
+// range_text); nullptr for the others.
+constexpr const char* fixed_reason(ParamError e) {
   switch (e) {
     case ParamError::kOk: return "ok";
     case ParamError::kNotFinite: return "value is not a finite number";
@@ -201,10 +205,36 @@ const char* describe(ParamError e) {
     case ParamError::kIdleThresholds: return "need idle_enter_threshold <= idle_exit_threshold";
     case ParamError::kKgaWindowCapacity: return "kga_window: at most 12 (Protocell), 4 (Tentacle)";
     case ParamError::kKgaDelayCapacity: return "kga_delay: at most 36 (Protocell), 6 (Tentacle)";
-    default: break;
+    default: return nullptr;
   }
+}
+constexpr const char* kUnknownReason = "unknown error";
+
+constexpr size_t text_length(const char* s) {
+  size_t n = 0U;
+  while (s[n] != '\0') ++n;
+  return n;
+}
+
+// Every text describe() can return fits a reply's reason_text whole.
+constexpr bool reasons_fit() {
+  for (const ParamRow& row : kParamRows) {
+    if (text_length(row.range_text) > kMaxReasonLength) return false;
+  }
+  for (uint8_t i = 0U; i <= static_cast<uint8_t>(kLastParamError); ++i) {
+    const char* text = fixed_reason(static_cast<ParamError>(i));
+    if (text != nullptr && text_length(text) > kMaxReasonLength) return false;
+  }
+  return text_length(kUnknownReason) <= kMaxReasonLength;
+}
+static_assert(reasons_fit(), "a refusal text is longer than kMaxReasonLength: it would arrive cut");
+
+}  // namespace
+
+const char* describe(ParamError e) {
+  if (const char* text = fixed_reason(e)) return text;
   const ParamRow* row = param_row(param_of(e));
-  return row != nullptr ? row->range_text : "unknown error";
+  return row != nullptr ? row->range_text : kUnknownReason;
 }
 
 bool param_id_from_name(const char* name, ParamId* out) {

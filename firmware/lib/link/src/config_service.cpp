@@ -12,6 +12,16 @@ namespace {
 constexpr pb_size_t kMaxValues = static_cast<pb_size_t>(sizeof(cbla_ConfigSet{}.values) / sizeof(cbla_ParamValue));
 static_assert(kMaxValues == cbla::kParamCount, "a ConfigSet can carry every parameter once");
 
+// The service's own refusals (the engine's are cbla::describe's); each fits
+// the reply's reason_text whole.
+constexpr char kNoSuchNodeText[] = "no such node";
+constexpr char kUnknownParamText[] = "unknown parameter";
+constexpr char kStoreFailedText[] = "config store write failed";
+static_assert(sizeof(kNoSuchNodeText) <= BoardLink::kReasonText &&
+                  sizeof(kUnknownParamText) <= BoardLink::kReasonText &&
+                  sizeof(kStoreFailedText) <= BoardLink::kReasonText,
+              "the service's refusal texts fit a ConfigReply");
+
 bool param_id_ok(uint32_t id) { return id >= 1U && id <= cbla::kParamCount; }
 
 // Equal as far as the bus can see: every parameter in the table reads the same.
@@ -62,7 +72,7 @@ void BoardLink::reply(uint8_t to, uint32_t node, uint8_t reason, uint8_t param, 
 
 void BoardLink::config_get(uint8_t from, uint32_t node) {
   if (!node_exists(node)) {
-    reply(from, node, kUnknownNode, 0U, "no such node");
+    reply(from, node, kUnknownNode, 0U, kNoSuchNodeText);
     return;
   }
   reply(from, node, kOk, 0U, "");
@@ -73,20 +83,20 @@ void BoardLink::config_get(uint8_t from, uint32_t node) {
 void BoardLink::config_set(uint8_t from, const cbla_ConfigSet& m) {
   if (!node_exists(m.node)) {
     ++counters_.config_rejected;
-    reply(from, m.node, kUnknownNode, 0U, "no such node");
+    reply(from, m.node, kUnknownNode, 0U, kNoSuchNodeText);
     return;
   }
   const pb_size_t n = m.values_count < kMaxValues ? m.values_count : kMaxValues;
   for (pb_size_t i = 0U; i < n; ++i) {
     if (!param_id_ok(m.values[i].id)) {
       ++counters_.config_rejected;
-      reply(from, m.node, kUnknownParam, m.values[i].id, "unknown parameter");
+      reply(from, m.node, kUnknownParam, m.values[i].id, kUnknownParamText);
       return;
     }
   }
   const cbla::Engine* e = board_->engine(m.node);
   if (e == nullptr) {
-    reply(from, m.node, kUnknownNode, 0U, "no such node");
+    reply(from, m.node, kUnknownNode, 0U, kNoSuchNodeText);
     return;
   }
   const cbla::EngineParams before = e->params();
@@ -120,7 +130,7 @@ void BoardLink::config_set(uint8_t from, const cbla_ConfigSet& m) {
   const board::ConfigResult applied = board_->set_params(m.node, trial);
   if (applied.status == board::ConfigStatus::kNoSuchNode) {  // checked above; the board may have gone since
     ++counters_.config_rejected;
-    reply(from, m.node, kUnknownNode, 0U, "no such node");
+    reply(from, m.node, kUnknownNode, 0U, kNoSuchNodeText);
     return;
   }
   if (!applied.ok()) {
@@ -134,7 +144,7 @@ void BoardLink::config_set(uint8_t from, const cbla_ConfigSet& m) {
     // is always what a restart would bring back.
     (void)board_->set_params(m.node, before);
     ++counters_.config_rejected;
-    reply(from, m.node, kStorageError, 0U, "config store write failed");
+    reply(from, m.node, kStorageError, 0U, kStoreFailedText);
     return;
   }
   ++counters_.config_accepted;
@@ -145,7 +155,7 @@ void BoardLink::telemetry_rate(uint8_t from, const cbla_TelemetryRate& m) {
   const bool all = m.node == bus::kWholeBoard;
   if (!all && !node_exists(m.node)) {
     ++counters_.config_rejected;
-    reply(from, m.node, kUnknownNode, 0U, "no such node");
+    reply(from, m.node, kUnknownNode, 0U, kNoSuchNodeText);
     return;
   }
   uint16_t before[kNodes];
@@ -164,7 +174,7 @@ void BoardLink::telemetry_rate(uint8_t from, const cbla_TelemetryRate& m) {
   if (!persist()) {
     for (uint8_t n = 0U; n < kNodes; ++n) decimation_[n] = before[n];
     ++counters_.config_rejected;
-    reply(from, all ? 0U : m.node, kStorageError, 0U, "config store write failed");
+    reply(from, all ? 0U : m.node, kStorageError, 0U, kStoreFailedText);
     return;
   }
   ++counters_.config_accepted;

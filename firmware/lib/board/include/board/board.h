@@ -240,8 +240,7 @@ class Board {
   bool round_stale_ = false;  // the ended period's neighbour IR was stale
 
   SmaGuard guards_[kTentacles][kWiresPerTentacle];
-  SmaLimitsUs sma_limits_{};         // cfg_.safety in microseconds, converted when set (init, set_safety)
-  uint64_t sma_activation_us_ = 0U;  // cfg_.sma_activation_s, converted at init
+  SmaLimitsUs sma_limits_{};  // cfg_.safety in microseconds, converted when set (init, set_safety)
   SafetyCounters safety_counters_{};
   BoardCounters counters_{};
   RemoteIr remote_[kMaxNeighbours];

@@ -23,13 +23,15 @@ struct SafetyLimits {
 // Cortex-M4 is integer compares and additions only: no float arithmetic, no
 // float -> 64-bit conversion and no 64-bit division per tick.
 struct SmaLimitsUs {
-  uint64_t max_on_us = 0U;            // an activation this long is cut
-  uint64_t cooldown_us = UINT64_MAX;  // off this long before the next activation
-  uint64_t bucket_us = 1000000U;      // one of SmaGuard::kBuckets slices of the duty window
+  // 32 bits hold every validated limit (at most 600 s, a 225 s bucket, a
+  // 1 800 s budget); the board's RAM has no room for more.
+  uint32_t max_on_us = 0U;            // an activation this long is cut
+  uint32_t cooldown_us = UINT32_MAX;  // off this long before the next activation
+  uint32_t bucket_us = 1000000U;      // one of SmaGuard::kBuckets slices of the duty window
   // The smallest on-time in the window (µs) that is at the duty cap: exactly
   // where the float rule "on_s >= sma_duty_cap * sma_duty_window_s" starts to
   // hold, so the integer compare refuses at the same microsecond.
-  uint64_t duty_budget_us = 0U;
+  uint32_t duty_budget_us = 0U;
 
   // Limits that validate() refuses convert to "never on" (the default
   // members: no on-time allowed, no duty budget); a board never holds such.
@@ -63,8 +65,10 @@ class SmaGuard {
   }
   bool on() const { return on_; }
   // On-time inside the rolling window, seconds (for tests and heartbeat).
-  float window_on_s() const { return static_cast<float>(window_on_us_) * 1.0e-6f; }
-  uint64_t window_on_us() const { return window_on_us_; }
+  float window_on_s() const { return static_cast<float>(window_on_us()) * 1.0e-6f; }
+  // The same in µs: summed when asked (only while a request is live), which
+  // keeps a guard as small as before (RAM: 6 guards per board).
+  uint64_t window_on_us() const;
 
  private:
   void account(uint64_t now_us, const SmaLimitsUs& lim);
@@ -74,15 +78,14 @@ class SmaGuard {
   bool ever_off_ = false;  // set at the first update(): off since then
   bool blocked_ = false;   // the current request was refused or cut: wait for it to drop
   bool started_ = false;
-  uint8_t newest_ = 0U;  // ring slot of the newest bucket
+  uint8_t newest_ = 0U;      // ring slot of the newest bucket
+  uint32_t bucket_us_ = 0U;  // the width the ring was laid out with
   uint64_t on_since_us_ = 0U;
   uint64_t off_since_us_ = 0U;
   uint64_t last_us_ = 0U;
   // The newest bucket ends here (an absolute multiple of bucket_us_, as when
   // the bucket was the time divided by the width); last_us_ <= newest_end_us_.
   uint64_t newest_end_us_ = 0U;
-  uint64_t bucket_us_ = 0U;     // the width the ring was laid out with
-  uint64_t window_on_us_ = 0U;  // sum of bucket_on_us_, kept as buckets fill and clear
   uint32_t bucket_on_us_[kBuckets] = {};
 };
 

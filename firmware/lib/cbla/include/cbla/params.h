@@ -5,6 +5,7 @@
 // sensor units (12-bit ADC counts, accelerometer counts), because the KGA
 // computes its RMS error in those units.
 #pragma once
+#include <cstddef>
 #include <cstdint>
 
 #include "cbla/limits.h"
@@ -74,10 +75,19 @@ enum class ParamError : uint8_t {
   kKgaWindowCapacity,
   kKgaDelayCapacity,
 };
+constexpr ParamError kLastParamError = ParamError::kKgaDelayCapacity;  // keep at the last enumerator
+
+// The longest text describe() returns, in bytes without the NUL: a
+// ConfigReply's reason_text (48, proto/cbla.options) carries every reason
+// whole. params.cpp checks each text against it at compile time, the bus
+// service checks it against the reply's field, tools/gen_wire_tables.py the
+// range texts it generates.
+constexpr size_t kMaxReasonLength = 48U;
 
 // Returns kOk when every field is in range; otherwise the first bad field.
 [[nodiscard]] ParamError validate(const EngineParams& p);
-// Human-readable reason for a validation result (static string, never null).
+// Human-readable reason for a validation result (static string, never null,
+// at most kMaxReasonLength bytes): names the parameter and its range.
 const char* describe(ParamError e);
 
 // The parameters addressable over the bus and in config files (ParamId,

@@ -200,6 +200,9 @@ class BoardLink final {
   static constexpr uint16_t kTreeReserve = 96U;  // frames a paced dump leaves free for everything else
   static constexpr uint8_t kRxSlots = 4U;        // only requests are multi-frame for a board
   static constexpr size_t kReasonText = sizeof(cbla_ConfigReply{}.reason_text);
+  static_assert(cbla::kMaxReasonLength < kReasonText &&
+                    cbla::kMaxReasonLength < sizeof(cbla_InstallationReply{}.reason_text),
+                "every cbla::describe() text reaches the host whole (with its NUL)");
   static_assert(kTxCapacity >= bus::kMaxTransferFrames + kTreeReserve, "one tree region beside the reserve");
   static_assert(kTreeReserve >= 4U * 13U + 28U + 4U + 1U, "a tick's telemetry, a reply, a heartbeat and an IrShare");
   static_assert(kRxSlots >= 1U, "the reassembler needs a slot");
