@@ -216,7 +216,9 @@ def check_range_texts(params: list[ParamRow], limit: int) -> None:
     for p in params:
         text = range_text(p)
         if len(text.encode()) > limit:
-            raise SchemaError(f"{p.name}: '{text}' is {len(text.encode())} bytes, ConfigReply.reason_text holds {limit}")
+            raise SchemaError(
+                f"{p.name}: '{text}' is {len(text.encode())} bytes, ConfigReply.reason_text holds {limit}"
+            )
 
 
 def cpp_float(v: float | None) -> str:

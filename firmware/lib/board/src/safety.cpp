@@ -4,6 +4,11 @@
 
 namespace board {
 
+// Six guards a board, in the MK20's last bytes of RAM: no bigger than the
+// guard with divisions was.
+static_assert(sizeof(SmaGuard) <= 104U, "an SMA guard's RAM");
+static_assert(sizeof(SmaLimitsUs) == 16U, "the converted limits' RAM");
+
 const char* SafetyLimits::validate() const {
   if (!std::isfinite(sma_max_on_s) || sma_max_on_s <= 0.0f || sma_max_on_s > 10.0f) return "sma_max_on_s";
   if (!std::isfinite(sma_min_cooldown_s) || sma_min_cooldown_s < 1.0f || sma_min_cooldown_s > 600.0f)
@@ -64,8 +69,7 @@ void SmaGuard::next_bucket() {
 
 void SmaGuard::account(uint64_t now_us, const SmaLimitsUs& lim) {
   const uint32_t width = lim.bucket_us > 0U ? lim.bucket_us : 1U;
-  if (!started_) {
-    started_ = true;
+  if (bucket_us_ == 0U) {  // the first update
     last_us_ = now_us;
     bucket_us_ = width;
     newest_end_us_ = (now_us / width + 1U) * width;  // once: buckets on multiples of the width
@@ -81,8 +85,14 @@ void SmaGuard::account(uint64_t now_us, const SmaLimitsUs& lim) {
     newest_end_us_ = (last_us_ / width + 1U) * width;
   }
   if (now_us <= last_us_) return;  // time never runs backwards here
+  if (now_us <= newest_end_us_) {
+    // Inside the newest bucket: most ticks (a bucket is at least 0.625 s).
+    if (on_) bucket_on_us_[newest_] += static_cast<uint32_t>(now_us - last_us_);
+    last_us_ = now_us;
+    return;
+  }
   uint64_t t = last_us_;
-  if (now_us >= newest_end_us_ && now_us - newest_end_us_ >= uint64_t{kBuckets} * width) {
+  if (now_us - newest_end_us_ >= uint64_t{kBuckets} * width) {  // now_us > newest_end_us_ here
     // A gap of a whole window or more (a stalled clock, a long pause): all
     // kBuckets buckets are rewritten below, so start where the last
     // kBuckets of them begin (the one division, only on such a gap).
@@ -91,7 +101,7 @@ void SmaGuard::account(uint64_t now_us, const SmaLimitsUs& lim) {
     t = newest_end_us_;
   }
   // Distribute [t, now_us) over the buckets it spans (at most kBuckets + 1;
-  // a 10 ms tick: one, or two across a boundary). Invariant: t <= newest_end_us_.
+  // a 10 ms tick across a boundary: two). Invariant: t <= newest_end_us_.
   while (t < now_us) {
     if (t >= newest_end_us_) next_bucket();
     const uint64_t seg_end = now_us < newest_end_us_ ? now_us : newest_end_us_;

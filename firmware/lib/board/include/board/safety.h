@@ -77,9 +77,10 @@ class SmaGuard {
   bool on_ = false;
   bool ever_off_ = false;  // set at the first update(): off since then
   bool blocked_ = false;   // the current request was refused or cut: wait for it to drop
-  bool started_ = false;
-  uint8_t newest_ = 0U;      // ring slot of the newest bucket
-  uint32_t bucket_us_ = 0U;  // the width the ring was laid out with
+  uint8_t newest_ = 0U;    // ring slot of the newest bucket
+  // The width the ring was laid out with; 0 until the first update(). (The
+  // four bytes above and this fill the 8 before the times: 104 B a guard.)
+  uint32_t bucket_us_ = 0U;
   uint64_t on_since_us_ = 0U;
   uint64_t off_since_us_ = 0U;
   uint64_t last_us_ = 0U;
