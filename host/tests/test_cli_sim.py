@@ -131,6 +131,18 @@ def test_out_of_range_set_is_rejected_and_nothing_changes(sim):
     assert after["config_version"] == before["config_version"]
 
 
+def test_a_refusal_reaches_the_cli_whole(sim):
+    """The longest range texts fit the reply's 48 bytes: printed to the last bracket."""
+    board = scenario_boards()[0]
+    for name, text in (
+        ("split_lock_steps", "split_lock_steps: an integer in [0, 60000]"),
+        ("idle_min_active_steps", "idle_min_active_steps: an integer in [0, 60000]"),
+    ):
+        p = cli(*sim.args(), "config", "set", board, 1, f"{name}=70000")
+        assert p.returncode == EXIT_REJECTED, p.stderr
+        assert text in p.stderr, p.stderr
+
+
 def test_unknown_node_on_a_real_board(tmp_path):
     # A board with a Protocell only: its Tentacle slots are absent, and a
     # request for one of them gets the board's "no such node" answer. (exp2's
