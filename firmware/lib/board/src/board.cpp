@@ -64,6 +64,7 @@ bool Board::init(Hal* hal, BoardSink* sink, const BoardConfig& config, const cha
   tentacle_period_us_ = to_us(cfg_.tentacle_period_s);
   sample_period_us_ = to_us(cfg_.sample_period_s);
   sma_limits_ = SmaLimitsUs::from(cfg_.safety);
+  sma_activation_us_ = to_us(cfg_.sma_activation_s);
   const uint64_t now = hal_->now_us();
   next_protocell_us_ = now;
   next_tentacle_us_ = now;
@@ -394,7 +395,7 @@ void Board::tentacle_step(uint64_t now) {
 }
 
 void Board::drive_smas(uint64_t now) {
-  const uint64_t activation = to_us(cfg_.sma_activation_s);
+  const uint64_t activation = sma_activation_us_;
   // No wire is driven while a round is replacing the motions (a window that
   // reaches the next boundary ends there).
   const bool in_window = tentacle_started_ && round_next_ == kNoRound && now - motion_start_us_ < activation;

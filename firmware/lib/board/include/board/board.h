@@ -240,7 +240,8 @@ class Board {
   bool round_stale_ = false;  // the ended period's neighbour IR was stale
 
   SmaGuard guards_[kTentacles][kWiresPerTentacle];
-  SmaLimitsUs sma_limits_{};  // cfg_.safety in microseconds, converted when set (init, set_safety)
+  SmaLimitsUs sma_limits_{};         // cfg_.safety in microseconds, converted when set (init, set_safety)
+  uint64_t sma_activation_us_ = 0U;  // cfg_.sma_activation_s, converted at init (not at every tick)
   SafetyCounters safety_counters_{};
   BoardCounters counters_{};
   RemoteIr remote_[kMaxNeighbours];
