@@ -39,6 +39,10 @@ namespace cbla::sim {
 namespace {
 
 constexpr uint32_t kHostMailboxDepth = 64U;  // socketcand clients' frames on their way to the bus
+// A round takes one tick per Tentacle (three, or one Protocell period at
+// most each); a bound so a board that never closes its round cannot hold
+// the run open.
+constexpr uint64_t kRoundCompletionMaxUs = 1000000U;
 
 // A board's store is its EEPROM: written in place, so it must be a file of
 // the run folder, never a link to somewhere else (it would be overwritten).
@@ -71,6 +75,10 @@ class Runner final : public BoardEvents {
   void bus_tick();
   void write_summary(const RunResult& r) const;
   NodeStats& stats(size_t bi, uint8_t node) { return stats_[bi * board::kNodesPerBoard + node]; }
+  bool round_open() const {
+    return std::any_of(boards_.begin(), boards_.end(),
+                       [](const SimBoard& b) { return b.powered && b.board->tentacle_round_open(); });
+  }
 
   const Scenario& sc_;
   std::string path_;
@@ -397,9 +405,12 @@ RunResult Runner::run() {
   const float dt = static_cast<float>(tick_us) * 1e-6f;
   for (;;) {
     clock_us_ = tick * tick_us;
-    if (clock_us_ > end_us) break;
+    // A Tentacle round opened at or before the end (its period ended within
+    // the run) completes in the next ticks, so its steps are learned and
+    // recorded (docs/simulator.md, "The end of a run").
+    if (clock_us_ > end_us && (!round_open() || clock_us_ - end_us > kRoundCompletionMaxUs)) break;
     if (opt_.stop != nullptr && opt_.stop->load()) {
-      res.interrupted = true;
+      res.interrupted = true;  // a round still open stays unrecorded: the run stops now
       break;
     }
     const float t = static_cast<float>(static_cast<double>(clock_us_) * 1e-6);
@@ -423,7 +434,7 @@ RunResult Runner::run() {
       std::this_thread::sleep_until(wall0 + std::chrono::microseconds(clock_us_));
     }
     if (opt_.progress && duration_ >= 60.0f) {
-      const int pct = static_cast<int>(100 * clock_us_ / (end_us ? end_us : 1));
+      const int pct = static_cast<int>(100 * std::min(clock_us_, end_us) / (end_us ? end_us : 1));
       if (pct / 10 != last_pct / 10) {
         std::fprintf(stderr, "\r[cbla-sim] %3d%%  t=%.0f s", pct, static_cast<double>(t));
         std::fflush(stderr);
@@ -434,6 +445,7 @@ RunResult Runner::run() {
   }
   if (opt_.progress && duration_ >= 60.0f) std::fputc('\n', stderr);
   res.simulated_s = static_cast<double>(clock_us_ > end_us ? end_us : clock_us_) * 1e-6;
+  res.last_tick_s = static_cast<double>(tick > 0 ? (tick - 1U) * tick_us : 0U) * 1e-6;
   res.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
   res.steps = step_count_;
   // A full disk shows only now, when the buffered rest is written.

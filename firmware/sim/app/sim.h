@@ -26,7 +26,8 @@ struct RunOptions {
 };
 
 struct RunResult {
-  double simulated_s = 0.0;
+  double simulated_s = 0.0;  // the duration asked for (less when interrupted)
+  double last_tick_s = 0.0;  // the last tick run: after the duration when a Tentacle round had to complete
   double wall_s = 0.0;
   uint64_t steps = 0;
   bool interrupted = false;

@@ -198,6 +198,7 @@ json summary_json(const SummaryInput& in) {
             {"seed", in.seed},
             {"policy", in.policy == cbla::Policy::kRandom ? "random" : "cbla"},
             {"duration_s", res.simulated_s},
+            {"last_tick_s", res.last_tick_s},
             {"wall_s", res.wall_s},
             {"sim_speed", res.wall_s > 0 ? res.simulated_s / res.wall_s : 0.0},
             {"interrupted", res.interrupted},

@@ -162,6 +162,9 @@ class Board {
   bool has_node(uint8_t node) const;
   // init() succeeded: the board runs its engines.
   bool ready() const { return ready_; }
+  // A Tentacle round is open: the period's means are taken, some Tentacle has
+  // not stepped yet (it does in the next ticks).
+  bool tentacle_round_open() const { return round_next_ != kNoRound; }
   const cbla::Engine* engine(uint8_t node) const;
   const BoardConfig& config() const { return cfg_; }
   const SafetyCounters& safety_counters() const { return safety_counters_; }
