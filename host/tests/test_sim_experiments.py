@@ -155,9 +155,10 @@ def test_exp2_steps_csv_matches_summary(exp2_runs):
             key = f"{row['board']}/{row['node']}"
             counts[key] = counts.get(key, 0) + 1
     assert counts == {k: v["steps"] for k, v in s["nodes"].items()}
-    # 900 s at 0.05 s and at 12.5 s per step (the first period only sets S(0)).
-    assert counts["1/protocell"] == pytest.approx(18000, abs=2)
-    assert counts["1/tentacle1"] == pytest.approx(72, abs=1)
+    # 900 s at 0.05 s and at 12.5 s per step (the first period only sets S(0)),
+    # the period ending at 900 s included (the run completes its round).
+    assert counts["1/protocell"] == 18000
+    assert [counts[f"1/tentacle{k}"] for k in (1, 2, 3)] == [72, 72, 72]
     assert (s["_dir"] / "trees" / "1_protocell.json").exists()
 
 

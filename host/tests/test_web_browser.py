@@ -167,8 +167,16 @@ def shown_tree(lv) -> dict:
         """const t = document.getElementById('tree');
         return {dump: t.dataset.dumpId, regions: [...t.querySelectorAll('g.region')].map(g => ({
             id: +g.dataset.regionId, exemplars: +g.dataset.exemplars, leaf: g.classList.contains('leaf'),
-            text: [...g.querySelectorAll('text')].map(x => x.textContent)}))}""",
+            text: [...g.querySelectorAll('text')].map(x => x.textContent),
+            // every line inside its box, whole (the text starts 6 px in)
+            fits: [...g.querySelectorAll('text')].every(
+                x => x.getComputedTextLength() + 6 <= +g.querySelector('rect').getAttribute('width'))}))}""",
     )
+
+
+def shown_close(shown: str, want: float) -> bool:
+    """4 significant digits, whole counts from 1000 on (the page's fmtCounts)."""
+    return abs(float(shown) - want) <= max(5e-4 * abs(want), 0.5 if abs(want) >= 1000 else 1e-9)
 
 
 def assert_tree_shown_equals(shown: dict, dump: dict) -> None:
@@ -179,22 +187,25 @@ def assert_tree_shown_equals(shown: dict, dump: dict) -> None:
         s = by_id[r["region_id"]]
         assert s["text"][0] == f"region {r['region_id']}"
         assert s["exemplars"] == r["exemplar_count"] and s["text"][1] == f"exemplars {r['exemplar_count']}"
-        m = re.fullmatch(r"error (\S+)\s+value (\S+)", s["text"][2])
-        assert m, s["text"][2]
-        err, val = map(float, m.groups())
-        assert math.isclose(err, r["mean_error"], rel_tol=5e-4, abs_tol=1e-9), (err, r)
-        assert math.isclose(val, r["action_value"], rel_tol=5e-4, abs_tol=1e-9), (val, r)
+        # error and value with their unit, each on its line
+        err = re.fullmatch(r"error (\S+) counts", s["text"][2])
+        val = re.fullmatch(r"value (\S+) counts", s["text"][3])
+        assert err and val, s["text"]
+        assert shown_close(err[1], r["mean_error"]), (err[1], r)
+        assert shown_close(val[1], r["action_value"]), (val[1], r)
+        assert s["fits"], s["text"]
         assert s["leaf"] == bool(r["is_leaf"])
         if r["is_leaf"]:
             want = "leaf, under-determined" if r["under_determined"] else f"leaf, {len(r['coefficients'])} coefficients"
-            assert s["text"][3] == want
+            assert s["text"][4] == want
         else:
-            # the split by its variable's name, as `cbla tree` names it
-            m = re.fullmatch(r"(\S+) ≤ (\S+)", s["text"][3])
-            assert m, s["text"][3]
-            name, cut = m.groups()
+            # the split by its variable's name, as `cbla tree` names it, the cut in its unit
+            m = re.fullmatch(r"(\S+) ≤ (\S+)( counts| %|)", s["text"][4])
+            assert m, s["text"][4]
+            name, cut, unit = m.groups()
             assert name == r["split_variable"] == dump["inputs"][r["split_dim"]]
-            assert math.isclose(float(cut), r["split_value"], rel_tol=5e-4, abs_tol=1e-9)
+            assert unit == {"led_duty": " %", "motion": ""}.get(name, " counts"), s["text"][4]
+            assert shown_close(cut, r["split_value"])
 
 
 def test_web_tree_equals_cbla_tree(live):

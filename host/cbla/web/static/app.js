@@ -47,6 +47,19 @@ function fmt(v, digits = 4) {
   const n = Number(v);
   return Number.isInteger(n) ? String(n) : String(+n.toPrecision(digits));
 }
+// Action value and mean error are in the node's raw sensor counts (docs/engine.md):
+// every one the page shows carries the unit, whole: `digits` significant digits
+// below 1000, whole counts up to 999 999, then with an exponent (never cut,
+// never an integer-looking 123000 for 123457).
+const VALUE_UNIT = "counts";
+function fmtCounts(v, digits = 3) {
+  if (v === null || v === undefined) return "–";
+  const n = Number(v), a = Math.abs(n);
+  if (a >= 1e6) return n.toExponential(digits - 1);
+  if (a >= 1000) return String(Math.round(n));
+  return String(+n.toPrecision(digits));
+}
+function withUnit(v) { return v === null || v === undefined ? "–" : `${fmtCounts(v)} ${VALUE_UNIT}`; }
 function serverNow() { return view.t + (performance.now() - view.tPerf) / 1000; }
 
 // ------------------------------------------------------------------ boards
@@ -76,16 +89,20 @@ function nodeRow(b, n) {
   root.dataset.board = b.id;
   const name = el("span", "node-name", n.name);
   const mode = el("span", "mode", n.mode);
-  const nums = el("span", "node-nums");
-  const numAction = el("span", "num-m", "M –"), numValue = el("span", "num-av", "–"), numError = el("span", "num-me", "–");
+  // The current action beside the mode; action value and mean error on their
+  // own line under them, each kept whole (the line wraps between them, never
+  // inside a number).
+  const numAction = el("span", "num-m", "M –");
   numAction.title = n.index > 0 ? "current action M: the Tentacle's motion" : "current action M: LED duty (%)";
-  numValue.title = "action value";
-  numError.title = "mean error";
-  nums.append(numAction, numValue, numError);
+  const nums = el("span", "node-nums");
+  const numValue = el("span", "num-av", "value –"), numError = el("span", "num-me", "error –");
+  numValue.title = `action value (${VALUE_UNIT})`;
+  numError.title = `mean error (${VALUE_UNIT})`;
+  nums.append(numValue, numError);
   const chart = svg("svg", { class: "chart", viewBox: `0 0 ${CHART_W} ${CHART_H}`, preserveAspectRatio: "none" });
   const scale = el("div", "chart-scale", "");
   scale.title = "range of each line over the chart's window (each line has its own scale); time runs left to right";
-  root.append(name, mode, nums, chart, scale);
+  root.append(name, mode, numAction, nums, chart, scale);
   root.addEventListener("click", () => selectNode(b.id, n.index, n.name));
   r = { root, mode, nums, numAction, numValue, numError, chart, scale, points: [], name: n.name, dirty: true };
   b.nodes.set(n.index, r);
@@ -136,8 +153,8 @@ function applyBoard(msg) {
     r.mode.className = "mode " + n.mode;
     r.root.dataset.mode = n.mode;
     r.numAction.textContent = actionText(n);
-    r.numValue.textContent = fmt(n.action_value, 3);
-    r.numError.textContent = fmt(n.mean_error, 3);
+    r.numValue.textContent = `value ${withUnit(n.action_value)}`;
+    r.numError.textContent = `error ${withUnit(n.mean_error)}`;
     r.nums.title = `step ${n.step ?? "–"}, region ${n.region ?? "–"} of ${n.region_count ?? "–"}`;
     if (n.points.length) {
       view.firstPointT = Math.min(view.firstPointT ?? Infinity, n.points[0][0]);
@@ -203,7 +220,7 @@ function drawChart(r, now) {
     const vals = r.points.filter((p) => p[col] !== null);
     if (!vals.length) continue;
     let lo = Math.min(...vals.map((p) => p[col])), hi = Math.max(...vals.map((p) => p[col]));
-    scales.push(`${name} ${fmt(lo, 2)}…${fmt(hi, 2)}`);
+    scales.push(`${name} ${fmtCounts(lo)}…${fmtCounts(hi)} ${VALUE_UNIT}`);
     if (hi - lo < 1e-12) { lo -= 1; hi += 1; }
     const y = (v) => CHART_H - 2 - ((v - lo) / (hi - lo)) * (CHART_H - 4);
     if (vals.length < FEW_POINTS) {
@@ -220,7 +237,9 @@ function drawChart(r, now) {
     parts.push(svg("polyline", { class: cls, points: pts.join(" ") }));
   }
   // The scales: each line's own range (min…max over the window) and the time span.
-  r.scale.textContent = `${scales.join(" · ") || "no steps yet"} · last ${Math.round(span)} s`;
+  // Each range is one unbreakable piece; a narrow card wraps between them.
+  const pieces = [...(scales.length ? scales : ["no steps yet"]), `last ${Math.round(span)} s`];
+  r.scale.replaceChildren(...pieces.flatMap((p, i) => [...(i ? [" · "] : []), el("span", "range", p)]));
   for (const e of view.entries) {
     if (e < t0) continue;
     parts.push(svg("line", { class: "entry-marker", x1: x(e), x2: x(e), y1: 0, y2: CHART_H, "data-t": e }));
@@ -372,6 +391,15 @@ function leafText(r, names) {
     `leaf, ${(r.coefficients || []).length} coefficients`;
 }
 
+// The split by its variable and the cut in the variable's unit: sensors in
+// ADC counts, the LED's duty in %, a Tentacle's motion an index (0 rest .. 3 centre).
+function splitText(name, r) {
+  const cut = fmtCounts(r.split_value ?? 0, 4);
+  if (name === undefined) return `SM[${r.split_dim ?? 0}] ≤ ${cut}`;
+  const unit = name === "led_duty" ? " %" : name === "motion" ? "" : ` ${VALUE_UNIT}`;
+  return `${name} ≤ ${cut}${unit}`;
+}
+
 function showTree(dump) {
   const key = `${dump.board}/${dump.node}`;
   view.shownDump = `${key}#${dump.dump_id}`;
@@ -381,7 +409,9 @@ function showTree(dump) {
   t.dataset.dumpId = dump.dump_id;
   t.dataset.board = dump.board;
   t.dataset.node = dump.node;
-  const NONE = 255, W = 150, H = 58, GX = 10, GY = 34;
+  // A box holds its longest line whole at 10.5 px monospace (6.3 px a
+  // character): "ambient_light ≤ 294.5 counts", "value -0.0001235 counts".
+  const NONE = 255, W = 190, H = 70, GX = 10, GY = 34;
   const names = smNames(dump.node, dump.regions);
   const byId = new Map(dump.regions.map((r) => [r.region_id ?? 0, r]));
   const root = dump.regions.find((r) => (r.parent ?? NONE) === NONE) || dump.regions[0];
@@ -416,9 +446,9 @@ function showTree(dump) {
     const lines = [
       [`region ${r.region_id ?? 0}`, "rid"],
       [`exemplars ${r.exemplar_count ?? 0}`, "exemplars"],
-      [`error ${fmt(r.mean_error ?? 0)}  value ${fmt(r.action_value ?? 0)}`, "ev"],
-      [r.is_leaf ? leafText(r, names) : `${names[r.split_dim ?? 0] ?? "SM[" + (r.split_dim ?? 0) + "]"} ≤ ` +
-        `${fmt(r.split_value ?? 0)}`, "split"],
+      [`error ${fmtCounts(r.mean_error ?? 0, 4)} ${VALUE_UNIT}`, "error"],
+      [`value ${fmtCounts(r.action_value ?? 0, 4)} ${VALUE_UNIT}`, "value"],
+      [r.is_leaf ? leafText(r, names) : splitText(names[r.split_dim ?? 0], r), "split"],
     ];
     lines.forEach(([text, cls], i) => {
       const tx = svg("text", { x: 6, y: 13 + i * 12.5, class: cls });
