@@ -58,16 +58,37 @@ def write_recording(path: Path) -> dict[tuple[int, int], tuple[float, float]]:
             t = 1.0 + tick * 0.5
             for b in BOARDS:
                 if tick % 2 == 0:
-                    put(t, pb.Heartbeat(uptime_s=LONGEST_COUNTER["uptime_s"] + tick // 2, engine_mode=[2, 2, 2, 2],
-                                        config_version=3, max_step_time_us=LONGEST_COUNTER["max_step_time_us"],
-                                        ir_shares_missed=LONGEST_COUNTER["ir_shares_missed"],
-                                        step_overruns=LONGEST_COUNTER["step_overruns"]), b, "hb")
+                    put(
+                        t,
+                        pb.Heartbeat(
+                            uptime_s=LONGEST_COUNTER["uptime_s"] + tick // 2,
+                            engine_mode=[2, 2, 2, 2],
+                            config_version=3,
+                            max_step_time_us=LONGEST_COUNTER["max_step_time_us"],
+                            ir_shares_missed=LONGEST_COUNTER["ir_shares_missed"],
+                            step_overruns=LONGEST_COUNTER["step_overruns"],
+                        ),
+                        b,
+                        "hb",
+                    )
                 for node in range(4):
                     value, error = PAIRS[(tick + node) % len(PAIRS)]
                     m = [100.0] if node == 0 else [3.0]  # LED 100 %, centre: the longest actions
-                    put(t + 0.01 * node, pb.StepTelemetry(node=node, step=step, t_ms=int(t * 1000), m=m,
-                                                          action_value=value, mean_error=error,
-                                                          region=12, region_count=31), b, "st")
+                    put(
+                        t + 0.01 * node,
+                        pb.StepTelemetry(
+                            node=node,
+                            step=step,
+                            t_ms=int(t * 1000),
+                            m=m,
+                            action_value=value,
+                            mean_error=error,
+                            region=12,
+                            region_count=31,
+                        ),
+                        b,
+                        "st",
+                    )
                     last[(b, node)] = (value, error)
             step += 1
         w.stop()
