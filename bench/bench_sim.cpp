@@ -25,7 +25,7 @@ int main() {
 
     cbla::sim::Scenario row = cbla::sim::load_scenario(root + "/scenarios/row4.json");
     row.name = "row8_1h";
-    row.duration_s = 3600.0f;
+    row.duration_s = 3600.0;
     row.tree_every_s = 600.0f;
     row.boards.clear();
     for (int i = 0; i < 8; ++i) {

@@ -68,10 +68,10 @@ def test_a_run_ending_in_a_tentacle_round_completes_and_records_it(tmp_path, lon
 
 
 def test_a_run_ending_before_the_boundary_opens_no_round(tmp_path, longer):
-    rows, summary, _ = run(tmp_path / "run", "--duration", "899.995")  # the last tick: 899.99 s
+    rows, summary, _ = run(tmp_path / "run", "--duration", "899.99")
     ref_rows, _, _ = longer
     assert [sum(r["node"] == n for r in rows) for n in TENTACLES] == [71, 71, 71]
-    assert rows == [r for r in ref_rows if float(r["t"]) <= 899.995]
+    assert rows == [r for r in ref_rows if float(r["t"]) <= 899.99]
     assert_summary_counts_the_records(rows, summary)
     assert summary["last_tick_s"] == pytest.approx(899.99)
 

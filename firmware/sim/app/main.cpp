@@ -124,7 +124,7 @@ int main(int argc, char** argv) {
       const char* v = value("--duration");
       double d;
       if (!v || !parse_number(v, 0.1, 7 * 24 * 3600.0, &d)) return usage("--duration needs seconds in [0.1, 604800]");
-      opt.duration_s = static_cast<float>(d);
+      opt.duration_s = d;
     } else if (a == "--realtime") {
       opt.realtime = true;
     } else if (a == "--quiet") {

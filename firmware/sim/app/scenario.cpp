@@ -223,7 +223,7 @@ Scenario parse_scenario(const std::string& text, const std::string& origin) {
     s.description = j["description"].get<std::string>();
   }
   if (!j.contains("duration_s")) fail(w + ".duration_s", "missing");
-  s.duration_s = numf(j["duration_s"], w + ".duration_s", 0.1, 7 * 24 * 3600.0);
+  s.duration_s = num(j["duration_s"], w + ".duration_s", 0.1, 7 * 24 * 3600.0);
   if (j.contains("seed")) s.seed = integer(j["seed"], w + ".seed", 0, 4294967295.0);
   if (j.contains("tick_s")) s.tick_s = numf(j["tick_s"], w + ".tick_s", 0.001, 0.05);
   if (j.contains("tree_snapshot_every_s"))

@@ -51,7 +51,7 @@ struct LightEvent {
 struct Scenario {
   std::string name;
   std::string description;
-  float duration_s = 60.0f;
+  double duration_s = 60.0;  // double: a week of 10 ms ticks, each exact
   uint64_t seed = 1;
   float tick_s = 0.01f;
   float tree_every_s = 0.0f;  // 0: only at the end

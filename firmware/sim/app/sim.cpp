@@ -84,7 +84,7 @@ class Runner final : public BoardEvents {
   std::string path_;
   RunOptions opt_;
   uint64_t seed_ = 1;
-  float duration_ = 0.0f;
+  double duration_ = 0.0;
   uint64_t clock_us_ = 0;
   physics::Occupants room_;
   std::vector<SimBoard> boards_;
@@ -395,7 +395,7 @@ RunResult Runner::run() {
   if (with_bus) setup_bus();
   if (opt_.write_steps) steps_ = std::make_unique<StepsWriter>(opt_.out_dir + "/steps.csv", opt_.steps_every);
   const uint64_t tick_us = static_cast<uint64_t>(std::lround(sc_.tick_s * 1e6));
-  const uint64_t end_us = static_cast<uint64_t>(std::llround(static_cast<double>(duration_) * 1e6));
+  const uint64_t end_us = static_cast<uint64_t>(std::llround(duration_ * 1e6));
   const uint64_t tree_us = sc_.tree_every_s > 0 ? static_cast<uint64_t>(sc_.tree_every_s * 1e6) : 0;
   uint64_t next_tree = tree_us;
   const auto wall0 = std::chrono::steady_clock::now();
@@ -433,7 +433,7 @@ RunResult Runner::run() {
     if (opt_.realtime) {
       std::this_thread::sleep_until(wall0 + std::chrono::microseconds(clock_us_));
     }
-    if (opt_.progress && duration_ >= 60.0f) {
+    if (opt_.progress && duration_ >= 60.0) {
       const int pct = static_cast<int>(100 * std::min(clock_us_, end_us) / (end_us ? end_us : 1));
       if (pct / 10 != last_pct / 10) {
         std::fprintf(stderr, "\r[cbla-sim] %3d%%  t=%.0f s", pct, static_cast<double>(t));
@@ -443,7 +443,7 @@ RunResult Runner::run() {
     }
     ++tick;
   }
-  if (opt_.progress && duration_ >= 60.0f) std::fputc('\n', stderr);
+  if (opt_.progress && duration_ >= 60.0) std::fputc('\n', stderr);
   res.simulated_s = static_cast<double>(clock_us_ > end_us ? end_us : clock_us_) * 1e-6;
   res.last_tick_s = static_cast<double>(tick > 0 ? (tick - 1U) * tick_us : 0U) * 1e-6;
   res.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();

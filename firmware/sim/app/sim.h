@@ -15,7 +15,7 @@ struct RunOptions {
   bool seed_given = false;
   cbla::Policy policy = cbla::Policy::kCbla;
   int virtual_inputs = -1;   // -1: the scenario's; 0 off, 1 on (paired experiments)
-  float duration_s = -1.0f;  // < 0: the scenario's
+  double duration_s = -1.0;  // < 0: the scenario's
   bool realtime = false;
   std::string socketcand;  // "HOST:PORT" or empty
   bool progress = true;
