@@ -15,7 +15,7 @@ struct RunOptions {
   bool seed_given = false;
   cbla::Policy policy = cbla::Policy::kCbla;
   int virtual_inputs = -1;   // -1: the scenario's; 0 off, 1 on (paired experiments)
-  float duration_s = -1.0f;  // < 0: the scenario's
+  double duration_s = -1.0;  // < 0: the scenario's
   bool realtime = false;
   std::string socketcand;  // "HOST:PORT" or empty
   bool progress = true;
@@ -26,7 +26,8 @@ struct RunOptions {
 };
 
 struct RunResult {
-  double simulated_s = 0.0;
+  double simulated_s = 0.0;  // the duration asked for (less when interrupted)
+  double last_tick_s = 0.0;  // the last tick run: after the duration when a Tentacle round had to complete
   double wall_s = 0.0;
   uint64_t steps = 0;
   bool interrupted = false;
