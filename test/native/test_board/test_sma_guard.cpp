@@ -46,7 +46,7 @@ class ReferenceGuard {
       }
       return on_;
     }
-    if (ever_off_ && now_us - off_since_us_ < s_to_us(lim.sma_min_cooldown_s)) {
+    if (ever_off_ && (now_us < off_since_us_ || now_us - off_since_us_ < s_to_us(lim.sma_min_cooldown_s))) {
       ++c->sma_cooldown_clips;
       blocked_ = true;
       return false;
@@ -225,6 +225,25 @@ TEST(SmaGuard, AClockThatRunsBackwardsWhileOnCutsTheActivation) {
   EXPECT_TRUE(g.update(true, 9000000, lim, &c));
   EXPECT_FALSE(g.update(true, 7000000, lim, &c));
   EXPECT_EQ(c.sma_on_time_clips, 1U);
+}
+
+// A clock that runs backwards after a switch-off keeps the wire cooling:
+// the time it has been off is unknown, so the cool-down starts again from the
+// switch-off's time once the clock passes it. (Unsigned subtraction once let
+// it wrap to a huge off time and pass.)
+TEST(SmaGuard, AClockThatRunsBackwardsAfterASwitchOffKeepsTheWireCooling) {
+  const board::SafetyLimits lim;  // 8 s cool-down
+  board::SafetyCounters c;
+  board::SmaGuard g;
+  EXPECT_FALSE(g.update(false, 0, lim, &c));
+  EXPECT_TRUE(g.update(true, 8000000, lim, &c));
+  EXPECT_FALSE(g.update(false, 9000000, lim, &c));  // switched off at 9 s
+  EXPECT_FALSE(g.update(true, 7000000, lim, &c));   // the clock ran back 2 s
+  EXPECT_EQ(c.sma_cooldown_clips, 1U);
+  EXPECT_FALSE(g.update(false, 7000000, lim, &c));
+  EXPECT_FALSE(g.update(true, 16999999, lim, &c));  // 8 s after the switch-off, less 1 µs
+  EXPECT_FALSE(g.update(false, 16999999, lim, &c));
+  EXPECT_TRUE(g.update(true, 17000000, lim, &c));
 }
 
 // A new duty window keeps every on-time counted so far: changing the limits

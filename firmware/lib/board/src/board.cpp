@@ -72,6 +72,11 @@ bool Board::init(Hal* hal, BoardSink* sink, const BoardConfig& config, const cha
   protocell_started_ = tentacle_started_ = false;
   round_next_ = kNoRound;
   period_start_us_ = period_end_us_ = now;
+  // Every boot starts new SMA guards: nothing of the previous run's wire
+  // history is known, so each wire waits a full cool-down (safety.h).
+  for (auto& tentacle_guards : guards_) {
+    for (SmaGuard& g : tentacle_guards) g = SmaGuard{};
+  }
   for (RemoteIr& r : remote_) r = RemoteIr{};
   for (RemoteActivity& r : remote_activity_) r = RemoteActivity{};
   led_sum_ = 0.0f;

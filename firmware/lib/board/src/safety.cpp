@@ -141,9 +141,9 @@ bool SmaGuard::update(bool requested, uint64_t now_us, const SmaLimitsUs& lim, S
     }
     return on_;
   }
-  // Off and asked to switch on. (A time before the switch-off wraps to a huge
-  // off time and passes: as it always did; docs/firmware.md, "SMA guard".)
-  if (ever_off_ && now_us - off_since_us_ < lim.cooldown_us) {
+  // Off and asked to switch on. A time before the switch-off (a clock that
+  // ran backwards) counts as still cooling: the off time is unknown.
+  if (ever_off_ && (now_us < off_since_us_ || now_us - off_since_us_ < lim.cooldown_us)) {
     if (c != nullptr) ++c->sma_cooldown_clips;
     blocked_ = true;
     return false;
