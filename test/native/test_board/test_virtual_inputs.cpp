@@ -11,6 +11,13 @@
 
 namespace {
 
+// A Tentacle's actuator output as the activity values take it: its wires
+// driven, in their range (rest none, left or right one of two, centre both).
+float wires_driven(float motion) {
+  const int m = static_cast<int>(motion);
+  return m == 0 ? 0.0f : (m == 3 ? 1.0f : 0.5f);
+}
+
 // Scripted hardware: constant sensors; the LED's duty as each Tentacle
 // sample of the period saw it (read_accel of Tentacle 0 is called by the
 // board's Tentacle sampling only).
@@ -141,7 +148,7 @@ TEST(VirtualInputs, ClusterActivityIsTheOtherNodesMeanActionInItsRange) {
     float others = led_sum / static_cast<float>(n);
     for (const Steps::Step& o : sink.steps) {
       if (o.ev.kind == board::NodeKind::kTentacle && o.ev.node != s.ev.node && o.ev.t_select_us == t0)
-        others += o.ev.applied_m / 3.0f;
+        others += wires_driven(o.ev.applied_m);
     }
     const float expected = others / 3.0f * 4095.0f;
     EXPECT_NEAR(s.rec.s_next[4], expected, 0.05f) << "node " << int(s.ev.node) << " at " << t1;
@@ -166,7 +173,7 @@ TEST(VirtualInputs, BoardActivityIsTheMeanOfItsNodesActions) {
   for (const Steps::Step& s : sink.steps) {
     if (s.ev.kind == board::NodeKind::kTentacle && s.ev.t_us == 37500000U) {
       EXPECT_EQ(s.ev.t_select_us, 25000000U);
-      sum += s.ev.applied_m / 3.0f;
+      sum += wires_driven(s.ev.applied_m);
       ++seen;
     }
   }

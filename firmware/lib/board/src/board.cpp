@@ -17,6 +17,14 @@ bool wire_used(uint8_t motion, uint8_t wire) {
   if (motion == 3U) return true;
   return (wire == 0U && motion == 1U) || (wire == 1U && motion == 2U);
 }
+// A Tentacle's actuator output in its range, for the activity values: the
+// share of its two wires a motion drives (rest 0, left or right 0.5, centre
+// 1; the paper's "sum of all actuator outputs"). The motion's index is a
+// name, not a magnitude: right is not twice left.
+float wires_driven(uint8_t motion) {
+  const uint8_t n = static_cast<uint8_t>((wire_used(motion, 0U) ? 1U : 0U) + (wire_used(motion, 1U) ? 1U : 0U));
+  return static_cast<float>(n) * 0.5f;
+}
 }  // namespace
 
 const char* BoardConfig::validate() const {
@@ -191,7 +199,7 @@ uint8_t Board::activity() const {
     ++n;
   }
   for (uint8_t k = 0U; k < cfg_.tentacles && k < kTentacles; ++k) {
-    sum += static_cast<float>(motion_[k]) / tentacle_nodes_[k].spec().m[0].hi;
+    sum += wires_driven(motion_[k]);
     ++n;
   }
   if (n == 0U) return 0U;
@@ -230,7 +238,7 @@ float Board::cluster_activity(uint8_t tentacle) const {
   }
   for (uint8_t j = 0U; j < cfg_.tentacles && j < kTentacles; ++j) {
     if (j == tentacle) continue;
-    sum += static_cast<float>(motion_[j]) / tentacle_nodes_[j].spec().m[0].hi;
+    sum += wires_driven(motion_[j]);
     ++n;
   }
   return n == 0U ? 0.0f : sum / static_cast<float>(n);
