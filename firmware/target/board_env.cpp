@@ -91,21 +91,27 @@ class DigestSink final : public board::BoardSink {
   void on_ir_sample(uint16_t, uint64_t) override {}
 };
 
-// The neighbour's IR share as it arrives on the wire: one frame, encoded
-// with the real bus layer, so the image runs the receive path too.
-bool ir_share_frame(uint8_t source, uint16_t value, uint8_t seq, bus::CanFrame* f) {
-  cbla_IrShare msg = cbla_IrShare_init_zero;
-  msg.value = value;
-  msg.seq = seq;
+// A neighbour's single-frame message as it arrives on the wire, encoded with
+// the real bus layer, so the image runs the receive path too.
+template <typename Message>
+bool neighbour_frame(bus::Kind kind, const Message& msg, uint8_t source, uint8_t seq, bus::CanFrame* f) {
   size_t len = 0U;
   bus::CanId id;
-  id.priority = bus::default_priority(bus::Kind::kIrShare);
-  id.kind = bus::Kind::kIrShare;
+  id.priority = bus::default_priority(kind);
+  id.kind = kind;
   id.source = source;
   if (!bus::encode(msg, f->data, bus::kMaxFrameData - 1U, &len) || !bus::make_id(id, &f->id)) return false;
   f->data[len] = bus::make_tail(true, true, true, static_cast<uint8_t>(seq & 0x1FU));
   f->len = static_cast<uint8_t>(len + 1U);
   return true;
+}
+
+// The neighbour's IR share.
+bool ir_share_frame(uint8_t source, uint16_t value, uint8_t seq, bus::CanFrame* f) {
+  cbla_IrShare msg = cbla_IrShare_init_zero;
+  msg.value = value;
+  msg.seq = seq;
+  return neighbour_frame(bus::Kind::kIrShare, msg, source, seq, f);
 }
 
 // The neighbour's ActivityShare (virtual inputs, once a second), with a
@@ -114,15 +120,7 @@ bool activity_share_frame(uint8_t source, uint8_t value, uint8_t seq, bus::CanFr
   cbla_ActivityShare msg = cbla_ActivityShare_init_zero;
   msg.value = value;
   msg.seq = seq;
-  size_t len = 0U;
-  bus::CanId id;
-  id.priority = bus::default_priority(bus::Kind::kActivityShare);
-  id.kind = bus::Kind::kActivityShare;
-  id.source = source;
-  if (!bus::encode(msg, f->data, bus::kMaxFrameData - 1U, &len) || !bus::make_id(id, &f->id)) return false;
-  f->data[len] = bus::make_tail(true, true, true, static_cast<uint8_t>(seq & 0x1FU));
-  f->len = static_cast<uint8_t>(len + 1U);
-  return true;
+  return neighbour_frame(bus::Kind::kActivityShare, msg, source, seq, f);
 }
 bool neighbour_shares_activity = false;
 

@@ -187,6 +187,18 @@ class Rig {
 
   // Sends a frame from the "other" port (another board, or a forged echo).
   void inject(const bus::CanFrame& f) { ASSERT_TRUE(bus_->send(other_port, f)); }
+  // Sends a one-frame broadcast as board `source` would, from the other port.
+  template <typename Message>
+  void inject_from(uint8_t source, const Message& msg) {
+    bus::CanFrame storage[4];
+    bus::TxQueue q;
+    ASSERT_TRUE(q.init(storage, 4));
+    bus::Sender sender;
+    ASSERT_TRUE(sender.init(&q, source));
+    ASSERT_TRUE(bus::send(sender, 0U, msg));
+    ASSERT_EQ(q.size(), 1U);
+    inject(*q.peek());
+  }
 
   boardlink::ConfigStore* store_;
   uint8_t tentacles_;
@@ -814,28 +826,17 @@ TEST(BoardLink, RemoteIrReachesTheBoardAndOwnEchoesAreIgnored) {
   Rig rig(&store);
   rig.run(200000);
   // An IrShare from neighbour board 9.
-  bus::CanFrame storage[4];
-  bus::TxQueue q;
-  ASSERT_TRUE(q.init(storage, 4));
-  bus::Sender other;
-  ASSERT_TRUE(other.init(&q, 9U));
   cbla_IrShare ir = cbla_IrShare_init_zero;
   ir.value = 3000;
-  ASSERT_TRUE(bus::send(other, 0U, ir));
-  rig.inject(*q.peek());
-  q.pop();
+  rig.inject_from(9U, ir);
   rig.run(20000, false);
   bool stale = true;
   EXPECT_FLOAT_EQ(rig.board->neighbours_ir(rig.hal->t_us, 100.0f, &stale), 3000.0f);
   EXPECT_FALSE(stale);
   EXPECT_EQ(rig.link->counters().remote_ir, 1U);
   // A frame carrying our own source id (self-reception): dropped before the board.
-  bus::Sender echo;
-  ASSERT_TRUE(echo.init(&q, kBoardId));
   ir.value = 10;
-  ASSERT_TRUE(bus::send(echo, 0U, ir));
-  rig.inject(*q.peek());
-  q.pop();
+  rig.inject_from(kBoardId, ir);
   const uint32_t ignored0 = rig.board->counters().remote_ir_ignored;
   rig.run(20000, false);
   EXPECT_EQ(rig.link->counters().own_echoes, 1U);
@@ -869,16 +870,9 @@ TEST(BoardLink, NeighboursActivityReachesTheBoardAndAgesOut) {
   MemoryConfigStore store;
   Rig rig(&store, board::kTentacles, false, true);
   rig.run(200000);
-  bus::CanFrame storage[4];
-  bus::TxQueue q;
-  ASSERT_TRUE(q.init(storage, 4));
-  bus::Sender other;
-  ASSERT_TRUE(other.init(&q, 9U));
   cbla_ActivityShare a = cbla_ActivityShare_init_zero;
   a.value = 77;
-  ASSERT_TRUE(bus::send(other, 0U, a));
-  rig.inject(*q.peek());
-  q.pop();
+  rig.inject_from(9U, a);
   rig.run(20000, false);
   bool stale = true;
   EXPECT_FLOAT_EQ(rig.board->neighbours_activity(rig.hal->t_us, &stale), 77.0f);
@@ -1069,16 +1063,9 @@ TEST(BoardLinkInstallation, AnIdChangeNeedsTheTokenAndIsNeverBroadcastNorToAnIdI
   EXPECT_EQ(rig.link->node_id(), kBoardId);  // it still answers as itself until it restarts
 
   // An id heard on the bus (board 9's IrShare) is refused at once.
-  bus::CanFrame storage[4];
-  bus::TxQueue q;
-  ASSERT_TRUE(q.init(storage, 4));
-  bus::Sender nine;
-  ASSERT_TRUE(nine.init(&q, 9U));
   cbla_IrShare ir = cbla_IrShare_init_zero;
   ir.value = 100;
-  ASSERT_TRUE(bus::send(nine, 0U, ir));
-  rig.inject(*q.peek());
-  q.pop();
+  rig.inject_from(9U, ir);
   rig.run(20000);
   r = send_installation(rig, installation(9U, {}));
   EXPECT_EQ(r.reason, cbla_ReasonCode_REASON_ID_IN_USE);
