@@ -7,7 +7,9 @@ import contextlib
 import csv
 import json
 import math
+import os
 import signal
+import sqlite3
 import sys
 import time
 from pathlib import Path
@@ -20,7 +22,14 @@ from rich.live import Live
 from rich.text import Text
 
 from cbla.errors import BusLost, CblaError, OutputFileError, RecordingError, TruncatedRecording, UsageError
-from cbla.outputs import check_distinct, check_writable_name, make_parent, open_output, replaced_atomically
+from cbla.outputs import (
+    check_distinct,
+    check_writable_name,
+    make_parent,
+    open_output,
+    open_sqlite,
+    replaced_atomically,
+)
 from cbla.records import Decoder, mode_name
 from cbla.transport import bus_alive, open_bus
 
@@ -52,12 +61,90 @@ def dump_record(rec: dict) -> str:
 
 
 # python-can writers that take an open file (opened here, see cbla.outputs),
-# and whether in binary mode; the others (.db: sqlite, .mf4) open the name.
+# and whether in binary mode; .db is SqliteLogWriter's (below), .mf4 opens the name.
 TEXT_WRITERS = (".asc", ".log", ".csv", ".trc", ".txt")
 BINARY_WRITERS = (".blf",)
 # `cbla log` flushes every file this often, so that a `kill -9` loses at
 # most about this much (docs/host.md, "What a kill -9 keeps").
 FLUSH_INTERVAL_S = 0.5
+
+
+class SqliteLogWriter(can.io.generic.SizedMessageWriter):
+    """A .db recording in python-can's own schema (the table `messages`:
+    ts, arbitration_id, extended, remote, error, dlc, data; can.SqliteReader
+    and `cbla decode` read it), on a connection cbla.outputs.open_sqlite
+    opened: never through a link planted at the name, not even one put
+    there while the file is being opened (python-can's SqliteWriter opens
+    the name in its own thread, where nothing can check what it opened).
+    An existing database gets its frames appended, as python-can's does.
+
+    Frames are buffered and committed every FLUSH_INTERVAL_S (flush(), also
+    once that long has passed when a frame comes), 500 frames, and at
+    stop(); one transaction a commit, in the caller's thread."""
+
+    MAX_BUFFERED = 500
+    TABLE = "messages"
+
+    def __init__(self, file, **kwargs: Any) -> None:
+        self.path = Path(file)
+        conn, self._fd = open_sqlite(self.path)
+        self._conn: sqlite3.Connection | None = conn
+        self._buffer: list[tuple] = []
+        self._last_commit = time.monotonic()
+        try:
+            with self._conn:
+                self._conn.execute(
+                    f"CREATE TABLE IF NOT EXISTS {self.TABLE} (ts REAL, arbitration_id INTEGER, extended INTEGER, "
+                    "remote INTEGER, error INTEGER, dlc INTEGER, data BLOB)"
+                )
+        except sqlite3.Error as e:  # an existing file that is not a database
+            self._close()
+            raise OutputFileError(f"cannot create {self.path}: {e}") from None
+
+    def on_message_received(self, msg: can.Message) -> None:
+        self._buffer.append(
+            (
+                msg.timestamp,
+                msg.arbitration_id,
+                msg.is_extended_id,
+                msg.is_remote_frame,
+                msg.is_error_frame,
+                msg.dlc,
+                bytes(msg.data),
+            )
+        )
+        if len(self._buffer) >= self.MAX_BUFFERED or time.monotonic() - self._last_commit >= FLUSH_INTERVAL_S:
+            self.flush()
+
+    def flush(self) -> None:
+        """The buffered frames committed now; OutputFileError when they cannot be."""
+        self._last_commit = time.monotonic()
+        if not self._buffer or self._conn is None:
+            return
+        try:
+            with self._conn:
+                self._conn.executemany(f"INSERT INTO {self.TABLE} VALUES (?, ?, ?, ?, ?, ?, ?)", self._buffer)
+        except sqlite3.Error as e:  # a full disk, a removed folder
+            raise OutputFileError(f"cannot write {self.path}: {e}") from None
+        self._buffer.clear()
+
+    def file_size(self) -> int:
+        return os.fstat(self._fd).st_size if self._fd >= 0 else 0
+
+    def _close(self) -> None:
+        # The connection first: closing the other descriptor drops SQLite's locks (cbla.outputs.open_sqlite).
+        if self._conn is not None:
+            self._conn.close()
+            self._conn = None
+        if self._fd >= 0:
+            os.close(self._fd)
+            self._fd = -1
+
+    def stop(self) -> None:
+        try:
+            self.flush()
+        finally:
+            self._close()
 
 
 def open_writer(path, **kwargs) -> can.io.generic.MessageWriter:
@@ -73,13 +160,11 @@ def open_writer(path, **kwargs) -> can.io.generic.MessageWriter:
         except BaseException:
             f.close()
             raise
+    if suffix == ".db":
+        return SqliteLogWriter(path, **kwargs)
     make_parent(path)
     check_writable_name(path)
-    writer = can.Logger(str(path), **kwargs)
-    if isinstance(writer, can.SqliteWriter):
-        # Commit at least this often (python-can's default is 5 s).
-        writer.MAX_TIME_BETWEEN_WRITES = FLUSH_INTERVAL_S
-    return writer
+    return can.Logger(str(path), **kwargs)
 
 
 class SafeSizedRotatingLogger(SizedRotatingLogger):
@@ -131,8 +216,8 @@ def flush_writer(writer) -> None:
     killed `cbla log` keeps it. A BLF file keeps frames in a compressed
     container written when it is full; it is written here, and the header
     (object count, size) brought up to date, so the file reads whole up to
-    this point. .db commits on its own (MAX_TIME_BETWEEN_WRITES); .mf4
-    cannot: python-can's MF4 writer writes the file only at stop()."""
+    this point. .db commits what it holds; .mf4 cannot: python-can's MF4
+    writer writes the file only at stop()."""
     if isinstance(writer, can.io.logger.BaseRotatingLogger):
         writer = writer.writer
     if isinstance(writer, can.BLFWriter) and hasattr(writer, "_flush") and hasattr(writer, "_write_header"):
@@ -148,6 +233,9 @@ def flush_writer(writer) -> None:
         blf.seek(0)
         writer._write_header(end)
         blf.seek(end)
+    if isinstance(writer, SqliteLogWriter):
+        writer.flush()
+        return
     f = getattr(writer, "file", None)
     if f is not None and not f.closed:
         f.flush()

@@ -6,13 +6,18 @@ mistake or by someone else's design:
 - two outputs that are one file are refused (`cbla log -o x.log --jsonl x.log`);
 - a name that is a symbolic link is never written through (O_NOFOLLOW), and
   a regular file with other hard links is not truncated: a link planted in
-  an output folder cannot make the host overwrite its target.
+  an output folder cannot make the host overwrite its target;
+- SQLite opens its database by name, so the file is opened here first
+  (O_NOFOLLOW, checked on the open descriptor) and the connection is kept
+  only if SQLite opened that very file (open_sqlite): a link put in its
+  place between the check and SQLite's open is refused, not followed.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import sqlite3
 import stat
 import tempfile
 from collections.abc import Iterator, Sequence
@@ -60,8 +65,9 @@ def _refuse_links(path: Path, st: os.stat_result) -> None:
 
 
 def check_writable_name(path: Path) -> None:
-    """For writers that open the file themselves (sqlite): refuse a symbolic
-    link or a multiply linked file at `path` now."""
+    """Refuse a symbolic link or a multiply linked file at `path` now: a
+    courtesy check only, the name can change right after (open_output and
+    open_sqlite check the file they opened)."""
     try:
         st = os.lstat(path)
     except FileNotFoundError:
@@ -78,12 +84,12 @@ def make_parent(path: Path) -> None:
         raise OutputFileError(f"cannot create {path}: {e.strerror or e}") from None
 
 
-def open_output(path: Path, binary: bool = False) -> IO:
-    """`path` opened for writing from its start, never through a symbolic
-    link and never truncating a file that has other hard links; OutputFileError
-    (exit 7) with the reason when it cannot be."""
+def _open_nofollow(path: Path, flags: int) -> tuple[int, os.stat_result]:
+    """`path` opened with `flags`, never through a symbolic link, and checked
+    on the open descriptor: one name of a regular file (or a character
+    device, a pipe); the descriptor and its fstat."""
     make_parent(path)
-    flags = os.O_WRONLY | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+    flags |= os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
     try:
         fd = os.open(path, flags, 0o644)
     except OSError as e:
@@ -95,6 +101,18 @@ def open_output(path: Path, binary: bool = False) -> IO:
         _refuse_links(path, st)
         if not stat.S_ISREG(st.st_mode) and not stat.S_ISCHR(st.st_mode) and not stat.S_ISFIFO(st.st_mode):
             raise OutputFileError(f"cannot create {path}: not a regular file")
+    except BaseException:
+        os.close(fd)
+        raise
+    return fd, st
+
+
+def open_output(path: Path, binary: bool = False) -> IO:
+    """`path` opened for writing from its start, never through a symbolic
+    link and never truncating a file that has other hard links; OutputFileError
+    (exit 7) with the reason when it cannot be."""
+    fd, st = _open_nofollow(path, os.O_WRONLY)
+    try:
         if stat.S_ISREG(st.st_mode):
             os.ftruncate(fd, 0)
         if binary:
@@ -141,3 +159,56 @@ def replaced_atomically(path: Path) -> Iterator[IO]:
         if not keep:
             with contextlib.suppress(OSError):
                 os.unlink(tmp)
+
+
+def _descriptors_on(st: os.stat_result) -> int:
+    """How many of this process's open descriptors are on the file `st`
+    describes (device and inode)."""
+    folder = "/proc/self/fd" if os.path.isdir("/proc/self/fd") else "/dev/fd"
+    n = 0
+    for name in os.listdir(folder):
+        try:
+            other = os.fstat(int(name))
+        except (OSError, ValueError):  # listdir's own descriptor, closed by now
+            continue
+        n += (other.st_dev, other.st_ino) == (st.st_dev, st.st_ino)
+    return n
+
+
+def open_sqlite(path: Path) -> tuple[sqlite3.Connection, int]:
+    """A SQLite connection on `path` (created when missing, an existing
+    database used as it is), and the descriptor this opened first and that
+    must stay open until the connection is closed.
+
+    SQLite opens the database by its name. So the file is opened here
+    first, as open_output opens (O_NOFOLLOW, one name of a regular file,
+    checked on the descriptor), and SQLite then opens the name: the
+    connection is kept only if SQLite's descriptor is on the same file (one
+    more descriptor of this process on that device and inode). A symbolic
+    or hard link put at `path` between the two opens gives SQLite another
+    file: refused (OutputFileError, exit 7) before anything is written. The
+    first descriptor is closed only after the connection (closing a
+    descriptor of a file drops every POSIX lock the process holds on it,
+    SQLite's included)."""
+    fd, st = _open_nofollow(path, os.O_RDWR)
+    try:
+        if not stat.S_ISREG(st.st_mode):
+            raise OutputFileError(f"cannot create {path}: not a regular file (a database needs one)")
+        before = _descriptors_on(st)
+        try:
+            conn = sqlite3.connect(path, check_same_thread=False)
+        except sqlite3.Error as e:
+            raise OutputFileError(f"cannot create {path}: {e}") from None
+        try:
+            if _descriptors_on(st) <= before:
+                raise OutputFileError(
+                    f"{path} was replaced while it was being opened (a link or another file put in its "
+                    "place): not written (remove it or name another file)"
+                )
+        except BaseException:
+            conn.close()
+            raise
+    except BaseException:
+        os.close(fd)
+        raise
+    return conn, fd

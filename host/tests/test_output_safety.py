@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import sqlite3
 from dataclasses import dataclass
 
 import can
@@ -204,3 +205,88 @@ def test_tree_json_over_its_own_recording_is_refused(tmp_path, cli):
     p = cli("tree", "1", "0", "--from", rec, "--json", rec)
     assert p.returncode == EXIT_USAGE and "would destroy" in p.stderr, p.stderr
     assert rec.read_bytes() == before
+
+
+def victim_database(path) -> bytes:
+    """Somebody else's SQLite database (not a recording): its bytes."""
+    con = sqlite3.connect(path)
+    with con:
+        con.execute("CREATE TABLE accounts (name TEXT)")
+        con.execute("INSERT INTO accounts VALUES ('precious')")
+    con.close()
+    return path.read_bytes()
+
+
+@pytest.mark.parametrize("how", ["symlink", "hard link"])
+@pytest.mark.parametrize("existing", [False, True])
+def test_log_db_refuses_a_link_planted_while_sqlite_opens_it(tmp_path, how, existing, cli, monkeypatch):
+    """The name is checked, then SQLite opens it by name: a link planted
+    between the two (here: just before SQLite's open, by a wrapper around
+    the real sqlite3.connect) must not make the log write into its target."""
+    victim = tmp_path / "victim.db"
+    before = victim_database(victim)
+    out = tmp_path / "rec.db"
+    if existing:  # a good recording of one's own, to be appended to
+        write_recording(out, cli)
+    real_connect = sqlite3.connect
+    planted = []
+
+    def connect_after_planting(database, *args, **kwargs):
+        if os.fspath(database) == str(out) and not planted:
+            if out.exists():
+                out.unlink()
+            if how == "symlink":
+                out.symlink_to(victim)
+            else:
+                os.link(victim, out)
+            planted.append(how)
+        return real_connect(database, *args, **kwargs)
+
+    monkeypatch.setattr(sqlite3, "connect", connect_after_planting)
+    p = virtual_log(cli, "-o", out)
+    monkeypatch.undo()
+    assert planted == [how], "the race was forced"
+    assert p.returncode == EXIT_FILE, (p.returncode, p.stderr)
+    no_traceback(p)
+    assert "was replaced while it was being opened" in p.stderr, p.stderr
+    assert victim.read_bytes() == before, "the other database is untouched"
+    con = sqlite3.connect(victim)
+    assert [r[0] for r in con.execute("SELECT name FROM sqlite_master")] == ["accounts"]
+    con.close()
+
+
+def frames_in(path) -> list[tuple[int, bytes]]:
+    with can.LogReader(str(path)) as r:
+        return [(m.arbitration_id, bytes(m.data)) for m in r]
+
+
+def test_log_db_appends_to_an_existing_recording(tmp_path, cli):
+    """A good .db of one's own is used as python-can's writer used it: the
+    new frames come after the old ones, committed by flush and stop."""
+    from cbla.logging_ import flush_writer, open_writer
+
+    out = tmp_path / "rec.db"
+    write_recording(out, cli)
+    old = frames_in(out)
+    assert len(old) >= 2
+    w = open_writer(out)
+    sent = [can.Message(timestamp=200.0 + i, arbitration_id=0x100 + i, data=bytes([i, 1, 2])) for i in range(3)]
+    w(sent[0])
+    flush_writer(w)  # committed now: another reader sees it while the log runs
+    assert frames_in(out) == [*old, (0x100, bytes([0, 1, 2]))]
+    for m in sent[1:]:
+        w(m)
+    w.stop()
+    assert frames_in(out) == [*old, *[(m.arbitration_id, bytes(m.data)) for m in sent]]
+    assert os.stat(out).st_nlink == 1 and not out.is_symlink()
+
+
+def test_log_db_over_a_file_that_is_no_database_is_exit_7(tmp_path, cli):
+    out = tmp_path / "notes.db"
+    out.write_bytes(b"these are my notes, not a database\n" * 50)
+    before = out.read_bytes()
+    p = virtual_log(cli, "-o", out)
+    assert p.returncode == EXIT_FILE, (p.returncode, p.stderr)
+    no_traceback(p)
+    assert "cannot create" in p.stderr and "not a database" in p.stderr, p.stderr
+    assert out.read_bytes() == before
