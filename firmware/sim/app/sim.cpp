@@ -11,6 +11,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <memory>
 #include <stdexcept>
 #include <thread>
@@ -43,6 +44,9 @@ constexpr uint32_t kHostMailboxDepth = 64U;  // socketcand clients' frames on th
 // most each); a bound so a board that never closes its round cannot hold
 // the run open.
 constexpr uint64_t kRoundCompletionMaxUs = 1000000U;
+// Bus events run after the last tick to empty the controllers' mailboxes
+// (Runner::drain_bus): far more than 32 frames per port of a scenario need.
+constexpr int kDrainMaxEvents = 1000000;
 
 // A board's store is its EEPROM: written in place, so it must be a file of
 // the run folder, never a link to somewhere else (it would be overwritten).
@@ -73,6 +77,7 @@ class Runner final : public BoardEvents {
   void apply_power_cycles();
   void setup_bus();
   void bus_tick();
+  void drain_bus();
   void write_summary(const RunResult& r) const;
   NodeStats& stats(size_t bi, uint8_t node) { return stats_[bi * board::kNodesPerBoard + node]; }
   bool round_open() const {
@@ -182,6 +187,22 @@ void Runner::bus_tick() {
   }
 }
 
+// The frames the boards (and the host) handed to their CAN controllers by
+// the last tick are on the wire within milliseconds, whatever ended the
+// run: the bus runs on until every mailbox is empty, so bus.log, a
+// socketcand client and the summary's bus counters have every frame sent.
+// The boards tick no more, so what they would receive is never read and
+// no step, record or counter of theirs changes (docs/simulator.md, "The end of a run").
+void Runner::drain_bus() {
+  // Bounded: every iteration completes a delivery, an error frame or an
+  // intermission, and the mailboxes hold a few hundred frames at most.
+  for (int i = 0; i < kDrainMaxEvents; ++i) {
+    const uint64_t next = bus_->next_event_us();
+    if (next == std::numeric_limits<uint64_t>::max()) return;
+    bus_->advance_to(std::max(next, bus_->now_us() + 1U));
+  }
+}
+
 void Runner::power_off(size_t i, float off_s) {
   SimBoard& b = boards_[i];
   b.powered = false;
@@ -281,6 +302,19 @@ void Runner::write_summary(const RunResult& res) const {
     for (size_t src = 1U; src < 128U; ++src)
       if (ir_watch_[src].seen) by[std::to_string(src)] = ir_watch_[src].lost;
     summary["bus"]["ir_shares_lost_by_source"] = by;
+    // Every frame handed to a controller (the host's included) is
+    // transmitted (`frames`), lost with its board's power (`flushed`) or
+    // still in a mailbox when the run ended (`unsent`: 0, drain_bus).
+    uint64_t queued = 0U, flushed = 0U, unsent = 0U;
+    for (int p = 0; p < bus_->port_count(); ++p) {
+      const simbus::PortStats ps = bus_->port_stats(p);
+      queued += ps.tx_queued;
+      flushed += ps.tx_flushed;
+      unsent += bus_->tx_pending(p);
+    }
+    summary["bus"]["frames_queued"] = queued;
+    summary["bus"]["frames_flushed"] = flushed;
+    summary["bus"]["frames_unsent"] = unsent;
   }
   if (opt_.progress) print_wake_order(summary);
   write_json(opt_.out_dir + "/summary.json", summary);
@@ -444,6 +478,7 @@ RunResult Runner::run() {
     ++tick;
   }
   if (opt_.progress && duration_ >= 60.0) std::fputc('\n', stderr);
+  if (bus_) drain_bus();
   res.simulated_s = static_cast<double>(clock_us_ > end_us ? end_us : clock_us_) * 1e-6;
   res.last_tick_s = static_cast<double>(tick > 0 ? (tick - 1U) * tick_us : 0U) * 1e-6;
   res.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
