@@ -7,6 +7,10 @@ reading against LED duty (mean and +/- 1 sigma band) and the standard
 deviation of one reading against duty.
 
     python tools/plot_light_curve.py --build-dir build/native --out docs/images/light_path.png
+
+The PNG is written beside --out and renamed over it once whole (a crash
+leaves the previous image); a link at --out is refused. Exit 7: the PNG
+cannot be written.
 """
 
 from __future__ import annotations
@@ -18,10 +22,25 @@ import subprocess
 import sys
 from pathlib import Path
 
+from cbla.errors import OutputFileError
+from cbla.outputs import replaced_atomically
+
 
 def curve(program: Path, *extra: str) -> list[dict[str, float]]:
     out = subprocess.run([str(program), "--step", "2", "--samples", "5000", *extra], check=True, capture_output=True)
     return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(io.StringIO(out.stdout.decode()))]
+
+
+def save_png(fig, out: Path) -> None:
+    """The PNG written beside `out` and renamed over it once whole: a crash
+    or Ctrl-C while it is written leaves the previous image; a symbolic
+    link or a multiply linked file at `out` is refused, as the host's
+    writers refuse them (cbla.outputs; OutputFileError)."""
+    with replaced_atomically(out, binary=True, keep_partial=False, refuse_links=True) as f:
+        try:
+            fig.savefig(f, format="png", dpi=110)
+        except OSError as e:  # a full disk, a file-size limit
+            raise OutputFileError(f"cannot write {out}: {e.strerror or e}") from None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -79,8 +98,11 @@ def main(argv: list[str] | None = None) -> int:
         "Protocell light path (simulator model, room light held still, 5000 readings per duty, seed 1)", fontsize=10
     )
     fig.tight_layout()
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(a.out, dpi=110)
+    try:
+        save_png(fig, a.out)
+    except OutputFileError as e:
+        print(f"plot_light_curve: {e}", file=sys.stderr)
+        return 7
     print(f"wrote {a.out}")
     return 0
 

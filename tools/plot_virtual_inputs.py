@@ -8,6 +8,10 @@ room's light switched up; row4_stand: the person's entry).
 
     python tools/plot_virtual_inputs.py --build-dir build/native --scenario exp3 --seed 501 \\
         --out docs/images/exp3_virtual_inputs.png
+
+The PNG is written beside --out and renamed over it once whole (a crash
+leaves the previous image); a link at --out is refused. Exit 7: the PNG
+cannot be written.
 """
 
 from __future__ import annotations
@@ -18,6 +22,9 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+from cbla.errors import OutputFileError
+from cbla.outputs import replaced_atomically
 
 
 def run(sim: Path, scenario: str, seed: int, vi: str, out: Path) -> dict:
@@ -38,6 +45,18 @@ def event(summary: dict) -> tuple[float, str] | None:
     if summary.get("occupants"):
         return summary["occupants"][0]["enter_s"], "person enters"
     return None
+
+
+def save_png(fig, out: Path) -> None:
+    """The PNG written beside `out` and renamed over it once whole: a crash
+    or Ctrl-C while it is written leaves the previous image; a symbolic
+    link or a multiply linked file at `out` is refused, as the host's
+    writers refuse them (cbla.outputs; OutputFileError)."""
+    with replaced_atomically(out, binary=True, keep_partial=False, refuse_links=True) as f:
+        try:
+            fig.savefig(f, format="png", dpi=110)
+        except OSError as e:  # a full disk, a file-size limit
+            raise OutputFileError(f"cannot write {out}: {e.strerror or e}") from None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -92,8 +111,11 @@ def main(argv: list[str] | None = None) -> int:
         fontsize=10,
     )
     fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.92))
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(a.out, dpi=110)
+    try:
+        save_png(fig, a.out)
+    except OutputFileError as e:
+        print(f"plot_virtual_inputs: {e}", file=sys.stderr)
+        return 7
     print(f"wrote {a.out}")
     return 0
 

@@ -124,27 +124,36 @@ def open_output(path: Path, binary: bool = False) -> IO:
 
 
 @contextlib.contextmanager
-def replaced_atomically(path: Path) -> Iterator[IO]:
-    """A text file written under a temporary name in `path`'s folder and
-    renamed over `path` when the block ends, also when it raises after
-    writing something (what was written is kept); one that raises before
-    writing anything leaves `path` as it was. rename() replaces the name
-    itself, so a symbolic link there is replaced, never followed."""
+def replaced_atomically(
+    path: Path, binary: bool = False, keep_partial: bool = True, refuse_links: bool = False
+) -> Iterator[IO]:
+    """A file written under a temporary name in `path`'s folder and renamed
+    over `path` when the block ends. A block that raises before writing
+    anything leaves `path` as it was; one that raises after writing keeps
+    what was written (records: `cbla decode`) unless `keep_partial` is
+    False (an image, whose first half is no image): then `path` keeps its
+    old content and the temporary file is removed. rename() replaces the
+    name itself, so a symbolic link there is replaced, never followed; with
+    `refuse_links` a symbolic link or a file with other hard links at
+    `path` is refused up front instead, as open_output refuses them (one
+    planted later is still only replaced)."""
     make_parent(path)
     if os.path.isdir(path):
         raise OutputFileError(f"cannot create {path}: is a folder")
+    if refuse_links:
+        check_writable_name(path)
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
     except OSError as e:
         raise OutputFileError(f"cannot create {path}: {e.strerror or e}") from None
-    f = os.fdopen(fd, "w", encoding="utf-8", newline="")
+    f = os.fdopen(fd, "wb") if binary else os.fdopen(fd, "w", encoding="utf-8", newline="")
     keep = False
     try:
         try:
             yield f
             keep = True
         except BaseException:
-            keep = f.tell() > 0
+            keep = keep_partial and f.tell() > 0
             raise
         finally:
             try:
