@@ -78,6 +78,7 @@ class ParamRow:
     max: float | None
     min_exclusive: bool
     max_exclusive: bool
+    unit: str  # "steps", "counts": what the host shows beside a value
 
 
 def compile_schema(proto_dir: Path, tmp: Path) -> tuple[ModuleType, ModuleType]:
@@ -165,8 +166,12 @@ def read_tables(pb: ModuleType, tables: ModuleType, max_priority: int) -> tuple[
             raise SchemaError(f"{v.name}: min {lo} > max {hi}")
         if (p.min_exclusive and lo is None) or (p.max_exclusive and hi is None):
             raise SchemaError(f"{v.name}: an exclusive bound needs the bound")
+        if not p.unit.strip():
+            raise SchemaError(f'{v.name} has no unit (give one, e.g. unit: "steps")')
         params.append(
-            ParamRow(v.number, v.name.removeprefix("PARAM_").lower(), ptype, lo, hi, p.min_exclusive, p.max_exclusive)
+            ParamRow(
+                v.number, v.name.removeprefix("PARAM_").lower(), ptype, lo, hi, p.min_exclusive, p.max_exclusive, p.unit
+            )
         )
     if [p.number for p in params] != list(range(1, len(params) + 1)):
         raise SchemaError("ParamId values must be 1, 2, 3, ... in order (the engine indexes a table by id - 1)")
@@ -398,6 +403,7 @@ def py_tables(constants: list[ConstantRow], kinds: list[KindRow], params: list[P
         "    min_exclusive: bool",
         "    max_exclusive: bool",
         "    range_text: str  # as the board words it: 'value_smoothing must be in (0, 1]'",
+        '    unit: str  # shown beside the value (cbla web): "steps", "counts" (the node\'s raw sensor units)',
         "",
         "",
         "# In id order.",
@@ -408,7 +414,7 @@ def py_tables(constants: list[ConstantRow], kinds: list[KindRow], params: list[P
         hi = "None" if p.max is None else repr(float(p.max))
         lines.append(
             f'    ParamRow({p.number}, "{p.name}", ParamType.{p.type}, {lo}, {hi}, '
-            f'{p.min_exclusive}, {p.max_exclusive}, "{range_text(p)}"),'
+            f'{p.min_exclusive}, {p.max_exclusive}, "{range_text(p)}", "{p.unit}"),'
         )
     lines += [")", ""]
     return "\n".join(lines)

@@ -19,6 +19,8 @@ from cbla.numbers import decimal_float
 PARAMS: dict[int, str] = {row.id: row.name for row in PARAM_ROWS}
 BY_NAME: dict[str, int] = {v: k for k, v in PARAMS.items()}
 ROWS: dict[str, ParamRow] = {row.name: row for row in PARAM_ROWS}
+# name -> the value's unit ("steps", "counts": the node's raw sensor units), from the schema.
+UNITS: dict[str, str] = {row.name: row.unit for row in PARAM_ROWS}
 
 # Integer/bool parameters: printed without a fraction. The wire carries every
 # value as float (cbla::param_get).

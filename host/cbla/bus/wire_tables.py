@@ -134,29 +134,30 @@ class ParamRow:
     min_exclusive: bool
     max_exclusive: bool
     range_text: str  # as the board words it: 'value_smoothing must be in (0, 1]'
+    unit: str  # shown beside the value (cbla web): "steps", "counts" (the node's raw sensor units)
 
 
 # In id order.
 PARAM_ROWS: tuple[ParamRow, ...] = (
-    ParamRow(1, "split_threshold", ParamType.REAL, 2.0, 4096.0, False, False, "split_threshold must be in [2, 4096]"),
-    ParamRow(2, "split_threshold_growth", ParamType.REAL, 1.0, 10.0, False, False, "split_threshold_growth must be in [1, 10]"),
-    ParamRow(3, "split_error_threshold", ParamType.REAL, 0.0, 1000000.0, False, False, "split_error_threshold must be in [0, 1000000]"),
-    ParamRow(4, "split_quality_threshold", ParamType.REAL, 0.0, 1.0, False, True, "split_quality_threshold must be in [0, 1)"),
-    ParamRow(5, "split_lock_steps", ParamType.INTEGER, 0.0, 60000.0, False, False, "split_lock_steps: an integer in [0, 60000]"),
-    ParamRow(6, "kga_window", ParamType.INTEGER, 1.0, 16.0, False, False, "kga_window: an integer in [1, 16]"),
-    ParamRow(7, "kga_delay", ParamType.INTEGER, 1.0, 48.0, False, False, "kga_delay: an integer in [1, 48]"),
-    ParamRow(8, "value_smoothing", ParamType.REAL, 0.0, 1.0, True, False, "value_smoothing must be in (0, 1]"),
-    ParamRow(9, "epsilon_max", ParamType.REAL, 0.0, 1.0, False, False, "epsilon_max must be in [0, 1]"),
-    ParamRow(10, "epsilon_min", ParamType.REAL, 0.0, 1.0, False, False, "epsilon_min must be in [0, 1]"),
-    ParamRow(11, "epsilon_value_low", ParamType.REAL, None, None, False, False, "epsilon_value_low must be a finite number"),
-    ParamRow(12, "epsilon_value_high", ParamType.REAL, None, None, False, False, "epsilon_value_high must be a finite number"),
-    ParamRow(13, "idle_enabled", ParamType.BOOL, 0.0, 1.0, False, False, "idle_enabled must be 0 or 1"),
-    ParamRow(14, "idle_window", ParamType.INTEGER, 1.0, 32.0, False, False, "idle_window: an integer in [1, 32]"),
-    ParamRow(15, "idle_enter_threshold", ParamType.REAL, None, None, False, False, "idle_enter_threshold must be a finite number"),
-    ParamRow(16, "idle_exit_threshold", ParamType.REAL, None, None, False, False, "idle_exit_threshold must be a finite number"),
-    ParamRow(17, "idle_exit_change_threshold", ParamType.REAL, 0.0, None, True, False, "idle_exit_change_threshold must be > 0"),
-    ParamRow(18, "idle_min_active_steps", ParamType.INTEGER, 0.0, 60000.0, False, False, "idle_min_active_steps: an integer in [0, 60000]"),
-    ParamRow(19, "idle_action_probability", ParamType.REAL, 0.0, 1.0, False, False, "idle_action_probability must be in [0, 1]"),
-    ParamRow(20, "ridge", ParamType.REAL, 0.0, 1000.0, False, False, "ridge must be in [0, 1000]"),
-    ParamRow(21, "virtual_inputs", ParamType.BOOL, 0.0, 1.0, False, False, "virtual_inputs must be 0 or 1"),
+    ParamRow(1, "split_threshold", ParamType.REAL, 2.0, 4096.0, False, False, "split_threshold must be in [2, 4096]", "exemplars"),
+    ParamRow(2, "split_threshold_growth", ParamType.REAL, 1.0, 10.0, False, False, "split_threshold_growth must be in [1, 10]", "× per split"),
+    ParamRow(3, "split_error_threshold", ParamType.REAL, 0.0, 1000000.0, False, False, "split_error_threshold must be in [0, 1000000]", "counts"),
+    ParamRow(4, "split_quality_threshold", ParamType.REAL, 0.0, 1.0, False, True, "split_quality_threshold must be in [0, 1)", "fraction"),
+    ParamRow(5, "split_lock_steps", ParamType.INTEGER, 0.0, 60000.0, False, False, "split_lock_steps: an integer in [0, 60000]", "steps"),
+    ParamRow(6, "kga_window", ParamType.INTEGER, 1.0, 16.0, False, False, "kga_window: an integer in [1, 16]", "steps"),
+    ParamRow(7, "kga_delay", ParamType.INTEGER, 1.0, 48.0, False, False, "kga_delay: an integer in [1, 48]", "steps"),
+    ParamRow(8, "value_smoothing", ParamType.REAL, 0.0, 1.0, True, False, "value_smoothing must be in (0, 1]", "fraction"),
+    ParamRow(9, "epsilon_max", ParamType.REAL, 0.0, 1.0, False, False, "epsilon_max must be in [0, 1]", "probability"),
+    ParamRow(10, "epsilon_min", ParamType.REAL, 0.0, 1.0, False, False, "epsilon_min must be in [0, 1]", "probability"),
+    ParamRow(11, "epsilon_value_low", ParamType.REAL, None, None, False, False, "epsilon_value_low must be a finite number", "counts"),
+    ParamRow(12, "epsilon_value_high", ParamType.REAL, None, None, False, False, "epsilon_value_high must be a finite number", "counts"),
+    ParamRow(13, "idle_enabled", ParamType.BOOL, 0.0, 1.0, False, False, "idle_enabled must be 0 or 1", "true/false"),
+    ParamRow(14, "idle_window", ParamType.INTEGER, 1.0, 32.0, False, False, "idle_window: an integer in [1, 32]", "steps"),
+    ParamRow(15, "idle_enter_threshold", ParamType.REAL, None, None, False, False, "idle_enter_threshold must be a finite number", "counts"),
+    ParamRow(16, "idle_exit_threshold", ParamType.REAL, None, None, False, False, "idle_exit_threshold must be a finite number", "counts"),
+    ParamRow(17, "idle_exit_change_threshold", ParamType.REAL, 0.0, None, True, False, "idle_exit_change_threshold must be > 0", "counts"),
+    ParamRow(18, "idle_min_active_steps", ParamType.INTEGER, 0.0, 60000.0, False, False, "idle_min_active_steps: an integer in [0, 60000]", "steps"),
+    ParamRow(19, "idle_action_probability", ParamType.REAL, 0.0, 1.0, False, False, "idle_action_probability must be in [0, 1]", "probability"),
+    ParamRow(20, "ridge", ParamType.REAL, 0.0, 1000.0, False, False, "ridge must be in [0, 1000]", "× spread"),
+    ParamRow(21, "virtual_inputs", ParamType.BOOL, 0.0, 1.0, False, False, "virtual_inputs must be 0 or 1", "true/false"),
 )

@@ -57,7 +57,7 @@ from cbla.errors import (
     UsageError,
     most_specific,
 )
-from cbla.params import PARAMS
+from cbla.params import PARAMS, UNITS
 from cbla.requester import CONFIG_RETRIES, CONFIG_TIMEOUT_S, HEARD_ALL_AFTER_S, TREE_TIMEOUT_S, Requester
 from cbla.transport import bus_alive, open_bus
 from cbla.tree import request_tree
@@ -439,6 +439,7 @@ class WebApp:
                 "authorized": authorized,
                 "layout": {str(k): v for k, v in self.layout.items()},
                 "params": list(PARAMS.values()),
+                "param_units": UNITS,  # shown beside each value (proto/cbla.proto, wire_param unit)
                 "push_interval_s": self.push_interval,
                 "stale_after_s": self.stale_after,
                 "host_id": self.host_id,

@@ -25,7 +25,7 @@ const GOOD_ZERO = new Set(["fault_flags", "step_overruns", "rx_dropped", "crc_er
 
 const view = {
   info: null, t: 0, tPerf: 0, openedAt: null, boards: new Map(), entries: [], selected: null,
-  firstOfStream: true, lastChartDraw: 0, shownDump: null, streamUp: false, bus: null,
+  firstOfStream: true, lastChartDraw: 0, shownDump: null, treeShown: null, streamUp: false, bus: null,
 };
 // Read by the browser tests and the benchmark: what the page has drawn.
 window.cblaStats = { updates: 0, latencyMs: [], lastSeq: 0 };
@@ -350,6 +350,7 @@ function selectNode(board, node, name) {
   if (row) row.root.classList.add("selected");
   view.selected = { board, node };
   view.shownDump = null;
+  view.treeShown = null;
   if ($("panel").hidden) { $("panel").hidden = false; document.body.classList.add("panel-open"); placeBoards(); }
   $("panel-title").textContent = `board ${board} · ${name} (node ${node})`;
   $("tree").replaceChildren();
@@ -415,26 +416,41 @@ function showTree(dump) {
   const names = smNames(dump.node, dump.regions);
   const byId = new Map(dump.regions.map((r) => [r.region_id ?? 0, r]));
   const root = dump.regions.find((r) => (r.parent ?? NONE) === NONE) || dump.regions[0];
+  // Two layouts, both inside the panel's width (no box cut, no sideways
+  // scrolling): the tree drawn top-down (leaves left to right, parents
+  // centred above their children) when its leaves fit side by side, else an
+  // outline (one box a row, in the order left child before right, indented
+  // by depth, the indent shrunk so the deepest box still fits).
+  const avail = Math.max($("tree-wrap").clientWidth, W);
   const pos = new Map();
-  let nextLeaf = 0, depthMax = 0;
+  let nextLeaf = 0, depthMax = 0, rows = 0;
   const seen = new Set();
-  function place(r, depth) {       // leaves left to right, parents centred above their children
+  function place(r, depth) {
     const id = r.region_id ?? 0;
     if (seen.has(id)) return null;
     seen.add(id);
     depthMax = Math.max(depthMax, depth);
-    const kids = r.is_leaf ? [] : [r.left, r.right].filter((c) => byId.has(c)).map((c) => place(byId.get(c), depth + 1))
-      .filter((p) => p);
-    const x = kids.length ? (kids[0].x + kids[kids.length - 1].x) / 2 : (nextLeaf++) * (W + GX);
-    const p = { x, y: depth * (H + GY), r, kids };
+    const p = { row: rows++, depth, r, kids: [] };
+    p.kids = r.is_leaf ? [] : [r.left, r.right].filter((c) => byId.has(c)).map((c) => place(byId.get(c), depth + 1))
+      .filter((k) => k);
+    p.x = p.kids.length ? (p.kids[0].x + p.kids[p.kids.length - 1].x) / 2 : (nextLeaf++) * (W + GX);
+    p.y = depth * (H + GY);
     pos.set(id, p);
     return p;
   }
   place(root, 0);
+  const outline = Math.max(nextLeaf, 1) * (W + GX) - GX > avail;
+  const ROW = H + 8, INDENT = outline ? Math.max(0, Math.min(24, Math.floor((avail - W) / Math.max(depthMax, 1)))) : 0;
+  if (outline) {
+    for (const p of pos.values()) { p.x = p.depth * INDENT; p.y = p.row * ROW; }
+  }
+  t.dataset.layout = outline ? "outline" : "tree";
   const parts = [];
   for (const p of pos.values()) {
     for (const k of p.kids) {
-      parts.push(svg("path", { class: "edge", d: `M${p.x + W / 2},${p.y + H} C${p.x + W / 2},${p.y + H + GY / 2} ` +
+      parts.push(svg("path", { class: "edge", d: outline ?
+        `M${p.x + 6},${p.y + H} V${k.y + H / 2} H${k.x}` :
+        `M${p.x + W / 2},${p.y + H} C${p.x + W / 2},${p.y + H + GY / 2} ` +
         `${k.x + W / 2},${k.y - GY / 2} ${k.x + W / 2},${k.y}` }));
     }
   }
@@ -457,9 +473,10 @@ function showTree(dump) {
     });
     parts.push(g);
   }
-  t.setAttribute("width", Math.max(nextLeaf, 1) * (W + GX));
-  t.setAttribute("height", (depthMax + 1) * (H + GY));
+  t.setAttribute("width", outline ? W + depthMax * INDENT + 1 : Math.max(nextLeaf, 1) * (W + GX) - GX + 1);
+  t.setAttribute("height", outline ? pos.size * ROW : (depthMax + 1) * (H + GY) - GY + 1);
   t.replaceChildren(...parts);
+  view.treeShown = dump;
 }
 
 // ------------------------------------------------------------------ configuration
@@ -497,6 +514,11 @@ function showConfig(reply) {
     input.dataset.original = input.value;
     input.addEventListener("input", () => input.classList.toggle("changed", input.value !== input.dataset.original));
     row.insertCell().append(input);
+    // The value's unit, from the host's parameter table (/api/info, proto/cbla.proto).
+    const unit = row.insertCell();
+    unit.className = "unit";
+    unit.textContent = (view.info.param_units || {})[k] || "";
+    if (unit.textContent === VALUE_UNIT) unit.title = "the node's raw sensor units (ADC counts), as the charts";
   }
 }
 
@@ -550,6 +572,8 @@ async function start() {
   $("panel-refresh").addEventListener("click", () => view.selected && requestTree());
   $("config-form").addEventListener("submit", applyConfig);
   window.addEventListener("resize", placeBoards);
+  // The tree's layout depends on the panel's width (showTree).
+  window.addEventListener("resize", () => { if (view.selected && view.treeShown) showTree(view.treeShown); });
   connect();
 }
 start();
