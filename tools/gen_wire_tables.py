@@ -69,6 +69,19 @@ class ConstantRow:
 C_TYPES = {"UINT8": ("uint8_t", 0xFF), "UINT16": ("uint16_t", 0xFFFF), "UINT32": ("uint32_t", 0xFFFFFFFF)}
 
 
+# What the host shows beside a value of each ParamUnit (cbla_tables.proto).
+UNIT_WORDS = {
+    "STEPS": "steps",
+    "EXEMPLARS": "exemplars",
+    "COUNTS": "counts",
+    "FRACTION": "fraction",
+    "PROBABILITY": "probability",
+    "PER_SPLIT": "× per split",
+    "SPREAD": "× spread",
+    "BOOL": "true/false",
+}
+
+
 @dataclass(frozen=True)
 class ParamRow:
     number: int
@@ -166,11 +179,19 @@ def read_tables(pb: ModuleType, tables: ModuleType, max_priority: int) -> tuple[
             raise SchemaError(f"{v.name}: min {lo} > max {hi}")
         if (p.min_exclusive and lo is None) or (p.max_exclusive and hi is None):
             raise SchemaError(f"{v.name}: an exclusive bound needs the bound")
-        if not p.unit.strip():
-            raise SchemaError(f'{v.name} has no unit (give one, e.g. unit: "steps")')
+        unit = tables.ParamUnit.Name(p.unit).removeprefix("PARAM_UNIT_")
+        if unit not in UNIT_WORDS:
+            raise SchemaError(f"{v.name} has no unit (give one, e.g. unit: PARAM_UNIT_STEPS)")
         params.append(
             ParamRow(
-                v.number, v.name.removeprefix("PARAM_").lower(), ptype, lo, hi, p.min_exclusive, p.max_exclusive, p.unit
+                v.number,
+                v.name.removeprefix("PARAM_").lower(),
+                ptype,
+                lo,
+                hi,
+                p.min_exclusive,
+                p.max_exclusive,
+                UNIT_WORDS[unit],
             )
         )
     if [p.number for p in params] != list(range(1, len(params) + 1)):
