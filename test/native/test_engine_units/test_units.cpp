@@ -577,6 +577,46 @@ TEST(RegionTree, EmptyRegionPredictsTheCurrentState) {
   EXPECT_FLOAT_EQ(pred[0], 1234.0f);
 }
 
+TEST(RegionTree, AQueryBeyondTheRegionsDataIsAnsweredAtItsEdge) {
+  // A resting Protocell's region: the light sits at 1320 ± 1 count with the
+  // LED off and its next reading is noise around the same level, so the
+  // slope on light(t) is fitted on noise. One of the engine's own excursions
+  // then asks this region about light(t) = 1790, 470 counts beyond anything
+  // it holds; extrapolating that slope gave errors of hundreds of counts (582
+  // in exp2, seed 2) and, as rewards τ steps later, woke the resting engine.
+  auto f = std::make_unique<TreeFixture>(1000.0f, 1.0f);
+  Prng prng(3);
+  float lo = 4095.0f, hi = 0.0f;
+  for (int i = 0; i < 60; ++i) {
+    const float s_next = std::nearbyint(1320.0f + prng.gaussian());
+    lo = std::min(lo, s_next);
+    hi = std::max(hi, s_next);
+    f->append(std::nearbyint(1320.0f + prng.gaussian()), 0.0f, s_next, 1.0f);
+  }
+  ASSERT_EQ(f->tree.count(), 1U);
+  float pred[1] = {0.0f};
+  const float far[] = {1790.0f, 0.0f};
+  f->tree.predict(0, far, f->p.ridge, pred);
+  EXPECT_GE(pred[0], lo);
+  EXPECT_LE(pred[0], hi) << "a slope fitted on ±1 count of noise, taken 470 counts further";
+
+  // Inside its data a region's slope is used as fitted, and beyond it the
+  // prediction is the one at the data's edge.
+  auto g = std::make_unique<TreeFixture>(1000.0f, 1.0f);
+  for (int i = 0; i <= 40; ++i) {
+    const float s = 1000.0f + 25.0f * static_cast<float>(i);
+    g->append(s, 0.0f, 100.0f + 0.5f * s, 1.0f);
+  }
+  const float inside[] = {1500.0f, 0.0f}, beyond[] = {2500.0f, 0.0f}, edge[] = {2000.0f, 0.0f};
+  float at_inside[1] = {0.0f}, at_beyond[1] = {0.0f}, at_edge[1] = {0.0f};
+  g->tree.predict(0, inside, g->p.ridge, at_inside);
+  g->tree.predict(0, beyond, g->p.ridge, at_beyond);
+  g->tree.predict(0, edge, g->p.ridge, at_edge);
+  EXPECT_NEAR(at_inside[0], 850.0f, 1.0f);
+  EXPECT_NEAR(at_edge[0], 1100.0f, 1.0f);
+  EXPECT_FLOAT_EQ(at_beyond[0], at_edge[0]);
+}
+
 TEST(LinearModel, NarrowRegionKeepsItsSlope) {
   // A region 2 % of the input range wide (normalised x in [0.90, 0.92]) with
   // slope 3200 counts per unit and noise σ = 2: the default ridge must not

@@ -179,12 +179,37 @@ bool RegionTree::weights(uint8_t id, float ridge, float* w) const {
   return linear_model::solve(stats(id), features_, pool_.n_s(), ridge, w);
 }
 
+bool RegionTree::input_range(uint8_t leaf, int16_t* lo, int16_t* hi) const {
+  if (!valid(leaf) || !mem_.regions[leaf].is_leaf()) return false;
+  const uint8_t n_in = static_cast<uint8_t>(features_ - 1U);
+  uint16_t e = mem_.regions[leaf].exemplars.head;
+  if (e == kNoExemplar) return false;
+  for (uint8_t v = 0; v < n_in; ++v) lo[v] = hi[v] = pool_.raw_unchecked(e, v);
+  // At most capacity hops: a corrupt list cannot hold the step.
+  for (uint16_t hops = 0; e != kNoExemplar && hops < pool_.capacity(); ++hops, e = pool_.next(e)) {
+    const int16_t* row = pool_.row_unchecked(e);
+    for (uint8_t v = 0; v < n_in; ++v) {
+      if (row[v] < lo[v]) lo[v] = row[v];
+      if (row[v] > hi[v]) hi[v] = row[v];
+    }
+  }
+  return true;
+}
+
 void RegionTree::predict(uint8_t leaf, const float* sm, float ridge, float* s_pred) const {
   float x[kMaxFeatures];
   x[0] = 1.0f;
   const uint8_t n_in = static_cast<uint8_t>(features_ - 1U);
+  int16_t lo[kMaxInputs];
+  int16_t hi[kMaxInputs];
+  const bool ranged = input_range(leaf, lo, hi);
   for (uint8_t v = 0; v < n_in; ++v) {
-    const float q = pool_.quantize_roundtrip(v, sm[v]);  // same clamping and rounding as stored exemplars
+    float q = pool_.quantize_roundtrip(v, sm[v]);  // same clamping and rounding as stored exemplars
+    if (ranged) {
+      const float q_lo = static_cast<float>(lo[v]) * pool_.resolution(v);
+      const float q_hi = static_cast<float>(hi[v]) * pool_.resolution(v);
+      q = q < q_lo ? q_lo : (q > q_hi ? q_hi : q);
+    }
     x[v + 1U] = pool_.normalised(v, q);
   }
   if (!valid(leaf) || !mem_.regions[leaf].is_leaf() ||
