@@ -173,6 +173,7 @@ TEST(SplitJob, EngineWithABudgetLearnsWhatTheWholeSplitEngineLearns) {
   auto mem_b = std::make_unique<cbla_test::Memory<cbla_test::SmallStorage>>();
   EngineParams p = EngineParams::protocell_defaults();
   p.split_threshold = 40.0f;
+  p.split_error_threshold = 10.0f;  // below the stream's noise (15): it keeps splitting
   EngineOptions whole_opt;
   whole_opt.seed = 3;
   EngineOptions sliced_opt = whole_opt;

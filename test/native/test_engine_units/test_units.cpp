@@ -600,19 +600,24 @@ TEST(RegionTree, AQueryBeyondTheRegionsDataIsAnsweredAtItsEdge) {
   EXPECT_GE(pred[0], lo);
   EXPECT_LE(pred[0], hi) << "a slope fitted on ±1 count of noise, taken 470 counts further";
 
-  // Inside its data a region's slope is used as fitted, and beyond it the
-  // prediction is the one at the data's edge.
+  // A real slope: 41 readings spread evenly over 1000..2000 (mean 1500,
+  // σ 296, so no sample can lie farther than 296 · √40 = 1 870 from the
+  // mean). Within that bound the fitted slope is used, also a little past
+  // the data; beyond it the prediction is the one at the data's edge.
   auto g = std::make_unique<TreeFixture>(1000.0f, 1.0f);
   for (int i = 0; i <= 40; ++i) {
     const float s = 1000.0f + 25.0f * static_cast<float>(i);
     g->append(s, 0.0f, 100.0f + 0.5f * s, 1.0f);
   }
-  const float inside[] = {1500.0f, 0.0f}, beyond[] = {2500.0f, 0.0f}, edge[] = {2000.0f, 0.0f};
-  float at_inside[1] = {0.0f}, at_beyond[1] = {0.0f}, at_edge[1] = {0.0f};
+  const float inside[] = {1500.0f, 0.0f}, past[] = {2500.0f, 0.0f};
+  const float beyond[] = {4000.0f, 0.0f}, edge[] = {2000.0f, 0.0f};
+  float at_inside[1] = {0.0f}, at_past[1] = {0.0f}, at_beyond[1] = {0.0f}, at_edge[1] = {0.0f};
   g->tree.predict(0, inside, g->p.ridge, at_inside);
+  g->tree.predict(0, past, g->p.ridge, at_past);
   g->tree.predict(0, beyond, g->p.ridge, at_beyond);
   g->tree.predict(0, edge, g->p.ridge, at_edge);
   EXPECT_NEAR(at_inside[0], 850.0f, 1.0f);
+  EXPECT_NEAR(at_past[0], 1350.0f, 1.0f);
   EXPECT_NEAR(at_edge[0], 1100.0f, 1.0f);
   EXPECT_FLOAT_EQ(at_beyond[0], at_edge[0]);
 }

@@ -49,10 +49,7 @@ int16_t ExemplarPool::quantize(uint8_t v, float x) const {
   return static_cast<int16_t>(q);
 }
 
-float ExemplarPool::quantize_roundtrip(uint8_t v, float x) const {
-  if (v >= stride_) return 0.0f;
-  return static_cast<float>(quantize(v, x)) * inv_scale_[v];
-}
+int16_t ExemplarPool::quantized(uint8_t v, float x) const { return v < stride_ ? quantize(v, x) : int16_t{0}; }
 
 uint16_t ExemplarPool::store(const float* s, const float* m, const float* s_next) {
   if (free_head_ == kNoExemplar) return kNoExemplar;

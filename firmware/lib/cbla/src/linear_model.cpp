@@ -271,6 +271,15 @@ bool predict_at(const float* stats, uint8_t features, uint8_t outputs, float rid
   return true;
 }
 
+bool beyond_samples(const float* stats, uint8_t features, uint8_t input, float x) {
+  if (input == 0U || input >= features) return false;
+  const float n = stats[0];
+  if (!(n >= 1.0f)) return false;
+  const float d = x - stats[tri_index(0, input, features)];
+  // (x − μ)² > σ² (n − 1) with σ² = C / n, without a division.
+  return d * d * n > stats[tri_index(input, input, features)] * (n - 1.0f);
+}
+
 void predict(const float* weights, uint8_t features, uint8_t outputs, const float* x, float* y) {
   const Eigen::Map<const WeightMatrix> w(weights, features, outputs);
   const Eigen::Map<const Features> xv(x, features);

@@ -179,41 +179,58 @@ bool RegionTree::weights(uint8_t id, float ridge, float* w) const {
   return linear_model::solve(stats(id), features_, pool_.n_s(), ridge, w);
 }
 
-bool RegionTree::input_range(uint8_t leaf, int16_t* lo, int16_t* hi) const {
-  if (!valid(leaf) || !mem_.regions[leaf].is_leaf()) return false;
-  const uint8_t n_in = static_cast<uint8_t>(features_ - 1U);
+void RegionTree::hold_to_data(uint8_t leaf, const bool* beyond, int16_t* q) const {
   uint16_t e = mem_.regions[leaf].exemplars.head;
-  if (e == kNoExemplar) return false;
-  for (uint8_t v = 0; v < n_in; ++v) lo[v] = hi[v] = pool_.raw_unchecked(e, v);
+  if (e == kNoExemplar) return;
+  const uint8_t n_in = static_cast<uint8_t>(features_ - 1U);
+  uint8_t held[kMaxInputs];
+  uint8_t n_held = 0;
+  int16_t lo[kMaxInputs];
+  int16_t hi[kMaxInputs];
+  const int16_t* first = pool_.row_unchecked(e);
+  for (uint8_t v = 0; v < n_in; ++v) {
+    if (!beyond[v]) continue;
+    held[n_held++] = v;
+    lo[v] = hi[v] = first[v];
+  }
   // At most capacity hops: a corrupt list cannot hold the step.
-  for (uint16_t hops = 0; e != kNoExemplar && hops < pool_.capacity(); ++hops, e = pool_.next(e)) {
+  for (uint16_t hops = 0; n_held > 0U && hops < pool_.capacity(); ++hops) {
+    e = pool_.next(e);
+    if (e == kNoExemplar) break;
     const int16_t* row = pool_.row_unchecked(e);
-    for (uint8_t v = 0; v < n_in; ++v) {
+    for (uint8_t k = 0; k < n_held; ++k) {
+      const uint8_t v = held[k];
       if (row[v] < lo[v]) lo[v] = row[v];
       if (row[v] > hi[v]) hi[v] = row[v];
     }
   }
-  return true;
+  for (uint8_t k = 0; k < n_held; ++k) {
+    const uint8_t v = held[k];
+    q[v] = q[v] < lo[v] ? lo[v] : (q[v] > hi[v] ? hi[v] : q[v]);
+  }
 }
 
 void RegionTree::predict(uint8_t leaf, const float* sm, float ridge, float* s_pred) const {
+  const bool usable = valid(leaf) && mem_.regions[leaf].is_leaf();
   float x[kMaxFeatures];
   x[0] = 1.0f;
   const uint8_t n_in = static_cast<uint8_t>(features_ - 1U);
-  int16_t lo[kMaxInputs];
-  int16_t hi[kMaxInputs];
-  const bool ranged = input_range(leaf, lo, hi);
+  int16_t q[kMaxInputs];
+  bool beyond[kMaxInputs];
+  bool any_beyond = false;
   for (uint8_t v = 0; v < n_in; ++v) {
-    float q = pool_.quantize_roundtrip(v, sm[v]);  // same clamping and rounding as stored exemplars
-    if (ranged) {
-      const float q_lo = static_cast<float>(lo[v]) * pool_.resolution(v);
-      const float q_hi = static_cast<float>(hi[v]) * pool_.resolution(v);
-      q = q < q_lo ? q_lo : (q > q_hi ? q_hi : q);
-    }
-    x[v + 1U] = pool_.normalised(v, q);
+    q[v] = pool_.quantized(v, sm[v]);  // as stored exemplars are
+    x[v + 1U] = pool_.normalised(v, static_cast<float>(q[v]) * pool_.resolution(v));
+    beyond[v] = usable && linear_model::beyond_samples(stats(leaf), features_, static_cast<uint8_t>(v + 1U), x[v + 1U]);
+    any_beyond = any_beyond || beyond[v];
   }
-  if (!valid(leaf) || !mem_.regions[leaf].is_leaf() ||
-      !linear_model::predict_at(stats(leaf), features_, pool_.n_s(), ridge, x, s_pred)) {
+  if (any_beyond) {
+    hold_to_data(leaf, beyond, q);
+    for (uint8_t v = 0; v < n_in; ++v) {
+      if (beyond[v]) x[v + 1U] = pool_.normalised(v, static_cast<float>(q[v]) * pool_.resolution(v));
+    }
+  }
+  if (!usable || !linear_model::predict_at(stats(leaf), features_, pool_.n_s(), ridge, x, s_pred)) {
     // No usable model (a region without exemplars, or a solution that is not
     // finite): predict that nothing changes, S'(t+1) = S(t), as the 2015 code
     // did, rather than 0, which would make the first error the whole reading.

@@ -49,9 +49,9 @@ class ExemplarPool {
   // The exemplar's stride() values, same contract.
   const int16_t* row_unchecked(uint16_t index) const { return values_ + static_cast<uint32_t>(index) * stride_; }
   // The SM part as model inputs normalised to [0, 1] by the spec's ranges.
-  void features(uint16_t index, float* x) const;       // writes 1 + n_s + n_m values, x[0] = 1
-  void targets(uint16_t index, float* y) const;        // S(t+1), raw units
-  float quantize_roundtrip(uint8_t v, float x) const;  // what storing x would give back
+  void features(uint16_t index, float* x) const;  // writes 1 + n_s + n_m values, x[0] = 1
+  void targets(uint16_t index, float* y) const;   // S(t+1), raw units
+  int16_t quantized(uint8_t v, float x) const;    // x in variable v's fixed point, as store() would keep it
   // (x − lo) / (hi − lo) of variable v (a multiplication: no division on the board).
   float normalised(uint8_t v, float x) const { return (x - lo_[v]) * inv_range_[v]; }
   // Size of one fixed-point step of variable v, in real units.

@@ -63,6 +63,13 @@ float count(const float* stats);
 [[nodiscard]] bool predict_at(const float* stats, uint8_t features, uint8_t outputs, float ridge, const float* x,
                               float* y);
 void predict(const float* weights, uint8_t features, uint8_t outputs, const float* x, float* y);
+// True when input `input` (1-based, as in x) at value x lies beyond every
+// sample the statistics hold: no sample of n can be farther from their mean
+// than σ·√(n − 1) (Samuelson's inequality), so |x − μ| above that is outside
+// their span for certain. Within it a slope fitted on noise moves the
+// prediction by about one residual σ at most (its standard error is
+// σ_res / (σ_x √n)); beyond it the error grows without bound.
+bool beyond_samples(const float* stats, uint8_t features, uint8_t input, float x);
 
 }  // namespace linear_model
 }  // namespace cbla

@@ -136,15 +136,13 @@ class RegionTree {
   // everything, as `NaN < v` is false): find_leaf compares integers, not soft
   // floats, with exactly the decisions of `sm[d] < split_value`.
   static int32_t key(float v) { return float_order_key(v); }
-  // Model prediction S'(t+1) of the leaf for sm. Each input is first held
-  // to the range it spans among the leaf's exemplars: a linear model says
+  // Model prediction S'(t+1) of the leaf for sm. A linear model says
   // nothing about inputs beyond its data (an input that sat still in the
-  // region has a slope fitted on its noise), so a query outside is answered
-  // as at the nearest edge of that data, not extrapolated.
+  // region has a slope fitted on its noise), so an input certainly beyond
+  // the leaf's exemplars (linear_model::beyond_samples) is first held to
+  // the span it has among them: such a query is answered as at the edge of
+  // the data, not extrapolated.
   void predict(uint8_t leaf, const float* sm, float ridge, float* s_pred) const;
-  // Per input (S(t), M(t)), the smallest and largest stored value among the
-  // leaf's exemplars, in the pool's fixed point; false for a leaf without any.
-  bool input_range(uint8_t leaf, int16_t* lo, int16_t* hi) const;
   // Stores [S, M, S'] in the leaf (evicting as documented), updates its model
   // statistics and KGA with `error`; returns the reward.
   float append(uint8_t leaf, const float* s, const float* m, const float* s_next, float error,
@@ -197,6 +195,9 @@ class RegionTree {
   float* stats(uint8_t id) const;
   uint16_t* ring(uint8_t id) const { return mem_.kga_rings + static_cast<uint32_t>(id) * ring_size_; }
   void add_to_stats(uint8_t id, uint16_t exemplar, float weight);
+  // Holds the inputs of `q` (SM in the pool's fixed point) flagged in
+  // `beyond` to their span among the leaf's exemplars (predict()).
+  void hold_to_data(uint8_t leaf, const bool* beyond, int16_t* q) const;
   uint8_t allocate(uint32_t step);
   uint8_t take_stats_slot();
   void evict_one(uint8_t preferred_leaf, float error_threshold);
