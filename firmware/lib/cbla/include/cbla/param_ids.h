@@ -41,9 +41,9 @@ enum class ParamType : uint8_t {
 
 struct ParamRow {
   ParamId id;
-  const char* name;  // snake_case, as in config files and the host CLI
+  const char* name;        // snake_case, as in config files and the host CLI
   ParamType type;
-  bool has_min, has_max;  // false: no bound on that side
+  bool has_min, has_max;   // false: no bound on that side
   float min, max;
   bool min_exclusive, max_exclusive;
   const char* range_text;  // "<name> must be in [min, max]", fits a reply's reason_text
@@ -51,47 +51,27 @@ struct ParamRow {
 
 // In id order: kParamRows[i].id == i + 1.
 constexpr ParamRow kParamRows[kParamCount] = {
-    {ParamId::kSplitThreshold, "split_threshold", ParamType::kReal, true, true, 2.0f, 4096.0f, false, false,
-     "split_threshold must be in [2, 4096]"},
-    {ParamId::kSplitThresholdGrowth, "split_threshold_growth", ParamType::kReal, true, true, 1.0f, 10.0f, false, false,
-     "split_threshold_growth must be in [1, 10]"},
-    {ParamId::kSplitErrorThreshold, "split_error_threshold", ParamType::kReal, true, true, 0.0f, 1000000.0f, false,
-     false, "split_error_threshold must be in [0, 1000000]"},
-    {ParamId::kSplitQualityThreshold, "split_quality_threshold", ParamType::kReal, true, true, 0.0f, 1.0f, false, true,
-     "split_quality_threshold must be in [0, 1)"},
-    {ParamId::kSplitLockSteps, "split_lock_steps", ParamType::kInteger, true, true, 0.0f, 60000.0f, false, false,
-     "split_lock_steps: an integer in [0, 60000]"},
-    {ParamId::kKgaWindow, "kga_window", ParamType::kInteger, true, true, 1.0f, 16.0f, false, false,
-     "kga_window: an integer in [1, 16]"},
-    {ParamId::kKgaDelay, "kga_delay", ParamType::kInteger, true, true, 1.0f, 48.0f, false, false,
-     "kga_delay: an integer in [1, 48]"},
-    {ParamId::kValueSmoothing, "value_smoothing", ParamType::kReal, true, true, 0.0f, 1.0f, true, false,
-     "value_smoothing must be in (0, 1]"},
-    {ParamId::kEpsilonMax, "epsilon_max", ParamType::kReal, true, true, 0.0f, 1.0f, false, false,
-     "epsilon_max must be in [0, 1]"},
-    {ParamId::kEpsilonMin, "epsilon_min", ParamType::kReal, true, true, 0.0f, 1.0f, false, false,
-     "epsilon_min must be in [0, 1]"},
-    {ParamId::kEpsilonValueLow, "epsilon_value_low", ParamType::kReal, false, false, 0.0f, 0.0f, false, false,
-     "epsilon_value_low must be a finite number"},
-    {ParamId::kEpsilonValueHigh, "epsilon_value_high", ParamType::kReal, false, false, 0.0f, 0.0f, false, false,
-     "epsilon_value_high must be a finite number"},
-    {ParamId::kIdleEnabled, "idle_enabled", ParamType::kBool, true, true, 0.0f, 1.0f, false, false,
-     "idle_enabled must be 0 or 1"},
-    {ParamId::kIdleWindow, "idle_window", ParamType::kInteger, true, true, 1.0f, 32.0f, false, false,
-     "idle_window: an integer in [1, 32]"},
-    {ParamId::kIdleEnterThreshold, "idle_enter_threshold", ParamType::kReal, false, false, 0.0f, 0.0f, false, false,
-     "idle_enter_threshold must be a finite number"},
-    {ParamId::kIdleExitThreshold, "idle_exit_threshold", ParamType::kReal, false, false, 0.0f, 0.0f, false, false,
-     "idle_exit_threshold must be a finite number"},
-    {ParamId::kIdleExitChangeThreshold, "idle_exit_change_threshold", ParamType::kReal, true, false, 0.0f, 0.0f, true,
-     false, "idle_exit_change_threshold must be > 0"},
-    {ParamId::kIdleMinActiveSteps, "idle_min_active_steps", ParamType::kInteger, true, true, 0.0f, 60000.0f, false,
-     false, "idle_min_active_steps: an integer in [0, 60000]"},
-    {ParamId::kIdleActionProbability, "idle_action_probability", ParamType::kReal, true, true, 0.0f, 1.0f, false, false,
-     "idle_action_probability must be in [0, 1]"},
+    {ParamId::kSplitThreshold, "split_threshold", ParamType::kReal, true, true, 2.0f, 4096.0f, false, false, "split_threshold must be in [2, 4096]"},
+    {ParamId::kSplitThresholdGrowth, "split_threshold_growth", ParamType::kReal, true, true, 1.0f, 10.0f, false, false, "split_threshold_growth must be in [1, 10]"},
+    {ParamId::kSplitErrorThreshold, "split_error_threshold", ParamType::kReal, true, true, 0.0f, 1000000.0f, false, false, "split_error_threshold must be in [0, 1000000]"},
+    {ParamId::kSplitQualityThreshold, "split_quality_threshold", ParamType::kReal, true, true, 0.0f, 1.0f, false, true, "split_quality_threshold must be in [0, 1)"},
+    {ParamId::kSplitLockSteps, "split_lock_steps", ParamType::kInteger, true, true, 0.0f, 60000.0f, false, false, "split_lock_steps: an integer in [0, 60000]"},
+    {ParamId::kKgaWindow, "kga_window", ParamType::kInteger, true, true, 1.0f, 16.0f, false, false, "kga_window: an integer in [1, 16]"},
+    {ParamId::kKgaDelay, "kga_delay", ParamType::kInteger, true, true, 1.0f, 48.0f, false, false, "kga_delay: an integer in [1, 48]"},
+    {ParamId::kValueSmoothing, "value_smoothing", ParamType::kReal, true, true, 0.0f, 1.0f, true, false, "value_smoothing must be in (0, 1]"},
+    {ParamId::kEpsilonMax, "epsilon_max", ParamType::kReal, true, true, 0.0f, 1.0f, false, false, "epsilon_max must be in [0, 1]"},
+    {ParamId::kEpsilonMin, "epsilon_min", ParamType::kReal, true, true, 0.0f, 1.0f, false, false, "epsilon_min must be in [0, 1]"},
+    {ParamId::kEpsilonValueLow, "epsilon_value_low", ParamType::kReal, false, false, 0.0f, 0.0f, false, false, "epsilon_value_low must be a finite number"},
+    {ParamId::kEpsilonValueHigh, "epsilon_value_high", ParamType::kReal, false, false, 0.0f, 0.0f, false, false, "epsilon_value_high must be a finite number"},
+    {ParamId::kIdleEnabled, "idle_enabled", ParamType::kBool, true, true, 0.0f, 1.0f, false, false, "idle_enabled must be 0 or 1"},
+    {ParamId::kIdleWindow, "idle_window", ParamType::kInteger, true, true, 1.0f, 32.0f, false, false, "idle_window: an integer in [1, 32]"},
+    {ParamId::kIdleEnterThreshold, "idle_enter_threshold", ParamType::kReal, false, false, 0.0f, 0.0f, false, false, "idle_enter_threshold must be a finite number"},
+    {ParamId::kIdleExitThreshold, "idle_exit_threshold", ParamType::kReal, false, false, 0.0f, 0.0f, false, false, "idle_exit_threshold must be a finite number"},
+    {ParamId::kIdleExitChangeThreshold, "idle_exit_change_threshold", ParamType::kReal, true, false, 0.0f, 0.0f, true, false, "idle_exit_change_threshold must be > 0"},
+    {ParamId::kIdleMinActiveSteps, "idle_min_active_steps", ParamType::kInteger, true, true, 0.0f, 60000.0f, false, false, "idle_min_active_steps: an integer in [0, 60000]"},
+    {ParamId::kIdleActionProbability, "idle_action_probability", ParamType::kReal, true, true, 0.0f, 1.0f, false, false, "idle_action_probability must be in [0, 1]"},
     {ParamId::kRidge, "ridge", ParamType::kReal, true, true, 0.0f, 1000.0f, false, false, "ridge must be in [0, 1000]"},
-    {ParamId::kVirtualInputs, "virtual_inputs", ParamType::kBool, true, true, 0.0f, 1.0f, false, false,
-     "virtual_inputs must be 0 or 1"},
+    {ParamId::kVirtualInputs, "virtual_inputs", ParamType::kBool, true, true, 0.0f, 1.0f, false, false, "virtual_inputs must be 0 or 1"},
 };
 
 }  // namespace cbla
