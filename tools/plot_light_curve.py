@@ -23,24 +23,12 @@ import sys
 from pathlib import Path
 
 from cbla.errors import OutputFileError
-from cbla.outputs import replaced_atomically
+from cbla.outputs import save_png
 
 
 def curve(program: Path, *extra: str) -> list[dict[str, float]]:
     out = subprocess.run([str(program), "--step", "2", "--samples", "5000", *extra], check=True, capture_output=True)
     return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(io.StringIO(out.stdout.decode()))]
-
-
-def save_png(fig, out: Path) -> None:
-    """The PNG written beside `out` and renamed over it once whole: a crash
-    or Ctrl-C while it is written leaves the previous image; a symbolic
-    link or a multiply linked file at `out` is refused, as the host's
-    writers refuse them (cbla.outputs; OutputFileError)."""
-    with replaced_atomically(out, binary=True, keep_partial=False, refuse_links=True) as f:
-        try:
-            fig.savefig(f, format="png", dpi=110)
-        except OSError as e:  # a full disk, a file-size limit
-            raise OutputFileError(f"cannot write {out}: {e.strerror or e}") from None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -99,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     fig.tight_layout()
     try:
-        save_png(fig, a.out)
+        save_png(fig, a.out, refuse_links=True, dpi=110)
     except OutputFileError as e:
         print(f"plot_light_curve: {e}", file=sys.stderr)
         return 7

@@ -24,7 +24,7 @@ import tempfile
 from pathlib import Path
 
 from cbla.errors import OutputFileError
-from cbla.outputs import replaced_atomically
+from cbla.outputs import save_png
 
 
 def run(sim: Path, scenario: str, seed: int, vi: str, out: Path) -> dict:
@@ -45,18 +45,6 @@ def event(summary: dict) -> tuple[float, str] | None:
     if summary.get("occupants"):
         return summary["occupants"][0]["enter_s"], "person enters"
     return None
-
-
-def save_png(fig, out: Path) -> None:
-    """The PNG written beside `out` and renamed over it once whole: a crash
-    or Ctrl-C while it is written leaves the previous image; a symbolic
-    link or a multiply linked file at `out` is refused, as the host's
-    writers refuse them (cbla.outputs; OutputFileError)."""
-    with replaced_atomically(out, binary=True, keep_partial=False, refuse_links=True) as f:
-        try:
-            fig.savefig(f, format="png", dpi=110)
-        except OSError as e:  # a full disk, a file-size limit
-            raise OutputFileError(f"cannot write {out}: {e.strerror or e}") from None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -112,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.92))
     try:
-        save_png(fig, a.out)
+        save_png(fig, a.out, refuse_links=True, dpi=110)
     except OutputFileError as e:
         print(f"plot_virtual_inputs: {e}", file=sys.stderr)
         return 7

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 from pathlib import Path
 
 import matplotlib
@@ -25,6 +24,7 @@ import numpy as np  # noqa: E402
 from matplotlib.ticker import FixedLocator, NullLocator  # noqa: E402
 
 from cbla.errors import RunFolderError  # noqa: E402
+from cbla.outputs import save_png  # noqa: E402
 from cbla.records import NODE_NAMES  # noqa: E402
 
 M_LABEL = {"protocell": "LED duty (%)"}
@@ -200,23 +200,11 @@ def plot_run(run_dir, out=None, entries=None) -> list[Path]:
     for name, fig in draw_run(data, keys, _summary(run_dir), entries):
         p = out / f"{name}.png"
         try:
-            _save_png(fig, p)
+            save_png(fig, p, dpi=DPI, metadata={"Title": fig.get_suptitle()})
         finally:
             plt.close(fig)
         written.append(p)
     return written
-
-
-def _save_png(fig: plt.Figure, path: Path) -> None:
-    """Writes beside `path` and renames over it: a reader never sees half a
-    PNG, a crash leaves the old one, and a symlink at `path` is replaced,
-    not followed (a run folder is no way to overwrite a file elsewhere)."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    try:
-        fig.savefig(tmp, dpi=DPI, format="png", metadata={"Title": fig.get_suptitle()})
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
 
 
 def draw_run(data, keys, summary: dict, entries) -> list[tuple[str, plt.Figure]]:

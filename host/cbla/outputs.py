@@ -22,7 +22,7 @@ import stat
 import tempfile
 from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 from cbla.errors import OutputFileError, SameFileError
 
@@ -221,3 +221,16 @@ def open_sqlite(path: Path) -> tuple[sqlite3.Connection, int]:
         os.close(fd)
         raise
     return conn, fd
+
+
+def save_png(fig: Any, path: Path, refuse_links: bool = False, **savefig: Any) -> None:
+    """A matplotlib figure written as a PNG beside `path` and renamed over it
+    once whole (replaced_atomically): a crash or Ctrl-C while it is written
+    leaves the previous image, and a half-written image is never kept. A
+    symbolic link at `path` is replaced, or with `refuse_links` refused (as
+    a multiply linked file is); OutputFileError when it cannot be written."""
+    with replaced_atomically(path, binary=True, keep_partial=False, refuse_links=refuse_links) as f:
+        try:
+            fig.savefig(f, format="png", **savefig)
+        except OSError as e:  # a full disk, a file-size limit
+            raise OutputFileError(f"cannot write {path}: {e.strerror or e}") from None

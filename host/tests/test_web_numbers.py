@@ -21,7 +21,7 @@ from pathlib import Path
 import can
 import pytest
 from test_cli_support import free_port, stop, wait_port
-from web_support import CHROMEDRIVER, CHROMIUM, chrome, wait_for
+from web_support import CHROMEDRIVER, CHROMIUM, VIEWPORTS, chrome, set_viewport, wait_for
 
 from cbla.bus import message_frames, pb
 
@@ -36,7 +36,6 @@ RECORDING_S = 16.0
 # spans the extremes.
 PAIRS = ((-0.000123456, 0.000123456), (31.4159, 8.1234), (-123456.7, 123456.7))
 LONGEST_COUNTER = {"uptime_s": 604800, "max_step_time_us": 774280, "ir_shares_missed": 123456, "step_overruns": 65535}
-VIEWPORTS = {"desktop": (1280, 800), "phone": (390, 844)}
 NUMBER = r"(-?[0-9.]+(?:e[+-]\d+)?)"
 
 
@@ -158,13 +157,7 @@ def replayed(tmp_path_factory):
 @pytest.mark.parametrize("viewport", list(VIEWPORTS))
 def test_every_number_on_a_card_is_whole_with_its_unit(replayed, viewport):
     driver, last = replayed
-    width, height = VIEWPORTS[viewport]
-    driver.execute_cdp_cmd(
-        "Emulation.setDeviceMetricsOverride",
-        {"width": width, "height": height, "deviceScaleFactor": 1, "mobile": viewport == "phone"},
-    )
-    wait_for(lambda: driver.execute_script("return window.innerWidth") == width, 5, message=f"{width} px wide")
-    driver.execute_script("window.dispatchEvent(new Event('resize'))")
+    set_viewport(driver, viewport)
     shots = os.environ.get("CBLA_WEB_NUMBERS_SHOTS")
     if shots:
         Path(shots).mkdir(parents=True, exist_ok=True)

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 from test_cli_support import REPO, sim_binary, simulator
-from web_support import WebServer, chrome, wait_for
+from web_support import VIEWPORTS, WebServer, chrome, set_viewport, wait_for
 
 from cbla.params import UNITS
 
@@ -27,7 +27,6 @@ pytestmark = pytest.mark.skipif(
     not sim_binary().exists(), reason=f"cbla-sim not built at {sim_binary()} (set CBLA_BUILD_DIR)"
 )
 
-VIEWPORTS = {"desktop": (1280, 800), "phone": (390, 844)}
 WIDE_BOARD = 1  # its Protocell has 15 regions after about 5 s (cbla-sim, this scenario)
 MIN_REGIONS = 12
 
@@ -63,16 +62,6 @@ def page(tmp_path_factory):
                 driver.quit()
             if web is not None:
                 web.stop()
-
-
-def set_viewport(driver, viewport: str) -> None:
-    width, height = VIEWPORTS[viewport]
-    driver.execute_cdp_cmd(
-        "Emulation.setDeviceMetricsOverride",
-        {"width": width, "height": height, "deviceScaleFactor": 1, "mobile": viewport == "phone"},
-    )
-    wait_for(lambda: driver.execute_script("return window.innerWidth") == width, 5, message=f"{width} px wide")
-    driver.execute_script("window.dispatchEvent(new Event('resize'))")
 
 
 def open_node(driver, board: int, node: int) -> None:

@@ -98,3 +98,19 @@ def wait_for(what, timeout: float, interval: float = 0.1, message: str = ""):
         if time.monotonic() > end:
             raise AssertionError(f"timed out after {timeout} s waiting for {message or what}")
         time.sleep(interval)
+
+
+# The page is checked at these sizes (CSS px): a desktop window and a phone.
+VIEWPORTS = {"desktop": (1280, 800), "phone": (390, 844)}
+
+
+def set_viewport(driver, viewport: str) -> None:
+    """Chromium emulates the named VIEWPORTS size (a phone as a mobile device)
+    and the page has re-laid itself out for it."""
+    width, height = VIEWPORTS[viewport]
+    driver.execute_cdp_cmd(
+        "Emulation.setDeviceMetricsOverride",
+        {"width": width, "height": height, "deviceScaleFactor": 1, "mobile": viewport == "phone"},
+    )
+    wait_for(lambda: driver.execute_script("return window.innerWidth") == width, 5, message=f"{width} px wide")
+    driver.execute_script("window.dispatchEvent(new Event('resize'))")
