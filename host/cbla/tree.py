@@ -152,7 +152,8 @@ def _label(r: dict, names: list[str]) -> str:
         return base + f"  [green]leaf[/green] model [{len(co)} coeffs: {shown}]"
     dim = int(r.get("split_dim", 0))
     var = names[dim] if 0 <= dim < len(names) else f"SM[{dim}]"
-    return base + f"  [cyan]split {var} (SM[{dim}]) <= {float(r.get('split_value', 0)):.4g}[/cyan]"
+    # The engine sends SM[dim] < split_value left (the first child printed), the rest right.
+    return base + f"  [cyan]split {var} (SM[{dim}]) < {float(r.get('split_value', 0)):.4g}[/cyan]"
 
 
 def render(dump: dict) -> Tree:

@@ -217,7 +217,7 @@ def assert_tree_shown_equals(shown: dict, dump: dict) -> None:
             assert s["text"][4] == want
         else:
             # the split by its variable's name, as `cbla tree` names it, the cut in its unit
-            m = re.fullmatch(r"(\S+) ≤ (\S+)( counts| %|)", s["text"][4])
+            m = re.fullmatch(r"(\S+) < (\S+)( counts| %|)", s["text"][4])
             assert m, s["text"][4]
             name, cut, unit = m.groups()
             assert name == r["split_variable"] == dump["inputs"][r["split_dim"]]

@@ -394,11 +394,13 @@ function leafText(r, names) {
 
 // The split by its variable and the cut in the variable's unit: sensors in
 // ADC counts, the LED's duty in %, a Tentacle's motion an index (0 rest .. 3 centre).
+// The first child holds the values below the cut, the second the rest (the
+// engine's rule: left when SM[dim] < split_value).
 function splitText(name, r) {
   const cut = fmtCounts(r.split_value ?? 0, 4);
-  if (name === undefined) return `SM[${r.split_dim ?? 0}] ≤ ${cut}`;
+  if (name === undefined) return `SM[${r.split_dim ?? 0}] < ${cut}`;
   const unit = name === "led_duty" ? " %" : name === "motion" ? "" : ` ${VALUE_UNIT}`;
-  return `${name} ≤ ${cut}${unit}`;
+  return `${name} < ${cut}${unit}`;
 }
 
 function showTree(dump) {
@@ -411,7 +413,7 @@ function showTree(dump) {
   t.dataset.board = dump.board;
   t.dataset.node = dump.node;
   // A box holds its longest line whole at 10.5 px monospace (6.3 px a
-  // character): "ambient_light ≤ 294.5 counts", "value -0.0001235 counts".
+  // character): "ambient_light < 294.5 counts", "value -0.0001235 counts".
   const NONE = 255, W = 190, H = 70, GX = 10, GY = 34;
   const names = smNames(dump.node, dump.regions);
   const byId = new Map(dump.regions.map((r) => [r.region_id ?? 0, r]));
