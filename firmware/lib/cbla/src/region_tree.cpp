@@ -180,8 +180,7 @@ bool RegionTree::weights(uint8_t id, float ridge, float* w) const {
 }
 
 void RegionTree::hold_to_data(uint8_t leaf, const bool* beyond, int16_t* q) const {
-  if (!valid(leaf)) return;
-  uint16_t e = mem_.regions[leaf].exemplars.head;
+  uint16_t e = region(leaf).exemplars.head;  // predict() asks only for a usable leaf
   if (e == kNoExemplar) return;
   const uint8_t n_in = static_cast<uint8_t>(features_ - 1U);
   uint8_t held[kMaxInputs];
