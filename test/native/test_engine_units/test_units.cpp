@@ -154,6 +154,22 @@ struct PoolFixture {
   }
 };
 
+TEST(ExemplarPool, RemoveAfterUnlinksOneExemplarAndKeepsTheOrder) {
+  auto f = std::make_unique<PoolFixture>();
+  for (int i = 0; i < 4; ++i) f->add(static_cast<float>(i), 0.0f, 0.0f);  // indices 0..3, oldest first
+  EXPECT_EQ(f->pool.remove_after(f->all, 1U), 2U) << "the one after index 1";
+  EXPECT_EQ(f->pool.remove_after(f->all, 1U), 3U) << "then the newest: the tail moves back";
+  EXPECT_EQ(f->all.count, 2U);
+  EXPECT_EQ(f->all.tail, 1U);
+  EXPECT_EQ(f->pool.remove_after(f->all, 1U), kNoExemplar) << "nothing after the newest";
+  f->add(9.0f, 0.0f, 0.0f);  // appended after the moved tail
+  EXPECT_EQ(f->pool.remove_after(f->all, kNoExemplar), 0U) << "kNoExemplar: the oldest";
+  EXPECT_EQ(f->pool.pop_front(f->all), 1U);
+  EXPECT_FLOAT_EQ(f->pool.value(f->pool.pop_front(f->all), 0), 9.0f);
+  EXPECT_EQ(f->all.count, 0U);
+  EXPECT_EQ(f->pool.remove_after(f->all, 600U), kNoExemplar) << "an index beyond the pool";
+}
+
 TEST(Splitter, FindsCutBetweenTwoClusters) {
   for (SplitSearch search : {SplitSearch::kExactSweep, SplitSearch::kRandomCuts}) {
     auto f = std::make_unique<PoolFixture>();
@@ -620,6 +636,54 @@ TEST(RegionTree, AQueryBeyondTheRegionsDataIsAnsweredAtItsEdge) {
   EXPECT_NEAR(at_past[0], 1350.0f, 1.0f);
   EXPECT_NEAR(at_edge[0], 1100.0f, 1.0f);
   EXPECT_FLOAT_EQ(at_beyond[0], at_edge[0]);
+}
+
+TEST(RegionTree, ALearnedLeafKeepsTheActionsItHasTried) {
+  // A resting Protocell's dark region: the idle action (LED off) on 99 % of
+  // steps, a probe at 40 % duty on every 100th. The leaf is learned (error
+  // below τ2), so it gives up exemplars once the pool is full. Forgetting the
+  // oldest first left it only the idle action within 600 steps of a probe:
+  // every probe was then answered at the idle action's edge and erred by its
+  // whole response. Now an action rarer than an even spread of the leaf's
+  // actions would make it (beyond √3 σ of their mean) stays; the idle
+  // exemplars still go oldest first and follow a changed world.
+  auto f = std::make_unique<TreeFixture>(100000.0f, 5.0f);
+  const float probe[] = {1320.0f, 40.0f}, idle[] = {1320.0f, 0.0f};
+  float pred[1] = {0.0f};
+  auto run = [&](int steps, float dark_next) {
+    for (int i = 1; i <= steps; ++i) {
+      const bool probing = i % 100 == 0 && i <= steps - 700;  // the last probe 700 appends back
+      f->append(1320.0f, probing ? 40.0f : 0.0f, probing ? dark_next + 400.0f : dark_next, 1.0f);
+    }
+  };
+  run(3000, 1320.0f);
+  ASSERT_EQ(f->tree.count(), 1U);
+  ASSERT_TRUE(f->tree.pool().full()) << "the leaf has been giving up exemplars";
+  f->tree.predict(0, probe, f->p.ridge, pred);
+  EXPECT_NEAR(pred[0], 1720.0f, 5.0f) << "the probe's response, 700 appends after the last probe";
+  f->tree.predict(0, idle, f->p.ridge, pred);
+  EXPECT_NEAR(pred[0], 1320.0f, 1.0f);
+  run(3000, 1360.0f);  // the room brightens: the idle reading moves by 40 counts
+  f->tree.predict(0, idle, f->p.ridge, pred);
+  EXPECT_NEAR(pred[0], 1360.0f, 3.0f) << "the idle exemplars of the old room are forgotten";
+
+  // Actions spread evenly over the range: none is rare, so the leaf forgets
+  // its oldest, and a changed response is learned whole once the pool has
+  // turned over.
+  auto g = std::make_unique<TreeFixture>(100000.0f, 5.0f);
+  for (int i = 0; i < 3000; ++i) {
+    const float m = static_cast<float>(i % 100);
+    g->append(1320.0f, m, 1000.0f + 10.0f * m, 1.0f);
+  }
+  for (int i = 0; i < 700; ++i) {
+    const float m = static_cast<float>(i % 100);
+    g->append(1320.0f, m, 1100.0f + 10.0f * m, 1.0f);
+  }
+  const float mid[] = {1320.0f, 50.0f}, top[] = {1320.0f, 99.0f};
+  g->tree.predict(0, mid, g->p.ridge, pred);
+  EXPECT_NEAR(pred[0], 1600.0f, 1.0f);
+  g->tree.predict(0, top, g->p.ridge, pred);
+  EXPECT_NEAR(pred[0], 2090.0f, 1.0f) << "no exemplar of the old response is left at the range's edge";
 }
 
 TEST(LinearModel, NarrowRegionKeepsItsSlope) {

@@ -96,6 +96,18 @@ uint16_t ExemplarPool::pop_front(ExemplarList& list) {
   return index;
 }
 
+uint16_t ExemplarPool::remove_after(ExemplarList& list, uint16_t prev) {
+  if (prev == kNoExemplar) return pop_front(list);
+  if (prev >= capacity_) return kNoExemplar;
+  const uint16_t index = links_[prev];
+  if (index == kNoExemplar || index >= capacity_) return kNoExemplar;
+  links_[prev] = links_[index];
+  if (list.tail == index) list.tail = prev;
+  links_[index] = kNoExemplar;
+  if (list.count > 0U) --list.count;
+  return index;
+}
+
 int16_t ExemplarPool::raw(uint16_t index, uint8_t v) const {
   if (index >= capacity_ || v >= stride_) return 0;
   return values_[static_cast<uint32_t>(index) * stride_ + v];

@@ -240,11 +240,17 @@ void RegionTree::predict(uint8_t leaf, const float* sm, float ridge, float* s_pr
 
 void RegionTree::evict_one(uint8_t preferred_leaf, float error_threshold) {
   // Learned leaves (mean error ≤ τ2) will never split again and need only
-  // enough exemplars to hold their model, so they give up their oldest
-  // exemplars first, down to a floor. Otherwise the fullest leaf does (the
-  // leaf being appended to wins ties). Regions still worth splitting can so
-  // keep collecting towards their threshold, every region keeps its most
-  // recent experience, and a changed environment is forgotten.
+  // enough exemplars to hold their model, so they give up exemplars first,
+  // down to a floor. Otherwise the fullest leaf does (the leaf being appended
+  // to wins ties). Regions still worth splitting can so keep collecting
+  // towards their threshold, every region keeps its recent experience, and a
+  // changed environment is forgotten. A leaf still worth splitting gives up
+  // its oldest; a learned one its oldest ordinary exemplar, one whose action
+  // is not rarer than an even spread of the leaf's actions would make it
+  // (before_forgettable): a leaf is asked about every candidate action, and
+  // at rest, where one action fills 95 % of the steps, forgetting the oldest
+  // left it only that action within seconds of each probe (docs/engine.md,
+  // change 6).
   const uint16_t floor = static_cast<uint16_t>(kLearnedFloorPerFeature * features_);
   uint8_t victim = kNoRegion;
   uint16_t most = 0;
@@ -271,12 +277,53 @@ void RegionTree::evict_one(uint8_t preferred_leaf, float error_threshold) {
   }
   if (victim == kNoRegion || most == 0U) return;
   Region& r = mem_.regions[victim];
-  const uint16_t e = pool_.pop_front(r.exemplars);
+  const bool learned = r.kga.errors > 0U && r.kga.mean_error <= error_threshold;
+  const uint16_t e = pool_.remove_after(r.exemplars, learned ? before_forgettable(victim) : kNoExemplar);
   if (e == kNoExemplar) return;
   add_to_stats(victim, e, -1.0f);
   pool_.release(e);
   ++counters_.evictions;
   if (++r.downdates >= kRefitAfterDowndates) refit(victim);
+}
+
+uint16_t RegionTree::before_forgettable(uint8_t id) const {
+  // Ordinary: d² ≤ 3σ², within √3 σ of the leaf's mean action. Actions
+  // spread evenly over any interval (the widest use of a range) have none
+  // beyond √3 σ, so a leaf whose actions are spread like that forgets its
+  // oldest as before; an action beyond it is rarer than any even use of the
+  // range makes it (a probe among idle steps: while under a quarter of the
+  // leaf) and stays. Per action, the leaf's mean and the bound on n·d² are
+  // put in the pool's fixed point once, so the walk compares stored values
+  // as they are.
+  const Region& r = mem_.regions[id];
+  const float* st = stats(id);
+  const float n = linear_model::count(st);
+  const uint8_t n_s = pool_.n_s();
+  const uint8_t n_m = pool_.n_m();
+  float mean_q[kMaxMotors];
+  float bound_q[kMaxMotors];
+  for (uint8_t k = 0; k < n_m && k < kMaxMotors; ++k) {
+    const uint8_t v = static_cast<uint8_t>(n_s + k);
+    const uint8_t j = static_cast<uint8_t>(v + 1U);  // its feature: x = [1, S(t), M(t)]
+    const float span = pool_.hi(v) - pool_.lo(v);
+    const float per_unit = span * pool_.scale(v);  // fixed-point steps per normalised unit
+    mean_q[k] = (st[linear_model::tri_index(0, j, features_)] * span + pool_.lo(v)) * pool_.scale(v);
+    bound_q[k] = 3.0f * st[linear_model::tri_index(j, j, features_)] * per_unit * per_unit;
+  }
+  uint16_t prev = kNoExemplar;
+  uint16_t e = r.exemplars.head;
+  for (uint16_t hops = 0; e != kNoExemplar && hops < r.exemplars.count; ++hops) {
+    const int16_t* row = pool_.row_unchecked(e);
+    bool inside = true;
+    for (uint8_t k = 0; k < n_m && k < kMaxMotors && inside; ++k) {
+      const float d = static_cast<float>(row[n_s + k]) - mean_q[k];
+      inside = d * d * n <= bound_q[k];
+    }
+    if (inside) return prev;
+    prev = e;
+    e = pool_.next(e);
+  }
+  return kNoExemplar;
 }
 
 float RegionTree::append(uint8_t leaf, const float* s, const float* m, const float* s_next, float error,

@@ -38,6 +38,9 @@ class ExemplarPool {
   // List operations on a region's FIFO.
   void push_back(ExemplarList& list, uint16_t index);
   uint16_t pop_front(ExemplarList& list);
+  // Unlinks the exemplar after `prev` (the oldest when prev is kNoExemplar)
+  // and returns it; kNoExemplar when there is none.
+  uint16_t remove_after(ExemplarList& list, uint16_t prev);
   uint16_t next(uint16_t index) const { return index < capacity_ ? links_[index] : kNoExemplar; }
 
   // Dequantised access: variable `v` of the exemplar (0..stride-1, layout S|M|S').
@@ -56,6 +59,8 @@ class ExemplarPool {
   float normalised(uint8_t v, float x) const { return (x - lo_[v]) * inv_range_[v]; }
   // Size of one fixed-point step of variable v, in real units.
   float resolution(uint8_t v) const { return v < stride_ ? inv_scale_[v] : 0.0f; }
+  // Fixed-point steps per real unit of variable v (1 / resolution).
+  float scale(uint8_t v) const { return v < stride_ ? scale_[v] : 0.0f; }
 
   uint8_t n_s() const { return n_s_; }
   uint8_t n_m() const { return n_m_; }

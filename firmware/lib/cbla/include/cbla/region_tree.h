@@ -201,6 +201,10 @@ class RegionTree {
   uint8_t allocate(uint32_t step);
   uint8_t take_stats_slot();
   void evict_one(uint8_t preferred_leaf, float error_threshold);
+  // The exemplar just before the oldest of leaf `id` whose action lies within
+  // √3 standard deviations of the leaf's mean action, in every action
+  // dimension; kNoExemplar when that is the oldest itself (or none is).
+  uint16_t before_forgettable(uint8_t id) const;
   void inherit_history(uint8_t child, const EngineParams& params);
   SplitOutcome decide_split(const EngineParams& params);
   SplitOutcome commit_split(const EngineParams& params);
