@@ -209,16 +209,17 @@ def test_row4_boards_wake_as_the_occupant_passes(tmp_path):
     # when the walk began has nothing to wake from. The return walk at 600 s
     # is reported in summary.json but not asserted.
     runs = [run(tmp_path, "row4", s, "--no-bus-log", "--steps-every", "100000") for s in SEEDS]
-    # Measured on seeds 1-30 with the code of docs/engine.md change 5 (a
-    # region's model held to its data): 89 of the 114 Protocells resting
-    # before the walk wake during it (78 %; 99 of 116 before that change,
-    # whose extrapolated errors woke some boards the walker only brushes:
-    # the person is in a board's beam for well under a second, at 0.4 m); a
-    # board sometimes sleeps through it, a known miss (docs/engine.md). On
-    # seeds 1-10, 31 of 39 (34 before), so "most" is asserted as 70 %, not
-    # at the mean. Seeds 1-30: mean Kendall tau between position and wake
-    # time 0.82 (0.63 on seeds 1-10); the first board woke before the last
-    # on 22 of 22.
+    # Measured on seeds 1-30 with the code of docs/engine.md change 6 (a
+    # learned region keeps the actions it has tried): 107 of the 116
+    # Protocells resting before the walk wake during it (92 %; 89 of 114
+    # with change 5 alone, 99 of 116 before change 5, whose extrapolated
+    # errors woke some boards the walker only brushes: the person is in a
+    # board's beam for well under a second, at 0.4 m); a board sometimes
+    # sleeps through
+    # it, a known miss (docs/engine.md). On seeds 1-10, 37 of 39, so "most"
+    # is asserted as 80 %, not at the mean. Seeds 1-30: mean Kendall tau
+    # between position and wake time 0.81; the first board woke before the
+    # last on 28 of 28.
     woke, resting_total, taus, first_before_last, seen = 0, 0, [], [], []
     for r in runs:
         t = r["wake_order"][0]["left_idle_at_s"]
@@ -236,7 +237,7 @@ def test_row4_boards_wake_as_the_occupant_passes(tmp_path):
         if 1 in awake and 4 in awake:
             first_before_last.append(awake[1] < awake[4])
     assert resting_total >= 32, "most Protocells rest before the walk"
-    assert woke >= 0.7 * resting_total, seen
+    assert woke >= 0.8 * resting_total, seen
     assert sum(taus) / len(taus) >= 0.6, (taus, seen)
     assert passes(first_before_last) >= len(first_before_last) - ALLOWED_MISSES, seen
 
