@@ -24,7 +24,9 @@ Observations (paper Figures 9-13):
   paired with and without virtual inputs on the same seeds (not against
   random): whether the Tentacles idle when the Protocell leaves idle follow
   it within 3 of their periods (with) or stay idle (without), and the cost,
-  the time until every node rests after a cold start.
+  the time until every node rests after a cold start; without a target,
+  how often an idle Tentacle leaves idle after its siblings change their
+  motions, and how far the Protocell's wake moves cluster_activity.
 - row4_stand (four clusters in a row, a person in front of board 1 only):
   paired with and without virtual inputs, per board, whether its Protocell
   idle at the entry leaves idle within 60 s and how long it takes, and the
@@ -327,6 +329,77 @@ def exp3_metrics(summary: dict, run_dir: Path | None = None) -> dict[str, float]
     rest = first_rest_s(nodes, event)
     out["rest_censored"] = float(not math.isfinite(rest))
     out["rest_s"] = rest if math.isfinite(rest) else event  # censored at the event
+    if run_dir is not None and (run_dir / "steps.csv").exists():
+        out.update(exp3_wake_causes(summary, run_dir, p_wake))
+    return out
+
+
+# A Tentacle motion's share of its two SMA wires, as the board counts it in
+# cluster_activity (firmware/lib/board: rest 0, left or right 0.5, centre 1).
+WIRES_DRIVEN = {0: 0.0, 1: 0.5, 2: 0.5, 3: 1.0}
+VIRTUAL_INPUT_FULL_SCALE = 4095.0
+
+
+def exp3_wake_causes(summary: dict, run_dir: Path, p_wake: float | None) -> dict[str, float]:
+    """What a Tentacle's cluster_activity carries, from the run's steps.csv.
+
+    Before the light switch, over the periods in which a Tentacle was idle:
+    those in which, or in the period before which, a sibling drove another
+    share of its wires than in its previous period (a change of a sixth, one
+    wire, or a third, both, of the input's scale) and the others, and in how
+    many of each the Tentacle left idle at the period's end. After it,
+    led_step_at_wake: how far the Protocell's wake moves the LED's part of
+    cluster_activity (counts), its mean duty over the Tentacle period after
+    the wake against the period before the switch: the cue a follower must
+    notice, in the same units.
+    A Tentacle's step row at t records the motion chosen at t_select, applied
+    until t, and whether it was chosen in idle mode.
+    """
+    event = summary["light_events"][0]["at_s"]
+    wires: dict[str, dict[float, float]] = {t: {} for t in EXP3_TENTACLES}
+    idle: dict[str, dict[float, bool]] = {t: {} for t in EXP3_TENTACLES}
+    duty: list[tuple[float, float]] = []
+    with (run_dir / "steps.csv").open(newline="") as f:
+        for row in csv.DictReader(f):
+            if row["board"] != "1":
+                continue
+            if row["node"] in wires:
+                at = round(float(row["t"]), 3)
+                wires[row["node"]][at] = WIRES_DRIVEN[int(float(row["applied_m"]))]
+                idle[row["node"]][at] = row["idle"] == "1"
+            elif row["node"] == "protocell":
+                duty.append((float(row["t_select"]), float(row["applied_m"])))
+    present = [t for t in EXP3_TENTACLES if wires[t]]
+
+    def changed(w: dict[float, float], end: float) -> bool:
+        before = round(end - TENTACLE_PERIOD_S, 3)
+        return end in w and before in w and w[end] != w[before]
+
+    counts = dict.fromkeys(("idle_periods_sibling", "wakes_sibling", "idle_periods_quiet", "wakes_quiet"), 0.0)
+    for t in present:
+        for end, was_idle in idle[t].items():
+            after = round(end + TENTACLE_PERIOD_S, 3)
+            if not was_idle or end >= event - 1e-6 or after not in idle[t]:
+                continue
+            # The reward compares a period's error with the one before (a
+            # Tentacle's KGA delay is one period), so a sibling's change in
+            # either of the last two periods reaches this decision.
+            sibling = any(
+                changed(wires[s], end) or changed(wires[s], round(end - TENTACLE_PERIOD_S, 3))
+                for s in present
+                if s != t
+            )
+            kind = "sibling" if sibling else "quiet"
+            counts[f"idle_periods_{kind}"] += 1
+            counts[f"wakes_{kind}"] += float(not idle[t][after])
+    out = {f"tentacle_{k}": v for k, v in counts.items()}
+    # The mean over the nodes other than the Tentacle: the Protocell and its siblings.
+    others = 1 + max(0, len(present) - 1)
+    before_switch = [m for ts, m in duty if event - TENTACLE_PERIOD_S <= ts < event]
+    after_wake = [m for ts, m in duty if p_wake is not None and p_wake <= ts < p_wake + TENTACLE_PERIOD_S]
+    if before_switch and after_wake:
+        step = (sum(after_wake) / len(after_wake) - sum(before_switch) / len(before_switch)) / 100.0
+        out["led_step_at_wake"] = step * VIRTUAL_INPUT_FULL_SCALE / others
     return out
 
 
@@ -638,6 +711,29 @@ def exp3_report(rep: Report, with_vi: list[dict[str, float]], without: list[dict
     )
     rep.share("exp3_with_never_rested_before_event", int(sum(r["rest_censored"] for r in with_vi)), n)
     rep.share("exp3_without_never_rested_before_event", int(sum(r["rest_censored"] for r in without)), n)
+    # What the Tentacles' cluster_activity carries (printed without a target).
+    for arm, runs in (("with", with_vi), ("without", without)):
+        counted = [r for r in runs if "tentacle_idle_periods_sibling" in r]
+        if not counted:
+            continue
+        for kind, what in (
+            ("sibling", "a sibling drove another share of its wires (then or one period before)"),
+            ("quiet", "no sibling did"),
+        ):
+            periods = int(sum(r[f"tentacle_idle_periods_{kind}"] for r in counted))
+            wakes = int(sum(r[f"tentacle_wakes_{kind}"] for r in counted))
+            rep.emit(
+                f"exp3_{arm}_idle_tentacle_leaves_idle_when_{kind}={wakes}/{periods} idle periods "
+                f"({wakes / periods if periods else 0.0:.1%}) before the switch, in which {what} "
+                f"(n={len(counted)} runs)"
+            )
+    steps = sorted(r["led_step_at_wake"] for r in with_vi if "led_step_at_wake" in r)
+    if steps:
+        rep.emit(
+            f"exp3_led_step_in_cluster_activity_at_wake_median={steps[len(steps) // 2]:.4g} counts "
+            f"(range {steps[0]:.4g} .. {steps[-1]:.4g}, n={len(steps)}); a sibling's one wire moves it by "
+            f"{VIRTUAL_INPUT_FULL_SCALE / 6:.4g}, both by {VIRTUAL_INPUT_FULL_SCALE / 3:.4g}"
+        )
 
 
 def seed_range(text: str) -> range:
@@ -717,9 +813,9 @@ def main(argv: list[str] | None = None) -> int:
                     baseline = measure(sim, path, seeds, exp2_metrics, tmp, a.jobs, (*fast, "--policy", "random"))
                 exp2_report(rep, v.name, c, baseline)
         if "exp3" in only:
-            fast = ("--no-bus-log", "--steps-every", "100000")
-            on = measure(sim, "exp3", seeds, exp3_metrics, tmp, a.jobs, (*fast, "--virtual-inputs", "on"))
-            off = measure(sim, "exp3", seeds, exp3_metrics, tmp, a.jobs, (*fast, "--virtual-inputs", "off"))
+            every_step = ("--no-bus-log",)  # the Tentacles' motions (exp3_wake_causes)
+            on = measure(sim, "exp3", seeds, exp3_metrics, tmp, a.jobs, (*every_step, "--virtual-inputs", "on"))
+            off = measure(sim, "exp3", seeds, exp3_metrics, tmp, a.jobs, (*every_step, "--virtual-inputs", "off"))
             exp3_report(rep, on, off)
         if "row4_stand" in only:
             fast = ("--no-bus-log", "--steps-every", "100000")

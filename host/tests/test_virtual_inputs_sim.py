@@ -147,6 +147,58 @@ def test_exp3_measures_follow_stay_and_rest():
     assert math.isinf(ex.first_rest_s({"a": {"idle_intervals": [[1.0, 2.0]]}, "b": {"idle_intervals": []}}, 9.0))
 
 
+def _write_steps(path: Path, rows: list[tuple[float, float, str, int, int]]) -> None:
+    """steps.csv rows (t, t_select, node, applied_m, idle) with the columns exp3_wake_causes reads."""
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["t", "t_select", "board", "node", "applied_m", "idle"])
+        for t, ts, node, m, idle in rows:
+            w.writerow([f"{t:.3f}", f"{ts:.3f}", "1", node, m, idle])
+
+
+def test_exp3_wake_causes_sort_idle_periods_by_the_siblings_wires(tmp_path):
+    # Periods end at 12.5, 25, ... A row at t: the motion applied in (t - 12.5, t], chosen in idle mode or not.
+    t1 = [(12.5, 0, 0), (25.0, 0, 1), (37.5, 0, 1), (50.0, 1, 0), (62.5, 0, 1), (75.0, 0, 1)]
+    t2 = [(12.5, 0, 1), (25.0, 0, 1), (37.5, 3, 0), (50.0, 3, 0), (62.5, 3, 0), (75.0, 3, 0)]
+    t3 = [(12.5, 0, 1), (25.0, 0, 1), (37.5, 0, 1), (50.0, 0, 1), (62.5, 0, 1), (75.0, 0, 1)]
+    named = (("tentacle1", t1), ("tentacle2", t2), ("tentacle3", t3))
+    rows = [(t, t - 12.5, name, m, idle) for name, r in named for t, m, idle in r]
+    # The LED: 0 % before the switch at 60 s, 45 % for a period from the wake at 61 s.
+    rows += [(ts + 0.05, ts, "protocell", 0, 1) for ts in (48.0, 55.0, 59.95)]
+    rows += [(ts + 0.05, ts, "protocell", 45, 0) for ts in (61.0, 65.0, 73.45)]
+    _write_steps(tmp_path / "steps.csv", rows)
+    m = ex.exp3_wake_causes(_summary({}, event=60.0), tmp_path, 61.0)
+    # Wire changes: tentacle2 0 -> centre at 37.5, tentacle1 0 -> left at 50 and back at 62.5. Idle
+    # periods before the switch that count (a row follows): tentacle1 25 (quiet, stays), 37.5 (sibling,
+    # wakes); tentacle2 12.5 (quiet, stays), 25 (quiet, wakes: its own choice); tentacle3 12.5 and 25
+    # (quiet, stay), 37.5 and 50 (sibling, stay). The periods ending at 62.5 and 75 are after the switch.
+    assert m["tentacle_idle_periods_sibling"] == 3.0
+    assert m["tentacle_wakes_sibling"] == 1.0
+    assert m["tentacle_idle_periods_quiet"] == 5.0
+    assert m["tentacle_wakes_quiet"] == 1.0
+    # 45 % of the LED's range, one of the three other nodes' shares of 4095 counts.
+    assert m["led_step_at_wake"] == pytest.approx(0.45 * 4095.0 / 3.0)
+
+
+def test_exp3_wake_causes_on_the_real_simulator(tmp_path):
+    got = {}
+    for arm in ("on", "off"):
+        out = tmp_path / arm
+        r = run_sim("exp3", "--out", out, "--quiet", "--no-bus-log", "--seed", "1", "--virtual-inputs", arm)
+        assert r.returncode == 0, r.stderr
+        got[arm] = ex.exp3_metrics(json.loads((out / "summary.json").read_text()), out)
+    for m in got.values():
+        for kind in ("sibling", "quiet"):
+            assert 0.0 <= m[f"tentacle_wakes_{kind}"] <= m[f"tentacle_idle_periods_{kind}"]
+        assert abs(m["led_step_at_wake"]) <= 4095.0 / 3.0  # the LED is one of three nodes in the mean
+
+    # With its siblings' wires in its inputs an idle Tentacle is woken by them; without, it rests through them.
+    def rate(m: dict) -> float:
+        return m["tentacle_wakes_sibling"] / max(1.0, m["tentacle_idle_periods_sibling"])
+
+    assert rate(got["on"]) > 0.5 > 0.1 > rate(got["off"])
+
+
 def test_row_measures_count_the_farthest_board_that_woke():
     def board(n, iv):
         return {f"{n}/protocell": iv}
