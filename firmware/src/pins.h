@@ -23,7 +23,7 @@ constexpr uint8_t kSma[3][2] = {
 
 // Analog inputs (12-bit with analogReadResolution(12)).
 constexpr uint8_t kAmbientLight = 14;  // A0: CdS photoresistor (GL5528 class) divider next to the Protocell
-constexpr uint8_t kIr = 15;            // A1: Sharp GP2Y0A21-class IR proximity sensor (via divider to 3.3 V)
+constexpr uint8_t kIr = 15;            // A1: Sharp GP2Y0A02YK0F IR proximity sensor (0.4-2.8 V, direct)
 
 // I2C0: SDA 18, SCL 19, 4.7 kΩ pull-ups to 3.3 V. The three tentacles'
 // ADXL345 accelerometers all answer at 0x53 (SDO low), so they sit behind a

@@ -22,9 +22,11 @@ struct IrParams {
   float half_angle_deg = 15.0f;  // deg, half-width of the sector in which a body counts
   float range_m = 1.5f;          // m, nothing beyond this is seen
 
-  float baseline_counts = 300.0f;  // counts, empty room (background reflection)
-  float peak_counts = 3500.0f;     // counts, body at or closer than near_m
-  float near_m = 0.15f;            // m, curve saturates below this
+  // The GP2Y0A02YK0F's two specified typical points (3.3 V ADC reference):
+  // 0.40 V with the object at 150 cm, 2.05 V more at 20 cm (docs/physics.md).
+  float baseline_counts = 496.0f;  // counts, nothing nearer than range_m (its 150 cm value)
+  float peak_counts = 3040.0f;     // counts, body at or closer than near_m (its 20 cm value)
+  float near_m = 0.20f;            // m, the start of its measuring range; held below it
   float noise_counts = 4.0f;       // counts rms
   float response_tau_s = 0.04f;    // s, output lag; 0 = instantaneous
 

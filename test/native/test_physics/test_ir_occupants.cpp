@@ -125,12 +125,29 @@ TEST(Ir, CurveRisesAsOccupantApproachesAndIsContinuousAtRange) {
   EXPECT_FLOAT_EQ(ir.occupant_counts(0.05f), p.peak_counts - p.baseline_counts);
   EXPECT_FLOAT_EQ(ir.occupant_counts(p.near_m), p.peak_counts - p.baseline_counts);
   float last = 0.0f;
-  for (float d = 1.45f; d >= 0.15f; d -= 0.05f) {
+  for (float d = 1.45f; d > p.near_m + 0.01f; d -= 0.05f) {
     const float c = ir.occupant_counts(d);
     EXPECT_GT(c, last) << d;
     last = c;
   }
   EXPECT_GT(ir.occupant_counts(0.5f), 400.0f);  // a person half a metre away is obvious
+}
+
+TEST(Ir, DefaultCurvePassesTheDatasheetsTypicalPoints) {
+  // GP2Y0A02YK0F: 0.40 V typical at 150 cm, 2.05 V more at 20 cm, linear in
+  // 1/d between; the 12-bit ADC reads against 3.3 V (docs/physics.md).
+  const auto counts = [](float volts) { return volts / 3.3f * 4095.0f; };
+  const IrParams p;
+  IrModel ir(p);
+  EXPECT_NEAR(p.baseline_counts + ir.occupant_counts(1.5f), counts(0.40f), 1.0f);
+  EXPECT_NEAR(p.baseline_counts + ir.occupant_counts(0.20f), counts(0.40f + 2.05f), 1.0f);
+  const float per_inverse_m = (counts(2.45f) - counts(0.40f)) / (1.0f / 0.20f - 1.0f / 1.5f);
+  for (const float d : {0.3f, 0.5f, 0.75f, 1.0f, 1.2f}) {
+    EXPECT_NEAR(ir.occupant_counts(d), per_inverse_m * (1.0f / d - 1.0f / 1.5f), 1.0f) << d;
+  }
+  // The rows docs/physics.md states: a person on the axis at 1.0 m and 1.2 m.
+  EXPECT_NEAR(ir.occupant_counts(1.0f), 196.0f, 1.0f);
+  EXPECT_NEAR(ir.occupant_counts(1.2f), 98.0f, 1.0f);
 }
 
 TEST(Ir, ReadingRisesWhenOccupantEntersViewAndReturnsAfterLeaving) {
