@@ -367,7 +367,7 @@ Scenario parse_scenario(const std::string& text, const std::string& origin) {
                            {"peak_counts", &ip.peak_counts},
                            {"near_m", &ip.near_m},
                            {"noise_counts", &ip.noise_counts},
-                           {"response_tau_s", &ip.response_tau_s}});
+                           {"measure_period_s", &ip.measure_period_s}});
     if (const char* e = ip.validate()) fail(w + ".physics.ir", e);
   }
   if (j.contains("safety")) {

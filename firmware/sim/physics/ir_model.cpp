@@ -12,13 +12,18 @@ const char* IrParams::validate() const {
     return "ir peak_counts must be in [baseline_counts, 4095]";
   if (!finite(near_m) || near_m <= 0.0f || near_m >= range_m) return "ir near_m must be in (0, range_m)";
   if (!finite(noise_counts) || noise_counts < 0.0f) return "ir noise_counts must be >= 0";
-  if (!finite(response_tau_s) || response_tau_s < 0.0f) return "ir response_tau_s must be >= 0";
+  if (!finite(measure_period_s) || measure_period_s < 0.0f || measure_period_s > 1.0f)
+    return "ir measure_period_s must be in [0, 1]";
   return nullptr;
 }
 
 IrModel::IrModel(const IrParams& params, uint64_t seed) : params_(params), measure_(seed, kMeasureStream) {
   if (const char* err = params_.validate()) throw std::invalid_argument(err);
   level_ = params_.baseline_counts;
+  // The part's measurement clock runs free of the board's: its phase is the
+  // seed's, from the process stream (the noise stream stays as it was).
+  Prng phase(seed, kProcessStream);
+  since_measure_s_ = phase.uniform() * params_.measure_period_s;
 }
 
 void IrModel::set_disturbance_counts(float counts) { disturbance_ = finite(counts) ? counts : 0.0f; }
@@ -38,10 +43,16 @@ void IrModel::update(float t_s, float dt_s, const Occupants* room) {
   distance_m_ = room != nullptr ? room->nearest_in_view(params_.cone(), t_s) : kNoOccupant;
   const float target = params_.baseline_counts + occupant_counts(distance_m_) + disturbance_;
   if (!finite(dt_s) || dt_s <= 0.0f) return;
-  if (params_.response_tau_s <= 0.0f) {
+  const float period = params_.measure_period_s;
+  if (period <= 0.0f) {
     level_ = target;
-  } else {
-    level_ = target + (level_ - target) * std::exp(-dt_s / params_.response_tau_s);
+    return;
+  }
+  // Elapsed time, not t_s, keeps the clock exact on long runs (t_s is float).
+  since_measure_s_ += dt_s;
+  if (since_measure_s_ >= period) {
+    since_measure_s_ = std::fmod(since_measure_s_, period);
+    level_ = target;  // the measurement made within this step (the simulator's tick resolves its time)
   }
 }
 

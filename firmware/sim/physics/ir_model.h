@@ -1,7 +1,8 @@
 // IR proximity sensor (Sharp GP2Y0A02-style analog output, read by a 12-bit ADC).
 //
-// level = baseline_counts + occupant(d) + frond disturbance, followed by a
-// first-order lag (the Sharp part refreshes its output every ~40 ms);
+// level = baseline_counts + occupant(d) + frond disturbance, as the part last
+// measured it: it measures on its own clock every measure_period_s and holds
+// each result until the next (its datasheet's timing chart);
 // reading = level + N(0, noise_counts), rounded and clamped to 0..4095.
 //   occupant(d) = (peak_counts - baseline_counts) * (1/d - 1/R) / (1/near_m - 1/R)
 // for near_m <= d <= R (R = range_m), the full rise below near_m, 0 beyond R
@@ -28,7 +29,7 @@ struct IrParams {
   float peak_counts = 3040.0f;     // counts, body at or closer than near_m (its 20 cm value)
   float near_m = 0.20f;            // m, the start of its measuring range; held below it
   float noise_counts = 4.0f;       // counts rms
-  float response_tau_s = 0.04f;    // s, output lag; 0 = instantaneous
+  float measure_period_s = 0.0383f;  // s, one measurement every 38.3 ms, held; 0 = continuous
 
   const char* validate() const;
   ViewCone cone() const { return ViewCone{x_m, y_m, facing_deg, half_angle_deg, range_m}; }
@@ -48,7 +49,7 @@ class IrModel {
 
   float occupant_counts(float distance_m) const;             // noise-free curve; 0 for kNoOccupant
   float occupant_distance_m() const { return distance_m_; }  // last update; kNoOccupant if none
-  float expected_counts() const { return level_; }           // lagged noise-free level
+  float expected_counts() const { return level_; }           // held noise-free level
   const IrParams& params() const { return params_; }
 
  private:
@@ -57,6 +58,7 @@ class IrModel {
   float disturbance_ = 0.0f;
   float distance_m_ = kNoOccupant;
   float level_ = 0.0f;
+  float since_measure_s_ = 0.0f;  // time since the held measurement; its start is the part's own phase
 };
 
 }  // namespace cbla::physics

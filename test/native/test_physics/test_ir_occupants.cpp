@@ -192,7 +192,7 @@ TEST(Ir, OccupantOutsideFieldOfViewDoesNotCount) {
 
 TEST(Ir, FrondDisturbanceAddsAndNoiseIsSmallAndClamped) {
   IrParams p;
-  p.response_tau_s = 0.0f;
+  p.measure_period_s = 0.0f;
   IrModel ir(p, 8U);
   Occupants empty;
   ir.set_disturbance_counts(30.0f);
@@ -214,17 +214,46 @@ TEST(Ir, FrondDisturbanceAddsAndNoiseIsSmallAndClamped) {
   for (int i = 0; i < 100; ++i) EXPECT_EQ(sat.read_counts(), 4095U);
 }
 
-TEST(Ir, OutputLagsWithItsResponseTime) {
+TEST(Ir, OutputHoldsEachMeasurementUntilTheNext) {
+  // The part measures every 38.3 ms on its own clock and holds the result
+  // (GP2Y0A02YK0F timing chart): a person who steps in shows in full at the
+  // next measurement, never part-way, and a walking person moves the output
+  // once a measurement.
   IrParams p;
   p.noise_counts = 0.0f;
-  IrModel ir(p);
   Occupants room;
   ASSERT_EQ(room.add(standing(0.3f, 0.0f, 1.0f, 100.0f)), nullptr);
-  ir.update(0.99f, 0.01f, &room);
-  EXPECT_FLOAT_EQ(ir.expected_counts(), p.baseline_counts);
-  ir.update(1.0f + p.response_tau_s, p.response_tau_s, &room);  // one time constant after arrival
-  const float full = p.baseline_counts + ir.occupant_counts(0.1f);
-  EXPECT_NEAR((ir.expected_counts() - p.baseline_counts) / (full - p.baseline_counts), 1.0f - std::exp(-1.0f), 0.01f);
+  const float dt = 0.001f;
+  for (uint64_t seed = 1U; seed <= 20U; ++seed) {
+    IrModel ir(p, seed);
+    float t = 0.9f;
+    ir.update(t, t, &room);
+    EXPECT_FLOAT_EQ(ir.expected_counts(), p.baseline_counts);
+    const float full = p.baseline_counts + ir.occupant_counts(0.1f);
+    float seen_at = -1.0f;
+    for (int i = 1; i <= 200 && seen_at < 0.0f; ++i) {
+      t = 0.9f + dt * static_cast<float>(i);
+      ir.update(t, dt, &room);
+      const float level = ir.expected_counts();
+      if (level != p.baseline_counts) {
+        EXPECT_FLOAT_EQ(level, full) << seed;  // the whole step at once
+        seen_at = t;
+      }
+    }
+    ASSERT_GT(seen_at, 1.0f - 1e-4f) << seed;
+    EXPECT_LE(seen_at - 1.0f, p.measure_period_s + dt) << seed;  // within one measurement
+  }
+  IrModel ir(p, 5U);
+  Occupants walker;
+  ASSERT_EQ(walker.add(walk_past(0.0f, Vec2{0.6f, -0.3f}, Vec2{0.6f, 0.3f}, 0.3f)), nullptr);
+  int changes = 0;
+  float last = ir.expected_counts();
+  for (int i = 1; i <= 1000; ++i) {  // 1 s while the walker crosses the beam
+    ir.update(0.5f + dt * static_cast<float>(i), dt, &walker);
+    if (ir.expected_counts() != last) ++changes;
+    last = ir.expected_counts();
+  }
+  EXPECT_NEAR(changes, 1.0f / p.measure_period_s, 1.5f);
 }
 
 TEST(Ir, SameSeedSameReadings) {
