@@ -209,17 +209,19 @@ def test_row4_boards_wake_as_the_occupant_passes(tmp_path):
     # when the walk began has nothing to wake from. The return walk at 600 s
     # is reported in summary.json but not asserted.
     runs = [run(tmp_path, "row4", s, "--no-bus-log", "--steps-every", "100000") for s in SEEDS]
-    # Measured on seeds 1-30 with the code of docs/engine.md change 6 (a
-    # learned region keeps the actions it has tried): 107 of the 116
-    # Protocells resting before the walk wake during it (92 %; 89 of 114
-    # with change 5 alone, 99 of 116 before change 5, whose extrapolated
-    # errors woke some boards the walker only brushes: the person is in a
-    # board's beam for well under a second, at 0.4 m); a board sometimes
-    # sleeps through
-    # it, a known miss (docs/engine.md). On seeds 1-10, 37 of 39, so "most"
-    # is asserted as 80 %, not at the mean. Seeds 1-30: mean Kendall tau
-    # between position and wake time 0.81; the first board woke before the
-    # last on 28 of 28.
+    # Measured on seeds 1-30 with the IR sensor's output held from one
+    # measurement to the next (docs/physics.md) on the code of docs/engine.md
+    # change 6: 115 of the 117 Protocells resting before the walk wake during
+    # it (107 of 116 on the earlier IR model, 89 of 114 with change 5 alone);
+    # a board sometimes sleeps through it, a known miss (docs/engine.md). On
+    # seeds 1-10, 38 of 38, so "most" is asserted as 80 %, not at the mean.
+    # The first board woke before the last on 28 of 29. Mean Kendall tau
+    # between position and wake time 0.74 (0.81 on the earlier IR model: the
+    # held output now wakes a neighbour on the shared IR too, so neighbours
+    # swap more often); a 10-seed mean spreads by 0.09 (one standard
+    # deviation), and seeds 1-10 give 0.57. Asserted at 0.45: three of those
+    # deviations below the measured mean and three above what a random wake
+    # order gives (mean 0, about 0.15 for ten runs of four boards).
     woke, resting_total, taus, first_before_last, seen = 0, 0, [], [], []
     for r in runs:
         t = r["wake_order"][0]["left_idle_at_s"]
@@ -238,7 +240,7 @@ def test_row4_boards_wake_as_the_occupant_passes(tmp_path):
             first_before_last.append(awake[1] < awake[4])
     assert resting_total >= 32, "most Protocells rest before the walk"
     assert woke >= 0.8 * resting_total, seen
-    assert sum(taus) / len(taus) >= 0.6, (taus, seen)
+    assert sum(taus) / len(taus) >= 0.45, (taus, seen)
     assert passes(first_before_last) >= len(first_before_last) - ALLOWED_MISSES, seen
 
 
