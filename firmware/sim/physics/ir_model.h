@@ -25,10 +25,10 @@ struct IrParams {
 
   // The GP2Y0A02YK0F's two specified typical points (3.3 V ADC reference):
   // 0.40 V with the object at 150 cm, 2.05 V more at 20 cm (docs/physics.md).
-  float baseline_counts = 496.0f;  // counts, nothing nearer than range_m (its 150 cm value)
-  float peak_counts = 3040.0f;     // counts, body at or closer than near_m (its 20 cm value)
-  float near_m = 0.20f;            // m, the start of its measuring range; held below it
-  float noise_counts = 4.0f;       // counts rms
+  float baseline_counts = 496.0f;    // counts, nothing nearer than range_m (its 150 cm value)
+  float peak_counts = 3040.0f;       // counts, body at or closer than near_m (its 20 cm value)
+  float near_m = 0.20f;              // m, the start of its measuring range; held below it
+  float noise_counts = 4.0f;         // counts rms
   float measure_period_s = 0.0383f;  // s, one measurement every 38.3 ms, held; 0 = continuous
 
   const char* validate() const;
