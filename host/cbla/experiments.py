@@ -330,7 +330,7 @@ def exp3_metrics(summary: dict, run_dir: Path | None = None) -> dict[str, float]
     out["rest_censored"] = float(not math.isfinite(rest))
     out["rest_s"] = rest if math.isfinite(rest) else event  # censored at the event
     if run_dir is not None and (run_dir / "steps.csv").exists():
-        out.update(exp3_wake_causes(summary, run_dir, p_wake))
+        out.update(exp3_wake_causes(run_dir, event, p_wake))
     return out
 
 
@@ -340,7 +340,7 @@ WIRES_DRIVEN = {0: 0.0, 1: 0.5, 2: 0.5, 3: 1.0}
 VIRTUAL_INPUT_FULL_SCALE = 4095.0
 
 
-def exp3_wake_causes(summary: dict, run_dir: Path, p_wake: float | None) -> dict[str, float]:
+def exp3_wake_causes(run_dir: Path, event: float, p_wake: float | None) -> dict[str, float]:
     """What a Tentacle's cluster_activity carries, from the run's steps.csv.
 
     Before the light switch, over the periods in which a Tentacle was idle:
@@ -353,9 +353,9 @@ def exp3_wake_causes(summary: dict, run_dir: Path, p_wake: float | None) -> dict
     the wake against the period before the switch: the cue a follower must
     notice, in the same units.
     A Tentacle's step row at t records the motion chosen at t_select, applied
-    until t, and whether it was chosen in idle mode.
+    until t, and whether it was chosen in idle mode. `event` is the light
+    switch's time, `p_wake` the Protocell's wake after it (None: none).
     """
-    event = summary["light_events"][0]["at_s"]
     wires: dict[str, dict[float, float]] = {t: {} for t in EXP3_TENTACLES}
     idle: dict[str, dict[float, bool]] = {t: {} for t in EXP3_TENTACLES}
     duty: list[tuple[float, float]] = []

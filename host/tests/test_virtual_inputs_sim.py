@@ -167,7 +167,7 @@ def test_exp3_wake_causes_sort_idle_periods_by_the_siblings_wires(tmp_path):
     rows += [(ts + 0.05, ts, "protocell", 0, 1) for ts in (48.0, 55.0, 59.95)]
     rows += [(ts + 0.05, ts, "protocell", 45, 0) for ts in (61.0, 65.0, 73.45)]
     _write_steps(tmp_path / "steps.csv", rows)
-    m = ex.exp3_wake_causes(_summary({}, event=60.0), tmp_path, 61.0)
+    m = ex.exp3_wake_causes(tmp_path, 60.0, 61.0)
     # Wire changes: tentacle2 0 -> centre at 37.5, tentacle1 0 -> left at 50 and back at 62.5. Idle
     # periods before the switch that count (a row follows): tentacle1 25 (quiet, stays), 37.5 (sibling,
     # wakes); tentacle2 12.5 (quiet, stays), 25 (quiet, wakes: its own choice); tentacle3 12.5 and 25
